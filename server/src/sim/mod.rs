@@ -1,0 +1,2 @@
+//! Deterministic simulation: no clock, no sockets, no hash-map iteration order in results.
+pub mod physics;

@@ -1,0 +1,525 @@
+//! Physics octree over a static triangle mesh (the worldspawn): build, `get_tris`, `cast_ray`.
+//!
+//! Owns the mesh storage (`f32` vertices relative to a local origin, `u32` index triples) and the
+//! node tree: a cubic root, eight equal children per split indexed by ZYX bits (bit 0 = x, bit 1 =
+//! y, bit 2 = z; set on the greater side of the parent centre), triangles referenced from every
+//! leaf they touch. Invariants: every triangle overlapping a leaf's closed box is referenced by that
+//! leaf (so queries are complete), and queries never return a triangle twice. No allocation per
+//! query: callers pass the output buffer.
+
+use glam::{DVec3, Vec3};
+use thiserror::Error;
+
+use super::triangle::{Ray, Triangle, ray_triangle};
+
+/// Build parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OctreeConfig {
+    /// Split a node holding more triangles than this (the thesis's small leaves: 5–20).
+    pub max_tris_per_leaf: usize,
+    /// Never split a node whose edge is at or below this size (metres).
+    pub min_node_size: f64,
+}
+
+impl Default for OctreeConfig {
+    fn default() -> Self {
+        Self { max_tris_per_leaf: 12, min_node_size: 0.25 }
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum OctreeError {
+    #[error("max_tris_per_leaf must be within 5..=20, got {0}")]
+    LeafSize(usize),
+    #[error("min_node_size must be a positive finite number of metres, got {0}")]
+    MinNodeSize(f64),
+    #[error("vertex {index} is not finite: {value:?}")]
+    NonFiniteVertex { index: usize, value: [f32; 3] },
+    #[error("triangle {tri} refers to vertex {vertex}, but the mesh has {len} vertices")]
+    IndexOutOfRange { tri: usize, vertex: u32, len: usize },
+}
+
+const INTERNAL: u32 = u32::MAX;
+
+/// One octree node. Internal nodes have `count == INTERNAL` and their 8 children stored
+/// contiguously from `first`; leaves reference `refs[first..first + count]`.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    min: [f32; 3],
+    size: f32,
+    first: u32,
+    count: u32,
+}
+
+/// Nearest ray hit on the octree's mesh.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OctreeRayHit {
+    /// Distance along the ray in multiples of `ray.dir`.
+    pub t: f64,
+    pub point: DVec3,
+    /// Unit normal of the hit triangle, facing the ray origin.
+    pub normal: DVec3,
+    pub triangle: u32,
+}
+
+/// Statistics about a built tree (for tests, logs and the benchmark).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OctreeStats {
+    pub triangles: usize,
+    pub nodes: usize,
+    pub leaves: usize,
+    pub references: usize,
+    pub max_depth: u32,
+    /// Heap bytes held by the tree and its mesh.
+    pub bytes: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct PhysicsOctree {
+    origin: DVec3,
+    verts: Vec<Vec3>,
+    tris: Vec<[u32; 3]>,
+    nodes: Vec<Node>,
+    refs: Vec<u32>,
+    max_depth: u32,
+}
+
+/// Conservative slack (metres, in the local `f32` frame) added to boxes when classifying triangles
+/// and queries, so that `f32` rounding can only add candidates, never drop one.
+fn slack(size: f32) -> f32 {
+    1e-4 + size * 1e-5
+}
+
+impl PhysicsOctree {
+    /// Builds the tree over world-space vertices and index triples.
+    pub fn build(
+        positions: &[[f32; 3]],
+        indices: &[[u32; 3]],
+        config: OctreeConfig,
+    ) -> Result<Self, OctreeError> {
+        if !(5..=20).contains(&config.max_tris_per_leaf) {
+            return Err(OctreeError::LeafSize(config.max_tris_per_leaf));
+        }
+        if !(config.min_node_size.is_finite() && config.min_node_size > 0.0) {
+            return Err(OctreeError::MinNodeSize(config.min_node_size));
+        }
+        for (index, p) in positions.iter().enumerate() {
+            if !p.iter().all(|c| c.is_finite()) {
+                return Err(OctreeError::NonFiniteVertex { index, value: *p });
+            }
+        }
+        for (tri, t) in indices.iter().enumerate() {
+            for &vertex in t {
+                if vertex as usize >= positions.len() {
+                    return Err(OctreeError::IndexOutOfRange { tri, vertex, len: positions.len() });
+                }
+            }
+        }
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for t in indices {
+            for &i in t {
+                let p = DVec3::from(positions[i as usize].map(f64::from));
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        if indices.is_empty() {
+            lo = DVec3::ZERO;
+            hi = DVec3::ZERO;
+        }
+        let origin = ((lo + hi) * 0.5).round();
+        let verts: Vec<Vec3> = positions
+            .iter()
+            .map(|p| (DVec3::from(p.map(f64::from)) - origin).as_vec3())
+            .collect();
+        let extent = (hi - lo).max_element().max(config.min_node_size) * 1.001 + 0.01;
+        let root_min = ((lo + hi) * 0.5 - origin - DVec3::splat(extent * 0.5)).as_vec3();
+        let mut tree = Self {
+            origin,
+            verts,
+            tris: indices.to_vec(),
+            nodes: Vec::new(),
+            refs: Vec::with_capacity(indices.len() * 3 / 2),
+            max_depth: 0,
+        };
+        let bounds: Vec<[Vec3; 2]> = tree
+            .tris
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| tree.verts[i as usize]);
+                [a.min(b).min(c), a.max(b).max(c)]
+            })
+            .collect();
+        let all: Vec<u32> = (0..indices.len() as u32).collect();
+        tree.nodes.push(Node { min: root_min.into(), size: extent as f32, first: 0, count: 0 });
+        let mut builder = Builder { bounds: &bounds, config, scratch: Vec::new() };
+        builder.build_node(&mut tree, 0, all, 0);
+        tree.nodes.shrink_to_fit();
+        tree.refs.shrink_to_fit();
+        Ok(tree)
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        self.tris.len()
+    }
+
+    /// Triangle `index` in world space.
+    pub fn triangle(&self, index: u32) -> Triangle {
+        let [a, b, c] = self.tris[index as usize].map(|i| self.origin + self.verts[i as usize].as_dvec3());
+        Triangle::new(a, b, c)
+    }
+
+    /// Triangle `index` relative to `frame` (world point): precise even far from the origin.
+    #[inline]
+    pub fn triangle_relative(&self, index: u32, frame: DVec3) -> [DVec3; 3] {
+        let off = self.origin - frame;
+        self.tris[index as usize].map(|i| off + self.verts[i as usize].as_dvec3())
+    }
+
+    /// World-space bounds of the root cube.
+    pub fn root_bounds(&self) -> (DVec3, DVec3) {
+        let n = &self.nodes[0];
+        let min = self.origin + Vec3::from(n.min).as_dvec3();
+        (min, min + DVec3::splat(n.size as f64))
+    }
+
+    pub fn stats(&self) -> OctreeStats {
+        OctreeStats {
+            triangles: self.tris.len(),
+            nodes: self.nodes.len(),
+            leaves: self.nodes.iter().filter(|n| n.count != INTERNAL).count(),
+            references: self.refs.len(),
+            max_depth: self.max_depth,
+            bytes: self.verts.capacity() * size_of::<Vec3>()
+                + self.tris.capacity() * size_of::<[u32; 3]>()
+                + self.nodes.capacity() * size_of::<Node>()
+                + self.refs.capacity() * size_of::<u32>(),
+        }
+    }
+
+    /// Appends to `out` every triangle that can touch the world-space box `[min, max]`, each
+    /// once, in ascending index order (deterministic). Returns how many were appended.
+    pub fn get_tris(&self, min: DVec3, max: DVec3, out: &mut Vec<u32>) -> usize {
+        let start = out.len();
+        if !(min.is_finite() && max.is_finite()) || self.tris.is_empty() {
+            return 0;
+        }
+        let s = slack((max - min).max_element() as f32);
+        let qmin = (min - self.origin).as_vec3() - Vec3::splat(s);
+        let qmax = (max - self.origin).as_vec3() + Vec3::splat(s);
+        let mut stack = [0u32; 64];
+        let mut sp = 1;
+        let mut leaves = 0;
+        while sp > 0 {
+            sp -= 1;
+            let node = self.nodes[stack[sp] as usize];
+            let nmin = Vec3::from(node.min);
+            let nmax = nmin + Vec3::splat(node.size);
+            if qmin.cmpgt(nmax).any() || qmax.cmplt(nmin).any() {
+                continue;
+            }
+            if node.count == INTERNAL {
+                // Push only the children on the sides the box reaches.
+                let centre = nmin + Vec3::splat(node.size * 0.5);
+                let lo = qmin.cmple(centre).bitmask();
+                let hi = qmax.cmpge(centre).bitmask();
+                for child in 0..8u32 {
+                    if (child & !hi) == 0 && ((!child & 7) & !lo) == 0 {
+                        stack[sp] = node.first + child;
+                        sp += 1;
+                    }
+                }
+            } else if node.count > 0 {
+                leaves += 1;
+                out.extend_from_slice(&self.refs[node.first as usize..(node.first + node.count) as usize]);
+            }
+        }
+        if leaves > 1 {
+            out[start..].sort_unstable();
+            let mut w = start;
+            for r in start..out.len() {
+                if w == start || out[r] != out[w - 1] {
+                    out[w] = out[r];
+                    w += 1;
+                }
+            }
+            out.truncate(w);
+        }
+        out.len() - start
+    }
+
+    /// Nearest hit of `ray` on the mesh, walking leaves front to back and stopping as soon as no
+    /// unvisited leaf can hold a nearer hit.
+    pub fn cast_ray(&self, ray: &Ray) -> Option<OctreeRayHit> {
+        if !ray.is_valid() || self.tris.is_empty() {
+            return None;
+        }
+        let o = ray.origin - self.origin;
+        let d = ray.dir;
+        let inv = DVec3::ONE / d;
+        let root = self.nodes[0];
+        let (t0, t1) = slab(o, inv, root.min, root.size)?;
+        let t0 = t0.max(0.0);
+        let t1 = t1.min(ray.max_t);
+        if t0 > t1 {
+            return None;
+        }
+        let mut best_t = ray.max_t;
+        let mut best_tri = u32::MAX;
+        // (node, t_enter, t_exit); at most 4 children are pushed per level.
+        let mut stack = [(0u32, 0.0f64, 0.0f64); 128];
+        stack[0] = (0, t0, t1);
+        let mut sp = 1;
+        while sp > 0 {
+            sp -= 1;
+            let (ni, te, tx) = stack[sp];
+            if te > best_t {
+                continue;
+            }
+            let node = self.nodes[ni as usize];
+            if node.count == INTERNAL {
+                let half = node.size as f64 * 0.5;
+                let centre = Vec3::from(node.min).as_dvec3() + DVec3::splat(half);
+                let tm = (centre - o) * inv;
+                let tm = [tm.x, tm.y, tm.z];
+                let dir = [d.x, d.y, d.z];
+                let oc = [o.x - centre.x, o.y - centre.y, o.z - centre.z];
+                let mut child = 0u32;
+                let mut cross = [(f64::INFINITY, 0u32); 3];
+                let mut nc = 0;
+                for axis in 0..3 {
+                    let high = if dir[axis] > 0.0 {
+                        tm[axis] <= te
+                    } else if dir[axis] < 0.0 {
+                        tm[axis] > te
+                    } else {
+                        oc[axis] >= 0.0
+                    };
+                    if high {
+                        child |= 1 << axis;
+                    }
+                    if dir[axis] != 0.0 && tm[axis] > te && tm[axis] < tx {
+                        cross[nc] = (tm[axis], axis as u32);
+                        nc += 1;
+                    }
+                }
+                cross[..nc].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+                // Children in ray order with their intervals; push in reverse so the nearest pops first.
+                let mut seq = [(0u32, 0.0f64, 0.0f64); 4];
+                let mut enter = te;
+                for (k, &(t, axis)) in cross[..nc].iter().enumerate() {
+                    seq[k] = (child, enter, t);
+                    child ^= 1 << axis;
+                    enter = t;
+                }
+                seq[nc] = (child, enter, tx);
+                for k in (0..=nc).rev() {
+                    let (c, a, b) = seq[k];
+                    if a <= best_t {
+                        stack[sp] = (node.first + c, a, b);
+                        sp += 1;
+                    }
+                }
+            } else {
+                for &tri in &self.refs[node.first as usize..(node.first + node.count) as usize] {
+                    let [a, b, c] = self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
+                    if let Some(t) = ray_triangle(o, d, best_t, a, b, c)
+                        && (t < best_t || (t == best_t && tri < best_tri))
+                    {
+                        best_t = t;
+                        best_tri = tri;
+                    }
+                }
+            }
+        }
+        (best_tri != u32::MAX).then(|| {
+            let tri = self.triangle(best_tri);
+            let mut normal = tri.normal().unwrap_or(-d.normalize());
+            if normal.dot(d) > 0.0 {
+                normal = -normal;
+            }
+            OctreeRayHit { t: best_t, point: ray.at(best_t), normal, triangle: best_tri }
+        })
+    }
+}
+
+/// Ray–box slab test in the local frame; returns the parametric interval or `None`.
+#[inline]
+fn slab(o: DVec3, inv: DVec3, min: [f32; 3], size: f32) -> Option<(f64, f64)> {
+    let lo = Vec3::from(min).as_dvec3();
+    let hi = lo + DVec3::splat(size as f64);
+    let a = (lo - o) * inv;
+    let b = (hi - o) * inv;
+    // NaN (0 · ∞ for a ray lying in a slab plane) is dropped by min/max on the other operand.
+    let tmin = a.min(b).max_element();
+    let tmax = a.max(b).min_element();
+    (tmin <= tmax).then_some((tmin, tmax))
+}
+
+struct Builder<'a> {
+    bounds: &'a [[Vec3; 2]],
+    config: OctreeConfig,
+    scratch: Vec<Vec<u32>>,
+}
+
+impl Builder<'_> {
+    fn build_node(&mut self, tree: &mut PhysicsOctree, index: usize, tris: Vec<u32>, depth: u32) {
+        tree.max_depth = tree.max_depth.max(depth);
+        let node = tree.nodes[index];
+        if tris.len() <= self.config.max_tris_per_leaf
+            || (node.size as f64) <= self.config.min_node_size
+            || depth >= 20
+        {
+            let node = &mut tree.nodes[index];
+            node.first = tree.refs.len() as u32;
+            node.count = tris.len() as u32;
+            tree.refs.extend_from_slice(&tris);
+            return;
+        }
+        let half = node.size * 0.5;
+        let nmin = Vec3::from(node.min);
+        let centre = nmin + Vec3::splat(half);
+        let s = slack(node.size);
+        let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| self.scratch.pop().unwrap_or_default());
+        for &t in &tris {
+            let [bmin, bmax] = self.bounds[t as usize];
+            let lo = (bmin - Vec3::splat(s)).cmplt(centre).bitmask();
+            let hi = (bmax + Vec3::splat(s)).cmpge(centre).bitmask();
+            let single = (lo ^ hi) == 7 || (lo & hi) == 0;
+            for child in 0..8u32 {
+                if (child & !hi) != 0 || ((!child & 7) & !lo) != 0 {
+                    continue;
+                }
+                if !single {
+                    let cmin = nmin + Vec3::select(glam::BVec3::new(child & 1 != 0, child & 2 != 0, child & 4 != 0), Vec3::splat(half), Vec3::ZERO);
+                    let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
+                    if !tri_box_overlap(a, b, c, cmin + Vec3::splat(half * 0.5), Vec3::splat(half * 0.5 + s)) {
+                        continue;
+                    }
+                }
+                lists[child as usize].push(t);
+            }
+        }
+        drop(tris);
+        let first = tree.nodes.len() as u32;
+        for child in 0..8u32 {
+            let cmin = nmin + Vec3::select(glam::BVec3::new(child & 1 != 0, child & 2 != 0, child & 4 != 0), Vec3::splat(half), Vec3::ZERO);
+            tree.nodes.push(Node { min: cmin.into(), size: half, first: 0, count: 0 });
+        }
+        {
+            let node = &mut tree.nodes[index];
+            node.first = first;
+            node.count = INTERNAL;
+        }
+        for (child, list) in lists.into_iter().enumerate() {
+            self.build_node(tree, first as usize + child, list, depth + 1);
+        }
+    }
+}
+
+/// Triangle vs axis-aligned box overlap by the separating-axis theorem (Akenine-Möller): box
+/// normals, triangle normal, and the nine edge cross products.
+fn tri_box_overlap(a: Vec3, b: Vec3, c: Vec3, centre: Vec3, half: Vec3) -> bool {
+    let v0 = a - centre;
+    let v1 = b - centre;
+    let v2 = c - centre;
+    let (mn, mx) = (v0.min(v1).min(v2), v0.max(v1).max(v2));
+    if mn.cmpgt(half).any() || mx.cmplt(-half).any() {
+        return false;
+    }
+    let e = [v1 - v0, v2 - v1, v0 - v2];
+    let n = e[0].cross(e[1]);
+    let r = half.dot(n.abs());
+    let d = n.dot(v0);
+    if d.abs() > r * (1.0 + 1e-5) + 1e-7 {
+        return false;
+    }
+    for edge in e {
+        for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+            let l = axis.cross(edge);
+            if l.length_squared() < 1e-20 {
+                continue;
+            }
+            let p0 = l.dot(v0);
+            let p1 = l.dot(v1);
+            let p2 = l.dot(v2);
+            let r = half.dot(l.abs());
+            let lo = p0.min(p1).min(p2);
+            let hi = p0.max(p1).max(p2);
+            if lo > r * (1.0 + 1e-5) + 1e-7 || hi < -r * (1.0 + 1e-5) - 1e-7 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(n: usize, cell: f32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        let mut pos = Vec::new();
+        let mut idx = Vec::new();
+        for z in 0..=n {
+            for x in 0..=n {
+                let h = ((x as f32) * 0.7).sin() * ((z as f32) * 0.3).cos();
+                pos.push([x as f32 * cell, h, z as f32 * cell]);
+            }
+        }
+        let w = (n + 1) as u32;
+        for z in 0..n as u32 {
+            for x in 0..n as u32 {
+                let i = z * w + x;
+                idx.push([i, i + w, i + 1]);
+                idx.push([i + 1, i + w, i + w + 1]);
+            }
+        }
+        (pos, idx)
+    }
+
+    #[test]
+    fn rejects_bad_config_and_bad_mesh() {
+        let (p, i) = grid(2, 1.0);
+        let bad = OctreeConfig { max_tris_per_leaf: 50, ..Default::default() };
+        assert_eq!(PhysicsOctree::build(&p, &i, bad).unwrap_err(), OctreeError::LeafSize(50));
+        let mut p2 = p.clone();
+        p2[1][0] = f32::NAN;
+        assert!(matches!(
+            PhysicsOctree::build(&p2, &i, OctreeConfig::default()),
+            Err(OctreeError::NonFiniteVertex { index: 1, .. })
+        ));
+        let i2 = vec![[0, 1, 99]];
+        assert!(matches!(
+            PhysicsOctree::build(&p, &i2, OctreeConfig::default()),
+            Err(OctreeError::IndexOutOfRange { vertex: 99, .. })
+        ));
+    }
+
+    #[test]
+    fn leaves_respect_the_limit_and_queries_have_no_duplicates() {
+        let (p, i) = grid(40, 1.0);
+        let tree = PhysicsOctree::build(&p, &i, OctreeConfig::default()).unwrap();
+        let stats = tree.stats();
+        assert_eq!(stats.triangles, 3200);
+        assert!(stats.leaves > 100, "{stats:?}");
+        let mut out = Vec::new();
+        tree.get_tris(DVec3::new(3.0, -5.0, 3.0), DVec3::new(9.0, 5.0, 9.0), &mut out);
+        let mut sorted = out.clone();
+        sorted.dedup();
+        assert_eq!(sorted, out);
+        assert!(out.len() >= 72, "6×6 cells hold 72 triangles, got {}", out.len());
+    }
+
+    #[test]
+    fn ray_down_hits_the_surface_under_it() {
+        let (p, i) = grid(20, 1.0);
+        let tree = PhysicsOctree::build(&p, &i, OctreeConfig::default()).unwrap();
+        let hit = tree
+            .cast_ray(&Ray::new(DVec3::new(5.5, 10.0, 7.25), -DVec3::Y, 100.0))
+            .expect("the grid is under the ray");
+        assert!(hit.point.y < 1.01 && hit.point.y > -1.01);
+        assert!(hit.normal.y > 0.0);
+        assert!(tree.cast_ray(&Ray::new(DVec3::new(5.5, 10.0, 7.25), DVec3::Y, 100.0)).is_none());
+    }
+}

@@ -1,0 +1,279 @@
+//! What a moving ellipsoid can collide with in one query: the static world octree, moving world
+//! meshes (movers such as the elevator) and other bodies.
+//!
+//! Owns `CollisionScene::sweep`, the single entry point the character controller, projectiles and
+//! movers use, and the entity narrowphase: ellipsoid vs box (the box's 12 triangles, exact) and
+//! ellipsoid vs ellipsoid (the moving centre against the ellipsoid with summed radii: exact along
+//! the axes, slightly permissive on diagonals). No allocation per query beyond `scratch`.
+
+use glam::DVec3;
+
+use super::octree::PhysicsOctree;
+use super::sweep_ellipsoid::{EllipsoidHit, sweep_ellipsoid_triangles, world_normal};
+use super::sweep_sphere_triangle::Feature;
+use super::triangle::Triangle;
+use super::volumes::Aabb;
+
+/// What a contact was made with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Obstacle {
+    /// A static triangle of the world octree.
+    World(u32),
+    /// A moving world mesh, by its id.
+    Mover(u32),
+    /// Another body, by its id.
+    Body(u32),
+}
+
+/// A contact from `CollisionScene::sweep`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    pub hit: EllipsoidHit,
+    pub obstacle: Obstacle,
+}
+
+/// A moving world mesh: model-space triangles placed by a translation.
+#[derive(Debug, Clone)]
+pub struct MoverShape {
+    pub id: u32,
+    pub tris: Vec<Triangle>,
+    /// Model-space bounds of `tris`.
+    pub bounds: Aabb,
+    /// Current world translation.
+    pub offset: DVec3,
+}
+
+impl MoverShape {
+    pub fn new(id: u32, tris: Vec<Triangle>, offset: DVec3) -> Self {
+        let (lo, hi) = tris.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), t| (lo.min(t.min()), hi.max(t.max())),
+        );
+        Self { id, tris, bounds: Aabb::new(lo, hi), offset }
+    }
+
+    /// An axis-aligned box mover (e.g. a platform) with the given model bounds.
+    pub fn from_box(id: u32, min: DVec3, max: DVec3, offset: DVec3) -> Self {
+        Self::new(id, box_triangles(min, max).to_vec(), offset)
+    }
+
+    pub fn world_bounds(&self) -> Aabb {
+        Aabb::new(self.bounds.min + self.offset, self.bounds.max + self.offset)
+    }
+}
+
+/// The shape of a body as an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BodyShape {
+    Ellipsoid { radii: DVec3 },
+    Box { half_extents: DVec3 },
+}
+
+impl BodyShape {
+    pub fn half_extents(&self) -> DVec3 {
+        match *self {
+            BodyShape::Ellipsoid { radii } => radii,
+            BodyShape::Box { half_extents } => half_extents,
+        }
+    }
+
+    /// Bounding sphere radius (for the sphere–sphere broadphase).
+    pub fn bounding_radius(&self) -> f64 {
+        match *self {
+            BodyShape::Ellipsoid { radii } => radii.max_element(),
+            BodyShape::Box { half_extents } => half_extents.length(),
+        }
+    }
+}
+
+/// Another body that can block a sweep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyObstacle {
+    pub id: u32,
+    pub shape: BodyShape,
+    pub centre: DVec3,
+}
+
+/// The 12 outward-facing triangles of an axis-aligned box.
+pub fn box_triangles(min: DVec3, max: DVec3) -> [Triangle; 12] {
+    let c = |x: bool, y: bool, z: bool| {
+        DVec3::new(if x { max.x } else { min.x }, if y { max.y } else { min.y }, if z { max.z } else { min.z })
+    };
+    let q = |a: DVec3, b: DVec3, cc: DVec3, d: DVec3| [Triangle::new(a, b, cc), Triangle::new(a, cc, d)];
+    let faces = [
+        q(c(true, false, false), c(true, true, false), c(true, true, true), c(true, false, true)),
+        q(c(false, false, false), c(false, false, true), c(false, true, true), c(false, true, false)),
+        q(c(false, true, false), c(false, true, true), c(true, true, true), c(true, true, false)),
+        q(c(false, false, false), c(true, false, false), c(true, false, true), c(false, false, true)),
+        q(c(false, false, true), c(true, false, true), c(true, true, true), c(false, true, true)),
+        q(c(false, false, false), c(false, true, false), c(true, true, false), c(true, false, false)),
+    ];
+    let mut out = [faces[0][0]; 12];
+    for (i, f) in faces.iter().enumerate() {
+        out[2 * i] = f[0];
+        out[2 * i + 1] = f[1];
+    }
+    out
+}
+
+/// Everything one sweep can hit. Cheap to build per query: it only borrows.
+#[derive(Debug, Clone, Copy)]
+pub struct CollisionScene<'a> {
+    pub world: &'a PhysicsOctree,
+    pub movers: &'a [MoverShape],
+    pub bodies: &'a [BodyObstacle],
+    /// Body id of the mover itself, never collided with.
+    pub ignore_body: Option<u32>,
+    /// Mover id to ignore (a mover's own mesh, or a platform carrying this body).
+    pub ignore_mover: Option<u32>,
+}
+
+/// Caller-owned scratch space so queries do not allocate.
+#[derive(Debug, Default, Clone)]
+pub struct QueryScratch {
+    pub tris: Vec<u32>,
+}
+
+impl<'a> CollisionScene<'a> {
+    pub fn world_only(world: &'a PhysicsOctree) -> Self {
+        Self { world, movers: &[], bodies: &[], ignore_body: None, ignore_mover: None }
+    }
+
+    /// Sweeps the ellipsoid (`centre`, `radii`) by `disp` and returns the earliest contact over
+    /// every obstacle (embedded contacts first, deepest first). Deterministic tie-break: world
+    /// triangles, then movers, then bodies, each by index.
+    pub fn sweep(&self, centre: DVec3, radii: DVec3, disp: DVec3, scratch: &mut QueryScratch) -> Option<Contact> {
+        if !(centre.is_finite() && radii.is_finite() && disp.is_finite()) || radii.min_element() <= 0.0 {
+            return None;
+        }
+        let lo = centre.min(centre + disp) - radii;
+        let hi = centre.max(centre + disp) + radii;
+        scratch.tris.clear();
+        self.world.get_tris(lo, hi, &mut scratch.tris);
+        let world = self.world;
+        let mut best = sweep_ellipsoid_triangles(
+            radii,
+            disp,
+            scratch.tris.iter().map(|&i| (i, world.triangle_relative(i, centre))),
+        )
+        .map(|hit| Contact { hit, obstacle: Obstacle::World(hit.triangle) });
+
+        let query = Aabb::new(lo, hi);
+        for m in self.movers {
+            if Some(m.id) == self.ignore_mover || !m.world_bounds().overlaps(&query) {
+                continue;
+            }
+            let off = m.offset - centre;
+            let hit = sweep_ellipsoid_triangles(
+                radii,
+                disp,
+                m.tris.iter().enumerate().map(|(i, t)| (i as u32, [t.a + off, t.b + off, t.c + off])),
+            );
+            if let Some(hit) = hit {
+                consider(&mut best, Contact { hit, obstacle: Obstacle::Mover(m.id) });
+            }
+        }
+        for b in self.bodies {
+            if Some(b.id) == self.ignore_body {
+                continue;
+            }
+            let reach = b.shape.half_extents();
+            if (b.centre - reach).cmpgt(hi).any() || (b.centre + reach).cmplt(lo).any() {
+                continue;
+            }
+            let hit = match b.shape {
+                BodyShape::Box { half_extents } => {
+                    let tris = box_triangles(b.centre - half_extents - centre, b.centre + half_extents - centre);
+                    sweep_ellipsoid_triangles(radii, disp, tris.iter().enumerate().map(|(i, t)| (i as u32, [t.a, t.b, t.c])))
+                }
+                BodyShape::Ellipsoid { radii: other } => sweep_ellipsoid_ellipsoid(radii, disp, b.centre - centre, other),
+            };
+            if let Some(hit) = hit {
+                consider(&mut best, Contact { hit, obstacle: Obstacle::Body(b.id) });
+            }
+        }
+        best
+    }
+
+    /// Smallest e-space distance from the ellipsoid to any static or mover triangle (1 = touching).
+    /// Used by invariant checks and the soak tests.
+    pub fn clearance(&self, centre: DVec3, radii: DVec3, scratch: &mut QueryScratch) -> f64 {
+        let lo = centre - radii * 2.0;
+        let hi = centre + radii * 2.0;
+        scratch.tris.clear();
+        self.world.get_tris(lo, hi, &mut scratch.tris);
+        let inv = DVec3::ONE / radii;
+        let mut best = f64::INFINITY;
+        for &i in &scratch.tris {
+            let [a, b, c] = self.world.triangle_relative(i, centre);
+            let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv, b * inv, c * inv);
+            best = best.min(q.length());
+        }
+        for m in self.movers {
+            let off = m.offset - centre;
+            for t in &m.tris {
+                let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, (t.a + off) * inv, (t.b + off) * inv, (t.c + off) * inv);
+                best = best.min(q.length());
+            }
+        }
+        best
+    }
+}
+
+fn consider(best: &mut Option<Contact>, c: Contact) {
+    let better = match best {
+        None => true,
+        Some(b) => {
+            if c.hit.embedded || b.hit.embedded {
+                c.hit.embedded && (!b.hit.embedded || c.hit.depth > b.hit.depth)
+            } else {
+                c.hit.t < b.hit.t
+            }
+        }
+    };
+    if better {
+        *best = Some(c);
+    }
+}
+
+/// Moving ellipsoid (radii `ra`, centre at the origin, moving by `disp`) against a static
+/// ellipsoid at `cb` with radii `rb`: the centre's ray against the ellipsoid of radii `ra + rb`.
+fn sweep_ellipsoid_ellipsoid(ra: DVec3, disp: DVec3, cb: DVec3, rb: DVec3) -> Option<EllipsoidHit> {
+    let sum = ra + rb;
+    let o = -cb / sum;
+    let d = disp / sum;
+    let c = o.length_squared() - 1.0;
+    let hit_at = |t: f64, embedded: bool, depth: f64| {
+        let q = o + d * t; // point on (or inside) the unit sphere of summed space
+        let n_sum = if q.length_squared() > 0.0 { q.normalize() } else { DVec3::Y };
+        // Gradient of the summed ellipsoid at the centre's position, mapped to world.
+        let normal = world_normal(n_sum, sum);
+        let centre_at = disp * t;
+        // Contact point on the surface of the moving ellipsoid, toward the other body.
+        let point = centre_at - ra * n_sum;
+        EllipsoidHit {
+            t,
+            point,
+            normal_e: (normal * ra).normalize(),
+            normal,
+            feature: Feature::Face,
+            embedded,
+            depth,
+            triangle: 0,
+        }
+    };
+    if c < 0.0 {
+        return Some(hit_at(0.0, true, 1.0 - (c + 1.0).sqrt()));
+    }
+    let a = d.length_squared();
+    let b = o.dot(d);
+    if a == 0.0 || b >= 0.0 {
+        return None;
+    }
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return None;
+    }
+    let t = (-b - disc.sqrt()) / a;
+    (0.0..=1.0).contains(&t).then(|| hit_at(t, false, 0.0))
+}

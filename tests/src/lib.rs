@@ -1,0 +1,1 @@
+//! Integration tests crate: the tests live in tests/tests/*.rs.
