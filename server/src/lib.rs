@@ -1,2 +1,4 @@
-//! Authoritative server: the deterministic simulation (`sim`) and, later, the network shell.
+//! Authoritative server: the deterministic simulation (`sim`) and the real-time tick bookkeeping
+//! the binary drives it with. The network shell arrives with the protocol issue.
 pub mod sim;
+pub mod tick;

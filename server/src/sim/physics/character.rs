@@ -76,7 +76,13 @@ pub struct CharacterState {
 
 impl CharacterState {
     pub fn new(position: DVec3) -> Self {
-        Self { position, velocity: DVec3::ZERO, grounded: false, ground_normal: DVec3::Y, ground: None }
+        Self {
+            position,
+            velocity: DVec3::ZERO,
+            grounded: false,
+            ground_normal: DVec3::Y,
+            ground: None,
+        }
     }
 }
 
@@ -102,10 +108,10 @@ pub struct MoveReport {
     pub depenetrations: u32,
 }
 
-/// Contact planes met during one slide, at most four.
+/// Contact planes met during one slide (up to two per contact), at most eight.
 #[derive(Debug, Default, Clone, Copy)]
 struct Planes {
-    n: [DVec3; 4],
+    n: [DVec3; 8],
     len: usize,
 }
 
@@ -127,7 +133,11 @@ impl Planes {
 /// else nothing (a corner of three planes stops the motion).
 fn clip_to_planes(v: DVec3, planes: &[DVec3]) -> DVec3 {
     const EPS: f64 = -1e-12;
-    let fits = |out: DVec3| planes.iter().all(|&n| out.dot(n) >= EPS * (1.0 + out.length()));
+    let fits = |out: DVec3| {
+        planes
+            .iter()
+            .all(|&n| out.dot(n) >= EPS * (1.0 + out.length()))
+    };
     if fits(v) {
         return v;
     }
@@ -168,19 +178,27 @@ pub fn move_character(
         return Err(MoveError::BadTimeStep(dt));
     }
     if !(state.position.is_finite() && state.velocity.is_finite()) {
-        return Err(MoveError::NonFiniteState { position: state.position, velocity: state.velocity });
+        return Err(MoveError::NonFiniteState {
+            position: state.position,
+            velocity: state.velocity,
+        });
     }
     let was_grounded = state.grounded;
     let mut velocity = state.velocity;
-    if was_grounded && velocity.y <= 0.0 {
+    // Vertical displacement uses the mean of the old and new vertical velocity: exact for constant
+    // gravity, so free fall does not depend on the step size.
+    let mean_vy = if was_grounded && velocity.y <= 0.0 {
         velocity.y = 0.0;
+        0.0
     } else {
+        let vy0 = velocity.y;
         velocity.y -= gravity * dt;
-    }
+        0.5 * (vy0 + velocity.y)
+    };
     let velocity_in = velocity;
     let start = state.position;
     let mut report = MoveReport {
-        result: CollisionResult::new(start, velocity * dt),
+        result: CollisionResult::new(start, DVec3::new(velocity.x, mean_vy, velocity.z) * dt),
         velocity_in,
         contacts: 0,
         depenetrations: 0,
@@ -188,9 +206,10 @@ pub fn move_character(
 
     // Slide.
     let mut pos = start;
-    let original = velocity * dt;
+    let original = DVec3::new(velocity.x, mean_vy, velocity.z) * dt;
     let mut remaining = original;
     let mut planes = Planes::default();
+    let mut vel_planes = Planes::default();
     let mut support: Option<(Contact, bool)> = None;
     let mut iterations = 0;
     let mut pushes = 0;
@@ -204,29 +223,46 @@ pub fn move_character(
             if pushes >= 4 {
                 break;
             }
-            pos += cfg.radii * hit.normal_e * (hit.depth + cfg.skin);
+            if !scene.depenetrate(&mut pos, cfg.radii, cfg.skin, scratch) {
+                // Overlapping a body rather than the world: step out along its normal.
+                pos += cfg.radii * hit.normal_e * (hit.depth + cfg.skin);
+            }
             pushes += 1;
             report.depenetrations += 1;
             continue;
         }
         iterations += 1;
         report.contacts += 1;
-        pos += remaining * hit.t + cfg.radii * hit.normal_e * cfg.skin;
+        // Keep the skin along the contact normal, but never push toward a surface already
+        // touched in this move (in a wedge that would drive the body into the other face).
+        let skin_push = clip_to_planes(cfg.radii * hit.normal_e * cfg.skin, planes.as_slice());
+        pos += remaining * hit.t + skin_push;
         remaining *= 1.0 - hit.t;
         let (supports, on_edge) = cfg.supports(&contact);
-        let mut n = hit.normal;
+        let n = hit.normal;
+        let horizontal = DVec3::new(n.x, 0.0, n.z).normalize_or_zero();
         if supports {
+            // Ground: the displacement follows it, the velocity keeps no trace of it.
             support = Some((contact, on_edge));
-        } else if was_grounded || support.is_some() {
-            // A grounded body treats steep faces and overhangs as walls: it neither climbs
-            // them nor is pushed into the ground by them.
-            let h = DVec3::new(n.x, 0.0, n.z);
-            if h.length_squared() > 1e-12 {
-                n = h.normalize();
-            }
+            planes.push(n);
+        } else if n.y > 0.0 && horizontal != DVec3::ZERO {
+            // A face too steep to stand on acts as a wall that can still be slid down: motion
+            // may follow it downward but never gains height from it (no launching or climbing
+            // by running into steep slopes).
+            planes.push(n);
+            planes.push(horizontal);
+            vel_planes.push(n);
+            vel_planes.push(horizontal);
+        } else if n.y < 0.0 && (was_grounded || support.is_some()) && horizontal != DVec3::ZERO {
+            // An overhang must not push a grounded body into the ground.
+            planes.push(horizontal);
+            vel_planes.push(horizontal);
+        } else {
+            planes.push(n);
+            vel_planes.push(n);
         }
         for axis in 0..3 {
-            if n[axis].abs() > 0.5 {
+            if hit.normal[axis].abs() > 0.5 {
                 report.result.bounded[axis] = true;
             }
         }
@@ -238,23 +274,27 @@ pub fn move_character(
             Obstacle::World(t) => Some(t),
             _ => None,
         };
-        planes.push(n);
         remaining = clip_to_planes(remaining, planes.as_slice());
         if remaining.dot(original) <= 0.0 {
             remaining = DVec3::ZERO;
         }
     }
-    velocity = clip_to_planes(velocity, planes.as_slice());
+    velocity = clip_to_planes(velocity, vel_planes.as_slice());
 
     // Ground pass.
     let rising = velocity_in.y > 0.0;
+    // Run it whenever the body is (or just became) supported, not only when the slide lost the
+    // ground: rolling over a step edge overshoots the tread slightly, and settling in the same
+    // tick keeps the height monotonic.
     let mut ground = support;
-    if ground.is_none() && was_grounded && !rising {
+    if (was_grounded || support.is_some()) && !rising {
         let down = DVec3::new(0.0, -cfg.snap_distance, 0.0);
         if let Some(c) = scene.sweep(pos, cfg.radii, down, scratch) {
             let (supports, on_edge) = cfg.supports(&c);
             if c.hit.embedded {
-                pos += cfg.radii * c.hit.normal_e * (c.hit.depth + cfg.skin);
+                if !scene.depenetrate(&mut pos, cfg.radii, cfg.skin, scratch) {
+                    pos += cfg.radii * c.hit.normal_e * (c.hit.depth + cfg.skin);
+                }
                 report.depenetrations += 1;
                 if supports {
                     ground = Some((c, on_edge));
@@ -265,12 +305,19 @@ pub fn move_character(
             }
         }
     }
+    // Settle: after several contacts the skin pushes may have left the body closer than the skin
+    // to something; restore it from every surface at once.
+    if report.contacts > 1 && scene.depenetrate(&mut pos, cfg.radii, cfg.skin, scratch) {
+        report.depenetrations += 1;
+    }
     match ground {
         Some((c, on_edge)) => {
             state.grounded = true;
             state.ground_normal = c.hit.normal;
             state.ground = Some(c.obstacle);
-            if velocity.y < 0.0 {
+            // On the ground, vertical speed only survives if it was a jump: sliding up an edge
+            // or a ramp must not launch the body off the top.
+            if velocity.y < 0.0 || !rising {
                 velocity.y = 0.0;
             }
             report.result.ground_grip = !on_edge;
@@ -302,7 +349,11 @@ mod tests {
     #[test]
     fn clip_crease_keeps_the_crease_direction() {
         // Acute 30° corner: two walls whose normals point into the wedge opening.
-        let a = DVec3::new(-(75f64.to_radians().cos()), 0.0, -(75f64.to_radians().sin()));
+        let a = DVec3::new(
+            -(75f64.to_radians().cos()),
+            0.0,
+            -(75f64.to_radians().sin()),
+        );
         let b = DVec3::new(75f64.to_radians().cos(), 0.0, -(75f64.to_radians().sin()));
         let v = DVec3::new(0.2, -0.5, 1.0);
         let out = clip_to_planes(v, &[a, b]);
@@ -312,7 +363,10 @@ mod tests {
 
     #[test]
     fn clip_three_planes_stops() {
-        let out = clip_to_planes(DVec3::new(1.0, -1.0, 1.0), &[-DVec3::X, DVec3::Y, -DVec3::Z]);
+        let out = clip_to_planes(
+            DVec3::new(1.0, -1.0, 1.0),
+            &[-DVec3::X, DVec3::Y, -DVec3::Z],
+        );
         assert_eq!(out, DVec3::ZERO);
     }
 }

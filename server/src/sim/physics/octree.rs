@@ -23,7 +23,10 @@ pub struct OctreeConfig {
 
 impl Default for OctreeConfig {
     fn default() -> Self {
-        Self { max_tris_per_leaf: 12, min_node_size: 0.25 }
+        Self {
+            max_tris_per_leaf: 12,
+            min_node_size: 0.25,
+        }
     }
 }
 
@@ -39,16 +42,62 @@ pub enum OctreeError {
     IndexOutOfRange { tri: usize, vertex: u32, len: usize },
 }
 
-const INTERNAL: u32 = u32::MAX;
+/// Set in `Node::info` for internal nodes; the low 8 bits are then the mask of non-empty children.
+const INTERNAL: u32 = 1 << 31;
 
-/// One octree node. Internal nodes have `count == INTERNAL` and their 8 children stored
-/// contiguously from `first`; leaves reference `refs[first..first + count]`.
+/// One octree node: 16 bytes. Cubes are not stored: a child's cube follows from its parent's and
+/// its ZYX index. Internal nodes store only their non-empty children, contiguously from `first`
+/// in index order; leaves reference `refs[first..first + info]`. `qmin`/`qmax` are the tight
+/// bounds of everything below the node, quantised to 1/255 of the cube and rounded outward, so
+/// queries skip the empty part of a cube.
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    min: [f32; 3],
-    size: f32,
     first: u32,
-    count: u32,
+    info: u32,
+    qmin: [u8; 3],
+    qmax: [u8; 3],
+}
+
+impl Node {
+    fn is_internal(&self) -> bool {
+        self.info & INTERNAL != 0
+    }
+
+    fn mask(&self) -> u32 {
+        self.info & 0xFF
+    }
+
+    /// The node's tight bounds, given its cube.
+    #[inline]
+    fn tight(&self, min: Vec3, size: f32) -> (Vec3, Vec3) {
+        let k = size / 255.0;
+        let lo = Vec3::new(
+            self.qmin[0] as f32,
+            self.qmin[1] as f32,
+            self.qmin[2] as f32,
+        );
+        let hi = Vec3::new(
+            self.qmax[0] as f32,
+            self.qmax[1] as f32,
+            self.qmax[2] as f32,
+        );
+        (min + lo * k, min + hi * k)
+    }
+
+    /// Array index of child `c` (which must be in the mask).
+    fn child(&self, c: u32) -> u32 {
+        self.first + (self.mask() & ((1 << c) - 1)).count_ones()
+    }
+}
+
+/// Minimum corner of child `c` of a node at `min` with half size `half`.
+#[inline]
+fn child_min(min: Vec3, half: f32, c: u32) -> Vec3 {
+    min + Vec3::new(
+        if c & 1 != 0 { half } else { 0.0 },
+        if c & 2 != 0 { half } else { 0.0 },
+        if c & 4 != 0 { half } else { 0.0 },
+    )
 }
 
 /// Nearest ray hit on the octree's mesh.
@@ -81,6 +130,8 @@ pub struct PhysicsOctree {
     tris: Vec<[u32; 3]>,
     nodes: Vec<Node>,
     refs: Vec<u32>,
+    root_min: Vec3,
+    root_size: f32,
     max_depth: u32,
 }
 
@@ -111,7 +162,11 @@ impl PhysicsOctree {
         for (tri, t) in indices.iter().enumerate() {
             for &vertex in t {
                 if vertex as usize >= positions.len() {
-                    return Err(OctreeError::IndexOutOfRange { tri, vertex, len: positions.len() });
+                    return Err(OctreeError::IndexOutOfRange {
+                        tri,
+                        vertex,
+                        len: positions.len(),
+                    });
                 }
             }
         }
@@ -139,7 +194,9 @@ impl PhysicsOctree {
             verts,
             tris: indices.to_vec(),
             nodes: Vec::new(),
-            refs: Vec::with_capacity(indices.len() * 3 / 2),
+            refs: Vec::with_capacity(indices.len() * 2),
+            root_min,
+            root_size: extent as f32,
             max_depth: 0,
         };
         let bounds: Vec<[Vec3; 2]> = tree
@@ -151,9 +208,13 @@ impl PhysicsOctree {
             })
             .collect();
         let all: Vec<u32> = (0..indices.len() as u32).collect();
-        tree.nodes.push(Node { min: root_min.into(), size: extent as f32, first: 0, count: 0 });
-        let mut builder = Builder { bounds: &bounds, config, scratch: Vec::new() };
-        builder.build_node(&mut tree, 0, all, 0);
+        tree.nodes.push(EMPTY_NODE);
+        let mut builder = Builder {
+            bounds: &bounds,
+            config,
+            pool: Vec::new(),
+        };
+        builder.build_node(&mut tree, 0, root_min, extent as f32, all, 0);
         tree.nodes.shrink_to_fit();
         tree.refs.shrink_to_fit();
         Ok(tree)
@@ -165,7 +226,8 @@ impl PhysicsOctree {
 
     /// Triangle `index` in world space.
     pub fn triangle(&self, index: u32) -> Triangle {
-        let [a, b, c] = self.tris[index as usize].map(|i| self.origin + self.verts[i as usize].as_dvec3());
+        let [a, b, c] =
+            self.tris[index as usize].map(|i| self.origin + self.verts[i as usize].as_dvec3());
         Triangle::new(a, b, c)
     }
 
@@ -178,16 +240,15 @@ impl PhysicsOctree {
 
     /// World-space bounds of the root cube.
     pub fn root_bounds(&self) -> (DVec3, DVec3) {
-        let n = &self.nodes[0];
-        let min = self.origin + Vec3::from(n.min).as_dvec3();
-        (min, min + DVec3::splat(n.size as f64))
+        let min = self.origin + self.root_min.as_dvec3();
+        (min, min + DVec3::splat(self.root_size as f64))
     }
 
     pub fn stats(&self) -> OctreeStats {
         OctreeStats {
             triangles: self.tris.len(),
             nodes: self.nodes.len(),
-            leaves: self.nodes.iter().filter(|n| n.count != INTERNAL).count(),
+            leaves: self.nodes.iter().filter(|n| !n.is_internal()).count(),
             references: self.refs.len(),
             max_depth: self.max_depth,
             bytes: self.verts.capacity() * size_of::<Vec3>()
@@ -198,7 +259,7 @@ impl PhysicsOctree {
     }
 
     /// Appends to `out` every triangle that can touch the world-space box `[min, max]`, each
-    /// once, in ascending index order (deterministic). Returns how many were appended.
+    /// once, in traversal order (deterministic). Returns how many were appended.
     pub fn get_tris(&self, min: DVec3, max: DVec3, out: &mut Vec<u32>) -> usize {
         let start = out.len();
         if !(min.is_finite() && max.is_finite()) || self.tris.is_empty() {
@@ -207,43 +268,42 @@ impl PhysicsOctree {
         let s = slack((max - min).max_element() as f32);
         let qmin = (min - self.origin).as_vec3() - Vec3::splat(s);
         let qmax = (max - self.origin).as_vec3() + Vec3::splat(s);
-        let mut stack = [0u32; 64];
+        let mut stack = [(0u32, Vec3::ZERO, 0.0f32); 160];
+        stack[0] = (0, self.root_min, self.root_size);
         let mut sp = 1;
         let mut leaves = 0;
         while sp > 0 {
             sp -= 1;
-            let node = self.nodes[stack[sp] as usize];
-            let nmin = Vec3::from(node.min);
-            let nmax = nmin + Vec3::splat(node.size);
-            if qmin.cmpgt(nmax).any() || qmax.cmplt(nmin).any() {
+            let (ni, nmin, size) = stack[sp];
+            let node = self.nodes[ni as usize];
+            let (tmin, tmax) = node.tight(nmin, size);
+            if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
                 continue;
             }
-            if node.count == INTERNAL {
-                // Push only the children on the sides the box reaches.
-                let centre = nmin + Vec3::splat(node.size * 0.5);
+            if node.is_internal() {
+                // Push only the non-empty children on the sides the box reaches.
+                let half = size * 0.5;
+                let centre = nmin + Vec3::splat(half);
                 let lo = qmin.cmple(centre).bitmask();
                 let hi = qmax.cmpge(centre).bitmask();
-                for child in 0..8u32 {
+                let mut m = node.mask();
+                while m != 0 {
+                    let child = m.trailing_zeros();
+                    m &= m - 1;
                     if (child & !hi) == 0 && ((!child & 7) & !lo) == 0 {
-                        stack[sp] = node.first + child;
+                        stack[sp] = (node.child(child), child_min(nmin, half, child), half);
                         sp += 1;
                     }
                 }
-            } else if node.count > 0 {
+            } else if node.info > 0 {
                 leaves += 1;
-                out.extend_from_slice(&self.refs[node.first as usize..(node.first + node.count) as usize]);
+                out.extend_from_slice(
+                    &self.refs[node.first as usize..(node.first + node.info) as usize],
+                );
             }
         }
         if leaves > 1 {
-            out[start..].sort_unstable();
-            let mut w = start;
-            for r in start..out.len() {
-                if w == start || out[r] != out[w - 1] {
-                    out[w] = out[r];
-                    w += 1;
-                }
-            }
-            out.truncate(w);
+            dedup_in_place(out, start);
         }
         out.len() - start
     }
@@ -257,8 +317,7 @@ impl PhysicsOctree {
         let o = ray.origin - self.origin;
         let d = ray.dir;
         let inv = DVec3::ONE / d;
-        let root = self.nodes[0];
-        let (t0, t1) = slab(o, inv, root.min, root.size)?;
+        let (t0, t1) = slab(o, inv, self.root_min, self.root_size)?;
         let t0 = t0.max(0.0);
         let t1 = t1.min(ray.max_t);
         if t0 > t1 {
@@ -266,23 +325,31 @@ impl PhysicsOctree {
         }
         let mut best_t = ray.max_t;
         let mut best_tri = u32::MAX;
-        // (node, t_enter, t_exit); at most 4 children are pushed per level.
-        let mut stack = [(0u32, 0.0f64, 0.0f64); 128];
-        stack[0] = (0, t0, t1);
+        // Triangles live in several leaves: remember the last few tested so as not to retest.
+        let mut recent = [u32::MAX; 16];
+        let mut recent_at = 0;
+        // (node, min, size, t_enter, t_exit); at most 4 children are pushed per level.
+        let mut stack = [(0u32, Vec3::ZERO, 0.0f32, 0.0f64, 0.0f64); 96];
+        stack[0] = (0, self.root_min, self.root_size, t0, t1);
         let mut sp = 1;
+        let dir = [d.x, d.y, d.z];
         while sp > 0 {
             sp -= 1;
-            let (ni, te, tx) = stack[sp];
+            let (ni, nmin, size, te, tx) = stack[sp];
             if te > best_t {
                 continue;
             }
             let node = self.nodes[ni as usize];
-            if node.count == INTERNAL {
-                let half = node.size as f64 * 0.5;
-                let centre = Vec3::from(node.min).as_dvec3() + DVec3::splat(half);
+            let (bmin, bmax) = node.tight(nmin, size);
+            match slab_box(o, inv, bmin, bmax) {
+                Some((a, _)) if a <= best_t && a <= tx => {}
+                _ => continue,
+            }
+            if node.is_internal() {
+                let half = size * 0.5;
+                let centre = (nmin + Vec3::splat(half)).as_dvec3();
                 let tm = (centre - o) * inv;
                 let tm = [tm.x, tm.y, tm.z];
-                let dir = [d.x, d.y, d.z];
                 let oc = [o.x - centre.x, o.y - centre.y, o.z - centre.z];
                 let mut child = 0u32;
                 let mut cross = [(f64::INFINITY, 0u32); 3];
@@ -313,16 +380,23 @@ impl PhysicsOctree {
                     enter = t;
                 }
                 seq[nc] = (child, enter, tx);
+                let mask = node.mask();
                 for k in (0..=nc).rev() {
                     let (c, a, b) = seq[k];
-                    if a <= best_t {
-                        stack[sp] = (node.first + c, a, b);
+                    if a <= best_t && mask & (1 << c) != 0 {
+                        stack[sp] = (node.child(c), child_min(nmin, half, c), half, a, b);
                         sp += 1;
                     }
                 }
             } else {
-                for &tri in &self.refs[node.first as usize..(node.first + node.count) as usize] {
-                    let [a, b, c] = self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
+                for &tri in &self.refs[node.first as usize..(node.first + node.info) as usize] {
+                    if recent.contains(&tri) {
+                        continue;
+                    }
+                    recent[recent_at] = tri;
+                    recent_at = (recent_at + 1) % recent.len();
+                    let [a, b, c] =
+                        self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
                     if let Some(t) = ray_triangle(o, d, best_t, a, b, c)
                         && (t < best_t || (t == best_t && tri < best_tri))
                     {
@@ -338,16 +412,66 @@ impl PhysicsOctree {
             if normal.dot(d) > 0.0 {
                 normal = -normal;
             }
-            OctreeRayHit { t: best_t, point: ray.at(best_t), normal, triangle: best_tri }
+            OctreeRayHit {
+                t: best_t,
+                point: ray.at(best_t),
+                normal,
+                triangle: best_tri,
+            }
         })
     }
 }
 
-/// Ray–box slab test in the local frame; returns the parametric interval or `None`.
+/// Removes repeated values from `out[start..]` keeping first occurrences in order: a small
+/// open-addressing set for typical query sizes, sort + dedup beyond it.
+fn dedup_in_place(out: &mut Vec<u32>, start: usize) {
+    const SLOTS: usize = 512;
+    if out.len() - start > SLOTS / 2 {
+        out[start..].sort_unstable();
+        let mut w = start;
+        for r in start..out.len() {
+            if w == start || out[r] != out[w - 1] {
+                out[w] = out[r];
+                w += 1;
+            }
+        }
+        out.truncate(w);
+        return;
+    }
+    let mut set = [u32::MAX; SLOTS];
+    let mut w = start;
+    for r in start..out.len() {
+        let v = out[r];
+        let mut h = (v.wrapping_mul(0x9E37_79B1) >> 23) as usize;
+        let fresh = loop {
+            if set[h] == v {
+                break false;
+            }
+            if set[h] == u32::MAX {
+                set[h] = v;
+                break true;
+            }
+            h = (h + 1) & (SLOTS - 1);
+        };
+        if fresh {
+            out[w] = v;
+            w += 1;
+        }
+    }
+    out.truncate(w);
+}
+
+/// Ray–cube slab test in the local frame; returns the parametric interval or `None`.
 #[inline]
-fn slab(o: DVec3, inv: DVec3, min: [f32; 3], size: f32) -> Option<(f64, f64)> {
-    let lo = Vec3::from(min).as_dvec3();
-    let hi = lo + DVec3::splat(size as f64);
+fn slab(o: DVec3, inv: DVec3, min: Vec3, size: f32) -> Option<(f64, f64)> {
+    slab_box(o, inv, min, min + Vec3::splat(size))
+}
+
+/// Ray–box slab test in the local frame.
+#[inline]
+fn slab_box(o: DVec3, inv: DVec3, min: Vec3, max: Vec3) -> Option<(f64, f64)> {
+    let lo = min.as_dvec3();
+    let hi = max.as_dvec3();
     let a = (lo - o) * inv;
     let b = (hi - o) * inv;
     // NaN (0 · ∞ for a ray lying in a slab plane) is dropped by min/max on the other operand.
@@ -359,62 +483,133 @@ fn slab(o: DVec3, inv: DVec3, min: [f32; 3], size: f32) -> Option<(f64, f64)> {
 struct Builder<'a> {
     bounds: &'a [[Vec3; 2]],
     config: OctreeConfig,
-    scratch: Vec<Vec<u32>>,
+    /// Emptied triangle lists kept for reuse, so the build allocates little.
+    pool: Vec<Vec<u32>>,
 }
 
 impl Builder<'_> {
-    fn build_node(&mut self, tree: &mut PhysicsOctree, index: usize, tris: Vec<u32>, depth: u32) {
+    fn build_node(
+        &mut self,
+        tree: &mut PhysicsOctree,
+        index: usize,
+        nmin: Vec3,
+        size: f32,
+        mut tris: Vec<u32>,
+        depth: u32,
+    ) {
         tree.max_depth = tree.max_depth.max(depth);
-        let node = tree.nodes[index];
         if tris.len() <= self.config.max_tris_per_leaf
-            || (node.size as f64) <= self.config.min_node_size
+            || (size as f64) <= self.config.min_node_size
             || depth >= 20
         {
-            let node = &mut tree.nodes[index];
-            node.first = tree.refs.len() as u32;
-            node.count = tris.len() as u32;
+            let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+            for &t in &tris {
+                let [a, b] = self.bounds[t as usize];
+                lo = lo.min(a);
+                hi = hi.max(b);
+            }
+            let (qmin, qmax) = quantise(nmin, size, lo, hi);
+            tree.nodes[index] = Node {
+                first: tree.refs.len() as u32,
+                info: tris.len() as u32,
+                qmin,
+                qmax,
+            };
             tree.refs.extend_from_slice(&tris);
+            tris.clear();
+            self.pool.push(tris);
             return;
         }
-        let half = node.size * 0.5;
-        let nmin = Vec3::from(node.min);
+        let half = size * 0.5;
         let centre = nmin + Vec3::splat(half);
-        let s = slack(node.size);
-        let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| self.scratch.pop().unwrap_or_default());
+        let s = slack(size);
+        let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| self.pool.pop().unwrap_or_default());
         for &t in &tris {
             let [bmin, bmax] = self.bounds[t as usize];
             let lo = (bmin - Vec3::splat(s)).cmplt(centre).bitmask();
             let hi = (bmax + Vec3::splat(s)).cmpge(centre).bitmask();
-            let single = (lo ^ hi) == 7 || (lo & hi) == 0;
+            // Exactly one side on every axis: the triangle is inside a single child.
+            let single = (lo ^ hi) == 7;
             for child in 0..8u32 {
                 if (child & !hi) != 0 || ((!child & 7) & !lo) != 0 {
                     continue;
                 }
                 if !single {
-                    let cmin = nmin + Vec3::select(glam::BVec3::new(child & 1 != 0, child & 2 != 0, child & 4 != 0), Vec3::splat(half), Vec3::ZERO);
+                    let cmin = child_min(nmin, half, child);
                     let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
-                    if !tri_box_overlap(a, b, c, cmin + Vec3::splat(half * 0.5), Vec3::splat(half * 0.5 + s)) {
+                    if !tri_box_overlap(
+                        a,
+                        b,
+                        c,
+                        cmin + Vec3::splat(half * 0.5),
+                        Vec3::splat(half * 0.5 + s),
+                    ) {
                         continue;
                     }
                 }
                 lists[child as usize].push(t);
             }
         }
-        drop(tris);
+        tris.clear();
+        self.pool.push(tris);
+        let mut mask = 0u32;
+        for (c, l) in lists.iter().enumerate() {
+            if !l.is_empty() {
+                mask |= 1 << c;
+            }
+        }
         let first = tree.nodes.len() as u32;
-        for child in 0..8u32 {
-            let cmin = nmin + Vec3::select(glam::BVec3::new(child & 1 != 0, child & 2 != 0, child & 4 != 0), Vec3::splat(half), Vec3::ZERO);
-            tree.nodes.push(Node { min: cmin.into(), size: half, first: 0, count: 0 });
+        tree.nodes
+            .resize(tree.nodes.len() + mask.count_ones() as usize, EMPTY_NODE);
+        let mut slot = first as usize;
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for (c, list) in lists.into_iter().enumerate() {
+            if list.is_empty() {
+                self.pool.push(list);
+                continue;
+            }
+            let cmin = child_min(nmin, half, c as u32);
+            self.build_node(tree, slot, cmin, half, list, depth + 1);
+            let (a, b) = tree.nodes[slot].tight(cmin, half);
+            lo = lo.min(a);
+            hi = hi.max(b);
+            slot += 1;
         }
-        {
-            let node = &mut tree.nodes[index];
-            node.first = first;
-            node.count = INTERNAL;
-        }
-        for (child, list) in lists.into_iter().enumerate() {
-            self.build_node(tree, first as usize + child, list, depth + 1);
-        }
+        let (qmin, qmax) = quantise(nmin, size, lo, hi);
+        tree.nodes[index] = Node {
+            first,
+            info: INTERNAL | mask,
+            qmin,
+            qmax,
+        };
     }
+}
+
+const EMPTY_NODE: Node = Node {
+    first: 0,
+    info: 0,
+    qmin: [0; 3],
+    qmax: [0; 3],
+};
+
+/// Quantises `[lo, hi]` (clipped to the cube) to 1/255 steps of the cube, rounding outward and
+/// padding by one step so that `f32` decoding can never shrink the box.
+fn quantise(min: Vec3, size: f32, lo: Vec3, hi: Vec3) -> ([u8; 3], [u8; 3]) {
+    let k = 255.0 / size;
+    let q = |v: f32, up: bool| {
+        let x = if up {
+            (v * k).ceil() + 1.0
+        } else {
+            (v * k).floor() - 1.0
+        };
+        x.clamp(0.0, 255.0) as u8
+    };
+    let a = lo - min;
+    let b = hi - min;
+    (
+        [q(a.x, false), q(a.y, false), q(a.z, false)],
+        [q(b.x, true), q(b.y, true), q(b.z, true)],
+    )
 }
 
 /// Triangle vs axis-aligned box overlap by the separating-axis theorem (Akenine-Möller): box
@@ -481,8 +676,14 @@ mod tests {
     #[test]
     fn rejects_bad_config_and_bad_mesh() {
         let (p, i) = grid(2, 1.0);
-        let bad = OctreeConfig { max_tris_per_leaf: 50, ..Default::default() };
-        assert_eq!(PhysicsOctree::build(&p, &i, bad).unwrap_err(), OctreeError::LeafSize(50));
+        let bad = OctreeConfig {
+            max_tris_per_leaf: 50,
+            ..Default::default()
+        };
+        assert_eq!(
+            PhysicsOctree::build(&p, &i, bad).unwrap_err(),
+            OctreeError::LeafSize(50)
+        );
         let mut p2 = p.clone();
         p2[1][0] = f32::NAN;
         assert!(matches!(
@@ -504,11 +705,19 @@ mod tests {
         assert_eq!(stats.triangles, 3200);
         assert!(stats.leaves > 100, "{stats:?}");
         let mut out = Vec::new();
-        tree.get_tris(DVec3::new(3.0, -5.0, 3.0), DVec3::new(9.0, 5.0, 9.0), &mut out);
+        tree.get_tris(
+            DVec3::new(3.0, -5.0, 3.0),
+            DVec3::new(9.0, 5.0, 9.0),
+            &mut out,
+        );
         let mut sorted = out.clone();
         sorted.dedup();
         assert_eq!(sorted, out);
-        assert!(out.len() >= 72, "6×6 cells hold 72 triangles, got {}", out.len());
+        assert!(
+            out.len() >= 72,
+            "6×6 cells hold 72 triangles, got {}",
+            out.len()
+        );
     }
 
     #[test]
@@ -520,6 +729,9 @@ mod tests {
             .expect("the grid is under the ray");
         assert!(hit.point.y < 1.01 && hit.point.y > -1.01);
         assert!(hit.normal.y > 0.0);
-        assert!(tree.cast_ray(&Ray::new(DVec3::new(5.5, 10.0, 7.25), DVec3::Y, 100.0)).is_none());
+        assert!(
+            tree.cast_ray(&Ray::new(DVec3::new(5.5, 10.0, 7.25), DVec3::Y, 100.0))
+                .is_none()
+        );
     }
 }

@@ -41,6 +41,8 @@ pub struct MoverShape {
     pub bounds: Aabb,
     /// Current world translation.
     pub offset: DVec3,
+    /// Velocity the logic wants this tick (m/s); the physics update applies it.
+    pub velocity: DVec3,
 }
 
 impl MoverShape {
@@ -49,7 +51,13 @@ impl MoverShape {
             (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
             |(lo, hi), t| (lo.min(t.min()), hi.max(t.max())),
         );
-        Self { id, tris, bounds: Aabb::new(lo, hi), offset }
+        Self {
+            id,
+            tris,
+            bounds: Aabb::new(lo, hi),
+            offset,
+            velocity: DVec3::ZERO,
+        }
     }
 
     /// An axis-aligned box mover (e.g. a platform) with the given model bounds.
@@ -97,16 +105,52 @@ pub struct BodyObstacle {
 /// The 12 outward-facing triangles of an axis-aligned box.
 pub fn box_triangles(min: DVec3, max: DVec3) -> [Triangle; 12] {
     let c = |x: bool, y: bool, z: bool| {
-        DVec3::new(if x { max.x } else { min.x }, if y { max.y } else { min.y }, if z { max.z } else { min.z })
+        DVec3::new(
+            if x { max.x } else { min.x },
+            if y { max.y } else { min.y },
+            if z { max.z } else { min.z },
+        )
     };
-    let q = |a: DVec3, b: DVec3, cc: DVec3, d: DVec3| [Triangle::new(a, b, cc), Triangle::new(a, cc, d)];
+    let q = |a: DVec3, b: DVec3, cc: DVec3, d: DVec3| {
+        [Triangle::new(a, b, cc), Triangle::new(a, cc, d)]
+    };
     let faces = [
-        q(c(true, false, false), c(true, true, false), c(true, true, true), c(true, false, true)),
-        q(c(false, false, false), c(false, false, true), c(false, true, true), c(false, true, false)),
-        q(c(false, true, false), c(false, true, true), c(true, true, true), c(true, true, false)),
-        q(c(false, false, false), c(true, false, false), c(true, false, true), c(false, false, true)),
-        q(c(false, false, true), c(true, false, true), c(true, true, true), c(false, true, true)),
-        q(c(false, false, false), c(false, true, false), c(true, true, false), c(true, false, false)),
+        q(
+            c(true, false, false),
+            c(true, true, false),
+            c(true, true, true),
+            c(true, false, true),
+        ),
+        q(
+            c(false, false, false),
+            c(false, false, true),
+            c(false, true, true),
+            c(false, true, false),
+        ),
+        q(
+            c(false, true, false),
+            c(false, true, true),
+            c(true, true, true),
+            c(true, true, false),
+        ),
+        q(
+            c(false, false, false),
+            c(true, false, false),
+            c(true, false, true),
+            c(false, false, true),
+        ),
+        q(
+            c(false, false, true),
+            c(true, false, true),
+            c(true, true, true),
+            c(false, true, true),
+        ),
+        q(
+            c(false, false, false),
+            c(false, true, false),
+            c(true, true, false),
+            c(true, false, false),
+        ),
     ];
     let mut out = [faces[0][0]; 12];
     for (i, f) in faces.iter().enumerate() {
@@ -136,14 +180,28 @@ pub struct QueryScratch {
 
 impl<'a> CollisionScene<'a> {
     pub fn world_only(world: &'a PhysicsOctree) -> Self {
-        Self { world, movers: &[], bodies: &[], ignore_body: None, ignore_mover: None }
+        Self {
+            world,
+            movers: &[],
+            bodies: &[],
+            ignore_body: None,
+            ignore_mover: None,
+        }
     }
 
     /// Sweeps the ellipsoid (`centre`, `radii`) by `disp` and returns the earliest contact over
     /// every obstacle (embedded contacts first, deepest first). Deterministic tie-break: world
     /// triangles, then movers, then bodies, each by index.
-    pub fn sweep(&self, centre: DVec3, radii: DVec3, disp: DVec3, scratch: &mut QueryScratch) -> Option<Contact> {
-        if !(centre.is_finite() && radii.is_finite() && disp.is_finite()) || radii.min_element() <= 0.0 {
+    pub fn sweep(
+        &self,
+        centre: DVec3,
+        radii: DVec3,
+        disp: DVec3,
+        scratch: &mut QueryScratch,
+    ) -> Option<Contact> {
+        if !(centre.is_finite() && radii.is_finite() && disp.is_finite())
+            || radii.min_element() <= 0.0
+        {
             return None;
         }
         let lo = centre.min(centre + disp) - radii;
@@ -154,9 +212,15 @@ impl<'a> CollisionScene<'a> {
         let mut best = sweep_ellipsoid_triangles(
             radii,
             disp,
-            scratch.tris.iter().map(|&i| (i, world.triangle_relative(i, centre))),
+            scratch
+                .tris
+                .iter()
+                .map(|&i| (i, world.triangle_relative(i, centre))),
         )
-        .map(|hit| Contact { hit, obstacle: Obstacle::World(hit.triangle) });
+        .map(|hit| Contact {
+            hit,
+            obstacle: Obstacle::World(hit.triangle),
+        });
 
         let query = Aabb::new(lo, hi);
         for m in self.movers {
@@ -167,10 +231,19 @@ impl<'a> CollisionScene<'a> {
             let hit = sweep_ellipsoid_triangles(
                 radii,
                 disp,
-                m.tris.iter().enumerate().map(|(i, t)| (i as u32, [t.a + off, t.b + off, t.c + off])),
+                m.tris
+                    .iter()
+                    .enumerate()
+                    .map(|(i, t)| (i as u32, [t.a + off, t.b + off, t.c + off])),
             );
             if let Some(hit) = hit {
-                consider(&mut best, Contact { hit, obstacle: Obstacle::Mover(m.id) });
+                consider(
+                    &mut best,
+                    Contact {
+                        hit,
+                        obstacle: Obstacle::Mover(m.id),
+                    },
+                );
             }
         }
         for b in self.bodies {
@@ -183,16 +256,84 @@ impl<'a> CollisionScene<'a> {
             }
             let hit = match b.shape {
                 BodyShape::Box { half_extents } => {
-                    let tris = box_triangles(b.centre - half_extents - centre, b.centre + half_extents - centre);
-                    sweep_ellipsoid_triangles(radii, disp, tris.iter().enumerate().map(|(i, t)| (i as u32, [t.a, t.b, t.c])))
+                    let tris = box_triangles(
+                        b.centre - half_extents - centre,
+                        b.centre + half_extents - centre,
+                    );
+                    sweep_ellipsoid_triangles(
+                        radii,
+                        disp,
+                        tris.iter()
+                            .enumerate()
+                            .map(|(i, t)| (i as u32, [t.a, t.b, t.c])),
+                    )
                 }
-                BodyShape::Ellipsoid { radii: other } => sweep_ellipsoid_ellipsoid(radii, disp, b.centre - centre, other),
+                BodyShape::Ellipsoid { radii: other } => {
+                    sweep_ellipsoid_ellipsoid(radii, disp, b.centre - centre, other)
+                }
             };
             if let Some(hit) = hit {
-                consider(&mut best, Contact { hit, obstacle: Obstacle::Body(b.id) });
+                consider(
+                    &mut best,
+                    Contact {
+                        hit,
+                        obstacle: Obstacle::Body(b.id),
+                    },
+                );
             }
         }
         best
+    }
+
+    /// Pushes the ellipsoid out of every static and mover triangle closer than `1 + skin / 2`
+    /// (e-space) until it is `1 + skin` from all of them, solving every contact together
+    /// (Gauss–Seidel sweeps), so that in a wedge the push from one face cannot drive the body into
+    /// the other. Returns whether the centre moved.
+    pub fn depenetrate(
+        &self,
+        centre: &mut DVec3,
+        radii: DVec3,
+        skin: f64,
+        scratch: &mut QueryScratch,
+    ) -> bool {
+        let reach = radii * (1.0 + 4.0 * skin) + DVec3::splat(1e-6);
+        scratch.tris.clear();
+        self.world.get_tris(
+            *centre - reach * 1.5,
+            *centre + reach * 1.5,
+            &mut scratch.tris,
+        );
+        let inv = DVec3::ONE / radii;
+        let start = *centre;
+        for _ in 0..24 {
+            let mut worst = 0.0f64;
+            let mut push = |tri: [DVec3; 3], centre: &mut DVec3| {
+                let [a, b, c] = tri.map(|v| (v - *centre) * inv);
+                let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, a, b, c);
+                let d = q.length();
+                if d < 1.0 + 0.5 * skin && d > 1e-12 {
+                    let need = 1.0 + skin - d;
+                    *centre -= radii * (q / d) * need;
+                    worst = worst.max(need);
+                }
+            };
+            for &i in &scratch.tris {
+                let t = self.world.triangle(i);
+                push([t.a, t.b, t.c], centre);
+            }
+            for m in self.movers {
+                if Some(m.id) == self.ignore_mover {
+                    continue;
+                }
+                for t in &m.tris {
+                    push([t.a + m.offset, t.b + m.offset, t.c + m.offset], centre);
+                }
+            }
+            if worst < skin * 1e-3 {
+                break;
+            }
+        }
+        *centre != start
     }
 
     /// Smallest e-space distance from the ellipsoid to any static or mover triangle (1 = touching).
@@ -206,13 +347,19 @@ impl<'a> CollisionScene<'a> {
         let mut best = f64::INFINITY;
         for &i in &scratch.tris {
             let [a, b, c] = self.world.triangle_relative(i, centre);
-            let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv, b * inv, c * inv);
+            let q =
+                super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv, b * inv, c * inv);
             best = best.min(q.length());
         }
         for m in self.movers {
             let off = m.offset - centre;
             for t in &m.tris {
-                let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, (t.a + off) * inv, (t.b + off) * inv, (t.c + off) * inv);
+                let q = super::triangle::closest_point_on_triangle(
+                    DVec3::ZERO,
+                    (t.a + off) * inv,
+                    (t.b + off) * inv,
+                    (t.c + off) * inv,
+                );
                 best = best.min(q.length());
             }
         }
@@ -245,7 +392,11 @@ fn sweep_ellipsoid_ellipsoid(ra: DVec3, disp: DVec3, cb: DVec3, rb: DVec3) -> Op
     let c = o.length_squared() - 1.0;
     let hit_at = |t: f64, embedded: bool, depth: f64| {
         let q = o + d * t; // point on (or inside) the unit sphere of summed space
-        let n_sum = if q.length_squared() > 0.0 { q.normalize() } else { DVec3::Y };
+        let n_sum = if q.length_squared() > 0.0 {
+            q.normalize()
+        } else {
+            DVec3::Y
+        };
         // Gradient of the summed ellipsoid at the centre's position, mapped to world.
         let normal = world_normal(n_sum, sum);
         let centre_at = disp * t;

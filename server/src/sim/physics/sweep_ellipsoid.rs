@@ -61,7 +61,10 @@ pub fn sweep_ellipsoid_triangles(
             None => true,
             Some((bi, b)) => {
                 if hit.embedded || b.embedded {
-                    hit.embedded && (!b.embedded || hit.depth > b.depth || (hit.depth == b.depth && index < *bi))
+                    hit.embedded
+                        && (!b.embedded
+                            || hit.depth > b.depth
+                            || (hit.depth == b.depth && index < *bi))
                 } else {
                     hit.t < b.t || (hit.t == b.t && index < *bi)
                 }
@@ -88,5 +91,6 @@ pub fn sweep_ellipsoid_triangles(
 /// centre): 1 means touching, below 1 overlapping.
 pub fn ellipsoid_distance(radii: DVec3, [a, b, c]: [DVec3; 3]) -> f64 {
     let inv_r = DVec3::ONE / radii;
-    super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv_r, b * inv_r, c * inv_r).length()
+    super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv_r, b * inv_r, c * inv_r)
+        .length()
 }

@@ -175,7 +175,11 @@ pub fn sweep_unit_sphere_triangle(
         SphereHit {
             t,
             point,
-            normal: if len > 0.0 { d / len } else { -vel.normalize_or_zero() },
+            normal: if len > 0.0 {
+                d / len
+            } else {
+                -vel.normalize_or_zero()
+            },
             feature,
             embedded: false,
             depth: 0.0,
@@ -188,7 +192,11 @@ fn embedded_hit(q: DVec3, dist2: f64, fallback_normal: DVec3) -> SphereHit {
     SphereHit {
         t: 0.0,
         point: q,
-        normal: if dist > 1e-12 { -q / dist } else { fallback_normal },
+        normal: if dist > 1e-12 {
+            -q / dist
+        } else {
+            fallback_normal
+        },
         feature: Feature::Face,
         embedded: true,
         depth: 1.0 - dist,
@@ -237,12 +245,20 @@ mod tests {
     #[test]
     fn vertex_and_edge_hits() {
         // A vertex straight ahead at distance 3 on the x axis.
-        let (a, b, c) = (DVec3::new(3.0, 0.0, 0.0), DVec3::new(5.0, 0.0, 1.0), DVec3::new(5.0, 0.0, -1.0));
+        let (a, b, c) = (
+            DVec3::new(3.0, 0.0, 0.0),
+            DVec3::new(5.0, 0.0, 1.0),
+            DVec3::new(5.0, 0.0, -1.0),
+        );
         let h = sweep_unit_sphere_triangle(a, b, c, DVec3::new(4.0, 0.0, 0.0), 1.0).unwrap();
         assert_eq!(h.feature, Feature::Vertex);
         assert!((h.t - 0.5).abs() < 1e-12);
         // An edge across the path, parallel to z at x = 3.
-        let (a, b, c) = (DVec3::new(3.0, 0.0, -5.0), DVec3::new(3.0, 0.0, 5.0), DVec3::new(6.0, 0.0, 0.0));
+        let (a, b, c) = (
+            DVec3::new(3.0, 0.0, -5.0),
+            DVec3::new(3.0, 0.0, 5.0),
+            DVec3::new(6.0, 0.0, 0.0),
+        );
         let h = sweep_unit_sphere_triangle(a, b, c, DVec3::new(4.0, 0.0, 0.0), 1.0).unwrap();
         assert_eq!(h.feature, Feature::Edge);
         assert!((h.t - 0.5).abs() < 1e-12);
@@ -251,7 +267,11 @@ mod tests {
 
     #[test]
     fn embedded_sphere_is_reported_with_depth() {
-        let (a, b, c) = (DVec3::new(-5.0, -0.5, -5.0), DVec3::new(5.0, -0.5, -5.0), DVec3::new(0.0, -0.5, 5.0));
+        let (a, b, c) = (
+            DVec3::new(-5.0, -0.5, -5.0),
+            DVec3::new(5.0, -0.5, -5.0),
+            DVec3::new(0.0, -0.5, 5.0),
+        );
         let h = sweep_unit_sphere_triangle(a, b, c, DVec3::X, 1.0).unwrap();
         assert!(h.embedded);
         assert!((h.depth - 0.5).abs() < 1e-12);
@@ -260,7 +280,11 @@ mod tests {
 
     #[test]
     fn degenerate_triangle_acts_as_segment() {
-        let (a, b, c) = (DVec3::new(3.0, 0.0, -1.0), DVec3::new(3.0, 0.0, 1.0), DVec3::new(3.0, 0.0, 0.0));
+        let (a, b, c) = (
+            DVec3::new(3.0, 0.0, -1.0),
+            DVec3::new(3.0, 0.0, 1.0),
+            DVec3::new(3.0, 0.0, 0.0),
+        );
         let h = sweep_unit_sphere_triangle(a, b, c, DVec3::new(4.0, 0.0, 0.0), 1.0).unwrap();
         assert!((h.t - 0.5).abs() < 1e-12);
     }

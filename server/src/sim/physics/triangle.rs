@@ -147,7 +147,14 @@ impl Ray {
 /// Vertices are given relative to the ray origin's frame so callers can keep precision far from
 /// the world origin.
 #[inline]
-pub fn ray_triangle(origin: DVec3, dir: DVec3, max_t: f64, a: DVec3, b: DVec3, c: DVec3) -> Option<f64> {
+pub fn ray_triangle(
+    origin: DVec3,
+    dir: DVec3,
+    max_t: f64,
+    a: DVec3,
+    b: DVec3,
+    c: DVec3,
+) -> Option<f64> {
     let e1 = b - a;
     let e2 = c - a;
     let p = dir.cross(e2);
@@ -182,9 +189,15 @@ mod tests {
     #[test]
     fn closest_point_regions() {
         let t = tri();
-        assert!((t.closest_point(DVec3::new(0.2, 5.0, 0.2)) - DVec3::new(0.2, 0.0, 0.2)).length() < 1e-12);
+        assert!(
+            (t.closest_point(DVec3::new(0.2, 5.0, 0.2)) - DVec3::new(0.2, 0.0, 0.2)).length()
+                < 1e-12
+        );
         assert_eq!(t.closest_point(DVec3::new(-1.0, 0.0, -1.0)), DVec3::ZERO);
-        assert_eq!(t.closest_point(DVec3::new(0.5, 0.0, -3.0)), DVec3::new(0.5, 0.0, 0.0));
+        assert_eq!(
+            t.closest_point(DVec3::new(0.5, 0.0, -3.0)),
+            DVec3::new(0.5, 0.0, 0.0)
+        );
         let on_hyp = t.closest_point(DVec3::new(2.0, 0.0, 2.0));
         assert!((on_hyp - DVec3::new(0.5, 0.0, 0.5)).length() < 1e-12);
     }
@@ -204,7 +217,13 @@ mod tests {
         assert_eq!(down, Some(1.0));
         let up = ray_triangle(DVec3::new(0.2, -2.0, 0.2), DVec3::Y, 10.0, t.a, t.b, t.c);
         assert_eq!(up, Some(2.0));
-        assert_eq!(ray_triangle(DVec3::new(0.2, 1.0, 0.2), -DVec3::Y, 0.5, t.a, t.b, t.c), None);
-        assert_eq!(ray_triangle(DVec3::new(0.9, 1.0, 0.9), -DVec3::Y, 10.0, t.a, t.b, t.c), None);
+        assert_eq!(
+            ray_triangle(DVec3::new(0.2, 1.0, 0.2), -DVec3::Y, 0.5, t.a, t.b, t.c),
+            None
+        );
+        assert_eq!(
+            ray_triangle(DVec3::new(0.9, 1.0, 0.9), -DVec3::Y, 10.0, t.a, t.b, t.c),
+            None
+        );
     }
 }

@@ -118,7 +118,12 @@ pub struct Sphere {
 
 impl Sphere {
     pub fn new(centre: DVec3, radius: f64) -> Self {
-        Self { model_centre: centre, model_radius: radius, centre, radius }
+        Self {
+            model_centre: centre,
+            model_radius: radius,
+            centre,
+            radius,
+        }
     }
 }
 
@@ -154,18 +159,29 @@ impl BoundingVolume for Sphere {
         let b = oc.dot(ray.dir);
         let c = oc.length_squared() - self.radius * self.radius;
         if c <= 0.0 {
-            return Some(VolumeRayHit { t: 0.0, point: ray.origin });
+            return Some(VolumeRayHit {
+                t: 0.0,
+                point: ray.origin,
+            });
         }
         let disc = b * b - a * c;
         if disc < 0.0 || a == 0.0 {
             return None;
         }
         let t = (-b - disc.sqrt()) / a;
-        (t >= 0.0 && t <= ray.max_t).then(|| VolumeRayHit { t, point: ray.at(t) })
+        (t >= 0.0 && t <= ray.max_t).then(|| VolumeRayHit {
+            t,
+            point: ray.at(t),
+        })
     }
 
     fn set_matrix(&mut self, m: &DMat4) {
-        let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
+        let scale = m
+            .x_axis
+            .truncate()
+            .length()
+            .max(m.y_axis.truncate().length())
+            .max(m.z_axis.truncate().length());
         self.centre = m.transform_point3(self.model_centre);
         self.radius = self.model_radius * scale;
     }
@@ -197,7 +213,12 @@ pub struct Aabb {
 
 impl Aabb {
     pub fn new(min: DVec3, max: DVec3) -> Self {
-        Self { model_min: min, model_max: max, min, max }
+        Self {
+            model_min: min,
+            model_max: max,
+            min,
+            max,
+        }
     }
 
     pub fn centre(&self) -> DVec3 {
@@ -242,21 +263,31 @@ impl BoundingVolume for Aabb {
 
     fn ray_intersection(&self, ray: &Ray) -> Option<VolumeRayHit> {
         if self.point_in(ray.origin) {
-            return Some(VolumeRayHit { t: 0.0, point: ray.origin });
+            return Some(VolumeRayHit {
+                t: 0.0,
+                point: ray.origin,
+            });
         }
         let inv = DVec3::ONE / ray.dir;
         let a = (self.min - ray.origin) * inv;
         let b = (self.max - ray.origin) * inv;
         let t0 = a.min(b).max_element();
         let t1 = a.max(b).min_element();
-        (t0 <= t1 && t0 >= 0.0 && t0 <= ray.max_t).then(|| VolumeRayHit { t: t0, point: ray.at(t0) })
+        (t0 <= t1 && t0 >= 0.0 && t0 <= ray.max_t).then(|| VolumeRayHit {
+            t: t0,
+            point: ray.at(t0),
+        })
     }
 
     fn set_matrix(&mut self, m: &DMat4) {
         let c = (self.model_min + self.model_max) * 0.5;
         let h = (self.model_max - self.model_min) * 0.5;
         let centre = m.transform_point3(c);
-        let abs = glam::DMat3::from_cols(m.x_axis.truncate().abs(), m.y_axis.truncate().abs(), m.z_axis.truncate().abs());
+        let abs = glam::DMat3::from_cols(
+            m.x_axis.truncate().abs(),
+            m.y_axis.truncate().abs(),
+            m.z_axis.truncate().abs(),
+        );
         let half = abs * h;
         self.min = centre - half;
         self.max = centre + half;
@@ -374,7 +405,12 @@ pub struct Ellipsoid {
 
 impl Ellipsoid {
     pub fn new(centre: DVec3, radii: DVec3) -> Self {
-        Self { model_centre: centre, model_radii: radii, centre, radii }
+        Self {
+            model_centre: centre,
+            model_radii: radii,
+            centre,
+            radii,
+        }
     }
 
     /// World box enclosing the ellipsoid.
@@ -443,7 +479,10 @@ impl BoundingVolume for Ellipsoid {
         let sphere = Sphere::new(DVec3::ZERO, 1.0);
         sphere
             .ray_intersection(&Ray::new(o, d, ray.max_t))
-            .map(|h| VolumeRayHit { t: h.t, point: ray.at(h.t) })
+            .map(|h| VolumeRayHit {
+                t: h.t,
+                point: ray.at(h.t),
+            })
     }
 
     fn set_matrix(&mut self, m: &DMat4) {
@@ -473,8 +512,16 @@ mod tests {
 
     fn floor() -> Vec<Triangle> {
         vec![
-            Triangle::new(DVec3::new(-10.0, 0.0, -10.0), DVec3::new(-10.0, 0.0, 10.0), DVec3::new(10.0, 0.0, -10.0)),
-            Triangle::new(DVec3::new(10.0, 0.0, -10.0), DVec3::new(-10.0, 0.0, 10.0), DVec3::new(10.0, 0.0, 10.0)),
+            Triangle::new(
+                DVec3::new(-10.0, 0.0, -10.0),
+                DVec3::new(-10.0, 0.0, 10.0),
+                DVec3::new(10.0, 0.0, -10.0),
+            ),
+            Triangle::new(
+                DVec3::new(10.0, 0.0, -10.0),
+                DVec3::new(-10.0, 0.0, 10.0),
+                DVec3::new(10.0, 0.0, 10.0),
+            ),
         ]
     }
 
@@ -489,31 +536,60 @@ mod tests {
     #[test]
     fn containment_classes() {
         let b = Aabb::new(DVec3::ZERO, DVec3::splat(10.0));
-        assert_eq!(b.sphere_in(&Sphere::new(DVec3::splat(5.0), 1.0)), Containment::Inside);
-        assert_eq!(b.sphere_in(&Sphere::new(DVec3::new(10.5, 5.0, 5.0), 1.0)), Containment::Intersecting);
-        assert_eq!(b.sphere_in(&Sphere::new(DVec3::new(12.0, 5.0, 5.0), 1.0)), Containment::Outside);
+        assert_eq!(
+            b.sphere_in(&Sphere::new(DVec3::splat(5.0), 1.0)),
+            Containment::Inside
+        );
+        assert_eq!(
+            b.sphere_in(&Sphere::new(DVec3::new(10.5, 5.0, 5.0), 1.0)),
+            Containment::Intersecting
+        );
+        assert_eq!(
+            b.sphere_in(&Sphere::new(DVec3::new(12.0, 5.0, 5.0), 1.0)),
+            Containment::Outside
+        );
         let e = Ellipsoid::new(DVec3::ZERO, DVec3::new(0.4, 0.9, 0.4));
-        assert_eq!(e.sphere_in(&Sphere::new(DVec3::ZERO, 0.1)), Containment::Inside);
-        assert_eq!(e.sphere_in(&Sphere::new(DVec3::new(0.0, 1.0, 0.0), 0.2)), Containment::Intersecting);
-        assert_eq!(e.sphere_in(&Sphere::new(DVec3::new(0.6, 0.0, 0.0), 0.1)), Containment::Outside);
+        assert_eq!(
+            e.sphere_in(&Sphere::new(DVec3::ZERO, 0.1)),
+            Containment::Inside
+        );
+        assert_eq!(
+            e.sphere_in(&Sphere::new(DVec3::new(0.0, 1.0, 0.0), 0.2)),
+            Containment::Intersecting
+        );
+        assert_eq!(
+            e.sphere_in(&Sphere::new(DVec3::new(0.6, 0.0, 0.0), 0.1)),
+            Containment::Outside
+        );
         assert!(e.point_in(DVec3::new(0.0, 0.89, 0.0)) && !e.point_in(DVec3::new(0.41, 0.0, 0.0)));
     }
 
     #[test]
     fn ray_intersections() {
         let e = Ellipsoid::new(DVec3::ZERO, DVec3::new(0.4, 0.9, 0.4));
-        let h = e.ray_intersection(&Ray::new(DVec3::new(0.0, 5.0, 0.0), -DVec3::Y, 10.0)).unwrap();
+        let h = e
+            .ray_intersection(&Ray::new(DVec3::new(0.0, 5.0, 0.0), -DVec3::Y, 10.0))
+            .unwrap();
         assert!((h.t - 4.1).abs() < 1e-12);
         let b = Aabb::new(DVec3::ZERO, DVec3::ONE);
-        let h = b.ray_intersection(&Ray::new(DVec3::new(-1.0, 0.5, 0.5), DVec3::X, 10.0)).unwrap();
+        let h = b
+            .ray_intersection(&Ray::new(DVec3::new(-1.0, 0.5, 0.5), DVec3::X, 10.0))
+            .unwrap();
         assert_eq!(h.t, 1.0);
-        assert!(b.ray_intersection(&Ray::new(DVec3::new(-1.0, 2.5, 0.5), DVec3::X, 10.0)).is_none());
+        assert!(
+            b.ray_intersection(&Ray::new(DVec3::new(-1.0, 2.5, 0.5), DVec3::X, 10.0))
+                .is_none()
+        );
     }
 
     #[test]
     fn set_matrix_places_volumes() {
         let mut e = Ellipsoid::new(DVec3::ZERO, DVec3::new(0.4, 0.9, 0.4));
-        e.set_matrix(&DMat4::from_scale_rotation_translation(DVec3::splat(2.0), glam::DQuat::IDENTITY, DVec3::new(1.0, 2.0, 3.0)));
+        e.set_matrix(&DMat4::from_scale_rotation_translation(
+            DVec3::splat(2.0),
+            glam::DQuat::IDENTITY,
+            DVec3::new(1.0, 2.0, 3.0),
+        ));
         assert_eq!(e.centre, DVec3::new(1.0, 2.0, 3.0));
         assert!((e.radii - DVec3::new(0.8, 1.8, 0.8)).length() < 1e-12);
         let mut b = Aabb::new(DVec3::splat(-1.0), DVec3::ONE);

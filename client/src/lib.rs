@@ -1,0 +1,73 @@
+//! Rendering client. Today it holds the map inspection a player or map author uses to check what
+//! a map file contains before joining a server with it; the deferred renderer, input and network
+//! shell arrive with their issues.
+
+use std::fmt::Write as _;
+
+use engine_content::{EntityKind, LightKind, MapData};
+
+/// A human-readable report of a map: geometry, named features, entities and lights.
+pub fn map_report(map: &MapData) -> String {
+    let mut out = String::new();
+    let b = &map.bounds;
+    let _ = writeln!(out, "map {} (sha256 {})", map.source, map.digest_hex());
+    let _ = writeln!(
+        out,
+        "  world: {} triangles, {} vertices, bounds [{:.2}, {:.2}, {:.2}]..[{:.2}, {:.2}, {:.2}] m",
+        map.world.triangle_count(),
+        map.world.positions.len(),
+        b.min[0],
+        b.min[1],
+        b.min[2],
+        b.max[0],
+        b.max[1],
+        b.max[2]
+    );
+    let _ = writeln!(out, "  features: {}", map.features.len());
+    for f in &map.features {
+        let s = f.bounds.size();
+        let _ = writeln!(
+            out,
+            "    {:<24} {:>5} tris  size {:.2} × {:.2} × {:.2} m",
+            f.name,
+            f.triangles.len(),
+            s[0],
+            s[1],
+            s[2]
+        );
+    }
+    let count =
+        |pred: fn(&EntityKind) -> bool| map.entities.iter().filter(|e| pred(&e.kind)).count();
+    let _ = writeln!(
+        out,
+        "  entities: {} ({} player spawns, {} soldiers, {} elevators, {} triggers)",
+        map.entities.len(),
+        count(|k| matches!(k, EntityKind::PlayerSpawn)),
+        count(|k| matches!(k, EntityKind::SoldierSpawn { .. })),
+        count(|k| matches!(k, EntityKind::Elevator { .. })),
+        count(|k| matches!(k, EntityKind::Trigger { .. })),
+    );
+    let lights = |pred: fn(&LightKind) -> bool| map.lights.iter().filter(|l| pred(&l.kind)).count();
+    let _ = writeln!(
+        out,
+        "  lights: {} directional, {} point, {} spot",
+        lights(|k| matches!(k, LightKind::Directional)),
+        lights(|k| matches!(k, LightKind::Point)),
+        lights(|k| matches!(k, LightKind::Spot { .. })),
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_counts_the_default_map() {
+        let r = map_report(engine_content::default_map_ref());
+        assert!(r.starts_with("map arena.glb"), "{r}");
+        assert!(r.contains("8 player spawns"), "{r}");
+        assert!(r.contains("1 directional"), "{r}");
+        assert!(r.contains("stairs"), "{r}");
+    }
+}

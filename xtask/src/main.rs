@@ -1,0 +1,76 @@
+//! `cargo xtask <subcommand>`: dispatches on the first argument.
+
+use std::io::Write as _;
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+
+const USAGE: &str = "usage: cargo xtask <subcommand>
+
+subcommands:
+  gen-assets            regenerate assets/ (maps, models, textures, README.md)
+  gen-assets --check    fail if the committed assets differ from the generator
+  help                  show this message";
+
+fn gen_assets(args: &[String]) -> Result<()> {
+    let root = xtask::repo_root();
+    match args {
+        [] => {
+            let r = xtask::assets::write(&root)?;
+            let mut out = std::io::stdout().lock();
+            for p in &r.written {
+                writeln!(out, "wrote   {}", p.display())?;
+            }
+            for p in &r.removed {
+                writeln!(out, "removed {}", p.display())?;
+            }
+            writeln!(
+                out,
+                "gen-assets: {} written, {} unchanged, {} removed",
+                r.written.len(),
+                r.unchanged.len(),
+                r.removed.len()
+            )?;
+            Ok(())
+        }
+        [flag] if flag == "--check" => {
+            let problems = xtask::assets::check(&root)?;
+            if problems.is_empty() {
+                writeln!(
+                    std::io::stdout().lock(),
+                    "gen-assets --check: assets are up to date"
+                )?;
+                Ok(())
+            } else {
+                bail!(
+                    "generated assets are out of date (run `cargo xtask gen-assets`):\n  {}",
+                    problems.join("\n  ")
+                )
+            }
+        }
+        other => bail!("gen-assets: unexpected arguments {other:?}\n\n{USAGE}"),
+    }
+}
+
+fn run(args: &[String]) -> Result<()> {
+    match args.first().map(String::as_str) {
+        Some("gen-assets") => gen_assets(&args[1..]),
+        Some("help" | "-h" | "--help") => {
+            writeln!(std::io::stdout().lock(), "{USAGE}")?;
+            Ok(())
+        }
+        Some(other) => bail!("unknown subcommand '{other}'\n\n{USAGE}"),
+        None => bail!("no subcommand given\n\n{USAGE}"),
+    }
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
