@@ -183,3 +183,51 @@ fn rays_match_parry_on_the_terrain() {
         DVec3::new(x, terrain_height(x, z, 11) + rng.range(0.01, 20.0), z)
     });
 }
+
+#[test]
+fn axis_aligned_rays_along_octree_cell_planes_match_parry() {
+    // Rays lying exactly in node split planes are the degenerate case of the slab tests
+    // (0 · ∞); they must still find the same hit as parry.
+    for mesh in [common::arena(), common::terrain()] {
+        let parry_mesh = oracle::trimesh(&mesh);
+        let (lo, hi) = mesh.octree.root_bounds();
+        let size = hi.x - lo.x;
+        let (mlo, mhi) = mesh.bounds();
+        let mut hits = 0;
+        for level in 1..6 {
+            let cells = 1u32 << level;
+            for i in 1..cells {
+                for j in 1..cells {
+                    let x = lo.x + size * i as f64 / cells as f64;
+                    let z = lo.z + size * j as f64 / cells as f64;
+                    if x <= mlo.x || x >= mhi.x || z <= mlo.z || z >= mhi.z {
+                        continue;
+                    }
+                    for (o, dir) in [
+                        (DVec3::new(x, mhi.y + 1.0, z), -DVec3::Y),
+                        (
+                            DVec3::new(mlo.x - 1.0, lo.y + size * i as f64 / cells as f64, z),
+                            DVec3::X,
+                        ),
+                    ] {
+                        let ours = mesh.octree.cast_ray(&Ray::new(o, dir, 1e4)).map(|h| h.t);
+                        let theirs = oracle::ray_toi(&parry_mesh, o, dir, 1e4);
+                        match (ours, theirs) {
+                            (Some(a), Some(b)) => {
+                                hits += 1;
+                                assert!(
+                                    (a - b).abs() <= 1e-5 * b.max(1e-3),
+                                    "{}: {a} vs {b} from {o:?} along {dir:?}",
+                                    mesh.name
+                                );
+                            }
+                            (None, None) => {}
+                            other => panic!("{}: {other:?} from {o:?} along {dir:?}", mesh.name),
+                        }
+                    }
+                }
+            }
+        }
+        assert!(hits > 100, "{}: {hits}", mesh.name);
+    }
+}

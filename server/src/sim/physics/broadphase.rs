@@ -1,8 +1,8 @@
 //! Entity broadphase: a uniform hash grid over bounding spheres, rebuilt every step.
 //!
 //! Owns `Broadphase` (counting-sort build, overlapping pairs, sphere queries). Each sphere is
-//! inserted into every cell its bounding box touches (at most 8, since cells are at least twice
-//! the largest radius), so overlapping spheres always share a cell and finding pairs needs no
+//! inserted into every cell its bounding box touches (at most 8, since cells are at least eight
+//! times the largest radius), so overlapping spheres always share a cell and finding pairs needs no
 //! neighbour lookups. A pair is reported only by the cell holding the low corner of the two boxes'
 //! intersection, so it is found once. Output is sorted: hash collisions and insertion order never
 //! leak into results. Cost is linear in the number of spheres.
@@ -18,6 +18,15 @@ const NONE: CellKey = u64::MAX;
 fn pack(x: i64, y: i64, z: i64) -> CellKey {
     let c = |v: i64| ((v + OFF).clamp(0, (1 << 21) - 1)) as u64;
     c(x) | (c(y) << 21) | (c(z) << 42)
+}
+
+/// `floor` as an integer without a libm call (baseline x86-64 has no SSE4.1 `roundsd`). Values are
+/// clamped to the key range first, so the conversion cannot saturate oddly.
+#[inline]
+fn floor_i(x: f64) -> i64 {
+    let x = x.clamp(-(OFF as f64), OFF as f64);
+    let t = x as i64;
+    t - ((x < t as f64) as i64)
 }
 
 fn hash(k: CellKey) -> usize {
@@ -43,11 +52,11 @@ impl Broadphase {
     }
 
     fn cell_range(&self, c: DVec3, r: f64) -> ([i64; 3], [i64; 3]) {
-        let lo = ((c - DVec3::splat(r)) * self.inv_cell).floor();
-        let hi = ((c + DVec3::splat(r)) * self.inv_cell).floor();
+        let lo = (c - DVec3::splat(r)) * self.inv_cell;
+        let hi = (c + DVec3::splat(r)) * self.inv_cell;
         (
-            [lo.x as i64, lo.y as i64, lo.z as i64],
-            [hi.x as i64, hi.y as i64, hi.z as i64],
+            [floor_i(lo.x), floor_i(lo.y), floor_i(lo.z)],
+            [floor_i(hi.x), floor_i(hi.y), floor_i(hi.z)],
         )
     }
 
@@ -72,11 +81,9 @@ impl Broadphase {
             .filter(|(c, r)| finite(c, r))
             .map(|s| s.1)
             .fold(0.0f64, f64::max);
-        self.inv_cell = 1.0 / (2.0 * max_r).max(min_cell).max(1e-3);
-        let buckets = (spheres.len() * 4).next_power_of_two().max(16);
-        self.mask = buckets - 1;
-        self.starts.clear();
-        self.starts.resize(buckets + 1, 0);
+        // Eight radii per cell: each sphere lands in ~2 cells on average (8 at most), and a cell
+        // holds few enough spheres that testing all its pairs is cheap.
+        self.inv_cell = 1.0 / (8.0 * max_r).max(min_cell).max(1e-3);
         self.entries.clear();
         for (i, (c, r)) in spheres.iter().enumerate() {
             if !finite(c, r) {
@@ -85,6 +92,10 @@ impl Broadphase {
             let (lo, hi) = self.cell_range(*c, *r);
             Self::for_each_cell(lo, hi, |k| self.entries.push((k, i as u32)));
         }
+        let buckets = self.entries.len().next_power_of_two().max(16);
+        self.mask = buckets - 1;
+        self.starts.clear();
+        self.starts.resize(buckets + 1, 0);
         for &(k, _) in &self.entries {
             self.starts[(hash(k) & self.mask) + 1] += 1;
         }
@@ -119,8 +130,8 @@ impl Broadphase {
                         continue;
                     }
                     // Report from the cell holding the low corner of the boxes' intersection.
-                    let corner = ((ca - DVec3::splat(ra)).max(cb - DVec3::splat(rb)) * inv).floor();
-                    if pack(corner.x as i64, corner.y as i64, corner.z as i64) == ka {
+                    let corner = (ca - DVec3::splat(ra)).max(cb - DVec3::splat(rb)) * inv;
+                    if pack(floor_i(corner.x), floor_i(corner.y), floor_i(corner.z)) == ka {
                         out.push((a.min(bb), a.max(bb)));
                     }
                 }

@@ -70,7 +70,7 @@ impl Node {
     /// The node's tight bounds, given its cube.
     #[inline]
     fn tight(&self, min: Vec3, size: f32) -> (Vec3, Vec3) {
-        let k = size / 255.0;
+        let k = size * (1.0 / 255.0);
         let lo = Vec3::new(
             self.qmin[0] as f32,
             self.qmin[1] as f32,
@@ -316,41 +316,42 @@ impl PhysicsOctree {
         }
         let o = ray.origin - self.origin;
         let d = ray.dir;
-        let inv = DVec3::ONE / d;
-        let (t0, t1) = slab(o, inv, self.root_min, self.root_size)?;
-        let t0 = t0.max(0.0);
-        let t1 = t1.min(ray.max_t);
-        if t0 > t1 {
-            return None;
-        }
+        // The walk runs in f32 on boxes padded by more than the f32 rounding of the origin, so
+        // it can only visit extra nodes, never skip one; triangle tests use the exact f64 ray.
+        let o32 = o.as_vec3();
+        let inv32 = Vec3::ONE / d.as_vec3();
+        let pad = 2e-4 + 2e-6 * o32.abs().max_element();
+        let padv = Vec3::splat(pad);
+        let dir = [d.x, d.y, d.z];
         let mut best_t = ray.max_t;
         let mut best_tri = u32::MAX;
         // Triangles live in several leaves: remember the last few tested so as not to retest.
-        let mut recent = [u32::MAX; 16];
+        let mut recent = [u32::MAX; 8];
         let mut recent_at = 0;
-        // (node, min, size, t_enter, t_exit); at most 4 children are pushed per level.
-        let mut stack = [(0u32, Vec3::ZERO, 0.0f32, 0.0f64, 0.0f64); 96];
-        stack[0] = (0, self.root_min, self.root_size, t0, t1);
+        // (node, cube min, cube size); at most 3 siblings wait per level (depth ≤ 20).
+        let mut stack = [(0u32, Vec3::ZERO, 0.0f32); 64];
+        stack[0] = (0, self.root_min, self.root_size);
         let mut sp = 1;
-        let dir = [d.x, d.y, d.z];
         while sp > 0 {
             sp -= 1;
-            let (ni, nmin, size, te, tx) = stack[sp];
-            if te > best_t {
-                continue;
-            }
+            let (ni, nmin, size) = stack[sp];
             let node = self.nodes[ni as usize];
             let (bmin, bmax) = node.tight(nmin, size);
-            match slab_box(o, inv, bmin, bmax) {
-                Some((a, _)) if a <= best_t && a <= tx => {}
-                _ => continue,
+            let Some((te, tx)) = slab32(o32, inv32, bmin - padv, bmax + padv) else {
+                continue;
+            };
+            let te = te.max(0.0) as f64;
+            if te > best_t * (1.0 + 1e-6) || tx < 0.0 {
+                continue;
             }
             if node.is_internal() {
                 let half = size * 0.5;
-                let centre = (nmin + Vec3::splat(half)).as_dvec3();
-                let tm = (centre - o) * inv;
-                let tm = [tm.x, tm.y, tm.z];
-                let oc = [o.x - centre.x, o.y - centre.y, o.z - centre.z];
+                let centre = nmin + Vec3::splat(half);
+                let tm = (centre - o32) * inv32;
+                let tm = [tm.x as f64, tm.y as f64, tm.z as f64];
+                let oc = o32 - centre;
+                let oc = [oc.x, oc.y, oc.z];
+                let tx = tx as f64;
                 let mut child = 0u32;
                 let mut cross = [(f64::INFINITY, 0u32); 3];
                 let mut nc = 0;
@@ -370,25 +371,35 @@ impl PhysicsOctree {
                         nc += 1;
                     }
                 }
-                cross[..nc].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-                // Children in ray order with their intervals; push in reverse so the nearest pops first.
-                let mut seq = [(0u32, 0.0f64, 0.0f64); 4];
-                let mut enter = te;
-                for (k, &(t, axis)) in cross[..nc].iter().enumerate() {
-                    seq[k] = (child, enter, t);
-                    child ^= 1 << axis;
-                    enter = t;
+                // Three-element sorting network on the crossing times.
+                if nc > 1 && cross[1].0 < cross[0].0 {
+                    cross.swap(0, 1);
                 }
-                seq[nc] = (child, enter, tx);
+                if nc > 2 {
+                    if cross[2].0 < cross[1].0 {
+                        cross.swap(1, 2);
+                    }
+                    if cross[1].0 < cross[0].0 {
+                        cross.swap(0, 1);
+                    }
+                }
+                // Children in ray order; push in reverse so the nearest pops first. Each popped
+                // node checks its own padded box, so the order only affects speed.
+                let mut seq = [0u32; 4];
+                for (k, &(_, axis)) in cross[..nc].iter().enumerate() {
+                    seq[k] = child;
+                    child ^= 1 << axis;
+                }
+                seq[nc] = child;
                 let mask = node.mask();
-                for k in (0..=nc).rev() {
-                    let (c, a, b) = seq[k];
-                    if a <= best_t && mask & (1 << c) != 0 {
-                        stack[sp] = (node.child(c), child_min(nmin, half, c), half, a, b);
+                for &c in seq[..=nc].iter().rev() {
+                    if mask & (1 << c) != 0 {
+                        stack[sp] = (node.child(c), child_min(nmin, half, c), half);
                         sp += 1;
                     }
                 }
             } else {
+                let before = best_tri;
                 for &tri in &self.refs[node.first as usize..(node.first + node.info) as usize] {
                     if recent.contains(&tri) {
                         continue;
@@ -403,6 +414,16 @@ impl PhysicsOctree {
                         best_t = t;
                         best_tri = tri;
                     }
+                }
+                // Everything still stacked lies beyond this leaf's cube in ray order: once the
+                // hit is inside the cube (shrunk by the pad, so surely inside), nothing nearer
+                // remains.
+                if best_tri != before
+                    && let Some((_, exit)) =
+                        slab32(o32, inv32, nmin + padv, nmin + Vec3::splat(size) - padv)
+                    && best_t < exit as f64 * (1.0 - 1e-6)
+                {
+                    break;
                 }
             }
         }
@@ -461,22 +482,19 @@ fn dedup_in_place(out: &mut Vec<u32>, start: usize) {
     out.truncate(w);
 }
 
-/// Ray–cube slab test in the local frame; returns the parametric interval or `None`.
+/// Ray–box slab test in the local `f32` frame; returns the parametric interval or `None`.
+/// A ray parallel to an axis whose origin lies exactly on that slab's plane computes 0 · ∞ = NaN;
+/// that axis then constrains nothing.
 #[inline]
-fn slab(o: DVec3, inv: DVec3, min: Vec3, size: f32) -> Option<(f64, f64)> {
-    slab_box(o, inv, min, min + Vec3::splat(size))
-}
-
-/// Ray–box slab test in the local frame.
-#[inline]
-fn slab_box(o: DVec3, inv: DVec3, min: Vec3, max: Vec3) -> Option<(f64, f64)> {
-    let lo = min.as_dvec3();
-    let hi = max.as_dvec3();
-    let a = (lo - o) * inv;
-    let b = (hi - o) * inv;
-    // NaN (0 · ∞ for a ray lying in a slab plane) is dropped by min/max on the other operand.
-    let tmin = a.min(b).max_element();
-    let tmax = a.max(b).min_element();
+fn slab32(o: Vec3, inv: Vec3, min: Vec3, max: Vec3) -> Option<(f32, f32)> {
+    let a = (min - o) * inv;
+    let b = (max - o) * inv;
+    let lo = a.min(b);
+    let hi = a.max(b);
+    let lo = Vec3::select(lo.is_nan_mask(), Vec3::NEG_INFINITY, lo);
+    let hi = Vec3::select(hi.is_nan_mask(), Vec3::INFINITY, hi);
+    let tmin = lo.max_element();
+    let tmax = hi.min_element();
     (tmin <= tmax).then_some((tmin, tmax))
 }
 
@@ -528,22 +546,20 @@ impl Builder<'_> {
             let [bmin, bmax] = self.bounds[t as usize];
             let lo = (bmin - Vec3::splat(s)).cmplt(centre).bitmask();
             let hi = (bmax + Vec3::splat(s)).cmpge(centre).bitmask();
-            // Exactly one side on every axis: the triangle is inside a single child.
-            let single = (lo ^ hi) == 7;
+            // Exactly one side on every axis: the triangle is inside a single child. Straddling a
+            // single split plane while lying inside this node, it has points on both sides of
+            // the plane within the node, so it touches both children: no SAT needed either.
+            let straddles = (lo & hi).count_ones();
+            let inside = bmin.cmpge(nmin).all() && bmax.cmple(nmin + Vec3::splat(size)).all();
+            let skip_sat = straddles == 0 || (straddles == 1 && inside);
             for child in 0..8u32 {
                 if (child & !hi) != 0 || ((!child & 7) & !lo) != 0 {
                     continue;
                 }
-                if !single {
+                if !skip_sat {
                     let cmin = child_min(nmin, half, child);
                     let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
-                    if !tri_box_overlap(
-                        a,
-                        b,
-                        c,
-                        cmin + Vec3::splat(half * 0.5),
-                        Vec3::splat(half * 0.5 + s),
-                    ) {
+                    if !tri_box_overlap(a, b, c, cmin + Vec3::splat(half * 0.5), half * 0.5 + s) {
                         continue;
                     }
                 }
@@ -612,38 +628,43 @@ fn quantise(min: Vec3, size: f32, lo: Vec3, hi: Vec3) -> ([u8; 3], [u8; 3]) {
     )
 }
 
-/// Triangle vs axis-aligned box overlap by the separating-axis theorem (Akenine-Möller): box
-/// normals, triangle normal, and the nine edge cross products.
-fn tri_box_overlap(a: Vec3, b: Vec3, c: Vec3, centre: Vec3, half: Vec3) -> bool {
+/// Triangle vs cube overlap by the separating-axis theorem (Akenine-Möller): the cube's axes, the
+/// triangle normal, then the nine edge × axis products, each reduced to the two distinct vertex
+/// projections it has. Tolerances only ever accept more (queries stay complete).
+fn tri_box_overlap(a: Vec3, b: Vec3, c: Vec3, centre: Vec3, h: f32) -> bool {
     let v0 = a - centre;
     let v1 = b - centre;
     let v2 = c - centre;
-    let (mn, mx) = (v0.min(v1).min(v2), v0.max(v1).max(v2));
-    if mn.cmpgt(half).any() || mx.cmplt(-half).any() {
+    let hh = Vec3::splat(h);
+    if v0.min(v1).min(v2).cmpgt(hh).any() || v0.max(v1).max(v2).cmplt(-hh).any() {
         return false;
     }
-    let e = [v1 - v0, v2 - v1, v0 - v2];
-    let n = e[0].cross(e[1]);
-    let r = half.dot(n.abs());
+    let separated = |p: f32, q: f32, r: f32| {
+        let r = r * (1.0 + 1e-5) + 1e-7;
+        p.min(q) > r || p.max(q) < -r
+    };
+    let e0 = v1 - v0;
+    let e1 = v2 - v1;
+    let e2 = v0 - v2;
+    let n = e0.cross(e1);
     let d = n.dot(v0);
-    if d.abs() > r * (1.0 + 1e-5) + 1e-7 {
+    if d.abs() > h * (n.x.abs() + n.y.abs() + n.z.abs()) * (1.0 + 1e-5) + 1e-7 {
         return false;
     }
-    for edge in e {
-        for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
-            let l = axis.cross(edge);
-            if l.length_squared() < 1e-20 {
-                continue;
-            }
-            let p0 = l.dot(v0);
-            let p1 = l.dot(v1);
-            let p2 = l.dot(v2);
-            let r = half.dot(l.abs());
-            let lo = p0.min(p1).min(p2);
-            let hi = p0.max(p1).max(p2);
-            if lo > r * (1.0 + 1e-5) + 1e-7 || hi < -r * (1.0 + 1e-5) - 1e-7 {
-                return false;
-            }
+    // For edge e between two vertices those two project equally; test them and the third.
+    for (e, p, q) in [(e0, v0, v2), (e1, v0, v1), (e2, v0, v1)] {
+        let (ax, ay, az) = (e.x.abs(), e.y.abs(), e.z.abs());
+        // X × e = (0, −e.z, e.y)
+        if separated(e.z * p.y - e.y * p.z, e.z * q.y - e.y * q.z, h * (ay + az)) {
+            return false;
+        }
+        // Y × e = (e.z, 0, −e.x)
+        if separated(e.x * p.z - e.z * p.x, e.x * q.z - e.z * q.x, h * (ax + az)) {
+            return false;
+        }
+        // Z × e = (−e.y, e.x, 0)
+        if separated(e.y * p.x - e.x * p.y, e.y * q.x - e.x * q.y, h * (ax + ay)) {
+            return false;
         }
     }
     true
