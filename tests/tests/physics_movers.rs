@@ -150,6 +150,13 @@ fn a_rider_that_would_be_squeezed_is_crushed_and_the_platform_stops() {
         if !step.crushed.is_empty() {
             assert_eq!(step.crushed, vec![3]);
             assert!(step.blocked && step.fraction < 1.0);
+            let (id, contact) = step.crush_contacts[0];
+            assert_eq!(id, 3);
+            assert!(contact.crushed && contact.occurred && contact.bounded[1]);
+            assert!(
+                contact.normal.y < -0.99,
+                "pressed against the ceiling: {contact:?}"
+            );
             crushed_ticks += 1;
         }
         // Never interpenetrating: the rider keeps clear of the ceiling and the platform.

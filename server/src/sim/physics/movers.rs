@@ -10,6 +10,7 @@
 use glam::DVec3;
 
 use super::character::CharacterState;
+use super::collision::CollisionResult;
 use super::scene::{CollisionScene, MoverShape, Obstacle, QueryScratch};
 use super::volumes::Aabb;
 
@@ -30,6 +31,9 @@ pub struct MoverStep {
     pub blocked: bool,
     /// Bodies squeezed between the mover and something else (ids, ascending).
     pub crushed: Vec<u32>,
+    /// For each crushed body, the contact that stopped it (`crushed` set, `t` the fraction of
+    /// the motion it could take).
+    pub crush_contacts: Vec<(u32, CollisionResult)>,
     /// Bodies that moved with the mover (ids, ascending).
     pub carried: Vec<u32>,
 }
@@ -88,7 +92,7 @@ pub fn push_mover(
     }
 
     // How far each can go along disp against the world and the other movers.
-    let mut limits: Vec<(usize, f64)> = Vec::with_capacity(affected.len());
+    let mut limits: Vec<(usize, f64, Option<CollisionResult>)> = Vec::with_capacity(affected.len());
     for &i in &affected {
         let b = &bodies[i];
         let scene = CollisionScene {
@@ -98,7 +102,8 @@ pub fn push_mover(
             ignore_body: Some(b.id),
             ignore_mover: Some(id),
         };
-        let f = match scene.sweep(b.state.position, b.radii, disp, scratch) {
+        let contact = scene.sweep(b.state.position, b.radii, disp, scratch);
+        let f = match contact {
             None => 1.0,
             Some(c) if c.hit.embedded => 0.0,
             Some(c) => {
@@ -110,20 +115,38 @@ pub fn push_mover(
                 }
             }
         };
-        limits.push((i, f));
+        let result = contact.map(|c| {
+            let mut r = CollisionResult::new(b.state.position, disp);
+            r.occurred = true;
+            r.t = f;
+            r.normal = c.hit.normal;
+            r.point = b.state.position + c.hit.point;
+            r.feature = Some(c.hit.feature);
+            r.crushed = true;
+            r.depth = if c.hit.embedded { c.hit.depth } else { 0.0 };
+            for axis in 0..3 {
+                r.bounded[axis] = c.hit.normal[axis].abs() > 0.5;
+            }
+            r
+        });
+        limits.push((i, f, result));
         step.fraction = step.fraction.min(f);
     }
     let fraction = step.fraction;
     step.blocked = fraction < 1.0;
-    for &(i, f) in &limits {
+    for &(i, f, result) in &limits {
         if f < 1.0 && f <= fraction + 1e-12 {
             step.crushed.push(bodies[i].id);
+            if let Some(r) = result {
+                step.crush_contacts.push((bodies[i].id, r));
+            }
         }
         bodies[i].state.position += disp * fraction;
         step.carried.push(bodies[i].id);
     }
     movers[index].offset += disp * fraction;
     step.crushed.sort_unstable();
+    step.crush_contacts.sort_by_key(|c| c.0);
     step.carried.sort_unstable();
     step
 }

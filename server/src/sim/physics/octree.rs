@@ -308,6 +308,18 @@ impl PhysicsOctree {
         out.len() - start
     }
 
+    /// `get_tris` for an ellipsoid swept by `sweep` (pass zero for a static query): every
+    /// triangle that can touch it during the motion.
+    pub fn get_tris_ellipsoid(
+        &self,
+        ellipsoid: &super::volumes::Ellipsoid,
+        sweep: DVec3,
+        out: &mut Vec<u32>,
+    ) -> usize {
+        let (c, r) = (ellipsoid.centre, ellipsoid.radii);
+        self.get_tris(c.min(c + sweep) - r, c.max(c + sweep) + r, out)
+    }
+
     /// Nearest hit of `ray` on the mesh, walking leaves front to back and stopping as soon as no
     /// unvisited leaf can hold a nearer hit.
     pub fn cast_ray(&self, ray: &Ray) -> Option<OctreeRayHit> {
@@ -738,6 +750,27 @@ mod tests {
             out.len() >= 72,
             "6×6 cells hold 72 triangles, got {}",
             out.len()
+        );
+    }
+
+    #[test]
+    fn swept_ellipsoid_query_covers_start_and_end() {
+        let (p, i) = grid(40, 1.0);
+        let tree = PhysicsOctree::build(&p, &i, OctreeConfig::default()).unwrap();
+        let e = super::super::volumes::Ellipsoid::new(
+            DVec3::new(5.0, 0.5, 5.0),
+            DVec3::new(0.4, 0.9, 0.4),
+        );
+        let (mut still, mut swept) = (Vec::new(), Vec::new());
+        tree.get_tris_ellipsoid(&e, DVec3::ZERO, &mut still);
+        tree.get_tris_ellipsoid(&e, DVec3::new(10.0, 0.0, 0.0), &mut swept);
+        assert!(!still.is_empty());
+        assert!(still.iter().all(|t| swept.contains(t)));
+        assert!(
+            swept.len() > still.len() * 2,
+            "{} vs {}",
+            swept.len(),
+            still.len()
         );
     }
 
