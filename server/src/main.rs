@@ -1,18 +1,17 @@
 //! `server`: the dedicated server binary. For now it loads a map (the embedded default arena, or
-//! `--map <file>`), spawns a character per player spawn walking a deterministic pattern, runs the
-//! physics at a fixed tick in real time with a bounded catch-up accumulator, and logs tick-time
-//! statistics. The network shell arrives with the protocol issue.
+//! `--map <file>`), brings it to life (elevator, triggers, soldiers, game rule) with `--bots`
+//! local bot players, runs the world at a fixed tick in real time with a bounded catch-up
+//! accumulator, and logs tick-time statistics. The network shell arrives with the protocol issue.
 
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use engine_content::{EntityKind, MapData};
-use engine_server::sim::physics::character::CharacterConfig;
-use engine_server::sim::physics::octree::OctreeConfig;
-use engine_server::sim::physics::world::PhysicsWorld;
+use engine_content::MapData;
+use engine_server::bots::WanderBot;
+use engine_server::sim::events::Event;
+use engine_server::sim::world::{World, WorldConfig};
 use engine_server::tick::{FixedStep, TickStats};
-use glam::DVec3;
 use tracing::{info, warn};
 
 #[derive(Debug, Parser)]
@@ -33,6 +32,12 @@ struct Args {
     /// Most ticks run back to back to catch up after a stall; older backlog is dropped.
     #[arg(long, default_value_t = 5)]
     max_catch_up: u32,
+    /// Local bot players to spawn.
+    #[arg(long, default_value_t = 8)]
+    bots: u32,
+    /// Seed for the world's and the bots' random numbers.
+    #[arg(long, default_value_t = 2011)]
+    seed: u64,
 }
 
 fn load_map(args: &Args) -> Result<MapData> {
@@ -64,24 +69,30 @@ fn main() -> Result<()> {
     }
     let map = load_map(&args)?;
     let built = Instant::now();
-    let mut world = PhysicsWorld::from_map(&map, OctreeConfig::default())?;
-    let stats = world.octree.stats();
-    info!(map = %map.source, triangles = stats.triangles, nodes = stats.nodes, build_ms = built.elapsed().as_secs_f64() * 1e3, "physics octree built");
-    let spawns: Vec<DVec3> = map
-        .entities
-        .iter()
-        .filter(|e| matches!(e.kind, EntityKind::PlayerSpawn))
-        .map(|e| DVec3::from(e.transform.translation.map(f64::from)))
+    let config = WorldConfig {
+        tick_rate: args.tick_rate,
+        seed: args.seed,
+        ..WorldConfig::default()
+    };
+    let mut world = World::new(&map, config)?;
+    let stats = world.octree().stats();
+    info!(map = %map.source, triangles = stats.triangles, nodes = stats.nodes, build_ms = built.elapsed().as_secs_f64() * 1e3, "world loaded");
+    let mut bots: Vec<WanderBot> = (0..args.bots)
+        .map(|c| {
+            WanderBot::new(
+                c,
+                world.add_player(c),
+                args.seed.wrapping_add(c as u64 * 7919),
+            )
+        })
         .collect();
-    for (i, feet) in spawns.iter().enumerate() {
-        world.add_character(i as u32, *feet, CharacterConfig::default());
-    }
     info!(
-        characters = spawns.len(),
-        movers = world.movers.len(),
+        bots = bots.len(),
+        entities = world.scene().len(),
         tick_rate = args.tick_rate,
         "simulation ready"
     );
+    let mut inputs = Vec::new();
 
     let dt = 1.0 / args.tick_rate as f64;
     let mut clock = FixedStep::new(Duration::from_secs_f64(dt), args.max_catch_up);
@@ -102,29 +113,19 @@ fn main() -> Result<()> {
             );
         }
         for _ in 0..due {
-            // Walk pattern: each character circles at 4 m/s with its own phase; movers cycle.
-            let t = tick as f64 * dt;
-            for c in world.characters.iter_mut() {
-                let a = t * 0.6 + c.id as f64;
-                c.state.velocity.x = a.cos() * 4.0;
-                c.state.velocity.z = a.sin() * 4.0;
-            }
-            for m in world.movers.iter_mut() {
-                m.velocity = DVec3::new(
-                    0.0,
-                    if ((t / 4.0) as u64).is_multiple_of(2) {
-                        1.0
-                    } else {
-                        -1.0
-                    },
-                    0.0,
-                );
+            inputs.clear();
+            for bot in bots.iter_mut() {
+                bot.inputs(&mut inputs);
             }
             let began = Instant::now();
-            let report = world.step(dt);
+            let events = world.step(tick + 1, &inputs);
             stats.record(began.elapsed());
-            for (id, e) in &report.rejected {
-                warn!(character = id, error = %e, "move rejected");
+            for e in &events {
+                match e {
+                    Event::MatchOver { winner, frags } => info!(?winner, frags, "match over"),
+                    Event::Died { victim, killer } => info!(%victim, ?killer, "died"),
+                    _ => {}
+                }
             }
             tick += 1;
             if args.ticks.is_some_and(|n| tick >= n) {

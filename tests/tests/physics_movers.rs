@@ -8,7 +8,6 @@ use engine_server::sim::physics::octree::{OctreeConfig, PhysicsOctree};
 use engine_server::sim::physics::scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch, box_triangles,
 };
-use engine_server::sim::physics::world::PhysicsWorld;
 use glam::DVec3;
 
 /// A floor and, optionally, a ceiling slab at `ceiling` over x, z ∈ [−3, 3].
@@ -210,19 +209,74 @@ fn a_descending_platform_pushes_a_body_below_and_is_blocked_by_the_floor() {
 
 #[test]
 fn characters_do_not_walk_through_each_other() {
-    let mut world = PhysicsWorld::new(room(None));
-    let cfg = CharacterConfig::default();
-    world.add_character(1, DVec3::new(-3.0, 0.0, 0.0), cfg);
-    world.add_character(2, DVec3::new(3.0, 0.0, 0.0), cfg);
-    for _ in 0..240 {
-        world.characters[0].state.velocity.x = 4.0;
-        world.characters[1].state.velocity.x = -4.0;
-        world.step(1.0 / 60.0);
-        let (a, b) = (
-            world.characters[0].state.position,
-            world.characters[1].state.position,
+    use engine_server::sim::logic::Command;
+    use engine_server::sim::physics_socket::PhysicsCommand;
+    use engine_server::sim::world::{Input, World, WorldConfig};
+    let mut world = World::new(
+        engine_content::default_map_ref(),
+        WorldConfig {
+            soldiers: false,
+            ..WorldConfig::default()
+        },
+    )
+    .unwrap();
+    let a = world.add_player(0);
+    let b = world.add_player(1);
+    for (id, x, yaw) in [
+        (a, 17.0, std::f64::consts::FRAC_PI_2),
+        (b, 27.0, -std::f64::consts::FRAC_PI_2),
+    ] {
+        let p = world
+            .scene_mut()
+            .get_mut(id)
+            .unwrap()
+            .physics
+            .as_mut()
+            .unwrap();
+        p.action(PhysicsCommand::Teleport(DVec3::new(x, 0.91, -8.0)));
+        p.set_angle(yaw, 0.0);
+    }
+    let walk = Command::Move {
+        forward: 1.0,
+        strafe: 0.0,
+        run: false,
+    };
+    for tick in 1..=240 {
+        world.step(
+            tick,
+            &[
+                Input {
+                    client: 0,
+                    entity: a,
+                    command: walk,
+                },
+                Input {
+                    client: 1,
+                    entity: b,
+                    command: walk,
+                },
+            ],
         );
-        assert!(b.x - a.x > 0.8 - 0.01, "overlap: {a:?} {b:?}");
+        let pa = world
+            .scene()
+            .get(a)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .position();
+        let pb = world
+            .scene()
+            .get(b)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .position();
+        assert!(
+            pb.x - pa.x > 0.8 - 0.01,
+            "overlap at tick {tick}: {pa:?} {pb:?}"
+        );
     }
 }
 

@@ -16,7 +16,7 @@ use super::scene::{CollisionScene, Contact, Obstacle, QueryScratch};
 use super::sweep_sphere_triangle::Feature;
 
 /// Tunables of the character controller.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CharacterConfig {
     /// Ellipsoid radii (metres); the standard player is 0.4 × 0.9 × 0.4.
     pub radii: DVec3,
@@ -62,7 +62,7 @@ impl CharacterConfig {
 }
 
 /// The moving state of one character.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CharacterState {
     /// Ellipsoid centre, world space.
     pub position: DVec3,

@@ -11,4 +11,3 @@ pub mod sweep_sphere_triangle;
 pub mod terrain;
 pub mod triangle;
 pub mod volumes;
-pub mod world;

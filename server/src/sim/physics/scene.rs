@@ -15,7 +15,9 @@ use super::triangle::Triangle;
 use super::volumes::Aabb;
 
 /// What a contact was made with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub enum Obstacle {
     /// A static triangle of the world octree.
     World(u32),
@@ -33,7 +35,7 @@ pub struct Contact {
 }
 
 /// A moving world mesh: model-space triangles placed by a translation.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MoverShape {
     pub id: u32,
     pub tris: Vec<Triangle>,
@@ -71,7 +73,7 @@ impl MoverShape {
 }
 
 /// The shape of a body as an obstacle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum BodyShape {
     Ellipsoid { radii: DVec3 },
     Box { half_extents: DVec3 },

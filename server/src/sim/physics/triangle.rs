@@ -7,7 +7,7 @@ use glam::DVec3;
 
 /// A triangle in world space (metres). Degenerate (zero-area) triangles are valid values: every
 /// query treats them as segments or points.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Triangle {
     pub a: DVec3,
     pub b: DVec3,

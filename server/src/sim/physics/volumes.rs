@@ -203,7 +203,7 @@ impl BoundingVolume for Sphere {
 }
 
 /// An axis-aligned bounding box.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Aabb {
     pub model_min: DVec3,
     pub model_max: DVec3,

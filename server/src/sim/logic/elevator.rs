@@ -1,0 +1,157 @@
+//! Elevator logic: moves its platform between floors when called (a trigger volume or a use
+//! command), waits there, closes its doors after a timeout, and when a rider would be squeezed the
+//! platform stops (the physics module blocks it) and the rider takes crush damage.
+
+use serde::{Deserialize, Serialize};
+
+use super::{Command, LogicContext, Query, Value};
+use crate::sim::events::Event;
+use crate::sim::physics_socket::PhysicsCommand;
+
+/// What the elevator is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ElevatorState {
+    /// At `floor` with its doors open.
+    Open,
+    /// At `floor`, doors closed.
+    Closed,
+    /// Doors closing before it moves.
+    Closing,
+    Moving,
+    /// Arrived and waiting with the doors open before it accepts the next call.
+    Waiting,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ElevatorLogic {
+    /// Platform heights (its top surface), bottom first.
+    pub floors: Vec<f64>,
+    pub floor: usize,
+    pub target: Option<usize>,
+    pub state: ElevatorState,
+    /// Tick at which the current timed state ends.
+    pub until: u64,
+    pub speed: f64,
+    pub wait_ticks: u64,
+    pub door_timeout_ticks: u64,
+    pub close_ticks: u64,
+    /// Damage per second to a rider being squeezed.
+    pub crush_damage_per_s: f32,
+}
+
+impl ElevatorLogic {
+    pub fn new(
+        floors: Vec<f64>,
+        speed: f64,
+        wait_ticks: u64,
+        door_timeout_ticks: u64,
+        close_ticks: u64,
+    ) -> Self {
+        Self {
+            floors,
+            floor: 0,
+            target: None,
+            state: ElevatorState::Open,
+            until: door_timeout_ticks,
+            speed,
+            wait_ticks,
+            door_timeout_ticks,
+            close_ticks,
+            crush_damage_per_s: 60.0,
+        }
+    }
+
+    pub fn get_value(&self, q: Query, _index: usize) -> Value {
+        match q {
+            Query::ElevatorFloor => Value::Int(self.floor as i64),
+            Query::ElevatorState => Value::Elevator(self.state),
+            _ => Value::None,
+        }
+    }
+
+    fn emit(&self, ctx: &mut LogicContext<'_>) {
+        ctx.events.push(Event::Elevator {
+            elevator: ctx.me,
+            state: self.state,
+            floor: self.floor as u32,
+        });
+    }
+
+    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        let floor = match command {
+            Command::Call { floor } => floor as usize,
+            // Use toggles between the two ends (the platform's own button).
+            Command::Use => {
+                if self.floor + 1 < self.floors.len() {
+                    self.floor + 1
+                } else {
+                    0
+                }
+            }
+            _ => return false,
+        };
+        if floor >= self.floors.len()
+            || matches!(self.state, ElevatorState::Moving | ElevatorState::Closing)
+        {
+            return true;
+        }
+        if floor == self.floor {
+            if self.state == ElevatorState::Closed {
+                self.state = ElevatorState::Open;
+                self.until = ctx.tick + self.door_timeout_ticks;
+                self.emit(ctx);
+            }
+            return true;
+        }
+        self.target = Some(floor);
+        self.state = ElevatorState::Closing;
+        self.until = ctx.tick + self.close_ticks;
+        self.emit(ctx);
+        true
+    }
+
+    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+        let tick = ctx.tick;
+        let dt = ctx.dt;
+        let Some(phys) = ctx.physics.as_deref_mut() else {
+            return;
+        };
+        match self.state {
+            ElevatorState::Open if tick >= self.until => {
+                self.state = ElevatorState::Closed;
+                self.emit(ctx);
+            }
+            ElevatorState::Closing if tick >= self.until => {
+                self.state = ElevatorState::Moving;
+                self.emit(ctx);
+            }
+            ElevatorState::Moving => {
+                let Some(target) = self.target else {
+                    self.state = ElevatorState::Closed;
+                    return;
+                };
+                let goal = self.floors[target];
+                let y = phys.position().y;
+                let left = goal - y;
+                if left.abs() < 1e-9 {
+                    phys.action(PhysicsCommand::SetVelocity(glam::DVec3::ZERO));
+                    self.floor = target;
+                    self.target = None;
+                    self.state = ElevatorState::Waiting;
+                    self.until = tick + self.wait_ticks;
+                    self.emit(ctx);
+                } else {
+                    // Arrive exactly: never overshoot the floor in the last step.
+                    let v = left.signum() * self.speed.min(left.abs() / dt);
+                    phys.action(PhysicsCommand::SetVelocity(glam::DVec3::new(0.0, v, 0.0)));
+                }
+            }
+            ElevatorState::Waiting if tick >= self.until => {
+                self.state = ElevatorState::Open;
+                self.until = tick + self.door_timeout_ticks;
+                self.emit(ctx);
+            }
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,297 @@
+//! Player logic: health, death and respawn, and turning movement intent into velocity (ground
+//! acceleration with friction, limited air control, jump impulse), look, fire and use.
+
+use engine_protocol::EntityId;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::{Command, Effect, LogicContext, Query, Value};
+use crate::sim::physics_socket::{Body, PhysicsCommand};
+use crate::sim::render_socket::Animation;
+
+/// Movement tuning (metres, seconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MoveTuning {
+    pub walk_speed: f64,
+    pub run_speed: f64,
+    /// Ground acceleration, in multiples of the wish speed per second.
+    pub accel: f64,
+    pub air_accel: f64,
+    /// Ground friction (speed lost per second, proportional).
+    pub friction: f64,
+    pub jump_speed: f64,
+}
+
+impl Default for MoveTuning {
+    fn default() -> Self {
+        Self {
+            walk_speed: 5.0,
+            run_speed: 8.0,
+            accel: 10.0,
+            air_accel: 1.5,
+            friction: 6.0,
+            jump_speed: 5.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlayerLogic {
+    pub health: f32,
+    pub max_health: f32,
+    pub alive: bool,
+    pub respawn_at: Option<u64>,
+    pub respawn_delay_ticks: u64,
+    pub frags: u32,
+    pub deaths: u32,
+    pub forward: f32,
+    pub strafe: f32,
+    pub run: bool,
+    pub jump_queued: bool,
+    pub fire_queued: bool,
+    pub use_queued: bool,
+    pub weapon: Option<EntityId>,
+    pub tuning: MoveTuning,
+}
+
+impl PlayerLogic {
+    pub fn new(respawn_delay_ticks: u64) -> Self {
+        Self {
+            health: 100.0,
+            max_health: 100.0,
+            alive: true,
+            respawn_at: None,
+            respawn_delay_ticks,
+            frags: 0,
+            deaths: 0,
+            forward: 0.0,
+            strafe: 0.0,
+            run: false,
+            jump_queued: false,
+            fire_queued: false,
+            use_queued: false,
+            weapon: None,
+            tuning: MoveTuning::default(),
+        }
+    }
+
+    pub fn get_value(&self, q: Query) -> Value {
+        match q {
+            Query::Health => Value::Float(self.health as f64),
+            Query::Alive => Value::Bool(self.alive),
+            Query::Frags => Value::Int(self.frags as i64),
+            Query::Deaths => Value::Int(self.deaths as i64),
+            _ => Value::None,
+        }
+    }
+
+    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Health, Some(h)) if h.is_finite() => {
+                self.health = (h as f32).clamp(0.0, self.max_health);
+                true
+            }
+            (Query::Frags, Some(f)) if f >= 0.0 => {
+                self.frags = f as u32;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        match command {
+            Command::Move {
+                forward,
+                strafe,
+                run,
+            } => {
+                self.forward = forward.clamp(-1.0, 1.0);
+                self.strafe = strafe.clamp(-1.0, 1.0);
+                self.run = run;
+            }
+            Command::Look { yaw, pitch } => {
+                if let Some(p) = ctx.physics.as_deref_mut() {
+                    p.set_angle(yaw as f64, pitch as f64);
+                }
+            }
+            Command::Jump => self.jump_queued = true,
+            Command::Fire => self.fire_queued = true,
+            Command::Use => self.use_queued = true,
+            Command::Respawn => {
+                if !self.alive && self.respawn_at.is_none_or(|t| ctx.tick >= t) {
+                    ctx.effects.push(Effect::Respawn { entity: ctx.me });
+                }
+            }
+            Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
+            Command::Call { .. } => return false,
+        }
+        true
+    }
+
+    /// Applies damage; a lethal hit kills, counts the death and schedules the respawn.
+    pub fn take_damage(
+        &mut self,
+        amount: f32,
+        source: Option<EntityId>,
+        ctx: &mut LogicContext<'_>,
+    ) {
+        if !(self.alive && amount.is_finite() && amount > 0.0) {
+            return;
+        }
+        self.health = (self.health - amount).max(0.0);
+        ctx.events.push(super::Event::Damaged {
+            target: ctx.me,
+            amount,
+            source,
+            health: self.health,
+        });
+        if self.health <= 0.0 {
+            self.alive = false;
+            self.deaths += 1;
+            self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
+            ctx.events.push(super::Event::Died {
+                victim: ctx.me,
+                killer: source,
+            });
+            if let Some(r) = ctx.render.as_deref_mut() {
+                r.play(Animation::Die, ctx.tick);
+            }
+        }
+    }
+
+    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+        let (jump, fire, use_) = (
+            std::mem::take(&mut self.jump_queued),
+            std::mem::take(&mut self.fire_queued),
+            std::mem::take(&mut self.use_queued),
+        );
+        if !self.alive {
+            if self.respawn_at.is_some_and(|t| ctx.tick >= t) {
+                ctx.effects.push(Effect::Respawn { entity: ctx.me });
+            }
+            if let Some(p) = ctx.physics.as_deref_mut() {
+                p.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
+            }
+            return;
+        }
+        let Some(phys) = ctx.physics.as_deref_mut() else {
+            return;
+        };
+        let (fwd, right) = phys.heading_axes();
+        let mut wish = fwd * self.forward as f64 + right * self.strafe as f64;
+        if wish.length_squared() > 1.0 {
+            wish = wish.normalize();
+        }
+        let speed = if self.run {
+            self.tuning.run_speed
+        } else {
+            self.tuning.walk_speed
+        };
+        let grounded = matches!(&phys.body, Body::Character { state, .. } if state.grounded);
+        let v = phys.velocity();
+        let h = accelerate(
+            DVec3::new(v.x, 0.0, v.z),
+            wish,
+            speed,
+            grounded,
+            &self.tuning,
+            ctx.dt,
+        );
+        phys.action(PhysicsCommand::SetHorizontalVelocity(h));
+        if jump && grounded {
+            phys.action(PhysicsCommand::Impulse(DVec3::new(
+                0.0,
+                self.tuning.jump_speed,
+                0.0,
+            )));
+        }
+        let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
+        let look = phys.look_direction();
+        if let Some(r) = ctx.render.as_deref_mut() {
+            let anim = if jump && grounded {
+                Animation::Jump
+            } else if fire {
+                Animation::Fire
+            } else if h.length() > self.tuning.walk_speed + 0.5 {
+                Animation::Run
+            } else if h.length() > 0.3 {
+                Animation::Walk
+            } else {
+                Animation::Idle
+            };
+            r.play(anim, ctx.tick);
+        }
+        if fire && let Some(weapon) = self.weapon {
+            ctx.effects.push(Effect::Fire {
+                weapon,
+                shooter: ctx.me,
+                origin: eye,
+                direction: look,
+            });
+        }
+        if use_ {
+            ctx.effects.push(Effect::Use { user: ctx.me });
+        }
+    }
+}
+
+/// Quake-style acceleration: friction on the ground, then accelerate toward `wish · speed`
+/// without exceeding it along the wish direction; weak control in the air.
+pub fn accelerate(
+    v: DVec3,
+    wish: DVec3,
+    speed: f64,
+    grounded: bool,
+    t: &MoveTuning,
+    dt: f64,
+) -> DVec3 {
+    let mut v = v;
+    if grounded {
+        let s = v.length();
+        if s > 0.0 {
+            let drop = s.max(1.0) * t.friction * dt;
+            v *= ((s - drop).max(0.0)) / s;
+        }
+    }
+    let wish_len = wish.length();
+    if wish_len < 1e-9 {
+        return v;
+    }
+    let dir = wish / wish_len;
+    let target = speed * wish_len;
+    let current = v.dot(dir);
+    let add = target - current;
+    if add <= 0.0 {
+        return v;
+    }
+    let accel = if grounded { t.accel } else { t.air_accel };
+    v + dir * (accel * target * dt).min(add)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ground_acceleration_reaches_and_holds_walk_speed() {
+        let t = MoveTuning::default();
+        let mut v = DVec3::ZERO;
+        for _ in 0..60 {
+            v = accelerate(v, DVec3::Z, t.walk_speed, true, &t, 1.0 / 60.0);
+        }
+        assert!((v.z - t.walk_speed).abs() < 0.6, "{v:?}");
+        for _ in 0..60 {
+            v = accelerate(v, DVec3::ZERO, t.walk_speed, true, &t, 1.0 / 60.0);
+        }
+        assert!(v.length() < 1e-9, "friction stops: {v:?}");
+    }
+
+    #[test]
+    fn air_control_is_weak() {
+        let t = MoveTuning::default();
+        let v = accelerate(DVec3::ZERO, DVec3::X, t.walk_speed, false, &t, 1.0 / 60.0);
+        let g = accelerate(DVec3::ZERO, DVec3::X, t.walk_speed, true, &t, 1.0 / 60.0);
+        assert!(v.x > 0.0 && v.x < g.x / 4.0);
+    }
+}

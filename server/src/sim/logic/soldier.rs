@@ -1,0 +1,254 @@
+//! Soldier AI: patrols its waypoints; notices a player only with line of sight (a ray through the
+//! physics octree, so walls block it) within its sight range and field of view; turns toward the
+//! target at a limited rate and fires with a cooldown and spread once facing it; takes damage,
+//! dies and respawns at its spawn point.
+
+use engine_protocol::EntityId;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::{Command, Effect, LogicContext, LogicSocket, Query, Value};
+use crate::sim::physics_socket::PhysicsCommand;
+use crate::sim::render_socket::Animation;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SoldierLogic {
+    pub health: f32,
+    pub alive: bool,
+    pub respawn_at: Option<u64>,
+    pub respawn_delay_ticks: u64,
+    /// Feet positions to walk between, in a loop.
+    pub waypoints: Vec<DVec3>,
+    pub next_waypoint: usize,
+    /// Feet position and heading to respawn at.
+    pub spawn: DVec3,
+    pub spawn_yaw: f64,
+    pub target: Option<EntityId>,
+    pub weapon: Option<EntityId>,
+    pub walk_speed: f64,
+    pub sight_range: f64,
+    /// Cosine of half the field of view in which a player is noticed.
+    pub fov_cos: f64,
+    /// Radians per second.
+    pub turn_rate: f64,
+    /// Fires once facing the target within this angle (radians).
+    pub aim_tolerance: f64,
+    /// Spread cone half-angle (radians) added to each shot.
+    pub spread: f64,
+}
+
+impl SoldierLogic {
+    pub fn new(
+        spawn: DVec3,
+        spawn_yaw: f64,
+        waypoints: Vec<DVec3>,
+        respawn_delay_ticks: u64,
+    ) -> Self {
+        Self {
+            health: 60.0,
+            alive: true,
+            respawn_at: None,
+            respawn_delay_ticks,
+            waypoints,
+            next_waypoint: 0,
+            spawn,
+            spawn_yaw,
+            target: None,
+            weapon: None,
+            walk_speed: 2.5,
+            sight_range: 30.0,
+            fov_cos: (70f64).to_radians().cos(),
+            turn_rate: 4.0,
+            aim_tolerance: 5f64.to_radians(),
+            spread: 2f64.to_radians(),
+        }
+    }
+
+    pub fn get_value(&self, q: Query) -> Value {
+        match q {
+            Query::Health => Value::Float(self.health as f64),
+            Query::Alive => Value::Bool(self.alive),
+            _ => Value::None,
+        }
+    }
+
+    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Health, Some(h)) if h.is_finite() => {
+                self.health = (h as f32).max(0.0);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        match command {
+            Command::Damage { amount, source } => {
+                if !(self.alive && amount.is_finite() && amount > 0.0) {
+                    return true;
+                }
+                self.health = (self.health - amount).max(0.0);
+                ctx.events.push(super::Event::Damaged {
+                    target: ctx.me,
+                    amount,
+                    source,
+                    health: self.health,
+                });
+                if self.health <= 0.0 {
+                    self.alive = false;
+                    self.target = None;
+                    self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
+                    ctx.events.push(super::Event::Died {
+                        victim: ctx.me,
+                        killer: source,
+                    });
+                    if let Some(r) = ctx.render.as_deref_mut() {
+                        r.play(Animation::Die, ctx.tick);
+                    }
+                } else if self.target.is_none() {
+                    // Being shot makes a soldier look for the shooter.
+                    self.target = source;
+                }
+                true
+            }
+            Command::Respawn => {
+                ctx.effects.push(Effect::Respawn { entity: ctx.me });
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// The nearest living player within range, inside the field of view and in line of sight.
+    fn find_target(
+        &self,
+        eye: DVec3,
+        look: DVec3,
+        ctx: &LogicContext<'_>,
+    ) -> Option<(EntityId, DVec3)> {
+        let mut best: Option<(f64, EntityId, DVec3)> = None;
+        for e in ctx.scene.iter() {
+            let Some(LogicSocket::Player(p)) = &e.logic else {
+                continue;
+            };
+            if !p.alive {
+                continue;
+            }
+            let Some(phys) = &e.physics else { continue };
+            let their_eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
+            let to = their_eye - eye;
+            let dist = to.length();
+            if dist > self.sight_range || dist < 1e-6 {
+                continue;
+            }
+            let seen_before = self.target == Some(e.id);
+            if !seen_before && (to / dist).dot(look) < self.fov_cos {
+                continue;
+            }
+            if !ctx.line_of_sight(eye, their_eye) {
+                continue;
+            }
+            if best.is_none_or(|(d, _, _)| dist < d) {
+                best = Some((dist, e.id, their_eye));
+            }
+        }
+        best.map(|(_, id, p)| (id, p))
+    }
+
+    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+        if !self.alive {
+            if self.respawn_at.is_some_and(|t| ctx.tick >= t) {
+                ctx.effects.push(Effect::Respawn { entity: ctx.me });
+            }
+            if let Some(p) = ctx.physics.as_deref_mut() {
+                p.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
+            }
+            return;
+        }
+        let Some(phys) = ctx.physics.as_deref() else {
+            return;
+        };
+        let pos = phys.position();
+        let eye = pos + DVec3::new(0.0, 0.7, 0.0);
+        let look = phys.look_direction();
+        let yaw = phys.yaw;
+        let found = self.find_target(eye, look, ctx);
+        self.target = found.map(|f| f.0);
+        let dt = ctx.dt;
+        match found {
+            Some((_, aim_at)) => {
+                let to = aim_at - eye;
+                let desired_yaw = to.x.atan2(to.z);
+                let desired_pitch = (to.y / to.length()).asin();
+                let diff = wrap(desired_yaw - yaw);
+                let step = diff.clamp(-self.turn_rate * dt, self.turn_rate * dt);
+                let new_yaw = yaw + step;
+                let phys = ctx.physics.as_deref_mut().expect("checked above");
+                phys.set_angle(new_yaw, desired_pitch);
+                phys.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
+                if (diff - step).abs() <= self.aim_tolerance
+                    && let Some(weapon) = self.weapon
+                {
+                    // Spread: a random direction within the cone around the aim.
+                    let aim = phys.look_direction();
+                    let (u, v) = orthonormal(aim);
+                    let a = ctx.rng.range(0.0, std::f64::consts::TAU);
+                    let r = self.spread * ctx.rng.f64().sqrt();
+                    let dir = (aim + (u * a.cos() + v * a.sin()) * r.tan()).normalize();
+                    ctx.effects.push(Effect::Fire {
+                        weapon,
+                        shooter: ctx.me,
+                        origin: eye,
+                        direction: dir,
+                    });
+                }
+                if let Some(r) = ctx.render.as_deref_mut() {
+                    r.play(Animation::Fire, ctx.tick);
+                }
+            }
+            None if !self.waypoints.is_empty() => {
+                let goal = self.waypoints[self.next_waypoint % self.waypoints.len()];
+                let to = DVec3::new(goal.x - pos.x, 0.0, goal.z - pos.z);
+                if to.length() < 0.5 {
+                    self.next_waypoint = (self.next_waypoint + 1) % self.waypoints.len();
+                }
+                let dir = to.normalize_or_zero();
+                let phys = ctx.physics.as_deref_mut().expect("checked above");
+                if dir != DVec3::ZERO {
+                    let desired_yaw = dir.x.atan2(dir.z);
+                    let diff = wrap(desired_yaw - yaw);
+                    phys.set_angle(
+                        yaw + diff.clamp(-self.turn_rate * dt, self.turn_rate * dt),
+                        0.0,
+                    );
+                }
+                phys.action(PhysicsCommand::SetHorizontalVelocity(dir * self.walk_speed));
+                if let Some(r) = ctx.render.as_deref_mut() {
+                    r.play(Animation::Walk, ctx.tick);
+                }
+            }
+            None => {
+                if let Some(p) = ctx.physics.as_deref_mut() {
+                    p.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
+                }
+            }
+        }
+    }
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if t <= -std::f64::consts::PI {
+        t + std::f64::consts::TAU
+    } else {
+        t
+    }
+}
+
+fn orthonormal(n: DVec3) -> (DVec3, DVec3) {
+    let helper = if n.y.abs() < 0.9 { DVec3::Y } else { DVec3::X };
+    let u = n.cross(helper).normalize();
+    (u, n.cross(u))
+}

@@ -1,0 +1,17 @@
+//! Trigger logic: who is inside the volume (kept by the physics module), and what entering it does
+//! (call an elevator to a floor).
+
+use engine_protocol::EntityId;
+use serde::{Deserialize, Serialize};
+
+use super::Command;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TriggerLogic {
+    /// Entity to command when something enters.
+    pub target: Option<EntityId>,
+    /// Command sent to `target` on entry.
+    pub on_enter: Option<Command>,
+    /// Entities inside, ascending.
+    pub inside: Vec<EntityId>,
+}

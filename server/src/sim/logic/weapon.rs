@@ -1,0 +1,79 @@
+//! Weapon logic: ammunition, rate of fire and what a shot is (hitscan or a projectile). The shot
+//! itself is resolved by the world (`World::fire`), which can see every entity.
+
+use engine_protocol::EntityId;
+use serde::{Deserialize, Serialize};
+
+use super::{Query, Value};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum WeaponKind {
+    /// Instant shot: the nearest hit over the world and every entity volume.
+    Hitscan { damage: f32, range: f64 },
+    /// Spawns a projectile that deals `damage` within `radius` where it hits.
+    Launcher {
+        speed: f64,
+        damage: f32,
+        radius: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WeaponLogic {
+    pub kind: WeaponKind,
+    pub ammo: u32,
+    pub max_ammo: u32,
+    pub cooldown_ticks: u64,
+    pub next_fire_tick: u64,
+    pub owner: Option<EntityId>,
+}
+
+impl WeaponLogic {
+    pub fn new(kind: WeaponKind, ammo: u32, cooldown_ticks: u64) -> Self {
+        Self {
+            kind,
+            ammo,
+            max_ammo: ammo,
+            cooldown_ticks,
+            next_fire_tick: 0,
+            owner: None,
+        }
+    }
+
+    pub fn get_value(&self, q: Query) -> Value {
+        match q {
+            Query::Ammo => Value::Int(self.ammo as i64),
+            Query::Damage => Value::Float(match self.kind {
+                WeaponKind::Hitscan { damage, .. } | WeaponKind::Launcher { damage, .. } => {
+                    damage as f64
+                }
+            }),
+            _ => Value::None,
+        }
+    }
+
+    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Ammo, Some(a)) if a >= 0.0 && a.is_finite() => {
+                self.ammo = (a as u32).min(self.max_ammo);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Takes one round if the weapon can fire on `tick`.
+    pub fn try_fire(&mut self, tick: u64) -> bool {
+        if self.ammo == 0 || tick < self.next_fire_tick {
+            return false;
+        }
+        self.ammo -= 1;
+        self.next_fire_tick = tick + self.cooldown_ticks;
+        true
+    }
+
+    pub fn refill(&mut self) {
+        self.ammo = self.max_ammo;
+        self.next_fire_tick = 0;
+    }
+}

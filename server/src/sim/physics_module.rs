@@ -1,0 +1,375 @@
+//! The physics module: updates every physics socket once per tick. Movers first (carrying and
+//! pushing characters; a squeezed rider stops the mover and takes crush damage), then characters
+//! (collide-and-slide against the world, the movers and nearby characters found through the
+//! broadphase), projectiles (swept, so they cannot tunnel; an impact explodes them), attached
+//! points (children follow their parent), and trigger volumes (enter / exit events).
+
+use engine_protocol::EntityId;
+use glam::DVec3;
+
+use super::World;
+use crate::sim::events::Event;
+use crate::sim::logic::{Effect, LogicSocket};
+use crate::sim::physics::character::move_character;
+use crate::sim::physics::movers::{MovableBody, push_mover};
+use crate::sim::physics::scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
+use crate::sim::physics_socket::Body;
+use crate::sim::scene::EntityType;
+
+impl World {
+    pub(super) fn physics_update(&mut self, effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
+        let dt = self.config.dt();
+        let ids = self.state.scene.ids();
+        let is_body = |t: EntityType| matches!(t, EntityType::Player | EntityType::Soldier);
+
+        // Movers.
+        let mover_ids: Vec<EntityId> = ids
+            .iter()
+            .copied()
+            .filter(|&id| {
+                matches!(
+                    self.state
+                        .scene
+                        .get(id)
+                        .and_then(|e| e.physics.as_ref())
+                        .map(|p| &p.body),
+                    Some(Body::Mover { .. })
+                )
+            })
+            .collect();
+        let character_ids: Vec<EntityId> = ids
+            .iter()
+            .copied()
+            .filter(|&id| {
+                self.state.scene.get(id).is_some_and(|e| {
+                    is_body(e.kind)
+                        && matches!(
+                            e.physics.as_ref().map(|p| &p.body),
+                            Some(Body::Character { .. })
+                        )
+                })
+            })
+            .collect();
+        let mut shapes: Vec<MoverShape> = mover_ids
+            .iter()
+            .filter_map(|&id| {
+                match self
+                    .state
+                    .scene
+                    .get(id)
+                    .and_then(|e| e.physics.as_ref())
+                    .map(|p| &p.body)
+                {
+                    Some(Body::Mover { shape }) => Some(shape.clone()),
+                    _ => None,
+                }
+            })
+            .collect();
+        for m in 0..shapes.len() {
+            let disp = shapes[m].velocity * dt;
+            if disp == DVec3::ZERO || !disp.is_finite() {
+                continue;
+            }
+            let mut bodies: Vec<MovableBody> = character_ids
+                .iter()
+                .filter_map(|&id| {
+                    match self
+                        .state
+                        .scene
+                        .get(id)
+                        .and_then(|e| e.physics.as_ref())
+                        .map(|p| &p.body)
+                    {
+                        Some(Body::Character { config, state }) => Some(MovableBody {
+                            id: id.index,
+                            radii: config.radii,
+                            state: *state,
+                        }),
+                        _ => None,
+                    }
+                })
+                .collect();
+            let step = push_mover(
+                &self.octree,
+                &mut shapes,
+                m,
+                disp,
+                &mut bodies,
+                1e-3,
+                &mut self.scratch,
+            );
+            for b in &bodies {
+                if let Some(id) = character_ids.iter().find(|c| c.index == b.id)
+                    && let Some(Body::Character { state, .. }) = self
+                        .state
+                        .scene
+                        .get_mut(*id)
+                        .and_then(|e| e.physics.as_mut())
+                        .map(|p| &mut p.body)
+                {
+                    state.position = b.state.position;
+                }
+            }
+            let mover = mover_ids[m];
+            for crushed in step.crushed {
+                if let Some(&rider) = character_ids.iter().find(|c| c.index == crushed) {
+                    events.push(Event::Crushed { mover, rider });
+                    let per_s = match self.state.scene.get(mover).and_then(|e| e.logic.as_ref()) {
+                        Some(LogicSocket::Elevator(l)) => l.crush_damage_per_s,
+                        _ => 0.0,
+                    };
+                    effects.push(Effect::Damage {
+                        target: rider,
+                        amount: per_s * dt as f32,
+                        source: Some(mover),
+                    });
+                }
+            }
+        }
+        for (id, shape) in mover_ids.iter().zip(&shapes) {
+            if let Some(Body::Mover { shape: s }) = self
+                .state
+                .scene
+                .get_mut(*id)
+                .and_then(|e| e.physics.as_mut())
+                .map(|p| &mut p.body)
+            {
+                s.offset = shape.offset;
+            }
+        }
+
+        // Characters, against the world, the movers and living neighbours.
+        let spheres: Vec<(DVec3, f64)> = character_ids
+            .iter()
+            .map(|&id| {
+                match self
+                    .state
+                    .scene
+                    .get(id)
+                    .and_then(|e| e.physics.as_ref())
+                    .map(|p| &p.body)
+                {
+                    Some(Body::Character { config, state }) => (
+                        state.position,
+                        config.radii.max_element() + state.velocity.length() * dt,
+                    ),
+                    _ => (DVec3::splat(f64::NAN), 0.0),
+                }
+            })
+            .collect();
+        self.broadphase.build(&spheres, 2.0);
+        let mut neighbours = Vec::new();
+        let mut obstacles = Vec::new();
+        for (i, &id) in character_ids.iter().enumerate() {
+            let (centre, reach) = spheres[i];
+            self.broadphase
+                .query_sphere(centre, reach * 2.0, &mut neighbours);
+            obstacles.clear();
+            for &j in &neighbours {
+                let other = character_ids[j as usize];
+                if other == id || !self.is_alive(other) {
+                    continue;
+                }
+                if let Some(Body::Character { config, state }) = self
+                    .state
+                    .scene
+                    .get(other)
+                    .and_then(|e| e.physics.as_ref())
+                    .map(|p| &p.body)
+                {
+                    obstacles.push(BodyObstacle {
+                        id: other.index,
+                        shape: BodyShape::Ellipsoid {
+                            radii: config.radii,
+                        },
+                        centre: state.position,
+                    });
+                }
+            }
+            let gravity = self.config.gravity;
+            let Some(e) = self.state.scene.get_mut(id) else {
+                continue;
+            };
+            let Some(Body::Character { config, state }) = e.physics.as_mut().map(|p| &mut p.body)
+            else {
+                continue;
+            };
+            let scene = CollisionScene {
+                world: &self.octree,
+                movers: &shapes,
+                bodies: &obstacles,
+                ignore_body: Some(id.index),
+                ignore_mover: None,
+            };
+            if move_character(&scene, config, state, dt, gravity, &mut self.scratch).is_err() {
+                // A body whose state went non-finite is put back at rest where it was last valid.
+                state.velocity = DVec3::ZERO;
+            }
+        }
+
+        // Projectiles.
+        let living: Vec<BodyObstacle> = character_ids
+            .iter()
+            .filter(|&&id| self.is_alive(id))
+            .filter_map(|&id| {
+                match self
+                    .state
+                    .scene
+                    .get(id)
+                    .and_then(|e| e.physics.as_ref())
+                    .map(|p| &p.body)
+                {
+                    Some(Body::Character { config, state }) => Some(BodyObstacle {
+                        id: id.index,
+                        shape: BodyShape::Ellipsoid {
+                            radii: config.radii,
+                        },
+                        centre: state.position,
+                    }),
+                    _ => None,
+                }
+            })
+            .collect();
+        for &id in &ids {
+            let Some(e) = self.state.scene.get(id) else {
+                continue;
+            };
+            let (
+                Some(Body::Projectile {
+                    radius,
+                    position,
+                    velocity,
+                }),
+                Some(LogicSocket::Projectile(p)),
+            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
+            else {
+                continue;
+            };
+            let (radius, position, velocity) = (*radius, *position, *velocity);
+            let owner = p.owner.map(|o| o.index);
+            let scene = CollisionScene {
+                world: &self.octree,
+                movers: &shapes,
+                bodies: &living,
+                ignore_body: owner,
+                ignore_mover: None,
+            };
+            let disp = velocity * dt;
+            let hit = scene.sweep(position, DVec3::splat(radius), disp, &mut self.scratch);
+            let new_pos = match hit {
+                Some(c) => position + disp * c.hit.t,
+                None => position + disp,
+            };
+            if let Some(Body::Projectile { position, .. }) = self
+                .state
+                .scene
+                .get_mut(id)
+                .and_then(|e| e.physics.as_mut())
+                .map(|p| &mut p.body)
+            {
+                *position = new_pos;
+            }
+            if hit.is_some() {
+                // Explode at the projectile's centre on contact, just off the surface, so the
+                // surface it hit does not shield what is in front of it.
+                effects.push(Effect::Explode {
+                    projectile: id,
+                    point: new_pos,
+                });
+            }
+        }
+
+        // Attached points follow their parent.
+        for &id in &ids {
+            let Some(e) = self.state.scene.get(id) else {
+                continue;
+            };
+            let (Some(parent), Some(Body::Attached { offset, .. })) =
+                (e.parent, e.physics.as_ref().map(|p| &p.body))
+            else {
+                continue;
+            };
+            let offset = *offset;
+            let Some(pp) = self
+                .state
+                .scene
+                .get(parent)
+                .and_then(|p| p.physics.as_ref())
+            else {
+                continue;
+            };
+            let (fwd, right) = pp.heading_axes();
+            let at = pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z;
+            if let Some(p) = self
+                .state
+                .scene
+                .get_mut(id)
+                .and_then(|e| e.physics.as_mut())
+            {
+                p.set_position(at);
+            }
+        }
+
+        // Trigger volumes: who is inside (ellipsoid box overlaps the volume), enter / exit.
+        let occupants: Vec<(EntityId, DVec3, DVec3)> = character_ids
+            .iter()
+            .filter(|&&id| self.is_alive(id))
+            .filter_map(|&id| {
+                match self
+                    .state
+                    .scene
+                    .get(id)
+                    .and_then(|e| e.physics.as_ref())
+                    .map(|p| &p.body)
+                {
+                    Some(Body::Character { config, state }) => {
+                        Some((id, state.position, config.radii))
+                    }
+                    _ => None,
+                }
+            })
+            .collect();
+        for &id in &ids {
+            let Some(e) = self.state.scene.get_mut(id) else {
+                continue;
+            };
+            let (
+                Some(Body::Trigger {
+                    centre,
+                    half_extents,
+                }),
+                Some(LogicSocket::Trigger(t)),
+            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_mut())
+            else {
+                continue;
+            };
+            let inside: Vec<EntityId> = occupants
+                .iter()
+                .filter(|(_, c, r)| {
+                    ((*c - *centre).abs() - (*half_extents + *r)).max_element() <= 0.0
+                })
+                .map(|o| o.0)
+                .collect();
+            for &who in &inside {
+                if !t.inside.contains(&who) {
+                    events.push(Event::TriggerEnter {
+                        trigger: id,
+                        entity: who,
+                    });
+                    if let (Some(target), Some(command)) = (t.target, t.on_enter) {
+                        effects.push(Effect::Command { target, command });
+                    }
+                }
+            }
+            for &who in &t.inside {
+                if !inside.contains(&who) {
+                    events.push(Event::TriggerExit {
+                        trigger: id,
+                        entity: who,
+                    });
+                }
+            }
+            t.inside = inside;
+        }
+    }
+}

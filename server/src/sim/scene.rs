@@ -1,0 +1,183 @@
+//! The scene database: entities with generational ids, a name, a type, an optional parent and up
+//! to three sockets (render, physics, logic).
+//!
+//! Owns `Scene` and `Entity`. Slots are reused last-freed-first and iteration is in slot order, so
+//! the same sequence of spawns and despawns always gives the same ids and the same update order.
+//! A stale id (its slot reused) never reaches the new entity.
+
+use engine_protocol::EntityId;
+use serde::{Deserialize, Serialize};
+
+use super::logic::LogicSocket;
+use super::physics_socket::PhysicsSocket;
+use super::render_socket::RenderSocket;
+
+/// What an entity is, for queries and replication.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum EntityType {
+    Player,
+    Soldier,
+    Elevator,
+    Weapon,
+    Projectile,
+    GameRule,
+    Trigger,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entity {
+    pub id: EntityId,
+    pub name: String,
+    pub kind: EntityType,
+    /// Children move with their parent (a weapon in a soldier's hands).
+    pub parent: Option<EntityId>,
+    pub render: Option<RenderSocket>,
+    pub physics: Option<PhysicsSocket>,
+    pub logic: Option<LogicSocket>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Slot {
+    generation: u32,
+    entity: Option<Entity>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    slots: Vec<Slot>,
+    free: Vec<u32>,
+}
+
+impl Scene {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds an entity built by `make` from its new id; returns the id.
+    pub fn spawn(&mut self, make: impl FnOnce(EntityId) -> Entity) -> EntityId {
+        let index = match self.free.pop() {
+            Some(i) => i,
+            None => {
+                self.slots.push(Slot::default());
+                (self.slots.len() - 1) as u32
+            }
+        };
+        let slot = &mut self.slots[index as usize];
+        let id = EntityId::new(index, slot.generation);
+        let mut e = make(id);
+        e.id = id;
+        slot.entity = Some(e);
+        id
+    }
+
+    /// Removes the entity and its children (recursively). Returns the removed ids, parents first.
+    pub fn despawn(&mut self, id: EntityId) -> Vec<EntityId> {
+        let mut removed = Vec::new();
+        if self.get(id).is_none() {
+            return removed;
+        }
+        let mut queue = vec![id];
+        while let Some(next) = queue.pop() {
+            queue.extend(self.children_of(next));
+            let slot = &mut self.slots[next.index as usize];
+            if slot.entity.take().is_some() {
+                slot.generation = slot.generation.wrapping_add(1);
+                self.free.push(next.index);
+                removed.push(next);
+            }
+        }
+        removed
+    }
+
+    pub fn get(&self, id: EntityId) -> Option<&Entity> {
+        let slot = self.slots.get(id.index as usize)?;
+        (slot.generation == id.generation).then_some(())?;
+        slot.entity.as_ref()
+    }
+
+    pub fn get_mut(&mut self, id: EntityId) -> Option<&mut Entity> {
+        let slot = self.slots.get_mut(id.index as usize)?;
+        (slot.generation == id.generation).then_some(())?;
+        slot.entity.as_mut()
+    }
+
+    pub fn contains(&self, id: EntityId) -> bool {
+        self.get(id).is_some()
+    }
+
+    /// Live entities in slot order.
+    pub fn iter(&self) -> impl Iterator<Item = &Entity> {
+        self.slots.iter().filter_map(|s| s.entity.as_ref())
+    }
+
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut Entity> {
+        self.slots.iter_mut().filter_map(|s| s.entity.as_mut())
+    }
+
+    /// Ids of live entities in slot order (a snapshot, so the scene can be mutated while walking).
+    pub fn ids(&self) -> Vec<EntityId> {
+        self.iter().map(|e| e.id).collect()
+    }
+
+    pub fn children_of(&self, parent: EntityId) -> Vec<EntityId> {
+        self.iter()
+            .filter(|e| e.parent == Some(parent))
+            .map(|e| e.id)
+            .collect()
+    }
+
+    pub fn find_by_name(&self, name: &str) -> Option<EntityId> {
+        self.iter().find(|e| e.name == name).map(|e| e.id)
+    }
+
+    pub fn len(&self) -> usize {
+        self.iter().count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bare(kind: EntityType) -> impl FnOnce(EntityId) -> Entity {
+        move |id| Entity {
+            id,
+            name: format!("{kind:?}"),
+            kind,
+            parent: None,
+            render: None,
+            physics: None,
+            logic: None,
+        }
+    }
+
+    #[test]
+    fn stale_ids_do_not_reach_reused_slots() {
+        let mut s = Scene::new();
+        let a = s.spawn(bare(EntityType::Player));
+        assert_eq!(s.despawn(a), vec![a]);
+        let b = s.spawn(bare(EntityType::Soldier));
+        assert_eq!(a.index, b.index);
+        assert_ne!(a, b);
+        assert!(s.get(a).is_none());
+        assert_eq!(s.get(b).unwrap().kind, EntityType::Soldier);
+    }
+
+    #[test]
+    fn despawning_a_parent_removes_its_children() {
+        let mut s = Scene::new();
+        let p = s.spawn(bare(EntityType::Soldier));
+        let w = s.spawn(|id| Entity {
+            parent: Some(p),
+            ..bare(EntityType::Weapon)(id)
+        });
+        let other = s.spawn(bare(EntityType::Player));
+        let removed = s.despawn(p);
+        assert_eq!(removed, vec![p, w]);
+        assert_eq!(s.ids(), vec![other]);
+    }
+}

@@ -1,0 +1,765 @@
+//! Scenario tests of the entities the default map brings to life: players, the elevator (with a
+//! blocked rider), soldiers (line of sight through the physics octree), weapons (hitscan and
+//! projectiles), the game rule and trigger volumes. Each asserts outcomes: positions, health,
+//! events.
+
+use engine_protocol::EntityId;
+use engine_server::sim::events::Event;
+use engine_server::sim::logic::{Command, ElevatorState, LogicSocket, Query, Value, WeaponKind};
+use engine_server::sim::physics_socket::{Body, PhysicsCommand};
+use engine_server::sim::world::{Input, World, WorldConfig};
+use glam::DVec3;
+
+struct Game {
+    world: World,
+    events: Vec<Event>,
+}
+
+impl Game {
+    fn new(config: WorldConfig) -> Self {
+        let world = World::new(engine_content::default_map_ref(), config).expect("arena loads");
+        Self {
+            world,
+            events: Vec::new(),
+        }
+    }
+
+    fn without_soldiers() -> Self {
+        Self::new(WorldConfig {
+            soldiers: false,
+            ..WorldConfig::default()
+        })
+    }
+
+    fn step(&mut self, inputs: &[Input]) -> Vec<Event> {
+        let tick = self.world.tick() + 1;
+        let e = self.world.step(tick, inputs);
+        self.events.extend(e.iter().cloned());
+        e
+    }
+
+    fn run(&mut self, ticks: usize, mut inputs: impl FnMut(u64) -> Vec<Input>) {
+        for _ in 0..ticks {
+            let i = inputs(self.world.tick());
+            self.step(&i);
+        }
+    }
+
+    /// Puts the entity's feet at `feet` facing `yaw`.
+    fn place(&mut self, id: EntityId, feet: DVec3, yaw: f64) {
+        let p = self
+            .world
+            .scene_mut()
+            .get_mut(id)
+            .unwrap()
+            .physics
+            .as_mut()
+            .unwrap();
+        p.action(PhysicsCommand::Teleport(
+            feet + DVec3::new(0.0, 0.9 * 1.001 + 1e-3, 0.0),
+        ));
+        p.set_angle(yaw, 0.0);
+    }
+
+    fn position(&self, id: EntityId) -> DVec3 {
+        self.world
+            .scene()
+            .get(id)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .position()
+    }
+
+    fn value(&self, id: EntityId, q: Query) -> Value {
+        self.world
+            .scene()
+            .get(id)
+            .unwrap()
+            .logic
+            .as_ref()
+            .unwrap()
+            .get_value(q, 0)
+    }
+
+    fn health(&self, id: EntityId) -> f64 {
+        self.value(id, Query::Health).as_f64().unwrap()
+    }
+
+    fn weapon_of(&self, id: EntityId) -> EntityId {
+        match self.world.scene().get(id).unwrap().logic.as_ref().unwrap() {
+            LogicSocket::Player(p) => p.weapon.unwrap(),
+            LogicSocket::Soldier(s) => s.weapon.unwrap(),
+            _ => panic!("no weapon"),
+        }
+    }
+
+    fn named(&self, name: &str) -> EntityId {
+        self.world
+            .scene()
+            .find_by_name(name)
+            .unwrap_or_else(|| panic!("no entity {name}"))
+    }
+}
+
+fn input(client: u32, entity: EntityId, command: Command) -> Input {
+    Input {
+        client,
+        entity,
+        command,
+    }
+}
+
+#[test]
+fn player_walks_at_walk_speed_jumps_and_lands() {
+    let mut g = Game::without_soldiers();
+    let p = g.world.add_player(0);
+    g.place(p, DVec3::new(22.0, 0.0, -10.0), 0.0);
+    g.run(30, |_| vec![]);
+    let start = g.position(p);
+    g.run(120, |_| {
+        vec![
+            input(
+                0,
+                p,
+                Command::Look {
+                    yaw: 0.0,
+                    pitch: 0.0,
+                },
+            ),
+            input(
+                0,
+                p,
+                Command::Move {
+                    forward: 1.0,
+                    strafe: 0.0,
+                    run: false,
+                },
+            ),
+        ]
+    });
+    let v = g
+        .world
+        .scene()
+        .get(p)
+        .unwrap()
+        .physics
+        .as_ref()
+        .unwrap()
+        .velocity();
+    assert!(
+        (v.z - 5.0).abs() < 0.05 && v.x.abs() < 1e-9,
+        "walk speed reached: {v:?}"
+    );
+    let walked = g.position(p) - start;
+    assert!(walked.z > 8.0 && walked.z < 10.0, "{walked:?}");
+    assert!((g.position(p).y - start.y).abs() < 1e-6, "flat ground");
+    // Jump: rises about v²/2g = 1.27 m, then lands on the same floor.
+    let ground = g.position(p).y;
+    g.step(&[input(0, p, Command::Jump)]);
+    let mut peak = ground;
+    for _ in 0..90 {
+        g.step(&[]);
+        peak = peak.max(g.position(p).y);
+    }
+    assert!(
+        (peak - ground - 25.0 / (2.0 * 9.81)).abs() < 0.05,
+        "jump height {}",
+        peak - ground
+    );
+    assert!((g.position(p).y - ground).abs() < 1e-6, "landed");
+}
+
+#[test]
+fn look_angles_are_clamped_and_malformed_commands_counted() {
+    let mut g = Game::without_soldiers();
+    let p = g.world.add_player(0);
+    let q = g.world.add_player(1);
+    g.step(&[input(
+        0,
+        p,
+        Command::Look {
+            yaw: 0.5,
+            pitch: 3.0,
+        },
+    )]);
+    let phys = g.world.scene().get(p).unwrap().physics.as_ref().unwrap();
+    assert!((phys.pitch - 89f64.to_radians()).abs() < 1e-9);
+    let before = g.position(p);
+    let events = g.step(&[
+        input(
+            0,
+            p,
+            Command::Look {
+                yaw: f32::NAN,
+                pitch: 0.0,
+            },
+        ),
+        input(
+            0,
+            p,
+            Command::Move {
+                forward: 1e9,
+                strafe: f32::NEG_INFINITY,
+                run: true,
+            },
+        ),
+        input(
+            0,
+            p,
+            Command::Move {
+                forward: 1e9,
+                strafe: -1e9,
+                run: true,
+            },
+        ),
+        input(0, q, Command::Fire),
+        input(
+            0,
+            p,
+            Command::Damage {
+                amount: 1000.0,
+                source: None,
+            },
+        ),
+    ]);
+    let s = g.world.stats();
+    assert_eq!(s.rejected_non_finite, 2);
+    assert_eq!(s.commands_clamped, 1);
+    assert_eq!(s.rejected_not_owner, 1);
+    assert_eq!(s.rejected_unsupported, 1);
+    assert_eq!(
+        events
+            .iter()
+            .filter(|e| matches!(e, Event::CommandRejected { .. }))
+            .count(),
+        4
+    );
+    assert_eq!(g.health(p), 100.0, "a client cannot deal damage by command");
+    // The clamped move is a normal full-speed run, not a launch.
+    g.run(60, |_| {
+        vec![input(
+            0,
+            p,
+            Command::Move {
+                forward: 1e9,
+                strafe: -1e9,
+                run: true,
+            },
+        )]
+    });
+    let v = g
+        .world
+        .scene()
+        .get(p)
+        .unwrap()
+        .physics
+        .as_ref()
+        .unwrap()
+        .velocity();
+    // Run speed 8 m/s; turning while accelerating may add a hair on top, never a launch.
+    assert!(v.length() <= 8.0 * 1.01, "{v:?}");
+    assert!(g.position(p).is_finite() && g.position(p) != before);
+}
+
+#[test]
+fn hitscan_hits_exactly_the_nearest_entity_and_walls_stop_it() {
+    let mut g = Game::without_soldiers();
+    let shooter = g.world.add_player(0);
+    let near = g.world.add_player(1);
+    let far = g.world.add_player(2);
+    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
+    g.place(near, DVec3::new(15.0, 0.0, -10.0), 0.0);
+    g.place(far, DVec3::new(15.0, 0.0, -5.0), 0.0);
+    g.run(10, |_| vec![]);
+    let events = g.step(&[input(0, shooter, Command::Fire)]);
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, Event::Hit { target: Some(t), .. } if *t == near)),
+        "{events:?}"
+    );
+    assert_eq!(g.health(near), 75.0);
+    assert_eq!(g.health(far), 100.0);
+    assert_eq!(g.value(g.weapon_of(shooter), Query::Ammo), Value::Int(49));
+    // Behind the 1 cm wall at x = 5 nobody is hit.
+    g.place(near, DVec3::new(2.0, 0.0, -5.0), 0.0);
+    g.place(far, DVec3::new(20.0, 0.0, 20.0), 0.0);
+    g.place(
+        shooter,
+        DVec3::new(8.0, 0.0, -5.0),
+        -std::f64::consts::FRAC_PI_2,
+    );
+    g.run(20, |_| vec![]);
+    let events = g.step(&[
+        input(
+            0,
+            shooter,
+            Command::Look {
+                yaw: -std::f64::consts::FRAC_PI_2 as f32,
+                pitch: 0.0,
+            },
+        ),
+        input(0, shooter, Command::Fire),
+    ]);
+    let hit = events
+        .iter()
+        .find_map(|e| match e {
+            Event::Hit { target, point, .. } => Some((*target, *point)),
+            _ => None,
+        })
+        .expect("fired");
+    assert_eq!(hit.0, None);
+    assert!(
+        (hit.1.unwrap().x - 5.01).abs() < 1e-6,
+        "stopped by the wall: {hit:?}"
+    );
+    assert_eq!(g.health(near), 75.0);
+}
+
+#[test]
+fn death_frag_and_respawn() {
+    let mut g = Game::new(WorldConfig {
+        soldiers: false,
+        respawn_delay_s: 1.0,
+        ..WorldConfig::default()
+    });
+    let shooter = g.world.add_player(0);
+    let victim = g.world.add_player(1);
+    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
+    g.place(victim, DVec3::new(15.0, 0.0, -10.0), 0.0);
+    g.run(10, |_| vec![]);
+    for _ in 0..4 {
+        g.step(&[input(0, shooter, Command::Fire)]);
+        g.run(15, |_| vec![]);
+    }
+    assert_eq!(g.value(victim, Query::Alive), Value::Bool(false));
+    assert_eq!(g.value(shooter, Query::Frags), Value::Int(1));
+    assert!(
+        g.events
+            .iter()
+            .any(|e| matches!(e, Event::Died { victim: v, .. } if *v == victim))
+    );
+    g.run(70, |_| vec![]);
+    assert_eq!(g.value(victim, Query::Alive), Value::Bool(true));
+    assert_eq!(g.health(victim), 100.0);
+    let respawned = g.events.iter().find_map(|e| match e {
+        Event::Respawned { entity, position } if *entity == victim => Some(*position),
+        _ => None,
+    });
+    assert!(
+        respawned.is_some_and(|p| (p - DVec3::new(15.0, 0.9, -10.0)).length() > 1.0),
+        "moved to a spawn point"
+    );
+}
+
+#[test]
+fn fast_projectile_does_not_pass_through_the_thin_slab_and_deals_radius_damage() {
+    let mut g = Game::without_soldiers();
+    let shooter = g.world.add_player(0);
+    let victim = g.world.add_player(1);
+    g.world.set_weapon(
+        shooter,
+        WeaponKind::Launcher {
+            speed: 400.0,
+            damage: 80.0,
+            radius: 3.0,
+        },
+        10,
+        0.5,
+    );
+    // Shooter on the ground beside the slab, looking straight up under it: the rocket hits the
+    // slab's underside at y = 2.99 despite moving 6.7 m per tick.
+    g.place(shooter, DVec3::new(4.0, 0.0, -20.0), 0.0);
+    g.place(victim, DVec3::new(4.0, 0.0, -21.0), 0.0);
+    g.run(10, |_| vec![]);
+    g.step(&[
+        input(
+            0,
+            shooter,
+            Command::Look {
+                yaw: 0.0,
+                pitch: 1.55,
+            },
+        ),
+        input(0, shooter, Command::Fire),
+    ]);
+    g.run(30, |_| vec![]);
+    let boom = g
+        .events
+        .iter()
+        .find_map(|e| match e {
+            Event::Exploded { point, .. } => Some(*point),
+            _ => None,
+        })
+        .expect("exploded");
+    assert!(
+        (boom.y - (2.99 - 0.1)).abs() < 1e-3,
+        "hit the slab underside (centre one radius below): {boom:?}"
+    );
+    let d = (g.position(victim) - boom).length();
+    assert!(d < 3.0);
+    assert!(
+        g.health(victim) < 100.0 && g.health(victim) > 100.0 - 80.0,
+        "radius damage with fall-off: {}",
+        g.health(victim)
+    );
+    assert!(
+        g.world
+            .scene()
+            .iter()
+            .all(|e| !matches!(e.logic, Some(LogicSocket::Projectile(_)))),
+        "projectile removed"
+    );
+}
+
+#[test]
+fn soldier_behind_a_wall_never_fires_and_with_line_of_sight_it_does() {
+    let mut g = Game::new(WorldConfig::default());
+    let soldier = g.named("soldier_0");
+    let player = g.world.add_player(0);
+    if let Some(LogicSocket::Soldier(s)) =
+        g.world.scene_mut().get_mut(soldier).unwrap().logic.as_mut()
+    {
+        s.waypoints.clear();
+    }
+    for other in ["soldier_1", "soldier_2", "soldier_3"] {
+        let id = g.named(other);
+        g.world.scene_mut().despawn(id);
+    }
+    // The 1 cm wall at x = 5 (z ∈ [−10, 0]) stands between them.
+    g.place(
+        soldier,
+        DVec3::new(8.0, 0.0, -5.0),
+        -std::f64::consts::FRAC_PI_2,
+    );
+    g.place(
+        player,
+        DVec3::new(2.0, 0.0, -5.0),
+        std::f64::consts::FRAC_PI_2,
+    );
+    g.run(300, |_| vec![]);
+    assert!(
+        !g.events
+            .iter()
+            .any(|e| matches!(e, Event::Fired { shooter, .. } if *shooter == soldier)),
+        "fired through a wall"
+    );
+    assert_eq!(g.health(player), 100.0);
+    // Clear line of sight past the end of the wall.
+    g.place(
+        soldier,
+        DVec3::new(8.0, 0.0, -13.0),
+        -std::f64::consts::FRAC_PI_2,
+    );
+    g.place(
+        player,
+        DVec3::new(2.0, 0.0, -13.0),
+        std::f64::consts::FRAC_PI_2,
+    );
+    g.events.clear();
+    g.run(120, |_| vec![]);
+    let shots = g
+        .events
+        .iter()
+        .filter(|e| matches!(e, Event::Fired { shooter, .. } if *shooter == soldier))
+        .count();
+    assert!(
+        (2..=4).contains(&shots),
+        "cooldown 0.6 s over 2 s: {shots} shots"
+    );
+    assert!(g.health(player) < 100.0, "hit");
+    // Shot back, it dies and later respawns at its spawn point.
+    g.world.set_weapon(
+        player,
+        WeaponKind::Hitscan {
+            damage: 100.0,
+            range: 100.0,
+        },
+        5,
+        0.1,
+    );
+    g.step(&[
+        input(
+            0,
+            player,
+            Command::Look {
+                yaw: std::f64::consts::FRAC_PI_2 as f32,
+                pitch: 0.0,
+            },
+        ),
+        input(0, player, Command::Fire),
+    ]);
+    assert_eq!(g.value(soldier, Query::Alive), Value::Bool(false));
+    g.run(300, |_| vec![]);
+    assert_eq!(g.value(soldier, Query::Alive), Value::Bool(true));
+}
+
+#[test]
+fn soldier_patrols_its_waypoints() {
+    let mut g = Game::new(WorldConfig::default());
+    let soldier = g.named("soldier_1");
+    let waypoints = match g
+        .world
+        .scene()
+        .get(soldier)
+        .unwrap()
+        .logic
+        .as_ref()
+        .unwrap()
+    {
+        LogicSocket::Soldier(s) => s.waypoints.clone(),
+        _ => unreachable!(),
+    };
+    assert!(waypoints.len() >= 2);
+    let mut visited = vec![false; waypoints.len()];
+    for _ in 0..60 * 60 {
+        g.step(&[]);
+        let p = g.position(soldier);
+        for (i, w) in waypoints.iter().enumerate() {
+            if DVec3::new(p.x - w.x, 0.0, p.z - w.z).length() < 0.6 {
+                visited[i] = true;
+            }
+        }
+    }
+    assert!(visited.iter().all(|v| *v), "visited {visited:?}");
+}
+
+fn elevator_state(g: &Game, e: EntityId) -> ElevatorState {
+    match g.value(e, Query::ElevatorState) {
+        Value::Elevator(s) => s,
+        v => panic!("{v:?}"),
+    }
+}
+
+#[test]
+fn elevator_cycle_carries_its_rider_up_and_closes_its_doors() {
+    let mut g = Game::without_soldiers();
+    let lift = g.named("elevator");
+    let rider = g.world.add_player(0);
+    g.place(rider, DVec3::new(27.0, 0.0, 21.0), 0.0);
+    g.run(30, |_| vec![]);
+    assert_eq!(g.value(lift, Query::ElevatorFloor), Value::Int(0));
+    g.step(&[input(0, rider, Command::Use)]);
+    assert_eq!(elevator_state(&g, lift), ElevatorState::Closing);
+    g.run(4 * 60, |_| vec![]);
+    assert_eq!(g.value(lift, Query::ElevatorFloor), Value::Int(1));
+    let top = g
+        .world
+        .scene()
+        .get(lift)
+        .unwrap()
+        .physics
+        .as_ref()
+        .unwrap()
+        .position()
+        .y;
+    assert!((top - 4.0).abs() < 1e-9, "arrived exactly: {top}");
+    assert!(
+        (g.position(rider).y - (4.0 + 0.9 * 1.001)).abs() < 2e-3,
+        "carried: {:?}",
+        g.position(rider)
+    );
+    // It waits, opens, and closes the doors after the timeout.
+    g.run(7 * 60, |_| vec![]);
+    assert_eq!(elevator_state(&g, lift), ElevatorState::Closed);
+    let states: Vec<ElevatorState> = g
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Elevator { state, .. } => Some(*state),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        states,
+        vec![
+            ElevatorState::Closing,
+            ElevatorState::Moving,
+            ElevatorState::Waiting,
+            ElevatorState::Open,
+            ElevatorState::Closed
+        ]
+    );
+}
+
+#[test]
+fn trigger_volume_calls_the_elevator_and_reports_enter_and_exit() {
+    let mut g = Game::without_soldiers();
+    let lift = g.named("elevator");
+    let trigger = g.named("trigger_elevator_1");
+    // Send the lift up first, then walk into the top floor's call trigger from the corridor.
+    g.world
+        .scene_mut()
+        .get_mut(lift)
+        .unwrap()
+        .physics
+        .as_mut()
+        .unwrap()
+        .set_position(DVec3::new(27.0, 0.0, 21.0));
+    let p = g.world.add_player(0);
+    g.place(p, DVec3::new(22.0, 4.0, 21.0), std::f64::consts::FRAC_PI_2);
+    g.run(20, |_| vec![]);
+    g.run(60, |_| {
+        vec![input(
+            0,
+            p,
+            Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: false,
+            },
+        )]
+    });
+    assert!(g.events.iter().any(|e| matches!(e, Event::TriggerEnter { trigger: t, entity } if *t == trigger && *entity == p)), "entered");
+    assert!(g.events.iter().any(|e| matches!(e, Event::Elevator { elevator, state: ElevatorState::Closing, .. } if *elevator == lift)), "called");
+    g.run(60, |_| {
+        vec![input(
+            0,
+            p,
+            Command::Move {
+                forward: -1.0,
+                strafe: 0.0,
+                run: false,
+            },
+        )]
+    });
+    assert!(g.events.iter().any(|e| matches!(e, Event::TriggerExit { trigger: t, entity } if *t == trigger && *entity == p)), "left");
+}
+
+#[test]
+fn a_blocked_elevator_crushes_instead_of_squeezing() {
+    let mut g = Game::without_soldiers();
+    let lift = g.named("elevator");
+    let rider = g.world.add_player(0);
+    let below = g.world.add_player(1);
+    // Lift parked at the top; one player waits under it in the shaft, the rider calls it down.
+    g.world
+        .scene_mut()
+        .get_mut(lift)
+        .unwrap()
+        .physics
+        .as_mut()
+        .unwrap()
+        .set_position(DVec3::new(27.0, 4.0, 21.0));
+    if let Some(LogicSocket::Elevator(l)) =
+        g.world.scene_mut().get_mut(lift).unwrap().logic.as_mut()
+    {
+        l.floor = 1;
+    }
+    g.place(rider, DVec3::new(27.0, 4.0, 21.0), 0.0);
+    g.place(below, DVec3::new(27.0, 0.0, 21.0), 0.0);
+    g.run(20, |_| vec![]);
+    g.step(&[input(0, rider, Command::Use)]);
+    let mut lowest = f64::INFINITY;
+    for _ in 0..3 * 60 {
+        g.step(&[]);
+        let bottom = g
+            .world
+            .scene()
+            .get(lift)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .position()
+            .y
+            - 0.2;
+        lowest = lowest.min(bottom);
+        if g.value(below, Query::Alive) == Value::Bool(true) {
+            let head = g.position(below).y + 0.9;
+            assert!(
+                bottom >= head - 1e-3,
+                "platform at {bottom} squeezed the player whose head is at {head}"
+            );
+        }
+    }
+    assert!(g.events.iter().any(
+        |e| matches!(e, Event::Crushed { mover, rider } if *mover == lift && *rider == below)
+    ));
+    assert!(g.health(below) < 100.0, "crush damage");
+    assert!(lowest > 1.7, "stopped above the player: {lowest}");
+}
+
+#[test]
+fn the_match_ends_at_the_frag_limit_and_restarts() {
+    let mut g = Game::new(WorldConfig {
+        soldiers: false,
+        frag_limit: 2,
+        respawn_delay_s: 0.5,
+        restart_delay_s: 1.0,
+        ..WorldConfig::default()
+    });
+    let shooter = g.world.add_player(0);
+    let victim = g.world.add_player(1);
+    g.world.set_weapon(
+        shooter,
+        WeaponKind::Hitscan {
+            damage: 200.0,
+            range: 100.0,
+        },
+        10,
+        0.1,
+    );
+    for _ in 0..2 {
+        g.run(40, |_| vec![]);
+        assert_eq!(g.value(victim, Query::Alive), Value::Bool(true));
+        g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
+        g.place(victim, DVec3::new(15.0, 0.0, -10.0), 0.0);
+        g.run(10, |_| vec![]);
+        g.step(&[
+            input(
+                0,
+                shooter,
+                Command::Look {
+                    yaw: 0.0,
+                    pitch: 0.0,
+                },
+            ),
+            input(0, shooter, Command::Fire),
+        ]);
+    }
+    g.run(2, |_| vec![]);
+    let over = g.events.iter().find_map(|e| match e {
+        Event::MatchOver { winner, frags } => Some((*winner, *frags)),
+        _ => None,
+    });
+    assert_eq!(over, Some((Some(shooter), 2)));
+    g.run(70, |_| vec![]);
+    assert!(g.events.iter().any(|e| matches!(e, Event::MatchRestarted)));
+    assert_eq!(g.value(shooter, Query::Frags), Value::Int(0));
+    let rule = g.world.rule().unwrap();
+    assert!(matches!(
+        g.value(rule, Query::MatchState),
+        Value::Match(engine_server::sim::logic::MatchState::Playing)
+    ));
+}
+
+#[test]
+fn weapon_child_follows_its_holder() {
+    let mut g = Game::without_soldiers();
+    let p = g.world.add_player(0);
+    g.place(p, DVec3::new(20.0, 0.0, -8.0), 0.0);
+    g.run(60, |_| {
+        vec![input(
+            0,
+            p,
+            Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: true,
+            },
+        )]
+    });
+    let w = g.weapon_of(p);
+    let wp = g.world.scene().get(w).unwrap().physics.as_ref().unwrap();
+    assert!(matches!(wp.body, Body::Attached { .. }));
+    assert!((wp.position() - g.position(p)).length() < 1.0);
+    assert_eq!(g.world.scene().get(w).unwrap().parent, Some(p));
+    g.world.remove_player(0);
+    assert!(
+        g.world.scene().get(w).is_none(),
+        "children leave with their parent"
+    );
+}
