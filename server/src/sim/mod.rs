@@ -4,6 +4,7 @@
 //! `scene` the entity database; `render_socket`, `physics_socket` and `logic` the three sockets;
 //! `physics` the collision library the physics module is built on.
 pub mod events;
+pub mod index;
 pub mod logic;
 pub mod physics;
 pub mod physics_socket;

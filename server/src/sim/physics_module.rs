@@ -98,14 +98,14 @@ impl World {
                 1e-3,
                 &mut self.scratch,
             );
-            for b in &bodies {
-                if let Some(id) = character_ids.iter().find(|c| c.index == b.id)
-                    && let Some(Body::Character { state, .. }) = self
-                        .state
-                        .scene
-                        .get_mut(*id)
-                        .and_then(|e| e.physics.as_mut())
-                        .map(|p| &mut p.body)
+            // `bodies` was built from `character_ids` in order, one for one.
+            for (id, b) in character_ids.iter().zip(&bodies) {
+                if let Some(Body::Character { state, .. }) = self
+                    .state
+                    .scene
+                    .get_mut(*id)
+                    .and_then(|e| e.physics.as_mut())
+                    .map(|p| &mut p.body)
                 {
                     state.position = b.state.position;
                 }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::events::{Event, RejectReason};
+use super::index::CharacterIndex;
 use super::logic::{
     Command, Effect, ElevatorLogic, GameRuleLogic, LogicContext, LogicSocket, PlayerLogic,
     ProjectileLogic, SoldierLogic, TriggerLogic, WeaponKind, WeaponLogic,
@@ -133,6 +134,8 @@ pub struct World {
     state: State,
     pub(super) scratch: QueryScratch,
     pub(super) broadphase: super::physics::broadphase::Broadphase,
+    characters: CharacterIndex,
+    near: Vec<EntityId>,
 }
 
 /// Height of the eyes above the ellipsoid centre.
@@ -190,6 +193,8 @@ impl World {
             },
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
+            characters: CharacterIndex::default(),
+            near: Vec::new(),
             config,
         };
         world.populate(map)?;
@@ -281,33 +286,13 @@ impl World {
                 }
                 EntityKind::SoldierSpawn { waypoints } if cfg.soldiers => {
                     let feet = v3(marker.transform.translation);
-                    let yaw = yaw_of(marker.transform.rotation);
-                    let wps = waypoints.iter().map(|w| v3(*w)).collect();
-                    let logic =
-                        SoldierLogic::new(feet, yaw, wps, cfg.ticks(cfg.respawn_delay_s * 2.0));
-                    let id = self.spawn_character(
-                        &marker.name,
-                        EntityType::Soldier,
-                        ModelId::Soldier,
+                    let id = self.add_soldier(
                         feet,
-                        yaw,
-                        LogicSocket::Soldier(logic),
+                        yaw_of(marker.transform.rotation),
+                        waypoints.iter().map(|w| v3(*w)).collect(),
                     );
-                    let weapon = self.spawn_weapon(
-                        id,
-                        WeaponKind::Hitscan {
-                            damage: 8.0,
-                            range: 60.0,
-                        },
-                        1_000_000,
-                        cfg.ticks(0.6),
-                    );
-                    if let Some(Entity {
-                        logic: Some(LogicSocket::Soldier(s)),
-                        ..
-                    }) = self.state.scene.get_mut(id)
-                    {
-                        s.weapon = Some(weapon);
+                    if let Some(e) = self.state.scene.get_mut(id) {
+                        e.name = marker.name.clone();
                     }
                 }
                 _ => {}
@@ -422,6 +407,42 @@ impl World {
         id
     }
 
+    /// Adds a soldier standing at `feet` facing `yaw` that patrols `waypoints` (feet positions),
+    /// with its hitscan rifle.
+    pub fn add_soldier(&mut self, feet: DVec3, yaw: f64, waypoints: Vec<DVec3>) -> EntityId {
+        let logic = SoldierLogic::new(
+            feet,
+            yaw,
+            waypoints,
+            self.config.ticks(self.config.respawn_delay_s * 2.0),
+        );
+        let id = self.spawn_character(
+            "soldier",
+            EntityType::Soldier,
+            ModelId::Soldier,
+            feet,
+            yaw,
+            LogicSocket::Soldier(logic),
+        );
+        let weapon = self.spawn_weapon(
+            id,
+            WeaponKind::Hitscan {
+                damage: 8.0,
+                range: 60.0,
+            },
+            1_000_000,
+            self.config.ticks(0.6),
+        );
+        if let Some(Entity {
+            logic: Some(LogicSocket::Soldier(s)),
+            ..
+        }) = self.state.scene.get_mut(id)
+        {
+            s.weapon = Some(weapon);
+        }
+        id
+    }
+
     /// Removes the client's player (and its weapon).
     pub fn remove_player(&mut self, client: ClientId) -> Vec<EntityId> {
         match self.state.controllers.remove(&client) {
@@ -485,6 +506,7 @@ impl World {
         self.state.tick = tick;
         let mut events = Vec::new();
         let mut effects = Vec::new();
+        self.characters.rebuild(&self.state.scene);
         for input in inputs {
             self.apply_input(input, &mut effects, &mut events);
         }
@@ -495,6 +517,7 @@ impl World {
         }
         self.apply_effects(&mut effects, &mut events);
         self.physics_update(&mut effects, &mut events);
+        self.characters.rebuild(&self.state.scene);
         self.apply_effects(&mut effects, &mut events);
         events
     }
@@ -589,6 +612,7 @@ impl World {
                 scene: &self.state.scene,
                 world: &self.octree,
                 rng: &mut self.state.rng,
+                characters: &mut self.characters,
                 effects,
                 events,
             };
@@ -768,7 +792,7 @@ impl World {
     /// Nearest hit of a ray over the static world and every living character except `ignore`:
     /// the entity hit (if an entity is nearest) and the hit point (if anything was hit).
     pub fn hitscan(
-        &self,
+        &mut self,
         ignore: EntityId,
         origin: DVec3,
         dir: DVec3,
@@ -777,20 +801,26 @@ impl World {
         let ray = Ray::new(origin, dir, range);
         let mut best_t = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
         let mut best = None;
-        for e in self.state.scene.iter() {
-            if e.id == ignore
-                || !matches!(e.kind, EntityType::Player | EntityType::Soldier)
-                || !self.is_alive(e.id)
-            {
+        let mut near = std::mem::take(&mut self.near);
+        self.characters
+            .along_ray(origin, dir, best_t.min(range), &mut near);
+        for &id in &near {
+            if id == ignore || !self.is_alive(id) {
                 continue;
             }
-            if let Some(t) = e.physics.as_ref().and_then(|p| p.cast_ray(&ray))
+            if let Some(t) = self
+                .state
+                .scene
+                .get(id)
+                .and_then(|e| e.physics.as_ref())
+                .and_then(|p| p.cast_ray(&ray))
                 && t < best_t
             {
                 best_t = t;
-                best = Some(e.id);
+                best = Some(id);
             }
         }
+        self.near = near;
         (best, best_t.is_finite().then(|| ray.at(best_t)))
     }
 
@@ -897,10 +927,12 @@ impl World {
         let (damage, radius) = (p.damage, p.radius);
         events.push(Event::Exploded { projectile, point });
         let mut victims = Vec::new();
-        for e in self.state.scene.iter() {
-            if !matches!(e.kind, EntityType::Player | EntityType::Soldier) {
+        let mut near = std::mem::take(&mut self.near);
+        self.characters.within(point, radius, &mut near);
+        for &id in &near {
+            let Some(e) = self.state.scene.get(id) else {
                 continue;
-            }
+            };
             let Some(phys) = &e.physics else { continue };
             let d = phys.position().distance(point);
             if d >= radius {
@@ -916,6 +948,7 @@ impl World {
                 victims.push((e.id, damage * (1.0 - (d / radius) as f32)));
             }
         }
+        self.near = near;
         for (target, amount) in victims {
             if amount > 0.0 {
                 effects.push(Effect::Damage {

@@ -21,6 +21,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::events::Event;
+use super::index::CharacterIndex;
 use super::physics::octree::PhysicsOctree;
 use super::physics_socket::PhysicsSocket;
 use super::render_socket::RenderSocket;
@@ -147,6 +148,8 @@ pub struct LogicContext<'a> {
     pub scene: &'a Scene,
     pub world: &'a PhysicsOctree,
     pub rng: &'a mut SimRng,
+    /// Where the characters are (as of the start of this phase).
+    pub characters: &'a mut CharacterIndex,
     pub effects: &'a mut Vec<Effect>,
     pub events: &'a mut Vec<Event>,
 }

@@ -120,40 +120,44 @@ impl SoldierLogic {
         }
     }
 
-    /// The nearest living player within range, inside the field of view and in line of sight.
+    /// The nearest living player within range, inside the field of view and in line of sight
+    /// (candidates come from the character index, nearest first; rays only until one is seen).
     fn find_target(
         &self,
         eye: DVec3,
         look: DVec3,
-        ctx: &LogicContext<'_>,
+        ctx: &mut LogicContext<'_>,
     ) -> Option<(EntityId, DVec3)> {
-        let mut best: Option<(f64, EntityId, DVec3)> = None;
-        for e in ctx.scene.iter() {
-            let Some(LogicSocket::Player(p)) = &e.logic else {
-                continue;
-            };
-            if !p.alive {
-                continue;
-            }
-            let Some(phys) = &e.physics else { continue };
-            let their_eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
-            let to = their_eye - eye;
-            let dist = to.length();
-            if dist > self.sight_range || dist < 1e-6 {
-                continue;
-            }
-            let seen_before = self.target == Some(e.id);
-            if !seen_before && (to / dist).dot(look) < self.fov_cos {
-                continue;
-            }
-            if !ctx.line_of_sight(eye, their_eye) {
-                continue;
-            }
-            if best.is_none_or(|(d, _, _)| dist < d) {
-                best = Some((dist, e.id, their_eye));
-            }
-        }
-        best.map(|(_, id, p)| (id, p))
+        let mut near = Vec::new();
+        ctx.characters.within(eye, self.sight_range, &mut near);
+        let mut candidates: Vec<(f64, EntityId, DVec3)> = near
+            .iter()
+            .filter_map(|&id| {
+                let e = ctx.scene.get(id)?;
+                let Some(LogicSocket::Player(p)) = &e.logic else {
+                    return None;
+                };
+                if !p.alive {
+                    return None;
+                }
+                let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
+                let to = their_eye - eye;
+                let dist = to.length();
+                if dist > self.sight_range || dist < 1e-6 {
+                    return None;
+                }
+                let seen_before = self.target == Some(id);
+                if !seen_before && (to / dist).dot(look) < self.fov_cos {
+                    return None;
+                }
+                Some((dist, id, their_eye))
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        candidates
+            .into_iter()
+            .find(|c| ctx.line_of_sight(eye, c.2))
+            .map(|(_, id, p)| (id, p))
     }
 
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
