@@ -1,65 +1,125 @@
 //! A spatial index of the characters (players and soldiers) for the logic: who is near a point,
-//! who can a ray reach. Rebuilt from the scene before each phase that asks, so gameplay queries
-//! cost what is near, not the number of entities.
+//! who can a ray reach. Characters live on the ground, so it is a 2D grid of columns over x/z
+//! (counting-sorted, rebuilt from the scene before each phase that asks); gameplay queries cost
+//! what is near, not the number of entities.
 
 use engine_protocol::EntityId;
 use glam::DVec3;
 
-use super::physics::broadphase::Broadphase;
 use super::physics_socket::Body;
 use super::scene::{EntityType, Scene};
 
+/// Column width (metres).
+const CELL: f64 = 8.0;
+
 #[derive(Debug, Clone, Default)]
 pub struct CharacterIndex {
-    grid: Broadphase,
+    /// `(column key, character)` sorted by key.
+    entries: Vec<(u64, u32)>,
     ids: Vec<EntityId>,
     spheres: Vec<(DVec3, f64)>,
-    hits: Vec<u32>,
+    max_r: f64,
+}
+
+fn column(x: f64, z: f64) -> (i64, i64) {
+    ((x / CELL).floor() as i64, (z / CELL).floor() as i64)
+}
+
+fn key(cx: i64, cz: i64) -> u64 {
+    ((cx as i32 as u32 as u64) << 32) | (cz as i32 as u32 as u64)
 }
 
 impl CharacterIndex {
-    /// Indexes every player and soldier by its bounding sphere.
+    /// Indexes every player and soldier by its bounding sphere (in the column of its centre).
     pub fn rebuild(&mut self, scene: &Scene) {
         self.ids.clear();
         self.spheres.clear();
+        self.entries.clear();
+        self.max_r = 0.0;
         for e in scene.iter() {
             if !matches!(e.kind, EntityType::Player | EntityType::Soldier) {
                 continue;
             }
-            if let Some(Body::Character { config, state }) = e.physics.as_ref().map(|p| &p.body) {
+            if let Some(Body::Character { config, state }) = e.physics.as_ref().map(|p| &p.body)
+                && state.position.is_finite()
+            {
+                let (cx, cz) = column(state.position.x, state.position.z);
+                self.entries.push((key(cx, cz), self.ids.len() as u32));
                 self.ids.push(e.id);
-                self.spheres
-                    .push((state.position, config.radii.max_element()));
+                let r = config.radii.max_element();
+                self.max_r = self.max_r.max(r);
+                self.spheres.push((state.position, r));
             }
         }
-        self.grid.build(&self.spheres, 4.0);
+        self.entries.sort_unstable();
+    }
+
+    fn column_entries(&self, cx: i64, cz: i64) -> &[(u64, u32)] {
+        let k = key(cx, cz);
+        let start = self.entries.partition_point(|e| e.0 < k);
+        let end = start + self.entries[start..].partition_point(|e| e.0 == k);
+        &self.entries[start..end]
     }
 
     /// Characters whose bounding sphere reaches within `radius` of `centre`, in id order.
-    pub fn within(&mut self, centre: DVec3, radius: f64, out: &mut Vec<EntityId>) {
+    pub fn within(&self, centre: DVec3, radius: f64, out: &mut Vec<EntityId>) {
         out.clear();
-        self.grid.query_sphere(centre, radius, &mut self.hits);
-        out.extend(self.hits.iter().map(|&i| self.ids[i as usize]));
+        if !(centre.is_finite() && radius.is_finite()) {
+            return;
+        }
+        let reach = radius + self.max_r;
+        let (x0, z0) = column(centre.x - reach, centre.z - reach);
+        let (x1, z1) = column(centre.x + reach, centre.z + reach);
+        for cx in x0..=x1 {
+            for cz in z0..=z1 {
+                for &(_, i) in self.column_entries(cx, cz) {
+                    let (c, r) = self.spheres[i as usize];
+                    if c.distance_squared(centre) <= (radius + r) * (radius + r) {
+                        out.push(self.ids[i as usize]);
+                    }
+                }
+            }
+        }
         out.sort_unstable();
     }
 
     /// Characters whose bounding sphere the segment `origin + t·dir`, `t ∈ [0, length]` (`dir`
-    /// unit) may touch, in id order: the segment is covered by overlapping query spheres.
-    pub fn along_ray(&mut self, origin: DVec3, dir: DVec3, length: f64, out: &mut Vec<EntityId>) {
+    /// unit) passes within reach of, in id order: the columns along the segment's x/z trace
+    /// (grown by one column for the body radius), then an exact segment–sphere distance test.
+    pub fn along_ray(&self, origin: DVec3, dir: DVec3, length: f64, out: &mut Vec<EntityId>) {
         out.clear();
-        if !(origin.is_finite() && dir.is_finite() && length.is_finite()) {
+        if !(origin.is_finite() && dir.is_finite() && length.is_finite()) || self.ids.is_empty() {
             return;
         }
-        const STEP: f64 = 4.0;
-        let max_r = self.spheres.iter().map(|s| s.1).fold(0.0f64, f64::max);
-        // A sphere of radius √2·STEP/2 around each segment midpoint covers a cylinder of radius
-        // STEP/2 around the segment, grown by the largest body radius.
-        let r = STEP * 0.5 * std::f64::consts::SQRT_2 + max_r;
-        let steps = (length / STEP).ceil().max(1.0) as usize;
-        for k in 0..steps {
-            let t = ((k as f64 + 0.5) * STEP).min(length);
-            self.grid.query_sphere(origin + dir * t, r, &mut self.hits);
-            out.extend(self.hits.iter().map(|&i| self.ids[i as usize]));
+        let end = origin + dir * length;
+        let steps = ((DVec3::new(end.x - origin.x, 0.0, end.z - origin.z).length() / (CELL * 0.5))
+            .ceil() as usize)
+            .max(1);
+        let mut last = (i64::MIN, i64::MIN);
+        let mut cols: Vec<(i64, i64)> = Vec::with_capacity(steps * 9);
+        for k in 0..=steps {
+            let p = origin + (end - origin) * (k as f64 / steps as f64);
+            let c = column(p.x, p.z);
+            if c == last {
+                continue;
+            }
+            last = c;
+            for dx in -1..=1 {
+                for dz in -1..=1 {
+                    cols.push((c.0 + dx, c.1 + dz));
+                }
+            }
+        }
+        cols.sort_unstable();
+        cols.dedup();
+        for (cx, cz) in cols {
+            for &(_, i) in self.column_entries(cx, cz) {
+                let (c, r) = self.spheres[i as usize];
+                let t = (c - origin).dot(dir).clamp(0.0, length);
+                if (origin + dir * t).distance_squared(c) <= r * r {
+                    out.push(self.ids[i as usize]);
+                }
+            }
         }
         out.sort_unstable();
         out.dedup();

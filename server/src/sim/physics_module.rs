@@ -162,8 +162,7 @@ impl World {
         let mut obstacles = Vec::new();
         for (i, &id) in character_ids.iter().enumerate() {
             let (centre, reach) = spheres[i];
-            self.broadphase
-                .query_sphere(centre, reach * 2.0, &mut neighbours);
+            self.broadphase.query_sphere(centre, reach, &mut neighbours);
             obstacles.clear();
             for &j in &neighbours {
                 let other = character_ids[j as usize];

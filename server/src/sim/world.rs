@@ -122,6 +122,8 @@ struct State {
     controllers: BTreeMap<ClientId, EntityId>,
     next_spawn: usize,
     rule: Option<EntityId>,
+    /// Elevators and triggers: what `use` can reach (fixed once the map is populated).
+    usables: Vec<EntityId>,
     stats: WorldStats,
 }
 
@@ -189,6 +191,7 @@ impl World {
                 controllers: BTreeMap::new(),
                 next_spawn: 0,
                 rule: None,
+                usables: Vec::new(),
                 stats: WorldStats::default(),
             },
             scratch: QueryScratch::default(),
@@ -298,6 +301,13 @@ impl World {
                 _ => {}
             }
         }
+        self.state.usables = self
+            .state
+            .scene
+            .iter()
+            .filter(|e| matches!(e.kind, EntityType::Elevator | EntityType::Trigger))
+            .map(|e| e.id)
+            .collect();
         let rule = GameRuleLogic::new(
             cfg.frag_limit,
             cfg.ticks(cfg.time_limit_s),
@@ -612,7 +622,7 @@ impl World {
                 scene: &self.state.scene,
                 world: &self.octree,
                 rng: &mut self.state.rng,
-                characters: &mut self.characters,
+                characters: &self.characters,
                 effects,
                 events,
             };
@@ -836,8 +846,13 @@ impl World {
             return;
         };
         let reach = DVec3::new(1.5, 2.5, 1.5);
-        let target = self.state.scene.iter().find_map(|e| {
-            match (e.physics.as_ref().map(|p| &p.body), &e.logic) {
+        let scene = &self.state.scene;
+        let target = self
+            .state
+            .usables
+            .iter()
+            .filter_map(|&id| scene.get(id))
+            .find_map(|e| match (e.physics.as_ref().map(|p| &p.body), &e.logic) {
                 (Some(Body::Mover { shape }), Some(LogicSocket::Elevator(_))) => {
                     let b = shape.world_bounds();
                     let near = (at - (b.min - reach)).min_element() >= 0.0
@@ -855,8 +870,7 @@ impl World {
                     t.target.filter(|_| inside)
                 }
                 _ => None,
-            }
-        });
+            });
         if let Some(t) = target {
             self.command(t, Command::Use, effects, events);
         }

@@ -149,7 +149,7 @@ pub struct LogicContext<'a> {
     pub world: &'a PhysicsOctree,
     pub rng: &'a mut SimRng,
     /// Where the characters are (as of the start of this phase).
-    pub characters: &'a mut CharacterIndex,
+    pub characters: &'a CharacterIndex,
     pub effects: &'a mut Vec<Effect>,
     pub events: &'a mut Vec<Event>,
 }

@@ -11,6 +11,9 @@ use super::{Command, Effect, LogicContext, LogicSocket, Query, Value};
 use crate::sim::physics_socket::PhysicsCommand;
 use crate::sim::render_socket::Animation;
 
+/// Ticks between full look-arounds (10 Hz at 60 Hz).
+pub const THINK_TICKS: u64 = 6;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SoldierLogic {
     pub health: f32,
@@ -160,6 +163,20 @@ impl SoldierLogic {
             .map(|(_, id, p)| (id, p))
     }
 
+    /// The current target, if still alive, in range and in sight.
+    fn recheck_target(&self, eye: DVec3, ctx: &LogicContext<'_>) -> Option<(EntityId, DVec3)> {
+        let id = self.target?;
+        let e = ctx.scene.get(id)?;
+        let Some(LogicSocket::Player(p)) = &e.logic else {
+            return None;
+        };
+        let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
+        (p.alive
+            && their_eye.distance(eye) <= self.sight_range
+            && ctx.line_of_sight(eye, their_eye))
+        .then_some((id, their_eye))
+    }
+
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
         if !self.alive {
             if self.respawn_at.is_some_and(|t| ctx.tick >= t) {
@@ -177,7 +194,14 @@ impl SoldierLogic {
         let eye = pos + DVec3::new(0.0, 0.7, 0.0);
         let look = phys.look_direction();
         let yaw = phys.yaw;
-        let found = self.find_target(eye, look, ctx);
+        // Think: a full look-around every few ticks (staggered per soldier); in between only the
+        // current target is re-checked.
+        let think = (ctx.tick + ctx.me.index as u64).is_multiple_of(THINK_TICKS);
+        let found = if think {
+            self.find_target(eye, look, ctx)
+        } else {
+            self.recheck_target(eye, ctx)
+        };
         self.target = found.map(|f| f.0);
         let dt = ctx.dt;
         match found {

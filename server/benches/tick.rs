@@ -1,0 +1,207 @@
+//! Simulation tick benchmark: `World::step` with many active entities (bot players, soldiers and
+//! the projectiles they fire) on the default arena, and how the cost per entity grows with the
+//! entity count (1 000, 4 000, 10 000) on a large procedural terrain. Prints `RESULT <name>
+//! <value>` lines; single-threaded.
+//!
+//! Run: `cargo bench -p engine-server --bench tick`.
+#![allow(
+    clippy::print_stdout,
+    reason = "a bench binary prints its RESULT lines"
+)]
+#![allow(
+    clippy::disallowed_methods,
+    reason = "a benchmark times work with the clock"
+)]
+
+use std::time::{Duration, Instant};
+
+use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
+use engine_server::bots::WanderBot;
+use engine_server::sim::logic::{LogicSocket, WeaponKind};
+use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_server::sim::physics::terrain::procedural_terrain;
+use engine_server::sim::physics::triangle::Ray;
+use engine_server::sim::physics_socket::PhysicsCommand;
+use engine_server::sim::world::{World, WorldConfig};
+use glam::DVec3;
+
+fn result(name: &str, value: f64) {
+    println!("RESULT {name} {value:.4}");
+}
+
+/// Ground points on a grid over `[lo, hi]` (x, z) where a standing character is clear of
+/// geometry, at most `n`.
+fn clear_spots(world: &World, lo: [f64; 2], hi: [f64; 2], spacing: f64, n: usize) -> Vec<DVec3> {
+    let scene = CollisionScene::world_only(world.octree());
+    let mut scratch = QueryScratch::default();
+    let radii = DVec3::new(0.4, 0.9, 0.4);
+    let mut out = Vec::new();
+    let mut z = lo[1];
+    while z <= hi[1] && out.len() < n {
+        let mut x = lo[0];
+        while x <= hi[0] && out.len() < n {
+            if let Some(h) =
+                world
+                    .octree()
+                    .cast_ray(&Ray::new(DVec3::new(x, 60.0, z), -DVec3::Y, 200.0))
+                && h.normal.y > 0.9
+            {
+                // Feet on the ground, clear of everything else by 10 cm.
+                let centre = h.point + DVec3::new(0.0, 1.05, 0.0);
+                if scene.clearance(centre, radii + DVec3::splat(0.1), &mut scratch) > 1.0 + 1e-3 {
+                    out.push(h.point);
+                }
+            }
+            x += spacing;
+        }
+        z += spacing;
+    }
+    out
+}
+
+struct Setup {
+    world: World,
+    bots: Vec<WanderBot>,
+    characters: usize,
+}
+
+/// 85 % bot players (one in ten with a rocket launcher), 15 % patrolling soldiers.
+fn populate(mut world: World, spots: &[DVec3]) -> Setup {
+    let mut bots = Vec::new();
+    for (i, &feet) in spots.iter().enumerate() {
+        if i % 20 < 3 {
+            let wp = vec![
+                feet + DVec3::new(3.0, 0.0, 0.0),
+                feet + DVec3::new(-3.0, 0.0, 0.0),
+            ];
+            world.add_soldier(feet, (i as f64) * 0.7, wp);
+        } else {
+            let client = bots.len() as u32;
+            let id = world.add_player(client);
+            let p = world
+                .scene_mut()
+                .get_mut(id)
+                .and_then(|e| e.physics.as_mut())
+                .expect("player body");
+            p.action(PhysicsCommand::Teleport(feet + DVec3::new(0.0, 0.92, 0.0)));
+            if i % 10 == 0 {
+                world.set_weapon(
+                    id,
+                    WeaponKind::Launcher {
+                        speed: 40.0,
+                        damage: 40.0,
+                        radius: 3.0,
+                    },
+                    1000,
+                    0.8,
+                );
+            }
+            bots.push(WanderBot::new(client, id, 77 + i as u64));
+        }
+    }
+    Setup {
+        world,
+        bots,
+        characters: spots.len(),
+    }
+}
+
+/// Mean and p99 tick time over `ticks` ticks after a warm-up, plus projectiles alive on average.
+fn measure(s: &mut Setup, ticks: usize) -> (Duration, Duration, f64) {
+    let mut inputs = Vec::new();
+    let mut times = Vec::with_capacity(ticks);
+    let mut projectiles = 0usize;
+    for k in 0..(60 + ticks) {
+        inputs.clear();
+        for b in s.bots.iter_mut() {
+            b.inputs(&mut inputs);
+        }
+        let tick = s.world.tick() + 1;
+        let t = Instant::now();
+        s.world.step(tick, &inputs);
+        let took = t.elapsed();
+        if k >= 60 {
+            times.push(took);
+            projectiles += s
+                .world
+                .scene()
+                .iter()
+                .filter(|e| matches!(e.logic, Some(LogicSocket::Projectile(_))))
+                .count();
+        }
+    }
+    let mean = times.iter().sum::<Duration>() / times.len() as u32;
+    times.sort_unstable();
+    let p99 = times[(times.len() - 1) * 99 / 100];
+    (mean, p99, projectiles as f64 / ticks as f64)
+}
+
+fn terrain_map(size_cells: usize) -> MapData {
+    let (positions, indices) = procedural_terrain(size_cells, 1.0, [0.0, 0.0], 5);
+    let bounds = Aabb::from_points(positions.iter().copied()).expect("non-empty terrain");
+    MapData {
+        source: format!("terrain-{size_cells}"),
+        digest: [0; 32],
+        world: TriMesh { positions, indices },
+        features: Vec::new(),
+        entities: vec![EntityMarker {
+            name: "spawn".into(),
+            kind: EntityKind::PlayerSpawn,
+            transform: Transform {
+                translation: [0.0, 20.0, 0.0],
+                ..Transform::IDENTITY
+            },
+            mesh: None,
+        }],
+        lights: Vec::new(),
+        bounds,
+    }
+}
+
+fn main() {
+    let config = WorldConfig {
+        soldiers: false,
+        frag_limit: 1_000_000,
+        ..WorldConfig::default()
+    };
+
+    let arena = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
+    let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
+    let mut setup = populate(arena, &spots);
+    let (mean, p99, proj) = measure(&mut setup, 300);
+    result("arena_characters", setup.characters as f64);
+    result("arena_projectiles_alive_mean", proj);
+    result("arena_active_entities", setup.characters as f64 + proj);
+    result("arena_tick_ms_mean", mean.as_secs_f64() * 1e3);
+    result("arena_tick_ms_p99", p99.as_secs_f64() * 1e3);
+
+    let map = terrain_map(420);
+    let mut per_entity = Vec::new();
+    for n in [1000usize, 4000, 10_000] {
+        let world = World::new(&map, config.clone()).expect("terrain world");
+        // Same density at every N (one character per 3.9 m × 3.9 m): only the world grows.
+        let half = (n as f64).sqrt() * 3.9 * 0.5 * 1.15;
+        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, n);
+        assert!(
+            spots.len() >= n * 9 / 10,
+            "only {} clear spots for {n}",
+            spots.len()
+        );
+        let mut setup = populate(world, &spots[..n.min(spots.len())]);
+        let (mean, p99, proj) = measure(&mut setup, if n >= 10_000 { 60 } else { 150 });
+        let active = setup.characters as f64 + proj;
+        let us = mean.as_secs_f64() * 1e6 / active;
+        per_entity.push(us);
+        result(&format!("terrain_{n}_active_entities"), active);
+        result(
+            &format!("terrain_{n}_tick_ms_mean"),
+            mean.as_secs_f64() * 1e3,
+        );
+        result(&format!("terrain_{n}_tick_ms_p99"), p99.as_secs_f64() * 1e3);
+        result(&format!("terrain_{n}_us_per_entity"), us);
+    }
+    result(
+        "per_entity_cost_ratio_10000_vs_1000",
+        per_entity[2] / per_entity[0],
+    );
+}
