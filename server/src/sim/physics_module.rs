@@ -10,7 +10,6 @@ use glam::DVec3;
 use super::World;
 use crate::sim::events::Event;
 use crate::sim::logic::{Effect, LogicSocket};
-use crate::sim::physics::character::move_character;
 use crate::sim::physics::movers::{MovableBody, push_mover};
 use crate::sim::physics::scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
 use crate::sim::physics_socket::Body;
@@ -189,8 +188,7 @@ impl World {
             let Some(e) = self.state.scene.get_mut(id) else {
                 continue;
             };
-            let Some(Body::Character { config, state }) = e.physics.as_mut().map(|p| &mut p.body)
-            else {
+            let Some(physics) = e.physics.as_mut() else {
                 continue;
             };
             let scene = CollisionScene {
@@ -200,10 +198,7 @@ impl World {
                 ignore_body: Some(id.index),
                 ignore_mover: None,
             };
-            if move_character(&scene, config, state, dt, gravity, &mut self.scratch).is_err() {
-                // A body whose state went non-finite is put back at rest where it was last valid.
-                state.velocity = DVec3::ZERO;
-            }
+            physics.update(dt, gravity, &scene, &mut self.scratch);
         }
 
         // Projectiles.
@@ -233,18 +228,11 @@ impl World {
             let Some(e) = self.state.scene.get(id) else {
                 continue;
             };
-            let (
-                Some(Body::Projectile {
-                    radius,
-                    position,
-                    velocity,
-                }),
-                Some(LogicSocket::Projectile(p)),
-            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
+            let (Some(Body::Projectile { .. }), Some(LogicSocket::Projectile(p))) =
+                (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
             else {
                 continue;
             };
-            let (radius, position, velocity) = (*radius, *position, *velocity);
             let owner = p.owner.map(|o| o.index);
             let scene = CollisionScene {
                 world: &self.octree,
@@ -253,21 +241,16 @@ impl World {
                 ignore_body: owner,
                 ignore_mover: None,
             };
-            let disp = velocity * dt;
-            let hit = scene.sweep(position, DVec3::splat(radius), disp, &mut self.scratch);
-            let new_pos = match hit {
-                Some(c) => position + disp * c.hit.t,
-                None => position + disp,
-            };
-            if let Some(Body::Projectile { position, .. }) = self
+            let Some(physics) = self
                 .state
                 .scene
                 .get_mut(id)
                 .and_then(|e| e.physics.as_mut())
-                .map(|p| &mut p.body)
-            {
-                *position = new_pos;
-            }
+            else {
+                continue;
+            };
+            let hit = physics.update(dt, 0.0, &scene, &mut self.scratch);
+            let new_pos = physics.position();
             if hit.is_some() {
                 // Explode at the projectile's centre on contact, just off the surface, so the
                 // surface it hit does not shield what is in front of it.

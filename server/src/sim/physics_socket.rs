@@ -235,6 +235,40 @@ impl PhysicsSocket {
         }
     }
 
+    /// Integrates the body over `dt` and resolves its collisions with `scene` (the static world,
+    /// the world entities that move and the object entities near it): a character walks by
+    /// collide-and-slide under `gravity`, a projectile flies by a swept sphere and stops at what it
+    /// hits (returned, so its logic can explode it). Movers are moved by the physics module, which
+    /// sees their riders; triggers only observe. A character whose state turned non-finite is
+    /// stopped where it was.
+    pub fn update(
+        &mut self,
+        dt: f64,
+        gravity: f64,
+        scene: &CollisionScene<'_>,
+        scratch: &mut QueryScratch,
+    ) -> Option<super::physics::scene::Contact> {
+        match &mut self.body {
+            Body::Character { config, state } => {
+                if move_character(scene, config, state, dt, gravity, scratch).is_err() {
+                    state.velocity = DVec3::ZERO;
+                }
+                None
+            }
+            Body::Projectile {
+                radius,
+                position,
+                velocity,
+            } => {
+                let disp = *velocity * dt;
+                let hit = scene.sweep(*position, DVec3::splat(*radius), disp, scratch);
+                *position += disp * hit.map_or(1.0, |c| c.hit.t);
+                hit
+            }
+            Body::Mover { .. } | Body::Trigger { .. } | Body::Attached { .. } => None,
+        }
+    }
+
     /// Applies a command from the logic socket. Non-finite vectors are ignored.
     pub fn action(&mut self, command: PhysicsCommand) {
         let finite = match command {
@@ -273,5 +307,115 @@ impl PhysicsSocket {
             (_, PhysicsCommand::Teleport(p)) => self.set_position(p),
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::physics::octree::{OctreeConfig, PhysicsOctree};
+    use crate::sim::physics::scene::box_triangles;
+
+    fn floor() -> PhysicsOctree {
+        let mut p = Vec::new();
+        let mut idx = Vec::new();
+        for t in box_triangles(DVec3::new(-20.0, -0.5, -20.0), DVec3::new(20.0, 0.0, 20.0)) {
+            let b = p.len() as u32;
+            for v in [t.a, t.b, t.c] {
+                p.push(v.as_vec3().to_array());
+            }
+            idx.push([b, b + 1, b + 2]);
+        }
+        PhysicsOctree::build(&p, &idx, OctreeConfig::default()).unwrap()
+    }
+
+    fn character(at: DVec3) -> PhysicsSocket {
+        PhysicsSocket::new(Body::Character {
+            config: CharacterConfig::default(),
+            state: CharacterState::new(at),
+        })
+    }
+
+    #[test]
+    fn heading_look_and_matrix_agree() {
+        let mut s = character(DVec3::new(1.0, 1.0, 1.0));
+        s.set_angle(std::f64::consts::FRAC_PI_2, 0.0);
+        assert!((s.look_direction() - DVec3::X).length() < 1e-12);
+        let (fwd, right) = s.heading_axes();
+        assert!((fwd - DVec3::X).length() < 1e-12 && (right + DVec3::Z).length() < 1e-12);
+        let m = s.matrix();
+        assert!((m.transform_point3(DVec3::Z) - DVec3::new(2.0, 1.0, 1.0)).length() < 1e-12);
+        s.set_angle(7.0, 5.0);
+        assert!(s.yaw.abs() <= std::f64::consts::PI && s.pitch == MAX_PITCH);
+        s.set_angle(f64::NAN, f64::NAN);
+        assert!(
+            s.yaw.is_finite() && s.pitch == MAX_PITCH,
+            "non-finite angles are ignored"
+        );
+    }
+
+    #[test]
+    fn move_by_slides_characters_and_translates_others() {
+        let world = floor();
+        let scene = CollisionScene::world_only(&world);
+        let mut scratch = QueryScratch::default();
+        let mut s = character(DVec3::new(0.0, 0.91, 0.0));
+        s.move_by(Movement::Forward, 2.0, &scene, &mut scratch);
+        assert!(
+            (s.position() - DVec3::new(0.0, 0.91, 2.0)).length() < 1e-6,
+            "{:?}",
+            s.position()
+        );
+        s.move_by(Movement::WorldAxis(1), -5.0, &scene, &mut scratch);
+        assert!(
+            s.position().y > 0.9,
+            "stopped by the floor: {:?}",
+            s.position()
+        );
+        let mut t = PhysicsSocket::new(Body::Trigger {
+            centre: DVec3::ZERO,
+            half_extents: DVec3::ONE,
+        });
+        t.move_by(Movement::StrafeRight, 3.0, &scene, &mut scratch);
+        assert_eq!(t.position(), DVec3::new(3.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn rays_tris_and_actions() {
+        let s = character(DVec3::new(0.0, 1.0, 0.0));
+        let t = s
+            .cast_ray(&Ray::new(DVec3::new(0.0, 1.0, -5.0), DVec3::Z, 10.0))
+            .unwrap();
+        assert!((t - 4.6).abs() < 1e-9);
+        let mover = PhysicsSocket::new(Body::Mover {
+            shape: MoverShape::from_box(
+                0,
+                DVec3::new(-1.0, -0.2, -1.0),
+                DVec3::new(1.0, 0.0, 1.0),
+                DVec3::new(0.0, 3.0, 0.0),
+            ),
+        });
+        let t = mover
+            .cast_ray(&Ray::new(DVec3::new(0.0, 10.0, 0.0), -DVec3::Y, 20.0))
+            .unwrap();
+        assert!((t - 7.0).abs() < 1e-9);
+        let mut tris = Vec::new();
+        mover.get_tris(
+            &Ellipsoid::new(DVec3::new(0.0, 3.5, 0.0), DVec3::splat(0.6)),
+            &mut tris,
+        );
+        assert!(!tris.is_empty() && tris.iter().all(|t| t.max().y <= 3.0 + 1e-12));
+        let mut c = character(DVec3::ZERO);
+        c.action(PhysicsCommand::Impulse(DVec3::new(0.0, 5.0, 0.0)));
+        c.action(PhysicsCommand::SetHorizontalVelocity(DVec3::new(
+            1.0, 99.0, 2.0,
+        )));
+        assert_eq!(c.velocity(), DVec3::new(1.0, 5.0, 2.0));
+        c.action(PhysicsCommand::Impulse(DVec3::splat(f64::NAN)));
+        assert_eq!(
+            c.velocity(),
+            DVec3::new(1.0, 5.0, 2.0),
+            "non-finite commands are ignored"
+        );
     }
 }

@@ -521,9 +521,16 @@ impl World {
             self.apply_input(input, &mut effects, &mut events);
         }
         for id in self.state.scene.ids() {
-            self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
-                logic.update(ctx)
-            });
+            // Weapons and triggers have no per-tick logic: skip moving their sockets around.
+            let idle = matches!(
+                self.state.scene.get(id).and_then(|e| e.logic.as_ref()),
+                None | Some(LogicSocket::Weapon(_) | LogicSocket::Trigger(_))
+            );
+            if !idle {
+                self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
+                    logic.update(ctx)
+                });
+            }
         }
         self.apply_effects(&mut effects, &mut events);
         self.physics_update(&mut effects, &mut events);
