@@ -8,7 +8,7 @@ use glam::DVec3;
 
 fn check_completeness(mesh: &Mesh, n: usize, seed: u64) {
     let (lo, hi) = mesh.bounds();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut out = Vec::new();
     let mut nonempty = 0;
     // Bucket triangles by a coarse grid so the brute force stays affordable.

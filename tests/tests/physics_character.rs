@@ -313,7 +313,7 @@ fn the_corridor_narrower_than_a_player_cannot_be_entered() {
 
 /// Random walkers with random speeds (up to 100 m/s), jumps and direction changes.
 fn random_walk(sim: &mut Sim, starts: &[DVec3], steps: usize, seed: u64, centre: DVec3) -> u64 {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut walkers: Vec<(CharacterState, DVec3)> = starts
         .iter()
         .map(|&p| (sim.spawn(p), DVec3::ZERO))

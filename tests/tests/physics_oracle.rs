@@ -35,7 +35,7 @@ fn check_sweeps(
 ) -> Tally {
     let scene = CollisionScene::world_only(&mesh.octree);
     let mut scratch = QueryScratch::default();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut tally = Tally::default();
     for (k, radii) in RADII.iter().copied().enumerate() {
         let parry_mesh = oracle::scaled_trimesh(mesh, radii);
@@ -98,7 +98,7 @@ fn check_sweeps(
 
 fn check_rays(mesh: &Mesh, n: usize, seed: u64, origin: impl Fn(&mut Rng) -> DVec3) {
     let parry_mesh = oracle::trimesh(mesh);
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut hits = 0;
     for _ in 0..n {
         let o = origin(&mut rng);

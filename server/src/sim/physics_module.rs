@@ -16,6 +16,22 @@ use crate::sim::physics_socket::Body;
 use crate::sim::scene::EntityType;
 
 impl World {
+    fn body(&self, id: EntityId) -> Option<&Body> {
+        self.state
+            .scene
+            .get(id)
+            .and_then(|e| e.physics.as_ref())
+            .map(|p| &p.body)
+    }
+
+    fn body_mut(&mut self, id: EntityId) -> Option<&mut Body> {
+        self.state
+            .scene
+            .get_mut(id)
+            .and_then(|e| e.physics.as_mut())
+            .map(|p| &mut p.body)
+    }
+
     pub(super) fn physics_update(&mut self, effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
         let dt = self.config.dt();
         let ids = self.state.scene.ids();
@@ -25,16 +41,7 @@ impl World {
         let mover_ids: Vec<EntityId> = ids
             .iter()
             .copied()
-            .filter(|&id| {
-                matches!(
-                    self.state
-                        .scene
-                        .get(id)
-                        .and_then(|e| e.physics.as_ref())
-                        .map(|p| &p.body),
-                    Some(Body::Mover { .. })
-                )
-            })
+            .filter(|&id| matches!(self.body(id), Some(Body::Mover { .. })))
             .collect();
         let character_ids: Vec<EntityId> = ids
             .iter()
@@ -51,17 +58,9 @@ impl World {
             .collect();
         let mut shapes: Vec<MoverShape> = mover_ids
             .iter()
-            .filter_map(|&id| {
-                match self
-                    .state
-                    .scene
-                    .get(id)
-                    .and_then(|e| e.physics.as_ref())
-                    .map(|p| &p.body)
-                {
-                    Some(Body::Mover { shape }) => Some(shape.clone()),
-                    _ => None,
-                }
+            .filter_map(|&id| match self.body(id) {
+                Some(Body::Mover { shape }) => Some(shape.clone()),
+                _ => None,
             })
             .collect();
         for m in 0..shapes.len() {
@@ -71,21 +70,13 @@ impl World {
             }
             let mut bodies: Vec<MovableBody> = character_ids
                 .iter()
-                .filter_map(|&id| {
-                    match self
-                        .state
-                        .scene
-                        .get(id)
-                        .and_then(|e| e.physics.as_ref())
-                        .map(|p| &p.body)
-                    {
-                        Some(Body::Character { config, state }) => Some(MovableBody {
-                            id: id.index,
-                            radii: config.radii,
-                            state: *state,
-                        }),
-                        _ => None,
-                    }
+                .filter_map(|&id| match self.body(id) {
+                    Some(Body::Character { config, state }) => Some(MovableBody {
+                        id: id.index,
+                        radii: config.radii,
+                        state: *state,
+                    }),
+                    _ => None,
                 })
                 .collect();
             let step = push_mover(
@@ -99,13 +90,7 @@ impl World {
             );
             // `bodies` was built from `character_ids` in order, one for one.
             for (id, b) in character_ids.iter().zip(&bodies) {
-                if let Some(Body::Character { state, .. }) = self
-                    .state
-                    .scene
-                    .get_mut(*id)
-                    .and_then(|e| e.physics.as_mut())
-                    .map(|p| &mut p.body)
-                {
+                if let Some(Body::Character { state, .. }) = self.body_mut(*id) {
                     state.position = b.state.position;
                 }
             }
@@ -126,13 +111,7 @@ impl World {
             }
         }
         for (id, shape) in mover_ids.iter().zip(&shapes) {
-            if let Some(Body::Mover { shape: s }) = self
-                .state
-                .scene
-                .get_mut(*id)
-                .and_then(|e| e.physics.as_mut())
-                .map(|p| &mut p.body)
-            {
+            if let Some(Body::Mover { shape: s }) = self.body_mut(*id) {
                 s.offset = shape.offset;
             }
         }
@@ -140,20 +119,12 @@ impl World {
         // Characters, against the world, the movers and living neighbours.
         let spheres: Vec<(DVec3, f64)> = character_ids
             .iter()
-            .map(|&id| {
-                match self
-                    .state
-                    .scene
-                    .get(id)
-                    .and_then(|e| e.physics.as_ref())
-                    .map(|p| &p.body)
-                {
-                    Some(Body::Character { config, state }) => (
-                        state.position,
-                        config.radii.max_element() + state.velocity.length() * dt,
-                    ),
-                    _ => (DVec3::splat(f64::NAN), 0.0),
-                }
+            .map(|&id| match self.body(id) {
+                Some(Body::Character { config, state }) => (
+                    state.position,
+                    config.radii.max_element() + state.velocity.length() * dt,
+                ),
+                _ => (DVec3::splat(f64::NAN), 0.0),
             })
             .collect();
         self.broadphase.build(&spheres, 2.0);
@@ -168,13 +139,7 @@ impl World {
                 if other == id || !self.is_alive(other) {
                     continue;
                 }
-                if let Some(Body::Character { config, state }) = self
-                    .state
-                    .scene
-                    .get(other)
-                    .and_then(|e| e.physics.as_ref())
-                    .map(|p| &p.body)
-                {
+                if let Some(Body::Character { config, state }) = self.body(other) {
                     obstacles.push(BodyObstacle {
                         id: other.index,
                         shape: BodyShape::Ellipsoid {
@@ -205,23 +170,15 @@ impl World {
         let living: Vec<BodyObstacle> = character_ids
             .iter()
             .filter(|&&id| self.is_alive(id))
-            .filter_map(|&id| {
-                match self
-                    .state
-                    .scene
-                    .get(id)
-                    .and_then(|e| e.physics.as_ref())
-                    .map(|p| &p.body)
-                {
-                    Some(Body::Character { config, state }) => Some(BodyObstacle {
-                        id: id.index,
-                        shape: BodyShape::Ellipsoid {
-                            radii: config.radii,
-                        },
-                        centre: state.position,
-                    }),
-                    _ => None,
-                }
+            .filter_map(|&id| match self.body(id) {
+                Some(Body::Character { config, state }) => Some(BodyObstacle {
+                    id: id.index,
+                    shape: BodyShape::Ellipsoid {
+                        radii: config.radii,
+                    },
+                    centre: state.position,
+                }),
+                _ => None,
             })
             .collect();
         for &id in &ids {
@@ -296,19 +253,9 @@ impl World {
         let occupants: Vec<(EntityId, DVec3, DVec3)> = character_ids
             .iter()
             .filter(|&&id| self.is_alive(id))
-            .filter_map(|&id| {
-                match self
-                    .state
-                    .scene
-                    .get(id)
-                    .and_then(|e| e.physics.as_ref())
-                    .map(|p| &p.body)
-                {
-                    Some(Body::Character { config, state }) => {
-                        Some((id, state.position, config.radii))
-                    }
-                    _ => None,
-                }
+            .filter_map(|&id| match self.body(id) {
+                Some(Body::Character { config, state }) => Some((id, state.position, config.radii)),
+                _ => None,
             })
             .collect();
         for &id in &ids {
