@@ -5,9 +5,11 @@
 //! y, bit 2 = z; set on the greater side of the parent centre), triangles referenced from every
 //! leaf they touch. Invariants: every triangle overlapping a leaf's closed box is referenced by that
 //! leaf (so queries are complete), and queries never return a triangle twice. No allocation per
-//! query: callers pass the output buffer.
+//! query: callers pass the output buffer, and the ray walk keeps its stack per thread.
 
-use glam::{DVec3, Vec3};
+use std::cell::RefCell;
+
+use glam::{DVec3, Vec3, Vec4};
 use thiserror::Error;
 
 use super::triangle::{Ray, Triangle, ray_triangle};
@@ -215,9 +217,31 @@ impl PhysicsOctree {
             pool: Vec::new(),
         };
         builder.build_node(&mut tree, 0, root_min, extent as f32, all, 0);
+        tree.order_vertices();
         tree.nodes.shrink_to_fit();
         tree.refs.shrink_to_fit();
         Ok(tree)
+    }
+
+    /// Renumbers the vertices in order of first use by the leaves, so that a leaf's triangles
+    /// share cache lines; vertices no triangle uses are dropped.
+    fn order_vertices(&mut self) {
+        let mut remap = vec![u32::MAX; self.verts.len()];
+        let mut verts = Vec::with_capacity(self.verts.len());
+        let leaf_order = self.refs.iter().map(|&t| t as usize);
+        for t in leaf_order.chain(0..self.tris.len()) {
+            for &i in &self.tris[t] {
+                if remap[i as usize] == u32::MAX {
+                    remap[i as usize] = verts.len() as u32;
+                    verts.push(self.verts[i as usize]);
+                }
+            }
+        }
+        for t in &mut self.tris {
+            *t = t.map(|i| remap[i as usize]);
+        }
+        verts.shrink_to_fit();
+        self.verts = verts;
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -320,125 +344,148 @@ impl PhysicsOctree {
         self.get_tris(c.min(c + sweep) - r, c.max(c + sweep) + r, out)
     }
 
-    /// Nearest hit of `ray` on the mesh, walking leaves front to back and stopping as soon as no
-    /// unvisited leaf can hold a nearer hit.
+    /// Nearest hit of `ray` on the mesh. The ray is first clipped to the root cube in `f64`; the
+    /// walk then runs in `f32` ray parameters (metres from the clipped origin). Of a node's
+    /// children only those on the sides of its centre planes that the ray reaches are looked at,
+    /// and each one's tight box is tested before it is pushed, so missed and too-far children
+    /// never reach the stack; siblings are pushed in order of entry so the nearest pops first,
+    /// and a popped node entered beyond the best hit so far is skipped. Triangle tests use the
+    /// exact `f64` ray.
     pub fn cast_ray(&self, ray: &Ray) -> Option<OctreeRayHit> {
         if !ray.is_valid() || self.tris.is_empty() {
             return None;
         }
         let o = ray.origin - self.origin;
         let d = ray.dir;
-        // The walk runs in f32 on boxes padded by more than the f32 rounding of the origin, so
-        // it can only visit extra nodes, never skip one; triangle tests use the exact f64 ray.
-        let o32 = o.as_vec3();
-        let inv32 = Vec3::ONE / d.as_vec3();
-        let pad = 2e-4 + 2e-6 * o32.abs().max_element();
-        let padv = Vec3::splat(pad);
-        let dir = [d.x, d.y, d.z];
+        // Unit direction and |d|, scaled first so neither can overflow or underflow.
+        let m = d.abs().max_element();
+        let ds = d / m;
+        let ds_len = ds.length();
+        let dn = ds / ds_len;
+        let len = m * ds_len;
+        // The walk runs on boxes padded by more than its accumulated f32 rounding (about 21
+        // levels of 1e-7 relative to the root) and the f64 rounding of the clipped origin, so it
+        // can only visit extra nodes, never skip one.
+        let size = self.root_size as f64;
+        let pad = 2e-4 + 1e-5 * size;
+        let lo = self.root_min.as_dvec3() - DVec3::splat(pad);
+        let (mut t0, mut t1) = (0.0f64, ray.max_t * len);
+        for axis in 0..3 {
+            let (a, b) = (lo[axis], lo[axis] + size + 2.0 * pad);
+            if dn[axis] == 0.0 {
+                if o[axis] < a || o[axis] > b {
+                    return None;
+                }
+            } else {
+                let inv = 1.0 / dn[axis];
+                let (ta, tb) = ((a - o[axis]) * inv, (b - o[axis]) * inv);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+        }
+        if t0 > t1 {
+            return None;
+        }
+        let w = (o + dn * t0).as_vec3();
+        let pad = (pad + 1e-15 * t0) as f32;
+        // A direction component below 1e-9 moves the ray by less than the pad across the root:
+        // that axis is treated as constant, with a large finite inverse so no 0 · ∞ arises.
+        let recip = |c: f64| {
+            if c.abs() < 1e-9 {
+                1e9
+            } else {
+                (1.0 / c) as f32
+            }
+        };
+        let inv = Vec4::new(recip(dn.x), recip(dn.y), recip(dn.z), 0.0);
+        let pn = inv.abs() * pad;
+        let neg = inv.cmplt(Vec4::ZERO).bitmask();
+        let mut pf = pn;
+        pf.w = (t1 - t0) as f32;
+        // Ray parameters per half cube edge at the root; halved exactly per level.
+        let h_root = inv * (self.root_size * 0.5);
         let mut best_t = ray.max_t;
         let mut best_tri = u32::MAX;
         // Triangles live in several leaves: remember the last few tested so as not to retest.
         let mut recent = [u32::MAX; 8];
         let mut recent_at = 0;
-        // (node, cube min, cube size); at most 3 siblings wait per level (depth ≤ 20).
-        let mut stack = [(0u32, Vec3::ZERO, 0.0f32); 64];
-        stack[0] = (0, self.root_min, self.root_size);
-        let mut sp = 1;
-        while sp > 0 {
-            sp -= 1;
-            let (ni, nmin, size) = stack[sp];
-            let node = self.nodes[ni as usize];
-            let (bmin, bmax) = node.tight(nmin, size);
-            let Some((te, tx)) = slab32(o32, inv32, bmin - padv, bmax + padv) else {
-                continue;
+        let a_root = (Vec4::from((self.root_min - w, 0.0))) * inv;
+        let (te, tx) = enter(a_root, &self.nodes[0], h_root * (2.0 / 255.0), pn, pf)?;
+        RAY_WALK.with_borrow_mut(|stack| {
+            stack[0] = RayEntry {
+                a: a_root,
+                node: 0,
+                te,
+                tx,
+                level: 0,
             };
-            let te = te.max(0.0) as f64;
-            if te > best_t * (1.0 + 1e-6) || tx < 0.0 {
-                continue;
-            }
-            if node.is_internal() {
-                let half = size * 0.5;
-                let centre = nmin + Vec3::splat(half);
-                let tm = (centre - o32) * inv32;
-                let tm = [tm.x as f64, tm.y as f64, tm.z as f64];
-                let oc = o32 - centre;
-                let oc = [oc.x, oc.y, oc.z];
-                let tx = tx as f64;
-                let mut child = 0u32;
-                let mut cross = [(f64::INFINITY, 0u32); 3];
-                let mut nc = 0;
-                for axis in 0..3 {
-                    let high = if dir[axis] > 0.0 {
-                        tm[axis] <= te
-                    } else if dir[axis] < 0.0 {
-                        tm[axis] > te
-                    } else {
-                        oc[axis] >= 0.0
-                    };
-                    if high {
-                        child |= 1 << axis;
-                    }
-                    if dir[axis] != 0.0 && tm[axis] > te && tm[axis] < tx {
-                        cross[nc] = (tm[axis], axis as u32);
-                        nc += 1;
-                    }
+            let mut sp = 1;
+            while sp > 0 {
+                sp -= 1;
+                let e = stack[sp];
+                if e.te > pf.w {
+                    continue;
                 }
-                // Three-element sorting network on the crossing times.
-                if nc > 1 && cross[1].0 < cross[0].0 {
-                    cross.swap(0, 1);
-                }
-                if nc > 2 {
-                    if cross[2].0 < cross[1].0 {
-                        cross.swap(1, 2);
+                let node = self.nodes[e.node as usize];
+                if node.is_internal() {
+                    let h = h_root * f32::from_bits((127 - e.level) << 23);
+                    let k = h * (1.0 / 255.0);
+                    // Sides of each centre plane the padded ray reaches within [te, tx]: it is on
+                    // the low side up to `tm + pn` and on the high side from `tm - pn` (mirrored for
+                    // negative directions). Only children on reached sides are tested.
+                    let tm = e.a + h;
+                    let before = (tm + pn).cmpge(Vec4::splat(e.te)).bitmask();
+                    let after = (tm - pn).cmple(Vec4::splat(e.tx)).bitmask();
+                    let low = ((before & !neg) | (after & neg)) & 7;
+                    let high = ((after & !neg) | (before & neg)) & 7;
+                    let mask = node.mask();
+                    let mut cand = mask & REACHED[(low | high << 3) as usize] as u32;
+                    let start = sp;
+                    while cand != 0 {
+                        let c = cand.trailing_zeros();
+                        cand &= cand - 1;
+                        let slot = node.child(c);
+                        let base = e.a + CORNER[c as usize] * h;
+                        if let Some((te, tx)) = enter(base, &self.nodes[slot as usize], k, pn, pf) {
+                            // Insert keeping the new siblings in decreasing order of entry.
+                            let mut j = sp;
+                            while j > start && stack[j - 1].te < te {
+                                stack[j] = stack[j - 1];
+                                j -= 1;
+                            }
+                            stack[j] = RayEntry {
+                                a: base,
+                                node: slot,
+                                te,
+                                tx,
+                                level: e.level + 1,
+                            };
+                            sp += 1;
+                        }
                     }
-                    if cross[1].0 < cross[0].0 {
-                        cross.swap(0, 1);
+                } else {
+                    let before = best_tri;
+                    for &tri in &self.refs[node.first as usize..(node.first + node.info) as usize] {
+                        if recent.contains(&tri) {
+                            continue;
+                        }
+                        recent[recent_at] = tri;
+                        recent_at = (recent_at + 1) % recent.len();
+                        let [a, b, c] =
+                            self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
+                        if let Some(t) = ray_triangle(o, d, best_t, a, b, c)
+                            && (t < best_t || (t == best_t && tri < best_tri))
+                        {
+                            best_t = t;
+                            best_tri = tri;
+                        }
                     }
-                }
-                // Children in ray order; push in reverse so the nearest pops first. Each popped
-                // node checks its own padded box, so the order only affects speed.
-                let mut seq = [0u32; 4];
-                for (k, &(_, axis)) in cross[..nc].iter().enumerate() {
-                    seq[k] = child;
-                    child ^= 1 << axis;
-                }
-                seq[nc] = child;
-                let mask = node.mask();
-                for &c in seq[..=nc].iter().rev() {
-                    if mask & (1 << c) != 0 {
-                        stack[sp] = (node.child(c), child_min(nmin, half, c), half);
-                        sp += 1;
+                    if best_tri != before {
+                        pf.w = pf.w.min((best_t * len - t0) as f32 * (1.0 + 1e-6) + 1e-6);
                     }
-                }
-            } else {
-                let before = best_tri;
-                for &tri in &self.refs[node.first as usize..(node.first + node.info) as usize] {
-                    if recent.contains(&tri) {
-                        continue;
-                    }
-                    recent[recent_at] = tri;
-                    recent_at = (recent_at + 1) % recent.len();
-                    let [a, b, c] =
-                        self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
-                    if let Some(t) = ray_triangle(o, d, best_t, a, b, c)
-                        && (t < best_t || (t == best_t && tri < best_tri))
-                    {
-                        best_t = t;
-                        best_tri = tri;
-                    }
-                }
-                // Everything still stacked lies beyond this leaf's cube in ray order: once the
-                // hit is inside the cube (shrunk by the pad, so surely inside), nothing nearer
-                // remains.
-                if best_tri != before
-                    && let Some((_, exit)) =
-                        slab32(o32, inv32, nmin + padv, nmin + Vec3::splat(size) - padv)
-                    && best_t < exit as f64 * (1.0 - 1e-6)
-                {
-                    break;
                 }
             }
-        }
+        });
         (best_tri != u32::MAX).then(|| {
             let tri = self.triangle(best_tri);
             let mut normal = tri.normal().unwrap_or(-d.normalize());
@@ -455,6 +502,80 @@ impl PhysicsOctree {
     }
 }
 
+thread_local! {
+    /// The ray walk's stack, one per thread, so that a query neither allocates nor clears it.
+    static RAY_WALK: RefCell<Vec<RayEntry>> =
+        RefCell::new(vec![RayEntry::default(); RAY_STACK]);
+}
+
+/// Depth of the ray walk's stack: below each of at most 20 levels at most seven siblings wait
+/// (a ray lying in two split planes touches all eight padded children), plus the last eight.
+const RAY_STACK: usize = 20 * 7 + 8;
+
+/// A node waiting on the ray walk's stack: the ray parameters at its cube's minimum-corner
+/// planes (`w` = 0), the interval where the ray is in its padded tight box, and its depth.
+#[derive(Debug, Clone, Copy, Default)]
+struct RayEntry {
+    a: Vec4,
+    node: u32,
+    te: f32,
+    tx: f32,
+    level: u32,
+}
+
+/// Children on reached sides (by the ray walk and the build's classification): bit `c` of entry
+/// `low | high << 3` is set when, on every axis, child `c`'s side (its bit of `c`) is reached.
+const REACHED: [u8; 64] = {
+    let mut t = [0u8; 64];
+    let mut i = 0;
+    while i < 64 {
+        let (low, high) = (i & 7, i >> 3);
+        let mut c = 0;
+        while c < 8 {
+            if (c & !high) == 0 && (!c & 7 & !low) == 0 {
+                t[i] |= 1 << c;
+            }
+            c += 1;
+        }
+        i += 1;
+    }
+    t
+};
+
+/// Offset of child `c`'s minimum corner in half cube edges.
+const CORNER: [Vec4; 8] = [
+    Vec4::new(0.0, 0.0, 0.0, 0.0),
+    Vec4::new(1.0, 0.0, 0.0, 0.0),
+    Vec4::new(0.0, 1.0, 0.0, 0.0),
+    Vec4::new(1.0, 1.0, 0.0, 0.0),
+    Vec4::new(0.0, 0.0, 1.0, 0.0),
+    Vec4::new(1.0, 0.0, 1.0, 0.0),
+    Vec4::new(0.0, 1.0, 1.0, 0.0),
+    Vec4::new(1.0, 1.0, 1.0, 0.0),
+];
+
+/// The interval where the ray is in `node`'s padded tight box, or `None` if it misses it within
+/// `[0, pf.w]`. `base` holds the ray parameters at the node's cube minimum-corner planes, `k`
+/// those per quantisation step, `pn` / `pf` the pad in ray parameters (`pn.w` = 0, `base.w` =
+/// `k.w` = 0), so lane `w` clamps the interval to `[0, pf.w]`.
+#[inline(always)]
+fn enter(base: Vec4, node: &Node, k: Vec4, pn: Vec4, pf: Vec4) -> Option<(f32, f32)> {
+    let lo = Vec4::new(
+        node.qmin[0] as f32,
+        node.qmin[1] as f32,
+        node.qmin[2] as f32,
+        0.0,
+    ) * k;
+    let hi = Vec4::new(
+        node.qmax[0] as f32,
+        node.qmax[1] as f32,
+        node.qmax[2] as f32,
+        0.0,
+    ) * k;
+    let te = (base + lo.min(hi) - pn).max_element();
+    let tx = (base + lo.max(hi) + pf).min_element();
+    (te <= tx).then_some((te, tx))
+}
 /// Removes repeated values from `out[start..]` keeping first occurrences in order: a small
 /// open-addressing set for typical query sizes, sort + dedup beyond it.
 fn dedup_in_place(out: &mut Vec<u32>, start: usize) {
@@ -492,22 +613,6 @@ fn dedup_in_place(out: &mut Vec<u32>, start: usize) {
         }
     }
     out.truncate(w);
-}
-
-/// Ray–box slab test in the local `f32` frame; returns the parametric interval or `None`.
-/// A ray parallel to an axis whose origin lies exactly on that slab's plane computes 0 · ∞ = NaN;
-/// that axis then constrains nothing.
-#[inline]
-fn slab32(o: Vec3, inv: Vec3, min: Vec3, max: Vec3) -> Option<(f32, f32)> {
-    let a = (min - o) * inv;
-    let b = (max - o) * inv;
-    let lo = a.min(b);
-    let hi = a.max(b);
-    let lo = Vec3::select(lo.is_nan_mask(), Vec3::NEG_INFINITY, lo);
-    let hi = Vec3::select(hi.is_nan_mask(), Vec3::INFINITY, hi);
-    let tmin = lo.max_element();
-    let tmax = hi.min_element();
-    (tmin <= tmax).then_some((tmin, tmax))
 }
 
 struct Builder<'a> {
@@ -554,28 +659,35 @@ impl Builder<'_> {
         let centre = nmin + Vec3::splat(half);
         let s = slack(size);
         let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| self.pool.pop().unwrap_or_default());
+        let hh = Vec3::splat(half * 0.5);
         for &t in &tris {
             let [bmin, bmax] = self.bounds[t as usize];
             let lo = (bmin - Vec3::splat(s)).cmplt(centre).bitmask();
             let hi = (bmax + Vec3::splat(s)).cmpge(centre).bitmask();
+            let mut reached = REACHED[(lo | hi << 3) as usize] as u32;
             // Exactly one side on every axis: the triangle is inside a single child. Straddling a
             // single split plane while lying inside this node, it has points on both sides of
             // the plane within the node, so it touches both children: no SAT needed either.
             let straddles = (lo & hi).count_ones();
-            let inside = bmin.cmpge(nmin).all() && bmax.cmple(nmin + Vec3::splat(size)).all();
-            let skip_sat = straddles == 0 || (straddles == 1 && inside);
-            for child in 0..8u32 {
-                if (child & !hi) != 0 || ((!child & 7) & !lo) != 0 {
-                    continue;
+            if straddles == 0
+                || (straddles == 1
+                    && bmin.cmpge(nmin).all()
+                    && bmax.cmple(nmin + Vec3::splat(size)).all())
+            {
+                while reached != 0 {
+                    lists[reached.trailing_zeros() as usize].push(t);
+                    reached &= reached - 1;
                 }
-                if !skip_sat {
-                    let cmin = child_min(nmin, half, child);
-                    let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
-                    if !tri_box_overlap(a, b, c, cmin + Vec3::splat(half * 0.5), half * 0.5 + s) {
-                        continue;
-                    }
+                continue;
+            }
+            let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
+            while reached != 0 {
+                let child = reached.trailing_zeros();
+                reached &= reached - 1;
+                let cmin = child_min(nmin, half, child);
+                if tri_box_overlap(a, b, c, cmin + hh, half * 0.5 + s) {
+                    lists[child as usize].push(t);
                 }
-                lists[child as usize].push(t);
             }
         }
         tris.clear();
