@@ -656,8 +656,8 @@ impl World {
 
     fn is_alive(&self, id: EntityId) -> bool {
         match self.state.scene.get(id).and_then(|e| e.logic.as_ref()) {
-            Some(LogicSocket::Player(p)) => p.alive,
-            Some(LogicSocket::Soldier(s)) => s.alive,
+            Some(LogicSocket::Player(p)) => p.vitals.alive,
+            Some(LogicSocket::Soldier(s)) => s.vitals.alive,
             _ => false,
         }
     }
@@ -898,15 +898,11 @@ impl World {
         };
         let weapon = match &mut e.logic {
             Some(LogicSocket::Player(p)) => {
-                p.alive = true;
-                p.health = p.max_health;
-                p.respawn_at = None;
+                p.vitals.revive();
                 p.weapon
             }
             Some(LogicSocket::Soldier(s)) => {
-                s.alive = true;
-                s.health = 60.0;
-                s.respawn_at = None;
+                s.vitals.revive();
                 s.next_waypoint = 0;
                 s.weapon
             }

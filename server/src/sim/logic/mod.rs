@@ -14,6 +14,7 @@ pub mod projectile;
 pub mod rules;
 pub mod soldier;
 pub mod trigger;
+pub mod vitals;
 pub mod weapon;
 
 use engine_protocol::EntityId;
@@ -34,6 +35,7 @@ pub use projectile::ProjectileLogic;
 pub use rules::{GameRuleLogic, MatchState};
 pub use soldier::SoldierLogic;
 pub use trigger::TriggerLogic;
+pub use vitals::Vitals;
 pub use weapon::{WeaponKind, WeaponLogic};
 
 /// Logical properties `get_value` / `set_value` can name.

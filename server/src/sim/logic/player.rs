@@ -5,7 +5,7 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, Effect, LogicContext, Query, Value};
+use super::{Command, Effect, LogicContext, Query, Value, Vitals};
 use crate::sim::physics_socket::{Body, PhysicsCommand};
 use crate::sim::render_socket::Animation;
 
@@ -37,11 +37,7 @@ impl Default for MoveTuning {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlayerLogic {
-    pub health: f32,
-    pub max_health: f32,
-    pub alive: bool,
-    pub respawn_at: Option<u64>,
-    pub respawn_delay_ticks: u64,
+    pub vitals: Vitals,
     pub frags: u32,
     pub deaths: u32,
     pub forward: f32,
@@ -57,11 +53,7 @@ pub struct PlayerLogic {
 impl PlayerLogic {
     pub fn new(respawn_delay_ticks: u64) -> Self {
         Self {
-            health: 100.0,
-            max_health: 100.0,
-            alive: true,
-            respawn_at: None,
-            respawn_delay_ticks,
+            vitals: Vitals::new(100.0, respawn_delay_ticks),
             frags: 0,
             deaths: 0,
             forward: 0.0,
@@ -77,8 +69,8 @@ impl PlayerLogic {
 
     pub fn get_value(&self, q: Query) -> Value {
         match q {
-            Query::Health => Value::Float(self.health as f64),
-            Query::Alive => Value::Bool(self.alive),
+            Query::Health => Value::Float(self.vitals.health as f64),
+            Query::Alive => Value::Bool(self.vitals.alive),
             Query::Frags => Value::Int(self.frags as i64),
             Query::Deaths => Value::Int(self.deaths as i64),
             _ => Value::None,
@@ -88,7 +80,7 @@ impl PlayerLogic {
     pub fn set_value(&mut self, q: Query, v: Value) -> bool {
         match (q, v.as_f64()) {
             (Query::Health, Some(h)) if h.is_finite() => {
-                self.health = (h as f32).clamp(0.0, self.max_health);
+                self.vitals.health = (h as f32).clamp(0.0, self.vitals.max_health);
                 true
             }
             (Query::Frags, Some(f)) if f >= 0.0 => {
@@ -119,7 +111,7 @@ impl PlayerLogic {
             Command::Fire => self.fire_queued = true,
             Command::Use => self.use_queued = true,
             Command::Respawn => {
-                if !self.alive && self.respawn_at.is_none_or(|t| ctx.tick >= t) {
+                if !self.vitals.alive && self.vitals.respawn_at.is_none_or(|t| ctx.tick >= t) {
                     ctx.effects.push(Effect::Respawn { entity: ctx.me });
                 }
             }
@@ -129,34 +121,15 @@ impl PlayerLogic {
         true
     }
 
-    /// Applies damage; a lethal hit kills, counts the death and schedules the respawn.
+    /// Applies damage; a lethal hit kills and counts the death.
     pub fn take_damage(
         &mut self,
         amount: f32,
         source: Option<EntityId>,
         ctx: &mut LogicContext<'_>,
     ) {
-        if !(self.alive && amount.is_finite() && amount > 0.0) {
-            return;
-        }
-        self.health = (self.health - amount).max(0.0);
-        ctx.events.push(super::Event::Damaged {
-            target: ctx.me,
-            amount,
-            source,
-            health: self.health,
-        });
-        if self.health <= 0.0 {
-            self.alive = false;
+        if self.vitals.take_damage(amount, source, ctx) {
             self.deaths += 1;
-            self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
-            ctx.events.push(super::Event::Died {
-                victim: ctx.me,
-                killer: source,
-            });
-            if let Some(r) = ctx.render.as_deref_mut() {
-                r.play(Animation::Die, ctx.tick);
-            }
         }
     }
 
@@ -166,8 +139,8 @@ impl PlayerLogic {
             std::mem::take(&mut self.fire_queued),
             std::mem::take(&mut self.use_queued),
         );
-        if !self.alive {
-            if self.respawn_at.is_some_and(|t| ctx.tick >= t) {
+        if !self.vitals.alive {
+            if self.vitals.respawn_due(ctx.tick) {
                 ctx.effects.push(Effect::Respawn { entity: ctx.me });
             }
             if let Some(p) = ctx.physics.as_deref_mut() {

@@ -7,7 +7,7 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, Effect, LogicContext, LogicSocket, Query, Value};
+use super::{Command, Effect, LogicContext, LogicSocket, Query, Value, Vitals};
 use crate::sim::physics_socket::PhysicsCommand;
 use crate::sim::render_socket::Animation;
 
@@ -16,10 +16,7 @@ pub const THINK_TICKS: u64 = 6;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SoldierLogic {
-    pub health: f32,
-    pub alive: bool,
-    pub respawn_at: Option<u64>,
-    pub respawn_delay_ticks: u64,
+    pub vitals: Vitals,
     /// Feet positions to walk between, in a loop.
     pub waypoints: Vec<DVec3>,
     pub next_waypoint: usize,
@@ -48,10 +45,7 @@ impl SoldierLogic {
         respawn_delay_ticks: u64,
     ) -> Self {
         Self {
-            health: 60.0,
-            alive: true,
-            respawn_at: None,
-            respawn_delay_ticks,
+            vitals: Vitals::new(60.0, respawn_delay_ticks),
             waypoints,
             next_waypoint: 0,
             spawn,
@@ -69,8 +63,8 @@ impl SoldierLogic {
 
     pub fn get_value(&self, q: Query) -> Value {
         match q {
-            Query::Health => Value::Float(self.health as f64),
-            Query::Alive => Value::Bool(self.alive),
+            Query::Health => Value::Float(self.vitals.health as f64),
+            Query::Alive => Value::Bool(self.vitals.alive),
             _ => Value::None,
         }
     }
@@ -78,7 +72,7 @@ impl SoldierLogic {
     pub fn set_value(&mut self, q: Query, v: Value) -> bool {
         match (q, v.as_f64()) {
             (Query::Health, Some(h)) if h.is_finite() => {
-                self.health = (h as f32).max(0.0);
+                self.vitals.health = (h as f32).clamp(0.0, self.vitals.max_health);
                 true
             }
             _ => false,
@@ -88,28 +82,9 @@ impl SoldierLogic {
     pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
         match command {
             Command::Damage { amount, source } => {
-                if !(self.alive && amount.is_finite() && amount > 0.0) {
-                    return true;
-                }
-                self.health = (self.health - amount).max(0.0);
-                ctx.events.push(super::Event::Damaged {
-                    target: ctx.me,
-                    amount,
-                    source,
-                    health: self.health,
-                });
-                if self.health <= 0.0 {
-                    self.alive = false;
+                if self.vitals.take_damage(amount, source, ctx) {
                     self.target = None;
-                    self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
-                    ctx.events.push(super::Event::Died {
-                        victim: ctx.me,
-                        killer: source,
-                    });
-                    if let Some(r) = ctx.render.as_deref_mut() {
-                        r.play(Animation::Die, ctx.tick);
-                    }
-                } else if self.target.is_none() {
+                } else if self.vitals.alive && self.target.is_none() {
                     // Being shot makes a soldier look for the shooter.
                     self.target = source;
                 }
@@ -140,7 +115,7 @@ impl SoldierLogic {
                 let Some(LogicSocket::Player(p)) = &e.logic else {
                     return None;
                 };
-                if !p.alive {
+                if !p.vitals.alive {
                     return None;
                 }
                 let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
@@ -171,15 +146,15 @@ impl SoldierLogic {
             return None;
         };
         let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
-        (p.alive
+        (p.vitals.alive
             && their_eye.distance(eye) <= self.sight_range
             && ctx.line_of_sight(eye, their_eye))
         .then_some((id, their_eye))
     }
 
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        if !self.alive {
-            if self.respawn_at.is_some_and(|t| ctx.tick >= t) {
+        if !self.vitals.alive {
+            if self.vitals.respawn_due(ctx.tick) {
                 ctx.effects.push(Effect::Respawn { entity: ctx.me });
             }
             if let Some(p) = ctx.physics.as_deref_mut() {

@@ -1,0 +1,76 @@
+//! Health, death and the respawn timer shared by everything that can be killed (players and
+//! soldiers).
+
+use engine_protocol::EntityId;
+use serde::{Deserialize, Serialize};
+
+use super::LogicContext;
+use crate::sim::events::Event;
+use crate::sim::render_socket::Animation;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Vitals {
+    pub health: f32,
+    pub max_health: f32,
+    pub alive: bool,
+    /// Tick at which a dead body may come back.
+    pub respawn_at: Option<u64>,
+    pub respawn_delay_ticks: u64,
+}
+
+impl Vitals {
+    pub fn new(max_health: f32, respawn_delay_ticks: u64) -> Self {
+        Self {
+            health: max_health,
+            max_health,
+            alive: true,
+            respawn_at: None,
+            respawn_delay_ticks,
+        }
+    }
+
+    /// Applies damage (ignored when dead or not a positive finite amount), reporting it; a lethal
+    /// hit kills, schedules the respawn and plays the death animation. Returns whether it killed.
+    pub fn take_damage(
+        &mut self,
+        amount: f32,
+        source: Option<EntityId>,
+        ctx: &mut LogicContext<'_>,
+    ) -> bool {
+        if !(self.alive && amount.is_finite() && amount > 0.0) {
+            return false;
+        }
+        self.health = (self.health - amount).max(0.0);
+        ctx.events.push(Event::Damaged {
+            target: ctx.me,
+            amount,
+            source,
+            health: self.health,
+        });
+        if self.health > 0.0 {
+            return false;
+        }
+        self.alive = false;
+        self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
+        ctx.events.push(Event::Died {
+            victim: ctx.me,
+            killer: source,
+        });
+        if let Some(r) = ctx.render.as_deref_mut() {
+            r.play(Animation::Die, ctx.tick);
+        }
+        true
+    }
+
+    /// Dead, and the respawn delay has passed.
+    pub fn respawn_due(&self, tick: u64) -> bool {
+        !self.alive && self.respawn_at.is_some_and(|t| tick >= t)
+    }
+
+    /// Back to full health.
+    pub fn revive(&mut self) {
+        self.alive = true;
+        self.health = self.max_health;
+        self.respawn_at = None;
+    }
+}
