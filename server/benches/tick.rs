@@ -3,7 +3,8 @@
 //! entity count (1 000, 4 000, 10 000) on a large procedural terrain. Prints `RESULT <name>
 //! <value>` lines; single-threaded.
 //!
-//! Run: `cargo bench -p engine-server --bench tick`.
+//! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
+//! (60 ticks), small enough to profile under callgrind.
 #![allow(
     clippy::print_stdout,
     reason = "a bench binary prints its RESULT lines"
@@ -168,13 +169,17 @@ fn main() {
     let arena = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
     let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
     let mut setup = populate(arena, &spots);
-    let (mean, p99, proj) = measure(&mut setup, 300);
+    let arena_only = std::env::args().any(|a| a == "--arena-only");
+    let (mean, p99, proj) = measure(&mut setup, if arena_only { 60 } else { 300 });
     result("arena_characters", setup.characters as f64);
     result("arena_projectiles_alive_mean", proj);
     result("arena_active_entities", setup.characters as f64 + proj);
     result("arena_tick_ms_mean", mean.as_secs_f64() * 1e3);
     result("arena_tick_ms_p99", p99.as_secs_f64() * 1e3);
 
+    if arena_only {
+        return;
+    }
     let map = terrain_map(420);
     let mut per_entity = Vec::new();
     for n in [1000usize, 4000, 10_000] {

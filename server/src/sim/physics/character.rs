@@ -204,6 +204,10 @@ pub fn move_character(
         depenetrations: 0,
     };
 
+    // Every query of this move stays within reach of the start: gather the triangles once.
+    let reach = cfg.radii * 1.6 + DVec3::splat(velocity.length() * dt + cfg.snap_distance + 0.1);
+    scratch.prefetch(scene.world, start - reach, start + reach);
+
     // Slide.
     let mut pos = start;
     let original = DVec3::new(velocity.x, mean_vy, velocity.z) * dt;
@@ -328,6 +332,7 @@ pub fn move_character(
             state.ground = None;
         }
     }
+    scratch.forget();
     state.position = pos;
     state.velocity = velocity;
     report.result.t = 1.0;

@@ -283,7 +283,7 @@ impl PhysicsOctree {
     }
 
     /// Appends to `out` every triangle that can touch the world-space box `[min, max]`, each
-    /// once, in traversal order (deterministic). Returns how many were appended.
+    /// once, in ascending index order (deterministic). Returns how many were appended.
     pub fn get_tris(&self, min: DVec3, max: DVec3, out: &mut Vec<u32>) -> usize {
         let start = out.len();
         if !(min.is_finite() && max.is_finite()) || self.tris.is_empty() {
@@ -292,42 +292,50 @@ impl PhysicsOctree {
         let s = slack((max - min).max_element() as f32);
         let qmin = (min - self.origin).as_vec3() - Vec3::splat(s);
         let qmax = (max - self.origin).as_vec3() + Vec3::splat(s);
-        let mut stack = [(0u32, Vec3::ZERO, 0.0f32); 160];
-        stack[0] = (0, self.root_min, self.root_size);
-        let mut sp = 1;
-        let mut leaves = 0;
-        while sp > 0 {
-            sp -= 1;
-            let (ni, nmin, size) = stack[sp];
-            let node = self.nodes[ni as usize];
-            let (tmin, tmax) = node.tight(nmin, size);
-            if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
-                continue;
-            }
-            if node.is_internal() {
-                // Push only the non-empty children on the sides the box reaches.
-                let half = size * 0.5;
-                let centre = nmin + Vec3::splat(half);
-                let lo = qmin.cmple(centre).bitmask();
-                let hi = qmax.cmpge(centre).bitmask();
-                let mut m = node.mask();
-                while m != 0 {
-                    let child = m.trailing_zeros();
-                    m &= m - 1;
-                    if (child & !hi) == 0 && ((!child & 7) & !lo) == 0 {
-                        stack[sp] = (node.child(child), child_min(nmin, half, child), half);
-                        sp += 1;
-                    }
+        let leaves = BOX_WALK.with_borrow_mut(|stack| {
+            stack.clear();
+            stack.push((0u32, self.root_min, self.root_size));
+            let mut leaves = 0;
+            while let Some((ni, nmin, size)) = stack.pop() {
+                let node = self.nodes[ni as usize];
+                let (tmin, tmax) = node.tight(nmin, size);
+                if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
+                    continue;
                 }
-            } else if node.info > 0 {
-                leaves += 1;
-                out.extend_from_slice(
-                    &self.refs[node.first as usize..(node.first + node.info) as usize],
-                );
+                if node.is_internal() {
+                    // Push only the non-empty children on the sides the box reaches.
+                    let half = size * 0.5;
+                    let centre = nmin + Vec3::splat(half);
+                    let lo = qmin.cmple(centre).bitmask();
+                    let hi = qmax.cmpge(centre).bitmask();
+                    let mut m = node.mask();
+                    while m != 0 {
+                        let child = m.trailing_zeros();
+                        m &= m - 1;
+                        if (child & !hi) == 0 && ((!child & 7) & !lo) == 0 {
+                            stack.push((node.child(child), child_min(nmin, half, child), half));
+                        }
+                    }
+                } else if node.info > 0 {
+                    leaves += 1;
+                    out.extend_from_slice(
+                        &self.refs[node.first as usize..(node.first + node.info) as usize],
+                    );
+                }
             }
-        }
+            leaves
+        });
         if leaves > 1 {
-            dedup_in_place(out, start);
+            // A triangle straddling leaves was listed once per leaf.
+            out[start..].sort_unstable();
+            let mut w = start;
+            for r in start..out.len() {
+                if w == start || out[r] != out[w - 1] {
+                    out[w] = out[r];
+                    w += 1;
+                }
+            }
+            out.truncate(w);
         }
         out.len() - start
     }
@@ -506,6 +514,8 @@ thread_local! {
     /// The ray walk's stack, one per thread, so that a query neither allocates nor clears it.
     static RAY_WALK: RefCell<Vec<RayEntry>> =
         RefCell::new(vec![RayEntry::default(); RAY_STACK]);
+    /// The box walk's stack (`get_tris`): (node, cube min, cube size).
+    static BOX_WALK: RefCell<Vec<(u32, Vec3, f32)>> = RefCell::new(Vec::with_capacity(160));
 }
 
 /// Depth of the ray walk's stack: below each of at most 20 levels at most seven siblings wait
@@ -575,44 +585,6 @@ fn enter(base: Vec4, node: &Node, k: Vec4, pn: Vec4, pf: Vec4) -> Option<(f32, f
     let te = (base + lo.min(hi) - pn).max_element();
     let tx = (base + lo.max(hi) + pf).min_element();
     (te <= tx).then_some((te, tx))
-}
-/// Removes repeated values from `out[start..]` keeping first occurrences in order: a small
-/// open-addressing set for typical query sizes, sort + dedup beyond it.
-fn dedup_in_place(out: &mut Vec<u32>, start: usize) {
-    const SLOTS: usize = 512;
-    if out.len() - start > SLOTS / 2 {
-        out[start..].sort_unstable();
-        let mut w = start;
-        for r in start..out.len() {
-            if w == start || out[r] != out[w - 1] {
-                out[w] = out[r];
-                w += 1;
-            }
-        }
-        out.truncate(w);
-        return;
-    }
-    let mut set = [u32::MAX; SLOTS];
-    let mut w = start;
-    for r in start..out.len() {
-        let v = out[r];
-        let mut h = (v.wrapping_mul(0x9E37_79B1) >> 23) as usize;
-        let fresh = loop {
-            if set[h] == v {
-                break false;
-            }
-            if set[h] == u32::MAX {
-                set[h] = v;
-                break true;
-            }
-            h = (h + 1) & (SLOTS - 1);
-        };
-        if fresh {
-            out[w] = v;
-            w += 1;
-        }
-    }
-    out.truncate(w);
 }
 
 struct Builder<'a> {

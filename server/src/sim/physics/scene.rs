@@ -178,6 +178,38 @@ pub struct CollisionScene<'a> {
 #[derive(Debug, Default, Clone)]
 pub struct QueryScratch {
     pub tris: Vec<u32>,
+    /// Box the current `tris` were gathered for by `prefetch`, if any: queries inside it reuse
+    /// the list instead of walking the octree again.
+    cached: Option<(DVec3, DVec3)>,
+}
+
+impl QueryScratch {
+    /// Gathers once the world triangles for every query inside `[lo, hi]` (one body's move), so
+    /// the sweeps, the ground pass and depenetration of that move share one octree walk.
+    pub fn prefetch(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) {
+        self.tris.clear();
+        world.get_tris(lo, hi, &mut self.tris);
+        self.cached = Some((lo, hi));
+    }
+
+    /// Drops the prefetched triangle list (call when the body or the world changes).
+    pub fn forget(&mut self) {
+        self.cached = None;
+    }
+
+    /// Fills `tris` with the world triangles that can touch `[lo, hi]`, reusing the prefetched
+    /// list when the box lies inside it.
+    fn gather(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) {
+        if let Some((clo, chi)) = self.cached
+            && lo.cmpge(clo).all()
+            && hi.cmple(chi).all()
+        {
+            return;
+        }
+        self.cached = None;
+        self.tris.clear();
+        world.get_tris(lo, hi, &mut self.tris);
+    }
 }
 
 impl<'a> CollisionScene<'a> {
@@ -208,8 +240,7 @@ impl<'a> CollisionScene<'a> {
         }
         let lo = centre.min(centre + disp) - radii;
         let hi = centre.max(centre + disp) + radii;
-        scratch.tris.clear();
-        self.world.get_tris(lo, hi, &mut scratch.tris);
+        scratch.gather(self.world, lo, hi);
         let world = self.world;
         let mut best = sweep_ellipsoid_triangles(
             radii,
@@ -299,12 +330,9 @@ impl<'a> CollisionScene<'a> {
         scratch: &mut QueryScratch,
     ) -> bool {
         let reach = radii * (1.0 + 4.0 * skin) + DVec3::splat(1e-6);
-        scratch.tris.clear();
-        self.world.get_tris(
-            *centre - reach * 1.5,
-            *centre + reach * 1.5,
-            &mut scratch.tris,
-        );
+        scratch.gather(self.world, *centre - reach * 1.5, *centre + reach * 1.5);
+        // Gauss–Seidel order must not depend on how the list was gathered (the set is the same).
+        scratch.tris.sort_unstable();
         let inv = DVec3::ONE / radii;
         let start = *centre;
         for _ in 0..24 {
@@ -341,10 +369,7 @@ impl<'a> CollisionScene<'a> {
     /// Smallest e-space distance from the ellipsoid to any static or mover triangle (1 = touching).
     /// Used by invariant checks and the soak tests.
     pub fn clearance(&self, centre: DVec3, radii: DVec3, scratch: &mut QueryScratch) -> f64 {
-        let lo = centre - radii * 2.0;
-        let hi = centre + radii * 2.0;
-        scratch.tris.clear();
-        self.world.get_tris(lo, hi, &mut scratch.tris);
+        scratch.gather(self.world, centre - radii * 2.0, centre + radii * 2.0);
         let inv = DVec3::ONE / radii;
         let mut best = f64::INFINITY;
         for &i in &scratch.tris {
