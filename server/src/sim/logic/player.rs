@@ -139,13 +139,7 @@ impl PlayerLogic {
             std::mem::take(&mut self.fire_queued),
             std::mem::take(&mut self.use_queued),
         );
-        if !self.vitals.alive {
-            if self.vitals.respawn_due(ctx.tick) {
-                ctx.effects.push(Effect::Respawn { entity: ctx.me });
-            }
-            if let Some(p) = ctx.physics.as_deref_mut() {
-                p.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
-            }
+        if self.vitals.dead_update(ctx) {
             return;
         }
         let Some(phys) = ctx.physics.as_deref_mut() else {

@@ -153,13 +153,7 @@ impl SoldierLogic {
     }
 
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        if !self.vitals.alive {
-            if self.vitals.respawn_due(ctx.tick) {
-                ctx.effects.push(Effect::Respawn { entity: ctx.me });
-            }
-            if let Some(p) = ctx.physics.as_deref_mut() {
-                p.action(PhysicsCommand::SetHorizontalVelocity(DVec3::ZERO));
-            }
+        if self.vitals.dead_update(ctx) {
             return;
         }
         let Some(phys) = ctx.physics.as_deref() else {

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::LogicContext;
 use crate::sim::events::Event;
+use crate::sim::physics_socket::PhysicsCommand;
 use crate::sim::render_socket::Animation;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,6 +59,21 @@ impl Vitals {
         });
         if let Some(r) = ctx.render.as_deref_mut() {
             r.play(Animation::Die, ctx.tick);
+        }
+        true
+    }
+
+    /// The tick of a dead body: it stops walking and asks to respawn once the delay has passed.
+    /// Returns whether the body is dead (the caller's update then has nothing else to do).
+    pub fn dead_update(&self, ctx: &mut LogicContext<'_>) -> bool {
+        if self.alive {
+            return false;
+        }
+        if self.respawn_due(ctx.tick) {
+            ctx.effects.push(super::Effect::Respawn { entity: ctx.me });
+        }
+        if let Some(p) = ctx.physics.as_deref_mut() {
+            p.action(PhysicsCommand::SetHorizontalVelocity(glam::DVec3::ZERO));
         }
         true
     }
