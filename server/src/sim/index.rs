@@ -61,7 +61,8 @@ impl CharacterIndex {
         &self.entries[start..end]
     }
 
-    /// Characters whose bounding sphere reaches within `radius` of `centre`, in id order.
+    /// Characters whose bounding sphere reaches within `radius` of `centre`, in column order
+    /// (deterministic; sort if you need ids in order).
     pub fn within(&self, centre: DVec3, radius: f64, out: &mut Vec<EntityId>) {
         out.clear();
         if !(centre.is_finite() && radius.is_finite()) {
@@ -80,7 +81,6 @@ impl CharacterIndex {
                 }
             }
         }
-        out.sort_unstable();
     }
 
     /// Characters whose bounding sphere the segment `origin + t·dir`, `t ∈ [0, length]` (`dir`

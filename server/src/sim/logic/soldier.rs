@@ -108,7 +108,11 @@ impl SoldierLogic {
     ) -> Option<(EntityId, DVec3)> {
         let mut near = Vec::new();
         ctx.characters.within(eye, self.sight_range, &mut near);
-        let mut candidates: Vec<(f64, EntityId, DVec3)> = near
+        // Nearest first, lazily: a heap costs O(n) to build and the first candidate in sight is
+        // usually among the first few popped.
+        let mut candidates: std::collections::BinaryHeap<
+            std::cmp::Reverse<(u64, EntityId, [u64; 3])>,
+        > = near
             .iter()
             .filter_map(|&id| {
                 let e = ctx.scene.get(id)?;
@@ -128,14 +132,21 @@ impl SoldierLogic {
                 if !seen_before && (to / dist).dot(look) < self.fov_cos {
                     return None;
                 }
-                Some((dist, id, their_eye))
+                // Non-negative floats order like their bit patterns.
+                Some(std::cmp::Reverse((
+                    dist.to_bits(),
+                    id,
+                    their_eye.to_array().map(f64::to_bits),
+                )))
             })
             .collect();
-        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        candidates
-            .into_iter()
-            .find(|c| ctx.line_of_sight(eye, c.2))
-            .map(|(_, id, p)| (id, p))
+        while let Some(std::cmp::Reverse((_, id, eye_bits))) = candidates.pop() {
+            let their_eye = DVec3::from_array(eye_bits.map(f64::from_bits));
+            if ctx.line_of_sight(eye, their_eye) {
+                return Some((id, their_eye));
+            }
+        }
+        None
     }
 
     /// The current target, if still alive, in range and in sight.

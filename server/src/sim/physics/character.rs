@@ -205,7 +205,8 @@ pub fn move_character(
     };
 
     // Every query of this move stays within reach of the start: gather the triangles once.
-    let reach = cfg.radii * 1.6 + DVec3::splat(velocity.length() * dt + cfg.snap_distance + 0.1);
+    let reach = cfg.radii * (1.0 + 4.0 * cfg.skin)
+        + DVec3::splat(velocity.length() * dt + cfg.snap_distance + 0.05);
     scratch.prefetch(scene.world, start - reach, start + reach);
 
     // Slide.

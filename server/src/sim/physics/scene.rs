@@ -330,7 +330,7 @@ impl<'a> CollisionScene<'a> {
         scratch: &mut QueryScratch,
     ) -> bool {
         let reach = radii * (1.0 + 4.0 * skin) + DVec3::splat(1e-6);
-        scratch.gather(self.world, *centre - reach * 1.5, *centre + reach * 1.5);
+        scratch.gather(self.world, *centre - reach, *centre + reach);
         // Gauss–Seidel order must not depend on how the list was gathered (the set is the same).
         scratch.tris.sort_unstable();
         let inv = DVec3::ONE / radii;
