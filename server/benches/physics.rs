@@ -317,7 +317,8 @@ fn broadphase() {
             for (s, v) in spheres.iter_mut().zip(&vel) {
                 s.0 += *v / 60.0;
             }
-            bp.build(&spheres, 2.0);
+            // Sparse scene: cells of eight radii.
+            bp.build(&spheres, 8.0 * 0.9);
             bp.pairs(&mut pairs);
             found = pairs.len();
         }

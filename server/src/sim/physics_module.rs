@@ -127,7 +127,8 @@ impl World {
                 _ => (DVec3::splat(f64::NAN), 0.0),
             })
             .collect();
-        self.broadphase.build(&spheres, 2.0);
+        // Crowds are dense: cells of a few metres keep the spheres per cell few.
+        self.broadphase.build(&spheres, 2.5);
         let mut neighbours = Vec::new();
         let mut obstacles = Vec::new();
         for (i, &id) in character_ids.iter().enumerate() {

@@ -1,8 +1,8 @@
 //! Entity broadphase: a uniform hash grid over bounding spheres, rebuilt every step.
 //!
 //! Owns `Broadphase` (counting-sort build, overlapping pairs, sphere queries). Each sphere is
-//! inserted into every cell its bounding box touches (at most 8, since cells are at least eight
-//! times the largest radius), so overlapping spheres always share a cell and finding pairs needs no
+//! inserted into every cell its bounding box touches (at most 8, since cells are at least twice
+//! the largest radius), so overlapping spheres always share a cell and finding pairs needs no
 //! neighbour lookups. A pair is reported only by the cell holding the low corner of the two boxes'
 //! intersection, so it is found once. Output is sorted: hash collisions and insertion order never
 //! leak into results. Cost is linear in the number of spheres.
@@ -71,8 +71,10 @@ impl Broadphase {
     }
 
     /// Rebuilds the grid over `spheres` (centre, radius). Non-finite spheres are left out.
-    /// `min_cell` bounds the cell size from below (metres).
-    pub fn build(&mut self, spheres: &[(DVec3, f64)], min_cell: f64) {
+    /// `cell` is the cell size in metres (raised to twice the largest radius if smaller): large
+    /// cells suit sparse scenes (fewer cells per sphere), small ones dense crowds (fewer spheres
+    /// per cell).
+    pub fn build(&mut self, spheres: &[(DVec3, f64)], cell: f64) {
         self.spheres.clear();
         self.spheres.extend_from_slice(spheres);
         let finite = |c: &DVec3, r: &f64| c.is_finite() && r.is_finite() && *r >= 0.0;
@@ -81,9 +83,7 @@ impl Broadphase {
             .filter(|(c, r)| finite(c, r))
             .map(|s| s.1)
             .fold(0.0f64, f64::max);
-        // Eight radii per cell: each sphere lands in ~2 cells on average (8 at most), and a cell
-        // holds few enough spheres that testing all its pairs is cheap.
-        self.inv_cell = 1.0 / (8.0 * max_r).max(min_cell).max(1e-3);
+        self.inv_cell = 1.0 / (2.0 * max_r).max(cell).max(1e-3);
         self.entries.clear();
         for (i, (c, r)) in spheres.iter().enumerate() {
             if !finite(c, r) {
@@ -150,8 +150,11 @@ impl Broadphase {
         Self::for_each_cell(lo, hi, |k| {
             let b = hash(k) & self.mask;
             for &(kk, j) in &self.entries[self.starts[b] as usize..self.starts[b + 1] as usize] {
+                if kk != k {
+                    continue;
+                }
                 let (cj, rj) = self.spheres[j as usize];
-                if kk == k && centre.distance_squared(cj) <= (radius + rj) * (radius + rj) {
+                if centre.distance_squared(cj) <= (radius + rj) * (radius + rj) {
                     out.push(j);
                 }
             }
