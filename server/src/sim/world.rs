@@ -110,6 +110,9 @@ pub struct WorldStats {
     pub rejected_no_entity: u64,
     pub rejected_non_finite: u64,
     pub rejected_unsupported: u64,
+    /// Effects still queued after the bounded number of rounds in one tick (a feedback loop
+    /// between entities); they are dropped, and counted here.
+    pub effects_dropped: u64,
 }
 
 /// Everything that changes while the world runs; saved and restored whole.
@@ -134,8 +137,8 @@ pub struct World {
     /// Player spawn points: feet position and heading.
     spawns: Vec<(DVec3, f64)>,
     state: State,
-    pub(super) scratch: QueryScratch,
-    pub(super) broadphase: super::physics::broadphase::Broadphase,
+    scratch: QueryScratch,
+    broadphase: super::physics::broadphase::Broadphase,
     characters: CharacterIndex,
     near: Vec<EntityId>,
 }
@@ -693,6 +696,10 @@ impl World {
                     Effect::RestartMatch => self.restart_match(events),
                 }
             }
+        }
+        if !effects.is_empty() {
+            self.state.stats.effects_dropped += effects.len() as u64;
+            effects.clear();
         }
     }
 
