@@ -92,6 +92,30 @@ impl Node {
     }
 }
 
+/// Cheap `f32` rejection before the exact `f64` ray–triangle test: true only when the line
+/// through `w` along `dn` passes clearly outside the triangle (barycentric margin 1e-3, far above
+/// the `f32` rounding of the local frame), so no hit the exact test would find is lost. Nearly
+/// parallel or degenerate triangles are left to the exact test.
+#[inline]
+fn surely_missed(w: Vec3, dn: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    const TOL: f32 = 1e-3;
+    let e1 = b - a;
+    let e2 = c - a;
+    let p = dn.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() <= 1e-3 * (e1.length_squared() * e2.length_squared()).sqrt() {
+        return false;
+    }
+    let inv = 1.0 / det;
+    let s = w - a;
+    let u = s.dot(p) * inv;
+    if !(-TOL..=1.0 + TOL).contains(&u) {
+        return true;
+    }
+    let v = dn.dot(s.cross(e1)) * inv;
+    v < -TOL || u + v > 1.0 + TOL
+}
+
 /// Minimum corner of child `c` of a node at `min` with half size `half`.
 #[inline]
 fn child_min(min: Vec3, half: f32, c: u32) -> Vec3 {
@@ -395,6 +419,7 @@ impl PhysicsOctree {
             return None;
         }
         let w = (o + dn * t0).as_vec3();
+        let dn32 = dn.as_vec3();
         let pad = (pad + 1e-15 * t0) as f32;
         // A direction component below 1e-9 moves the ray by less than the pad across the root:
         // that axis is treated as constant, with a large finite inverse so no 0 · ∞ arises.
@@ -479,8 +504,11 @@ impl PhysicsOctree {
                         }
                         recent[recent_at] = tri;
                         recent_at = (recent_at + 1) % recent.len();
-                        let [a, b, c] =
-                            self.tris[tri as usize].map(|i| self.verts[i as usize].as_dvec3());
+                        let [a, b, c] = self.tris[tri as usize].map(|i| self.verts[i as usize]);
+                        if surely_missed(w, dn32, a, b, c) {
+                            continue;
+                        }
+                        let [a, b, c] = [a, b, c].map(Vec3::as_dvec3);
                         if let Some(t) = ray_triangle(o, d, best_t, a, b, c)
                             && (t < best_t || (t == best_t && tri < best_tri))
                         {
