@@ -3,7 +3,7 @@
 //! ceiling; characters collide with each other through the broadphase.
 
 use engine_server::sim::physics::character::{CharacterConfig, CharacterState, move_character};
-use engine_server::sim::physics::movers::{MovableBody, push_mover};
+use engine_server::sim::physics::movers::{MovableBody, MoverStep, push_mover};
 use engine_server::sim::physics::octree::{OctreeConfig, PhysicsOctree};
 use engine_server::sim::physics::scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch, box_triangles,
@@ -36,6 +36,25 @@ fn platform(y_top: f64) -> MoverShape {
         DVec3::new(-0.9, -0.2, -0.9),
         DVec3::new(0.9, 0.0, 0.9),
         DVec3::new(0.0, y_top, 0.0),
+    )
+}
+
+/// One 60 Hz tick of platform 0 moving vertically at `speed` m/s.
+fn lift(
+    world: &PhysicsOctree,
+    movers: &mut [MoverShape],
+    bodies: &mut [MovableBody],
+    speed: f64,
+    scratch: &mut QueryScratch,
+) -> MoverStep {
+    push_mover(
+        world,
+        movers,
+        0,
+        DVec3::new(0.0, speed / 60.0, 0.0),
+        bodies,
+        1e-3,
+        scratch,
     )
 }
 
@@ -89,15 +108,7 @@ fn platform_carries_its_rider_up_and_down() {
     }];
     let mut scratch = QueryScratch::default();
     for _ in 0..120 {
-        let step = push_mover(
-            &world,
-            &mut movers,
-            0,
-            DVec3::new(0.0, 2.0 / 60.0, 0.0),
-            &mut bodies,
-            1e-3,
-            &mut scratch,
-        );
+        let step = lift(&world, &mut movers, &mut bodies, 2.0, &mut scratch);
         assert_eq!(step.fraction, 1.0);
         assert_eq!(step.carried, vec![7]);
         assert!(step.crushed.is_empty());
@@ -109,15 +120,7 @@ fn platform_carries_its_rider_up_and_down() {
         "rider kept its height above the platform"
     );
     for _ in 0..60 {
-        push_mover(
-            &world,
-            &mut movers,
-            0,
-            DVec3::new(0.0, -2.0 / 60.0, 0.0),
-            &mut bodies,
-            1e-3,
-            &mut scratch,
-        );
+        lift(&world, &mut movers, &mut bodies, -2.0, &mut scratch);
     }
     assert!((bodies[0].state.position.y - (movers[0].offset.y + rest)).abs() < 1e-9);
     assert!(clearance(&world, &movers, &bodies[0].state) >= 1.0 - 1e-4);
@@ -137,15 +140,7 @@ fn a_rider_that_would_be_squeezed_is_crushed_and_the_platform_stops() {
     let mut scratch = QueryScratch::default();
     let mut crushed_ticks = 0;
     for _ in 0..120 {
-        let step = push_mover(
-            &world,
-            &mut movers,
-            0,
-            DVec3::new(0.0, 2.0 / 60.0, 0.0),
-            &mut bodies,
-            1e-3,
-            &mut scratch,
-        );
+        let step = lift(&world, &mut movers, &mut bodies, 2.0, &mut scratch);
         if !step.crushed.is_empty() {
             assert_eq!(step.crushed, vec![3]);
             assert!(step.blocked && step.fraction < 1.0);
@@ -187,15 +182,7 @@ fn a_descending_platform_pushes_a_body_below_and_is_blocked_by_the_floor() {
     let mut scratch = QueryScratch::default();
     let mut crushed = false;
     for _ in 0..120 {
-        let step = push_mover(
-            &world,
-            &mut movers,
-            0,
-            DVec3::new(0.0, -2.0 / 60.0, 0.0),
-            &mut bodies,
-            1e-3,
-            &mut scratch,
-        );
+        let step = lift(&world, &mut movers, &mut bodies, -2.0, &mut scratch);
         crushed |= step.crushed == vec![9];
         assert!(clearance(&world, &movers, &bodies[0].state) >= 1.0 - 1e-4);
     }

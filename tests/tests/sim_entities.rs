@@ -38,6 +38,21 @@ impl Game {
         e
     }
 
+    /// One tick in which `entity` (controlled by `client`) looks at `yaw`, `pitch` and fires.
+    fn aim_and_fire(&mut self, client: u32, entity: EntityId, yaw: f64, pitch: f64) -> Vec<Event> {
+        self.step(&[
+            input(
+                client,
+                entity,
+                Command::Look {
+                    yaw: yaw as f32,
+                    pitch: pitch as f32,
+                },
+            ),
+            input(client, entity, Command::Fire),
+        ])
+    }
+
     fn run(&mut self, ticks: usize, mut inputs: impl FnMut(u64) -> Vec<Input>) {
         for _ in 0..ticks {
             let i = inputs(self.world.tick());
@@ -292,17 +307,7 @@ fn hitscan_hits_exactly_the_nearest_entity_and_walls_stop_it() {
         -std::f64::consts::FRAC_PI_2,
     );
     g.run(20, |_| vec![]);
-    let events = g.step(&[
-        input(
-            0,
-            shooter,
-            Command::Look {
-                yaw: -std::f64::consts::FRAC_PI_2 as f32,
-                pitch: 0.0,
-            },
-        ),
-        input(0, shooter, Command::Fire),
-    ]);
+    let events = g.aim_and_fire(0, shooter, -std::f64::consts::FRAC_PI_2, 0.0);
     let hit = events
         .iter()
         .find_map(|e| match e {
@@ -374,17 +379,7 @@ fn fast_projectile_does_not_pass_through_the_thin_slab_and_deals_radius_damage()
     g.place(shooter, DVec3::new(4.0, 0.0, -20.0), 0.0);
     g.place(victim, DVec3::new(4.0, 0.0, -21.0), 0.0);
     g.run(10, |_| vec![]);
-    g.step(&[
-        input(
-            0,
-            shooter,
-            Command::Look {
-                yaw: 0.0,
-                pitch: 1.55,
-            },
-        ),
-        input(0, shooter, Command::Fire),
-    ]);
+    g.aim_and_fire(0, shooter, 0.0, 1.55);
     g.run(30, |_| vec![]);
     let boom = g
         .events
@@ -480,17 +475,7 @@ fn soldier_behind_a_wall_never_fires_and_with_line_of_sight_it_does() {
         5,
         0.1,
     );
-    g.step(&[
-        input(
-            0,
-            player,
-            Command::Look {
-                yaw: std::f64::consts::FRAC_PI_2 as f32,
-                pitch: 0.0,
-            },
-        ),
-        input(0, player, Command::Fire),
-    ]);
+    g.aim_and_fire(0, player, std::f64::consts::FRAC_PI_2, 0.0);
     assert_eq!(g.value(soldier, Query::Alive), Value::Bool(false));
     g.run(300, |_| vec![]);
     assert_eq!(g.value(soldier, Query::Alive), Value::Bool(true));
@@ -708,17 +693,7 @@ fn the_match_ends_at_the_frag_limit_and_restarts() {
         g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
         g.place(victim, DVec3::new(15.0, 0.0, -10.0), 0.0);
         g.run(10, |_| vec![]);
-        g.step(&[
-            input(
-                0,
-                shooter,
-                Command::Look {
-                    yaw: 0.0,
-                    pitch: 0.0,
-                },
-            ),
-            input(0, shooter, Command::Fire),
-        ]);
+        g.aim_and_fire(0, shooter, 0.0, 0.0);
     }
     g.run(2, |_| vec![]);
     let over = g.events.iter().find_map(|e| match e {

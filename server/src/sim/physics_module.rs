@@ -167,22 +167,30 @@ impl World {
             physics.update(dt, gravity, &scene, &mut self.scratch);
         }
 
-        // Projectiles.
-        let living: Vec<BodyObstacle> = character_ids
+        // Projectiles (against the world, the movers and every living character; the obstacle
+        // list is only built when something is in flight).
+        let any_projectile = ids
             .iter()
-            .filter(|&&id| self.is_alive(id))
-            .filter_map(|&id| match self.body(id) {
-                Some(Body::Character { config, state }) => Some(BodyObstacle {
-                    id: id.index,
-                    shape: BodyShape::Ellipsoid {
-                        radii: config.radii,
-                    },
-                    centre: state.position,
-                }),
-                _ => None,
-            })
-            .collect();
-        for &id in &ids {
+            .any(|&id| matches!(self.body(id), Some(Body::Projectile { .. })));
+        let living: Vec<BodyObstacle> = if !any_projectile {
+            Vec::new()
+        } else {
+            character_ids
+                .iter()
+                .filter(|&&id| self.is_alive(id))
+                .filter_map(|&id| match self.body(id) {
+                    Some(Body::Character { config, state }) => Some(BodyObstacle {
+                        id: id.index,
+                        shape: BodyShape::Ellipsoid {
+                            radii: config.radii,
+                        },
+                        centre: state.position,
+                    }),
+                    _ => None,
+                })
+                .collect()
+        };
+        for &id in ids.iter().filter(|_| any_projectile) {
             let Some(e) = self.state.scene.get(id) else {
                 continue;
             };

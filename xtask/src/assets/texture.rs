@@ -136,16 +136,7 @@ fn surface(p: Pattern, u: f64, v: f64) -> Surface {
         }
         Pattern::Brick => {
             let (rows, cols) = (8.0, 4.0);
-            let row = (v * rows).floor();
-            let fv = v * rows - row;
-            let shift = if (row as i64).rem_euclid(2) == 1 {
-                0.5
-            } else {
-                0.0
-            };
-            let cu = u * cols + shift;
-            let col = cu.floor();
-            let fu = cu - col;
+            let (row, col, fu, fv) = staggered_cell(u, v, rows, cols);
             let e = (edge(fu) / cols).min(edge(fv) / rows);
             let n = fbm(u, v, 16, 3, 22);
             let id = hash3(
@@ -216,16 +207,7 @@ fn surface(p: Pattern, u: f64, v: f64) -> Surface {
         }
         Pattern::RoofTiles => {
             let (rows, cols) = (16.0, 8.0);
-            let row = (v * rows).floor();
-            let fv = v * rows - row;
-            let shift = if (row as i64).rem_euclid(2) == 1 {
-                0.5
-            } else {
-                0.0
-            };
-            let cu = u * cols + shift;
-            let col = cu.floor();
-            let fu = cu - col;
+            let (row, col, fu, fv) = staggered_cell(u, v, rows, cols);
             let n = fbm(u, v, 16, 3, 61);
             let var = unit(hash3(
                 (col as i64).rem_euclid(8) as u32,
@@ -389,6 +371,21 @@ fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let t = ((ap[0] * ab[0] + ap[1] * ab[1]) / (ab[0] * ab[0] + ab[1] * ab[1])).clamp(0.0, 1.0);
     let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
     (d[0] * d[0] + d[1] * d[1]).sqrt()
+}
+
+/// Cell of a running-bond grid (`rows` × `cols`, odd rows shifted by half a cell) holding
+/// `(u, v)`: the row and column indices and the position inside the cell, each in [0, 1).
+fn staggered_cell(u: f64, v: f64, rows: f64, cols: f64) -> (f64, f64, f64, f64) {
+    let row = (v * rows).floor();
+    let fv = v * rows - row;
+    let shift = if (row as i64).rem_euclid(2) == 1 {
+        0.5
+    } else {
+        0.0
+    };
+    let cu = u * cols + shift;
+    let col = cu.floor();
+    (row, col, cu - col, fv)
 }
 
 #[cfg(test)]

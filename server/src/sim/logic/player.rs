@@ -69,25 +69,19 @@ impl PlayerLogic {
 
     pub fn get_value(&self, q: Query) -> Value {
         match q {
-            Query::Health => Value::Float(self.vitals.health as f64),
-            Query::Alive => Value::Bool(self.vitals.alive),
             Query::Frags => Value::Int(self.frags as i64),
             Query::Deaths => Value::Int(self.deaths as i64),
-            _ => Value::None,
+            _ => self.vitals.get_value(q),
         }
     }
 
     pub fn set_value(&mut self, q: Query, v: Value) -> bool {
         match (q, v.as_f64()) {
-            (Query::Health, Some(h)) if h.is_finite() => {
-                self.vitals.health = (h as f32).clamp(0.0, self.vitals.max_health);
-                true
-            }
-            (Query::Frags, Some(f)) if f >= 0.0 => {
+            (Query::Frags, Some(f)) if f >= 0.0 && f.is_finite() => {
                 self.frags = f as u32;
                 true
             }
-            _ => false,
+            _ => self.vitals.set_value(q, v),
         }
     }
 

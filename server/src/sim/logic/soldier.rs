@@ -62,21 +62,11 @@ impl SoldierLogic {
     }
 
     pub fn get_value(&self, q: Query) -> Value {
-        match q {
-            Query::Health => Value::Float(self.vitals.health as f64),
-            Query::Alive => Value::Bool(self.vitals.alive),
-            _ => Value::None,
-        }
+        self.vitals.get_value(q)
     }
 
     pub fn set_value(&mut self, q: Query, v: Value) -> bool {
-        match (q, v.as_f64()) {
-            (Query::Health, Some(h)) if h.is_finite() => {
-                self.vitals.health = (h as f32).clamp(0.0, self.vitals.max_health);
-                true
-            }
-            _ => false,
-        }
+        self.vitals.set_value(q, v)
     }
 
     pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {

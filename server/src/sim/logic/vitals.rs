@@ -4,7 +4,7 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::LogicContext;
+use super::{LogicContext, Query, Value};
 use crate::sim::events::Event;
 use crate::sim::physics_socket::PhysicsCommand;
 use crate::sim::render_socket::Animation;
@@ -27,6 +27,26 @@ impl Vitals {
             alive: true,
             respawn_at: None,
             respawn_delay_ticks,
+        }
+    }
+
+    /// `Query::Health` and `Query::Alive`; `Value::None` for anything else.
+    pub fn get_value(&self, q: Query) -> Value {
+        match q {
+            Query::Health => Value::Float(self.health as f64),
+            Query::Alive => Value::Bool(self.alive),
+            _ => Value::None,
+        }
+    }
+
+    /// Sets `Query::Health` (clamped to `[0, max_health]`); false for anything else.
+    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Health, Some(h)) if h.is_finite() => {
+                self.health = (h as f32).clamp(0.0, self.max_health);
+                true
+            }
+            _ => false,
         }
     }
 
