@@ -87,6 +87,17 @@ impl Game {
             .position()
     }
 
+    fn velocity(&self, id: EntityId) -> DVec3 {
+        self.world
+            .scene()
+            .get(id)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .velocity()
+    }
+
     fn value(&self, id: EntityId, q: Query) -> Value {
         self.world
             .scene()
@@ -154,15 +165,7 @@ fn player_walks_at_walk_speed_jumps_and_lands() {
             ),
         ]
     });
-    let v = g
-        .world
-        .scene()
-        .get(p)
-        .unwrap()
-        .physics
-        .as_ref()
-        .unwrap()
-        .velocity();
+    let v = g.velocity(p);
     assert!(
         (v.z - 5.0).abs() < 0.05 && v.x.abs() < 1e-9,
         "walk speed reached: {v:?}"
@@ -264,15 +267,7 @@ fn look_angles_are_clamped_and_malformed_commands_counted() {
             },
         )]
     });
-    let v = g
-        .world
-        .scene()
-        .get(p)
-        .unwrap()
-        .physics
-        .as_ref()
-        .unwrap()
-        .velocity();
+    let v = g.velocity(p);
     // Run speed 8 m/s; turning while accelerating may add a hair on top, never a launch.
     assert!(v.length() <= 8.0 * 1.01, "{v:?}");
     assert!(g.position(p).is_finite() && g.position(p) != before);
