@@ -22,7 +22,7 @@ use super::logic::{
 };
 use super::physics::character::{CharacterConfig, CharacterState};
 use super::physics::octree::{OctreeConfig, OctreeError, PhysicsOctree};
-use super::physics::scene::{MoverShape, QueryScratch};
+use super::physics::scene::{CollisionScene, MoverShape, QueryScratch};
 use super::physics::triangle::{Ray, Triangle};
 use super::physics_socket::{Body, PhysicsSocket};
 use super::render_socket::{ModelId, RenderSocket};
@@ -328,6 +328,64 @@ impl World {
         Ok(())
     }
 
+    /// Where a joining or respawning player appears: the next spawn point in rotation whose spot
+    /// no other character occupies; when every spawn point is taken (more players than spawns),
+    /// the first free spot on rings 1.2 m apart around them that is clear of the world and has
+    /// ground under it. Bodies never appear inside each other or inside walls.
+    fn free_spawn(&mut self, exclude: Option<EntityId>) -> (DVec3, f64) {
+        let config = CharacterConfig::default();
+        let lift = DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
+        let occupied: Vec<DVec3> = self
+            .state
+            .scene
+            .iter()
+            .filter(|e| Some(e.id) != exclude)
+            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+                Some(Body::Character { state, .. }) => Some(state.position),
+                _ => None,
+            })
+            .collect();
+        let apart = 2.0 * config.radii.x + 0.2;
+        let free_of_bodies = |centre: DVec3| {
+            occupied.iter().all(|p| {
+                let d = *p - centre;
+                d.x * d.x + d.z * d.z >= apart * apart || d.y.abs() >= 2.0 * config.radii.y + 0.2
+            })
+        };
+        let n = self.spawns.len();
+        let base = self.state.next_spawn;
+        for k in 0..n {
+            let (feet, yaw) = self.spawns[(base + k) % n];
+            if free_of_bodies(feet + lift) {
+                self.state.next_spawn = base + k + 1;
+                return (feet, yaw);
+            }
+        }
+        self.state.next_spawn = base + 1;
+        let scene = CollisionScene::world_only(&self.octree);
+        for ring in 1..=6 {
+            for k in 0..n {
+                let (feet, yaw) = self.spawns[(base + k) % n];
+                for step in 0..8 {
+                    let (sin, cos) = (f64::from(step) * std::f64::consts::FRAC_PI_4).sin_cos();
+                    let spot = feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring));
+                    let centre = spot + lift;
+                    if !free_of_bodies(centre)
+                        || scene.clearance(centre, config.radii, &mut self.scratch)
+                            < 1.0 + config.skin
+                    {
+                        continue;
+                    }
+                    let down = Ray::new(centre, DVec3::NEG_Y, config.radii.y + 0.3);
+                    if self.octree.cast_ray(&down).is_some() {
+                        return (spot, yaw);
+                    }
+                }
+            }
+        }
+        self.spawns[base % n]
+    }
+
     fn spawn_character(
         &mut self,
         name: &str,
@@ -389,8 +447,7 @@ impl World {
         if let Some(&id) = self.state.controllers.get(&client) {
             return id;
         }
-        let (feet, yaw) = self.spawns[self.state.next_spawn % self.spawns.len()];
-        self.state.next_spawn += 1;
+        let (feet, yaw) = self.free_spawn(None);
         let logic = PlayerLogic::new(self.config.ticks(self.config.respawn_delay_s));
         let id = self.spawn_character(
             &format!("player_{client}"),
@@ -892,11 +949,7 @@ impl World {
 
     fn respawn(&mut self, entity: EntityId, events: &mut Vec<Event>) {
         let (feet, yaw) = match self.state.scene.get(entity).and_then(|e| e.logic.as_ref()) {
-            Some(LogicSocket::Player(_)) => {
-                let s = self.spawns[self.state.next_spawn % self.spawns.len()];
-                self.state.next_spawn += 1;
-                s
-            }
+            Some(LogicSocket::Player(_)) => self.free_spawn(Some(entity)),
             Some(LogicSocket::Soldier(s)) => (s.spawn, s.spawn_yaw),
             _ => return,
         };

@@ -230,7 +230,7 @@ pub fn move_character(
             }
             if !scene.depenetrate(&mut pos, cfg.radii, cfg.skin, scratch) {
                 // Overlapping a body rather than the world: step out along its normal.
-                pos += cfg.radii * hit.normal_e * (hit.depth + cfg.skin);
+                step_out_of_body(scene, &mut pos, cfg, hit.normal_e, hit.depth, scratch);
             }
             pushes += 1;
             report.depenetrations += 1;
@@ -298,7 +298,7 @@ pub fn move_character(
             let (supports, on_edge) = cfg.supports(&c);
             if c.hit.embedded {
                 if !scene.depenetrate(&mut pos, cfg.radii, cfg.skin, scratch) {
-                    pos += cfg.radii * c.hit.normal_e * (c.hit.depth + cfg.skin);
+                    step_out_of_body(scene, &mut pos, cfg, c.hit.normal_e, c.hit.depth, scratch);
                 }
                 report.depenetrations += 1;
                 if supports {
@@ -339,6 +339,33 @@ pub fn move_character(
     report.result.t = 1.0;
     report.result.velocity = pos - start;
     Ok(report)
+}
+
+/// Steps out of an overlapping body along the contact normal (e-space `normal_e`, `depth`), as a
+/// move swept against the world and the movers: a crowd pressing on a body must never push it
+/// into a wall. Stops at the first static contact, keeping the skin.
+fn step_out_of_body(
+    scene: &CollisionScene<'_>,
+    pos: &mut DVec3,
+    cfg: &CharacterConfig,
+    normal_e: DVec3,
+    depth: f64,
+    scratch: &mut QueryScratch,
+) {
+    let push = cfg.radii * normal_e * (depth + cfg.skin);
+    let solid = CollisionScene {
+        bodies: &[],
+        ..*scene
+    };
+    match solid.sweep(*pos, cfg.radii, push, scratch) {
+        None => *pos += push,
+        Some(c) if !c.hit.embedded => {
+            *pos += push * c.hit.t + cfg.radii * c.hit.normal_e * cfg.skin;
+        }
+        Some(_) => {
+            solid.depenetrate(pos, cfg.radii, cfg.skin, scratch);
+        }
+    }
 }
 
 #[cfg(test)]
