@@ -1,6 +1,17 @@
-//! Rendering client. Today it holds the map inspection a player or map author uses to check what
-//! a map file contains before joining a server with it; the deferred renderer, input and network
-//! shell arrive with their issues.
+//! Rendering client: the deferred renderer (`render`, over the render data in `scene`), headless
+//! rendering (`headless`), the terminal client (`connect`), the network layer and bots
+//! (re-exported from `engine-netclient`), and the map report a player or map author uses to check
+//! what a map file contains before joining a server with it. The window and input arrive with the
+//! client-app issue.
+
+pub mod connect;
+pub mod headless;
+pub mod render;
+pub mod scene;
+
+/// The network layer and headless bots live in `engine-netclient` (no rendering there, so the
+/// server's soak runner can use them); re-exported so `engine_client::net` keeps working.
+pub use engine_netclient::{bot, net};
 
 use std::fmt::Write as _;
 

@@ -40,7 +40,69 @@ pub fn load_map_file(path: &Path) -> Result<MapData, MapError> {
     load(&file, &bytes, Some(base))
 }
 
-fn load(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<MapData, MapError> {
+/// A parsed and validated glTF document with every buffer resolved, for loaders that read more
+/// of a file than [`MapData`] holds (the client's render loader: materials, images, vertex
+/// attributes). Buffers are bounds-checked against their declared `byteLength`.
+#[derive(Debug)]
+pub struct GltfFile {
+    /// Names the file in errors.
+    pub source: String,
+    pub document: gltf::Document,
+    /// `buffers[i]` holds at least `document.buffers()[i].length()` bytes.
+    pub buffers: Vec<Vec<u8>>,
+    /// SHA-256 of the file bytes and any external buffers, as in [`MapData::digest`].
+    pub digest: [u8; 32],
+    base: Option<PathBuf>,
+}
+
+impl GltfFile {
+    /// The bytes a URI reference names: a base64 `data:` URI, or (for files opened with
+    /// [`open_gltf_file`]) a relative path resolved against the file's directory.
+    pub fn read_uri(&self, uri: &str) -> Result<Vec<u8>, String> {
+        if uri.starts_with("data:") {
+            return decode_data_uri(uri).map_err(|p| format!("data: uri is invalid: {p}"));
+        }
+        let base = self.base.as_deref().ok_or_else(|| {
+            format!("uri '{uri}' names an external file, which cannot be resolved when loading from bytes")
+        })?;
+        let relative = external_path(uri).map_err(|p| format!("uri '{uri}' {p}"))?;
+        std::fs::read(base.join(relative))
+            .map_err(|e| format!("uri '{uri}' could not be read: {e}"))
+    }
+}
+
+/// Parses and validates a glTF (GLB, or JSON with data: URIs) from memory and resolves its
+/// buffers, with the same checks as [`load_map_bytes`].
+pub fn open_gltf_bytes(source: &str, bytes: &[u8]) -> Result<GltfFile, MapError> {
+    open(source, bytes, None)
+}
+
+/// Reads a glTF file and resolves its buffers (external ones relative to its directory).
+pub fn open_gltf_file(path: &Path) -> Result<GltfFile, MapError> {
+    let file = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|error| MapError::Io {
+        file: file.clone(),
+        error,
+    })?;
+    let base = path.parent().unwrap_or_else(|| Path::new(""));
+    open(&file, &bytes, Some(base))
+}
+
+fn open(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<GltfFile, MapError> {
+    let (doc, buffers, digest) = parse(file, bytes, base)?;
+    Ok(GltfFile {
+        source: file.to_owned(),
+        document: doc,
+        buffers: buffers.into_iter().map(Cow::into_owned).collect(),
+        digest,
+        base: base.map(Path::to_path_buf),
+    })
+}
+
+/// A parsed document, its resolved buffers and the digest of everything read.
+type Parsed<'a> = (gltf::Document, Vec<Cow<'a, [u8]>>, [u8; 32]);
+
+fn parse<'a>(file: &str, bytes: &'a [u8], base: Option<&Path>) -> Result<Parsed<'a>, MapError> {
     let (json, bin) = if glb::is_glb(bytes) {
         let g = glb::split(file, bytes)?;
         (g.json, g.bin)
@@ -64,6 +126,11 @@ fn load(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<MapData, MapErr
     hasher.update(bytes);
     let buffers = resolve_buffers(file, &doc, bin, base, &mut hasher)?;
     let digest: [u8; 32] = hasher.finalize().into();
+    Ok((doc, buffers, digest))
+}
+
+fn load(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<MapData, MapError> {
+    let (doc, buffers, digest) = parse(file, bytes, base)?;
 
     let scene = doc
         .default_scene()

@@ -90,7 +90,9 @@ fn default_map_parses_and_matches_the_embedded_bytes() {
     let again = load_map_bytes(DEFAULT_MAP_NAME, DEFAULT_MAP_GLB).expect("embedded map parses");
     assert_eq!(again, m);
     // The committed file on disk is the same map.
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/maps/arena.glb");
+    let path =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("../assets/maps/arena.glb");
     let from_file = load_map_file(&path).expect("assets/maps/arena.glb loads");
     assert_eq!(from_file.digest, m.digest);
     assert_eq!(from_file.world, m.world);
@@ -504,7 +506,9 @@ fn soldier_patrols_cross_only_open_floor() {
 
 #[test]
 fn models_parse_with_the_advertised_sizes() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models");
+    let dir =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("../assets/models");
     for (file, height) in [
         ("player.glb", 1.8),
         ("projectile.glb", 0.07 * 60f64.to_radians().sin()),

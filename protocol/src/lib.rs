@@ -5,6 +5,10 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod snapshot;
+
+pub mod messages;
+
 /// A generational entity id: `index` is a slot in the server's scene table, `generation` changes
 /// every time the slot is reused, so a stale id never aliases a newer entity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

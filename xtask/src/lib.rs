@@ -4,8 +4,11 @@ pub mod assets;
 
 use std::path::PathBuf;
 
-/// The repository root (the parent of this crate's manifest directory).
+/// The repository root (the parent of this crate's manifest directory). Read at run time when
+/// cargo provides it, so a binary built from another checkout sharing the target directory
+/// (CI reuses one) still looks at the tree it is run in.
 pub fn repo_root() -> PathBuf {
-    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let manifest = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from);
     manifest.parent().map_or(manifest.clone(), PathBuf::from)
 }

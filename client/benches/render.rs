@@ -1,0 +1,436 @@
+//! The deferred renderer's benchmark, all in one run at 640×360 on the default adapter
+//! (lavapipe in CI), timed with GPU timestamp queries. Prints `RESULT <name> <value>` lines:
+//!
+//! - the light pass against a naive forward pass (every light per fragment) over the same
+//!   scene and camera at 64 point lights (goal: ratio ≤ 0.20);
+//! - light-pass time at 16/32/64/128 lights of a fixed radius (goal: each doubling doubles the
+//!   time within ±25 %) with the G-buffer time flat (±10 %);
+//! - per-pass times as multiples of one fullscreen composite pass (the material pass): SSAO +
+//!   filter ≤ 1.5, bloom ≤ 1.2, motion blur ≤ 1.5, the whole frame with 16 lights ≤ 10;
+//! - the whole frame with every feature and 16 lights (goal ≤ 60 ms on lavapipe);
+//! - light-pass draw calls (goal ≤ 3 + shadowed spots);
+//! - CPU time to encode a frame with 1 000 objects and 256 lights (goal ≤ 1 ms).
+//!
+//! The machine is usually shared, so configurations are interleaved: the light counts (and the
+//! forward baseline) run round-robin, one frame each per round, and every ratio is taken per
+//! round (or per frame) between samples measured moments apart, then the median over the
+//! rounds is reported with its interquartile spread. The G-buffer times come from the same
+//! interleaved frames as the light times.
+//!
+//! `--frames N` sets the timed rounds / frames per measurement (default 31, at least 30 is
+//! what the goals are judged on); `--frame-only` skips the light-scaling and forward rounds.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use engine_client::render::{
+    Camera, DrawCmd, Features, FrameDesc, FrameEnv, GpuScene, ObjectTransform, Renderer,
+};
+use engine_client::scene::{self, Light, LightKind, RenderScene};
+use glam::{Mat4, Vec3};
+
+const WIDTH: u32 = 640;
+const HEIGHT: u32 = 360;
+const WARMUP: usize = 3;
+/// Light-scaling configurations, run round-robin.
+const LIGHT_COUNTS: [usize; 4] = [16, 32, 64, 128];
+
+fn no_post() -> Features {
+    Features {
+        shadows: false,
+        ssao: false,
+        bloom: false,
+        motion_blur: false,
+        dof: false,
+        skybox: false,
+        particles: false,
+        edge_aa: false,
+    }
+}
+
+/// `n` point lights of radius 5 m, 0.8 m over the floor, on a jittered grid inside the part of
+/// the arena floor the top-down camera sees (±25 m × ±12 m: every light's volume fully on
+/// screen, so each doubling doubles the lit screen area).
+fn grid_lights(n: usize) -> Vec<Light> {
+    let (half_x, half_z) = (25.0f32, 12.0f32);
+    let cols = ((n as f32 * half_x / half_z).sqrt().ceil() as usize).max(1);
+    let rows = n.div_ceil(cols);
+    (0..n)
+        .map(|i| {
+            let (gx, gz) = ((i % cols) as f32, (i / cols) as f32);
+            let jitter = ((i * 7919) % 13) as f32 / 13.0 - 0.5;
+            Light {
+                name: format!("bench_{i}"),
+                kind: LightKind::Point,
+                color: [1.0, 0.9, 0.8],
+                intensity: 20.0,
+                range: Some(5.0),
+                position: [
+                    -half_x + (gx + 0.5) * (2.0 * half_x / cols as f32) + jitter * 0.5,
+                    0.8,
+                    -half_z + (gz + 0.5) * (2.0 * half_z / rows as f32) - jitter * 0.5,
+                ],
+                direction: [0.0, -1.0, 0.0],
+            }
+        })
+        .collect()
+}
+
+/// Median and interquartile range of some samples.
+#[derive(Debug, Clone, Copy)]
+struct Stats {
+    median: f64,
+    p25: f64,
+    p75: f64,
+}
+
+impl Stats {
+    fn of(samples: &[f64]) -> Self {
+        let mut v: Vec<f64> = samples.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return Self {
+                median: 0.0,
+                p25: 0.0,
+                p75: 0.0,
+            };
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+        Self {
+            median: at(0.5),
+            p25: at(0.25),
+            p75: at(0.75),
+        }
+    }
+
+    /// `(IQR / median)` as a percentage: the run's spread.
+    fn spread_pct(&self) -> f64 {
+        (self.p75 - self.p25) / self.median.max(1e-9) * 100.0
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "[p25 {:.3}, p75 {:.3}, spread {:.1} %]",
+            self.p25,
+            self.p75,
+            self.spread_pct()
+        )
+    }
+}
+
+/// The arena, on the CPU and on the GPU.
+struct Scene {
+    arena: RenderScene,
+    gpu: GpuScene,
+}
+
+impl Scene {
+    fn desc<'a>(
+        &'a self,
+        camera: Camera,
+        lights: &'a [Light],
+        features: Features,
+    ) -> FrameDesc<'a> {
+        FrameDesc {
+            camera,
+            env: FrameEnv::default(),
+            scene: &self.gpu,
+            octree: Some(&self.arena.static_octree),
+            draws: &[],
+            objects: &[],
+            lights,
+            hud: None,
+            debug_view: None,
+            features,
+        }
+    }
+}
+
+/// GPU milliseconds per pass label of one frame (labels used twice are summed) and its wall
+/// time (submit to completion).
+fn frame_times(
+    renderer: &mut Renderer,
+    desc: &FrameDesc,
+    forward: bool,
+) -> (BTreeMap<&'static str, f64>, f64) {
+    let start = Instant::now();
+    if forward {
+        renderer.render_forward_baseline(desc);
+    } else if let Err(e) = renderer.render(desc) {
+        panic!("frame failed: {e}");
+    }
+    let times = renderer.pass_times();
+    let wall = start.elapsed().as_secs_f64() * 1e3;
+    let mut frame: BTreeMap<&'static str, f64> = BTreeMap::new();
+    for (label, ms) in times {
+        *frame.entry(label).or_default() += ms;
+    }
+    (frame, wall)
+}
+
+fn get(times: &BTreeMap<&'static str, f64>, labels: &[&str]) -> f64 {
+    labels
+        .iter()
+        .map(|l| times.get(l).copied().unwrap_or(0.0))
+        .sum()
+}
+
+fn verdict(ok: bool) -> &'static str {
+    if ok { "met" } else { "MISSED" }
+}
+
+#[allow(
+    clippy::print_stdout,
+    reason = "bench results are this binary's output"
+)]
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut frames = 31usize;
+    let mut only_frame = false;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if a == "--frames" {
+            frames = args.next().and_then(|v| v.parse().ok()).unwrap_or(frames);
+        } else if a == "--frame-only" {
+            only_frame = true;
+        }
+    }
+    let arena = scene::default_map_scene()?;
+    let mut renderer = Renderer::new_headless(WIDTH, HEIGHT)?;
+    println!(
+        "# adapter: {} ({:?}), {WIDTH}x{HEIGHT}, {frames} frames per measurement",
+        renderer.gpu.info.name, renderer.gpu.info.backend
+    );
+    if !renderer.gpu.timestamps {
+        println!("RESULT render_bench_skipped 1 (no timestamp queries on this adapter)");
+        return Ok(());
+    }
+    renderer.set_profiling(true);
+    let gpu = GpuScene::from_render_scene(
+        &renderer.gpu.device,
+        &renderer.gpu.queue,
+        &renderer.gbuffer.material_layout,
+        &arena,
+    );
+    let sc = Scene { arena, gpu };
+    let r = &mut renderer;
+    println!("# load average at start: {}", load_average());
+
+    // 1–2. Light scaling and the forward baseline: top-down over the arena floor, where every
+    // light covers the same screen area. One frame per configuration per round, round-robin.
+    let top = Camera::new(Vec3::new(0.0, 36.0, 0.0), 0.0, -89.0f32.to_radians());
+    let light_sets: Vec<Vec<Light>> = LIGHT_COUNTS.iter().map(|&n| grid_lights(n)).collect();
+    let k = LIGHT_COUNTS.len();
+    let mut light_ms = vec![Vec::new(); k];
+    let mut gbuffer_ms = vec![Vec::new(); k];
+    let mut forward_ms = Vec::new();
+    let mut vs_forward = Vec::new();
+    let scaling_rounds = if only_frame { 0 } else { frames + WARMUP };
+    for round in 0..scaling_rounds {
+        let mut row = Vec::with_capacity(k);
+        for (c, lights) in light_sets.iter().enumerate() {
+            let (t, _) = frame_times(r, &sc.desc(top, lights, no_post()), false);
+            if round >= WARMUP {
+                light_ms[c].push(get(&t, &["light"]));
+                gbuffer_ms[c].push(get(&t, &["gbuffer depth", "gbuffer"]));
+            }
+            row.push(get(&t, &["light"]));
+        }
+        let (f, _) = frame_times(r, &sc.desc(top, &light_sets[2], no_post()), true);
+        if round >= WARMUP {
+            let fwd = get(&f, &["forward opaque"]);
+            forward_ms.push(fwd);
+            vs_forward.push(row[2] / fwd.max(1e-9));
+        }
+    }
+    if !only_frame {
+        for (c, n) in LIGHT_COUNTS.iter().enumerate() {
+            let l = Stats::of(&light_ms[c]);
+            let g = Stats::of(&gbuffer_ms[c]);
+            println!("RESULT light_pass_ms_{n} {:.4} {}", l.median, l.describe());
+            println!("RESULT gbuffer_ms_{n} {:.4} {}", g.median, g.describe());
+        }
+        let fwd = Stats::of(&forward_ms);
+        println!(
+            "RESULT forward_pass_ms_64 {:.4} {}",
+            fwd.median,
+            fwd.describe()
+        );
+        let ratio = Stats::of(&vs_forward);
+        println!(
+            "RESULT light_vs_forward_64 {:.4} {} (goal <= 0.20: {})",
+            ratio.median,
+            ratio.describe(),
+            verdict(ratio.median <= 0.20)
+        );
+        // Per-round ratios: both samples of a ratio were taken moments apart.
+        let paired = |a: &[f64], b: &[f64]| -> Stats {
+            let v: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / y.max(1e-9)).collect();
+            Stats::of(&v)
+        };
+        for c in 1..k {
+            let n = LIGHT_COUNTS[c];
+            let s = paired(&light_ms[c], &light_ms[c - 1]);
+            println!(
+                "RESULT light_scaling_{}_to_{n} {:.3} {} (goal 2 ± 25 %: {})",
+                LIGHT_COUNTS[c - 1],
+                s.median,
+                s.describe(),
+                verdict((1.5..=2.5).contains(&s.median))
+            );
+            let g = paired(&gbuffer_ms[c], &gbuffer_ms[0]);
+            println!(
+                "RESULT gbuffer_ratio_{n}_vs_16 {:.3} {} (goal 1 ± 10 %: {})",
+                g.median,
+                g.describe(),
+                verdict((0.9..=1.1).contains(&g.median))
+            );
+        }
+    }
+
+    // 3–4. Every feature, the arena's own lights cut to 16 (the sun first), the camera turning
+    // so motion blur has work to do. Ratios to the composite pass are taken per frame.
+    let lights16: Vec<Light> = sc.arena.lights.iter().take(16).cloned().collect();
+    let turning =
+        |i: usize| Camera::new(Vec3::new(12.0, 1.7, -12.0), -0.35 + 0.03 * i as f32, 0.12);
+    let mut per_pass: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
+    let mut walls = Vec::new();
+    let mut totals = Vec::new();
+    let groups: [(&str, &[&str], f64); 3] = [
+        ("ssao", &["ssao", "ssao blur h", "ssao blur v"], 1.5),
+        (
+            "bloom",
+            &["bloom bright", "bloom blur h", "bloom blur v", "bloom add"],
+            1.2,
+        ),
+        ("motion_blur", &["motion blur"], 1.5),
+    ];
+    let mut group_ratios = vec![Vec::new(); groups.len()];
+    let mut frame_ratios = Vec::new();
+    for i in 0..frames + WARMUP {
+        let desc = sc.desc(turning(i), &lights16, Features::default());
+        let (t, wall) = frame_times(r, &desc, false);
+        if i < WARMUP {
+            continue;
+        }
+        let composite = get(&t, &["material"]).max(1e-9);
+        let total: f64 = t.values().sum();
+        for (g, (_, labels, _)) in groups.iter().enumerate() {
+            group_ratios[g].push(get(&t, labels) / composite);
+        }
+        frame_ratios.push(total / composite);
+        totals.push(total);
+        walls.push(wall);
+        for (label, ms) in t {
+            per_pass.entry(label).or_default().push(ms);
+        }
+    }
+    for (label, v) in &per_pass {
+        let st = Stats::of(v);
+        println!("# pass {label:<16} {:.3} ms {}", st.median, st.describe());
+    }
+    let composite = Stats::of(per_pass.get("material").map_or(&[][..], |v| &v[..]));
+    println!(
+        "RESULT composite_ms {:.4} {}",
+        composite.median,
+        composite.describe()
+    );
+    for ((name, _, goal), v) in groups.iter().zip(&group_ratios) {
+        let st = Stats::of(v);
+        println!(
+            "RESULT {name}_vs_composite {:.3} {} (goal <= {goal}: {})",
+            st.median,
+            st.describe(),
+            verdict(st.median <= *goal)
+        );
+    }
+    let fr = Stats::of(&frame_ratios);
+    println!(
+        "RESULT frame_vs_composite_16_lights {:.3} {} (goal <= 10: {})",
+        fr.median,
+        fr.describe(),
+        verdict(fr.median <= 10.0)
+    );
+    let total = Stats::of(&totals);
+    println!(
+        "RESULT frame_gpu_ms_16_lights {:.3} {}",
+        total.median,
+        total.describe()
+    );
+    let wall = Stats::of(&walls);
+    println!(
+        "RESULT frame_wall_ms_16_lights {:.3} {} (goal <= 60: {})",
+        wall.median,
+        wall.describe(),
+        verdict(wall.median <= 60.0)
+    );
+
+    // 5. Light-pass draw calls with all the arena's lights (shadowed spots included).
+    let spawn = Camera::new(Vec3::new(20.0, 3.0, -2.0), 0.0, -0.1);
+    let all = sc.arena.lights.clone();
+    let stats = r.render(&sc.desc(spawn, &all, Features::default()))?;
+    let calls = r.light.draw_calls();
+    let limit = 3 + stats.shadowed_spots;
+    println!(
+        "RESULT light_draw_calls {calls} (lights {}, shadowed spots {}, goal <= {limit}: {})",
+        stats.lights_visible,
+        stats.shadowed_spots,
+        verdict(calls <= limit)
+    );
+
+    // 6. CPU encode with 1 000 objects and 256 lights.
+    let first = sc.arena.static_octree.draws()[0];
+    let draws: Vec<DrawCmd> = (1..=1000u32)
+        .map(|i| DrawCmd {
+            mesh: 0,
+            material: first.material,
+            first_index: first.first_index,
+            index_count: first.index_count.min(36),
+            object: i,
+        })
+        .collect();
+    let mut objects = vec![ObjectTransform::IDENTITY];
+    objects.extend((0..1000).map(|i| {
+        let m = Mat4::from_translation(Vec3::new(
+            (i % 40) as f32 - 20.0,
+            0.0,
+            (i / 40) as f32 - 12.0,
+        ));
+        ObjectTransform::new(m, m)
+    }));
+    let mut many = grid_lights(256);
+    for (i, l) in many.iter_mut().enumerate() {
+        l.position[1] = 0.5 + (i % 5) as f32;
+    }
+    r.set_profiling(false);
+    let mut samples = Vec::new();
+    for i in 0..40 {
+        let desc = FrameDesc {
+            draws: &draws,
+            objects: &objects,
+            ..sc.desc(turning(i), &many, Features::default())
+        };
+        let start = Instant::now();
+        let (commands, _) = r.encode(&desc);
+        let elapsed = start.elapsed().as_secs_f64() * 1e3;
+        r.gpu.queue.submit([commands]);
+        r.gpu.wait_idle()?;
+        if i >= 5 {
+            samples.push(elapsed);
+        }
+    }
+    samples.sort_by(f64::total_cmp);
+    let median = samples[samples.len() / 2];
+    println!(
+        "RESULT encode_cpu_ms_1000_objects_256_lights {median:.4} (goal <= 1: {})",
+        verdict(median <= 1.0)
+    );
+    println!("# load average at end: {}", load_average());
+    Ok(())
+}
+
+/// `/proc/loadavg` (the machine's load while this ran), or "unknown".
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.trim().to_owned())
+        .unwrap_or_else(|_| "unknown".into())
+}

@@ -1,0 +1,149 @@
+//! Device and queue creation for offscreen rendering, and the renderer's error type. With no
+//! usable adapter the error names the backends tried and every adapter that was found.
+
+use thiserror::Error;
+
+pub use wgpu::Backends;
+
+/// What can go wrong while setting up or using the renderer.
+#[derive(Debug, Error)]
+pub enum RenderError {
+    /// No adapter satisfied the request.
+    #[error(
+        "no usable GPU adapter: tried backends {backends} (set WGPU_BACKEND to choose others); \
+         adapters found: {found}. For headless rendering without a GPU install a software \
+         Vulkan driver such as lavapipe (mesa-vulkan-drivers). Cause: {cause}"
+    )]
+    NoAdapter {
+        backends: String,
+        found: String,
+        cause: String,
+    },
+    /// The adapter refused the device (missing features or limits).
+    #[error("the adapter {adapter} refused to create a device: {cause}")]
+    Device { adapter: String, cause: String },
+    /// A frame size of zero or beyond the device's texture limit.
+    #[error("invalid frame size {width}×{height} (each side 1..={max})")]
+    Size { width: u32, height: u32, max: u32 },
+    /// Reading a texture back from the GPU failed.
+    #[error("reading the frame back failed: {0}")]
+    Readback(String),
+    /// A wgpu validation error caught while recording or submitting.
+    #[error("GPU validation error: {0}")]
+    Validation(String),
+}
+
+/// The device, its queue and what was chosen.
+#[derive(Debug)]
+pub struct Gpu {
+    pub instance: wgpu::Instance,
+    pub adapter: wgpu::Adapter,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    /// Name, backend and driver of the adapter in use.
+    pub info: wgpu::AdapterInfo,
+    /// True when GPU timestamp queries are available (per-pass timings).
+    pub timestamps: bool,
+}
+
+impl Gpu {
+    /// Opens the best adapter without a surface. Honours `WGPU_BACKEND`,
+    /// `WGPU_ADAPTER_NAME` and `WGPU_POWER_PREF` like other wgpu programs.
+    pub fn new_headless() -> Result<Self, RenderError> {
+        Self::with_instance(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+    }
+
+    /// Like [`Gpu::new_headless`] restricted to `backends`.
+    pub fn with_backends(backends: wgpu::Backends) -> Result<Self, RenderError> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends;
+        Self::with_instance(desc)
+    }
+
+    fn with_instance(desc: wgpu::InstanceDescriptor) -> Result<Self, RenderError> {
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let options = wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::from_env()
+                .unwrap_or(wgpu::PowerPreference::HighPerformance),
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        };
+        let adapter = match pollster::block_on(instance.request_adapter(&options)) {
+            Ok(a) => a,
+            Err(e) => {
+                let found: Vec<String> =
+                    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+                        .iter()
+                        .map(|a| {
+                            let i = a.get_info();
+                            format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
+                        })
+                        .collect();
+                return Err(RenderError::NoAdapter {
+                    backends: format!("{backends:?}"),
+                    found: if found.is_empty() {
+                        "none".into()
+                    } else {
+                        found.join(", ")
+                    },
+                    cause: e.to_string(),
+                });
+            }
+        };
+        let info = adapter.get_info();
+        let wanted = wgpu::Features::TIMESTAMP_QUERY
+            | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
+            | wgpu::Features::DEPTH_CLIP_CONTROL;
+        let features = adapter.features() & wanted;
+        let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY);
+        // The adapter's own limits are always accepted; the G-buffer stays within WebGPU's
+        // default 32 colour-attachment bytes per sample anyway.
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("engine renderer"),
+            required_features: features,
+            required_limits: limits,
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| RenderError::Device {
+            adapter: info.name.clone(),
+            cause: e.to_string(),
+        })?;
+        tracing::info!(
+            adapter = %info.name,
+            backend = ?info.backend,
+            driver = %info.driver,
+            timestamps,
+            "renderer device ready"
+        );
+        Ok(Self {
+            instance,
+            adapter,
+            device,
+            queue,
+            info,
+            timestamps,
+        })
+    }
+
+    /// Checks a frame size against the device limits.
+    pub fn check_size(&self, width: u32, height: u32) -> Result<(), RenderError> {
+        let max = self.device.limits().max_texture_dimension_2d;
+        if width == 0 || height == 0 || width > max || height > max {
+            return Err(RenderError::Size { width, height, max });
+        }
+        Ok(())
+    }
+
+    /// Blocks until the GPU has finished everything submitted so far.
+    pub fn wait_idle(&self) -> Result<(), RenderError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+}

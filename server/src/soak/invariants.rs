@@ -1,0 +1,493 @@
+//! Physics invariants a soak run checks after every tick, on the authoritative world: every
+//! character's state is finite, no character is inside geometry beyond the skin, none has
+//! fallen below the map, none is stuck for more than two seconds on walkable ground while it
+//! asks to move and nothing blocks it, and no character's centre crossed static geometry
+//! between two ticks (tunnelling, e.g. through the 1 cm slab). Deterministic: the checker's own
+//! state is saved in reproduction files so a replay flags the same violation on the same tick.
+
+use std::collections::BTreeMap;
+
+use engine_protocol::EntityId;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::sim::events::Event;
+use crate::sim::logic::Command;
+use crate::sim::physics::scene::{
+    BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
+};
+use crate::sim::physics::triangle::Ray;
+use crate::sim::physics_socket::Body;
+use crate::sim::world::{Input, World};
+
+/// Thresholds; the defaults are what CI's soak enforces.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct InvariantConfig {
+    /// Smallest allowed e-space clearance (1 = touching); below it a body is inside geometry
+    /// beyond the controller's skin.
+    pub min_clearance: f64,
+    /// Metres below the map's lowest point that count as fallen out.
+    pub below_map_margin: f64,
+    /// Seconds without progress that count as stuck.
+    pub stuck_seconds: f64,
+    /// Progress below this many metres over `stuck_seconds` is none.
+    pub stuck_distance: f64,
+}
+
+impl Default for InvariantConfig {
+    fn default() -> Self {
+        Self {
+            min_clearance: 0.99,
+            below_map_margin: 1.0,
+            stuck_seconds: 2.0,
+            stuck_distance: 0.01,
+        }
+    }
+}
+
+/// One broken invariant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Violation {
+    NonFinite {
+        tick: u64,
+        entity: EntityId,
+    },
+    Penetration {
+        tick: u64,
+        entity: EntityId,
+        clearance: f64,
+        position: DVec3,
+    },
+    BelowMap {
+        tick: u64,
+        entity: EntityId,
+        y: f64,
+    },
+    Stuck {
+        tick: u64,
+        entity: EntityId,
+        position: DVec3,
+        seconds: f64,
+    },
+    Tunnel {
+        tick: u64,
+        entity: EntityId,
+        from: DVec3,
+        to: DVec3,
+    },
+}
+
+impl Violation {
+    pub fn tick(&self) -> u64 {
+        match self {
+            Violation::NonFinite { tick, .. }
+            | Violation::Penetration { tick, .. }
+            | Violation::BelowMap { tick, .. }
+            | Violation::Stuck { tick, .. }
+            | Violation::Tunnel { tick, .. } => *tick,
+        }
+    }
+
+    /// Short name of the invariant, for reports.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Violation::NonFinite { .. } => "non_finite",
+            Violation::Penetration { .. } => "penetration",
+            Violation::BelowMap { .. } => "below_map",
+            Violation::Stuck { .. } => "stuck",
+            Violation::Tunnel { .. } => "tunnel",
+        }
+    }
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Violation::NonFinite { tick, entity } => {
+                write!(f, "tick {tick}: {entity} has a non-finite state")
+            }
+            Violation::Penetration {
+                tick,
+                entity,
+                clearance,
+                position,
+            } => write!(
+                f,
+                "tick {tick}: {entity} at {position:.3} is inside geometry (e-space clearance {clearance:.4})"
+            ),
+            Violation::BelowMap { tick, entity, y } => {
+                write!(f, "tick {tick}: {entity} fell below the map (y = {y:.2})")
+            }
+            Violation::Stuck {
+                tick,
+                entity,
+                position,
+                seconds,
+            } => write!(
+                f,
+                "tick {tick}: {entity} stuck at {position:.3} for {seconds:.1} s on walkable ground with a free way ahead"
+            ),
+            Violation::Tunnel {
+                tick,
+                entity,
+                from,
+                to,
+            } => write!(
+                f,
+                "tick {tick}: {entity} crossed static geometry moving from {from:.3} to {to:.3}"
+            ),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Track {
+    position: DVec3,
+    /// Where it was when it last made progress, and on which tick.
+    anchor: DVec3,
+    anchor_tick: u64,
+    /// Last movement intent (forward, strafe) and heading from its inputs.
+    intent: (f32, f32),
+    yaw: f32,
+    reported_stuck: bool,
+    /// Checked at least once (inputs alone create a track too).
+    seen: bool,
+}
+
+/// Checks the invariants tick after tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InvariantChecker {
+    pub config: InvariantConfig,
+    /// Lowest point of the map's geometry.
+    map_floor: f64,
+    tracks: BTreeMap<EntityId, Track>,
+    /// Character states checked so far.
+    pub checks: u64,
+}
+
+impl InvariantChecker {
+    pub fn new(config: InvariantConfig, map: &engine_content::MapData) -> Self {
+        Self {
+            config,
+            map_floor: f64::from(map.bounds.min[1]),
+            tracks: BTreeMap::new(),
+            checks: 0,
+        }
+    }
+
+    /// Checks the world after `tick` ran with `inputs` and produced `events`.
+    pub fn check(
+        &mut self,
+        world: &World,
+        tick: u64,
+        inputs: &[Input],
+        events: &[Event],
+    ) -> Vec<Violation> {
+        let mut out = Vec::new();
+        for input in inputs {
+            let t = self.tracks.entry(input.entity).or_default();
+            match input.command {
+                Command::Move {
+                    forward, strafe, ..
+                } => t.intent = (forward, strafe),
+                Command::Look { yaw, .. } => t.yaw = yaw,
+                _ => {}
+            }
+        }
+        // Teleports are not motion: respawned entities start a fresh track.
+        let teleported: Vec<EntityId> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Respawned { entity, .. } | Event::Spawned { entity } => Some(*entity),
+                _ => None,
+            })
+            .collect();
+        let movers: Vec<MoverShape> = world
+            .scene()
+            .iter()
+            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+                Some(Body::Mover { shape }) => Some(shape.clone()),
+                _ => None,
+            })
+            .collect();
+        let scene = CollisionScene {
+            world: world.octree(),
+            movers: &movers,
+            bodies: &[],
+            ignore_body: None,
+            ignore_mover: None,
+        };
+        // Other characters block the way too (a crowd at a waypoint is not a stuck body).
+        let bodies: Vec<BodyObstacle> = world
+            .scene()
+            .iter()
+            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+                Some(Body::Character { config, state }) => Some(BodyObstacle {
+                    id: e.id.index,
+                    shape: BodyShape::Ellipsoid {
+                        radii: config.radii,
+                    },
+                    centre: state.position,
+                }),
+                _ => None,
+            })
+            .collect();
+        let mut scratch = QueryScratch::default();
+        let floor = self.map_floor - self.config.below_map_margin;
+        let dt = world.config.dt();
+        let stuck_ticks = world.config.ticks(self.config.stuck_seconds);
+        let mut alive = Vec::new();
+        for e in world.scene().iter() {
+            let Some(physics) = e.physics.as_ref() else {
+                continue;
+            };
+            let Body::Character { config, state } = &physics.body else {
+                continue;
+            };
+            let id = e.id;
+            alive.push(id);
+            self.checks += 1;
+            let p = state.position;
+            if !p.is_finite() || !state.velocity.is_finite() {
+                out.push(Violation::NonFinite { tick, entity: id });
+                continue;
+            }
+            let clearance = scene.clearance(p, config.radii, &mut scratch);
+            if clearance < self.config.min_clearance {
+                out.push(Violation::Penetration {
+                    tick,
+                    entity: id,
+                    clearance,
+                    position: p,
+                });
+            }
+            if p.y < floor {
+                out.push(Violation::BelowMap {
+                    tick,
+                    entity: id,
+                    y: p.y,
+                });
+            }
+            let known = self.tracks.get(&id).is_some_and(|t| t.seen);
+            let t = self.tracks.entry(id).or_default();
+            if !known || teleported.contains(&id) {
+                t.seen = true;
+                t.position = p;
+                t.anchor = p;
+                t.anchor_tick = tick;
+                t.reported_stuck = false;
+                continue;
+            }
+            // Tunnelling: the centre's straight path between ticks must stay in free space.
+            let step = p - t.position;
+            let length = step.length();
+            if length > 1e-9 {
+                let ray = Ray::new(t.position, step / length, length);
+                if world.octree().cast_ray(&ray).is_some() {
+                    out.push(Violation::Tunnel {
+                        tick,
+                        entity: id,
+                        from: t.position,
+                        to: p,
+                    });
+                }
+            }
+            t.position = p;
+            // Stuck: asks to move, stands on walkable ground, the way ahead is free, and has not
+            // made progress for `stuck_seconds`.
+            let wants = t.intent.0.abs() > 0.1 || t.intent.1.abs() > 0.1;
+            if !wants || (p - t.anchor).length() > self.config.stuck_distance {
+                t.anchor = p;
+                t.anchor_tick = tick;
+                t.reported_stuck = false;
+                continue;
+            }
+            // It asks to move and does not. Only time spent on the ground with a free way ahead
+            // counts: blocked by a wall, a mover or a crowd, or in the air, is not stuck.
+            let (sin, cos) = f64::from(t.yaw).sin_cos();
+            let forward = DVec3::new(sin, 0.0, cos);
+            let right = DVec3::new(cos, 0.0, -sin);
+            let dir = (forward * f64::from(t.intent.0) + right * f64::from(t.intent.1))
+                .normalize_or_zero();
+            let probe = dir * (0.25 + 6.0 * dt);
+            // Lift the probe a little so a ramp or step under the feet does not count as
+            // blocking; a wall still does.
+            let lifted = p + DVec3::Y * 0.05;
+            let ahead = CollisionScene {
+                world: world.octree(),
+                movers: &movers,
+                bodies: &bodies,
+                ignore_body: Some(id.index),
+                ignore_mover: None,
+            };
+            let free = dir != DVec3::ZERO
+                && ahead
+                    .sweep(lifted, config.radii, probe, &mut scratch)
+                    .is_none();
+            if !free || !state.grounded {
+                t.anchor = p;
+                t.anchor_tick = tick;
+                continue;
+            }
+            if tick - t.anchor_tick >= stuck_ticks && !t.reported_stuck {
+                t.reported_stuck = true;
+                out.push(Violation::Stuck {
+                    tick,
+                    entity: id,
+                    position: p,
+                    seconds: (tick - t.anchor_tick) as f64 * dt,
+                });
+            }
+        }
+        self.tracks.retain(|id, _| alive.contains(id));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bots::WanderBot;
+    use crate::sim::world::WorldConfig;
+
+    fn run(
+        world: &mut World,
+        checker: &mut InvariantChecker,
+        bots: &mut [WanderBot],
+        ticks: u64,
+    ) -> Vec<Violation> {
+        let mut found = Vec::new();
+        let mut inputs = Vec::new();
+        for _ in 0..ticks {
+            inputs.clear();
+            for b in bots.iter_mut() {
+                b.inputs(&mut inputs);
+            }
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &inputs);
+            found.extend(checker.check(world, tick, &inputs, &events));
+        }
+        found
+    }
+
+    fn position_of(world: &World, id: EntityId) -> DVec3 {
+        match &world
+            .scene()
+            .get(id)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .body
+        {
+            Body::Character { state, .. } => state.position,
+            _ => panic!("not a character"),
+        }
+    }
+
+    fn place(world: &mut World, id: EntityId, to: DVec3) {
+        if let Some(Body::Character { state, .. }) = world
+            .scene_mut()
+            .get_mut(id)
+            .and_then(|e| e.physics.as_mut())
+            .map(|p| &mut p.body)
+        {
+            state.position = to;
+            state.velocity = DVec3::ZERO;
+        }
+    }
+
+    #[test]
+    fn normal_play_breaks_nothing_and_planted_faults_are_caught() {
+        let map = engine_content::default_map();
+        let mut world = World::new(&map, WorldConfig::default()).unwrap();
+        let mut bots: Vec<WanderBot> = (0..6)
+            .map(|c| WanderBot::new(c, world.add_player(c), 7 + u64::from(c)))
+            .collect();
+        let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
+        let clean = run(&mut world, &mut checker, &mut bots, 600);
+        assert!(clean.is_empty(), "violations in normal play: {clean:?}");
+        assert!(checker.checks >= 600 * 6);
+
+        let victim = world.controlled_by(0).unwrap();
+        // Half into the north wall (its face is at z = 39).
+        // (Checked before the next step, whose depenetration would push it out.)
+        place(&mut world, victim, DVec3::new(0.0, 0.95, 38.8));
+        let found = checker.check(&world, world.tick(), &[], &[]);
+        assert!(
+            found
+                .iter()
+                .any(|v| matches!(v, Violation::Penetration { entity, .. } if *entity == victim)),
+            "{found:?}"
+        );
+
+        // Through the 1 cm wall (x ∈ [5, 5.01], z ∈ [-10, 0]) in one tick.
+        let other = world.controlled_by(1).unwrap();
+        place(&mut world, other, DVec3::new(4.0, 0.95, -5.0));
+        run(&mut world, &mut checker, &mut [], 1);
+        place(&mut world, other, DVec3::new(6.0, 0.95, -5.0));
+        let found = run(&mut world, &mut checker, &mut [], 1);
+        assert!(
+            found
+                .iter()
+                .any(|v| matches!(v, Violation::Tunnel { entity, .. } if *entity == other)),
+            "{found:?}"
+        );
+
+        // Below the map.
+        place(&mut world, other, DVec3::new(0.0, -30.0, 0.0));
+        let found = run(&mut world, &mut checker, &mut [], 1);
+        assert!(
+            found
+                .iter()
+                .any(|v| matches!(v, Violation::BelowMap { .. })),
+            "{found:?}"
+        );
+
+        // Non-finite.
+        place(&mut world, other, DVec3::new(f64::NAN, 1.0, 0.0));
+        let found = checker.check(&world, world.tick(), &[], &[]);
+        assert!(
+            found
+                .iter()
+                .any(|v| matches!(v, Violation::NonFinite { .. })),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn a_character_held_in_place_on_open_floor_is_stuck() {
+        let map = engine_content::default_map();
+        let mut world = World::new(&map, WorldConfig::default()).unwrap();
+        let id = world.add_player(0);
+        let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
+        // Settle on the floor.
+        for _ in 0..60 {
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &[]);
+            assert!(checker.check(&world, tick, &[], &events).is_empty());
+        }
+        let spot = DVec3::new(-2.0, 0.9, -8.0);
+        place(&mut world, id, spot);
+        let walk = [Input {
+            client: 0,
+            entity: id,
+            command: Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: false,
+            },
+        }];
+        let mut stuck = Vec::new();
+        for _ in 0..200 {
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &walk);
+            // A controller bug that never lets it move: put it back every tick.
+            let p = position_of(&world, id);
+            place(&mut world, id, DVec3::new(spot.x, p.y, spot.z));
+            stuck.extend(checker.check(&world, tick, &walk, &events));
+        }
+        assert_eq!(stuck.len(), 1, "{stuck:?}");
+        assert!(matches!(stuck[0], Violation::Stuck { seconds, .. } if seconds >= 2.0));
+    }
+}

@@ -1,0 +1,307 @@
+//! The soak run's results: what was measured, the thresholds it is judged against, the
+//! verdict, a human summary and the JSON report. Pure data and arithmetic; the runner fills it.
+
+use serde::{Deserialize, Serialize};
+
+use super::invariants::Violation;
+
+/// Pass/fail limits. Defaults are CI's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Thresholds {
+    /// Tick p99 at most this share of the tick budget.
+    pub tick_p99_share: f64,
+    /// Longest tick at most this share of the budget.
+    pub tick_max_share: f64,
+    /// Resident memory growth after warm-up, as a share of the post-warm-up start.
+    pub memory_growth: f64,
+    /// Per-client outbound bytes/s (p99 over clients) at most this share of the cap.
+    pub outbound_share: f64,
+    /// Invariant violations allowed.
+    pub violations: usize,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self {
+            tick_p99_share: 0.5,
+            tick_max_share: 1.0,
+            memory_growth: 0.05,
+            outbound_share: 1.0,
+            violations: 0,
+        }
+    }
+}
+
+/// `p`-th percentile (0..=100) by nearest rank; 0 for no samples.
+pub fn percentile(samples: &[f64], p: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let mut sorted = samples.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Least-squares slope of `(x, y)` points; 0 with fewer than two.
+pub fn slope(points: &[(f64, f64)]) -> f64 {
+    if points.len() < 2 {
+        return 0.0;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (num, den) = points.iter().fold((0.0, 0.0), |(num, den), &(x, y)| {
+        (num + (x - mx) * (y - my), den + (x - mx) * (x - mx))
+    });
+    if den == 0.0 { 0.0 } else { num / den }
+}
+
+/// Resident set size of this process, bytes (Linux `/proc/self/status`), if known.
+pub fn resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Everything a soak run measured.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SoakReport {
+    pub bots: u32,
+    pub scripts: Vec<String>,
+    pub seed: u64,
+    pub duration_s: f64,
+    pub warmup_s: f64,
+    pub tick_rate: u32,
+    pub ticks: u64,
+    pub tick_budget_ms: f64,
+    pub tick_p50_ms: f64,
+    pub tick_p99_ms: f64,
+    pub tick_max_ms: f64,
+    /// (seconds since start, resident bytes).
+    pub memory_samples: Vec<(f64, u64)>,
+    pub memory_slope_bytes_per_min: f64,
+    /// Growth from the first to the last sample after warm-up (least-squares fit), as a share.
+    pub memory_growth: f64,
+    pub bandwidth_cap: u32,
+    pub client_out_bytes_per_s_p50: f64,
+    pub client_out_bytes_per_s_p99: f64,
+    pub rtt_ms_p50: f64,
+    pub rtt_ms_p99: f64,
+    pub latency_ms: f64,
+    pub jitter_ms: f64,
+    pub loss: f64,
+    /// Datagrams the impairment relay dropped / forwarded.
+    pub relay_dropped: u64,
+    pub relay_forwarded: u64,
+    pub connects: u64,
+    pub disconnects: u64,
+    pub unexpected_disconnects: u64,
+    pub inputs_sent: u64,
+    pub inputs_dropped_by_server: u64,
+    pub snapshots_received: u64,
+    pub invariant_checks: u64,
+    pub violations: Vec<Violation>,
+    /// Where the reproduction of the first violation was written.
+    pub repro_file: Option<String>,
+    pub panics: u64,
+    pub thresholds: Thresholds,
+    /// Broken thresholds; empty when the run passed.
+    pub failures: Vec<String>,
+}
+
+impl SoakReport {
+    /// Fills `memory_slope_bytes_per_min` and `memory_growth` from the samples after warm-up.
+    pub fn fit_memory(&mut self) {
+        let after: Vec<(f64, f64)> = self
+            .memory_samples
+            .iter()
+            .filter(|(t, _)| *t >= self.warmup_s)
+            .map(|&(t, b)| (t, b as f64))
+            .collect();
+        let s = slope(&after);
+        self.memory_slope_bytes_per_min = s * 60.0;
+        self.memory_growth = match (after.first(), after.last()) {
+            (Some(&(t0, b0)), Some(&(t1, _))) if b0 > 0.0 && t1 > t0 => s * (t1 - t0) / b0,
+            _ => 0.0,
+        };
+    }
+
+    /// Judges the run; fills and returns `failures`.
+    pub fn evaluate(&mut self, t: Thresholds) -> &[String] {
+        self.thresholds = t;
+        let mut f = Vec::new();
+        if self.panics > 0 {
+            f.push(format!("{} panics", self.panics));
+        }
+        if self.ticks == 0 {
+            f.push("no tick ran".into());
+        }
+        if self.tick_p99_ms > t.tick_p99_share * self.tick_budget_ms {
+            f.push(format!(
+                "tick p99 {:.2} ms is above {:.0}% of the {:.2} ms budget",
+                self.tick_p99_ms,
+                t.tick_p99_share * 100.0,
+                self.tick_budget_ms
+            ));
+        }
+        if self.tick_max_ms > t.tick_max_share * self.tick_budget_ms {
+            f.push(format!(
+                "longest tick {:.2} ms is above {:.0}% of the {:.2} ms budget",
+                self.tick_max_ms,
+                t.tick_max_share * 100.0,
+                self.tick_budget_ms
+            ));
+        }
+        if self.memory_growth > t.memory_growth {
+            f.push(format!(
+                "resident memory grew {:.1}% after warm-up (limit {:.1}%)",
+                self.memory_growth * 100.0,
+                t.memory_growth * 100.0
+            ));
+        }
+        let cap = f64::from(self.bandwidth_cap) * t.outbound_share;
+        if self.client_out_bytes_per_s_p99 > cap {
+            f.push(format!(
+                "per-client outbound p99 {:.0} B/s is above {:.0} B/s",
+                self.client_out_bytes_per_s_p99, cap
+            ));
+        }
+        if self.violations.len() > t.violations {
+            f.push(format!(
+                "{} physics invariant violations",
+                self.violations.len()
+            ));
+        }
+        self.failures = f;
+        &self.failures
+    }
+
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("plain data serialises")
+    }
+
+    /// The end-of-run summary for people.
+    pub fn summary(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let verdict = if self.passed() { "PASSED" } else { "FAILED" };
+        let _ = writeln!(
+            s,
+            "soak {verdict}: {} bots for {:.0} s at {} Hz ({} ticks), scripts: {}",
+            self.bots,
+            self.duration_s,
+            self.tick_rate,
+            self.ticks,
+            self.scripts.join(", ")
+        );
+        let _ = writeln!(
+            s,
+            "  tick      p50 {:.3} ms  p99 {:.3} ms  max {:.3} ms  (budget {:.2} ms)",
+            self.tick_p50_ms, self.tick_p99_ms, self.tick_max_ms, self.tick_budget_ms
+        );
+        let last = self.memory_samples.last().map_or(0, |m| m.1);
+        let _ = writeln!(
+            s,
+            "  memory    {:.1} MiB resident, {:+.1} KiB/min after warm-up ({:+.2}%)",
+            last as f64 / (1024.0 * 1024.0),
+            self.memory_slope_bytes_per_min / 1024.0,
+            self.memory_growth * 100.0
+        );
+        let _ = writeln!(
+            s,
+            "  traffic   per client out p50 {:.0} B/s  p99 {:.0} B/s  (cap {} B/s)",
+            self.client_out_bytes_per_s_p50, self.client_out_bytes_per_s_p99, self.bandwidth_cap
+        );
+        let _ = writeln!(
+            s,
+            "  network   RTT p50 {:.1} ms  p99 {:.1} ms; impairment {:.0}±{:.0} ms, loss {:.1}% ({} of {} datagrams dropped)",
+            self.rtt_ms_p50,
+            self.rtt_ms_p99,
+            self.latency_ms,
+            self.jitter_ms,
+            self.loss * 100.0,
+            self.relay_dropped,
+            self.relay_dropped + self.relay_forwarded
+        );
+        let _ = writeln!(
+            s,
+            "  clients   {} connects, {} disconnects ({} unexpected); {} inputs sent, {} dropped by the server; {} snapshots received",
+            self.connects,
+            self.disconnects,
+            self.unexpected_disconnects,
+            self.inputs_sent,
+            self.inputs_dropped_by_server,
+            self.snapshots_received
+        );
+        let _ = writeln!(
+            s,
+            "  physics   {} character checks, {} violations",
+            self.invariant_checks,
+            self.violations.len()
+        );
+        for v in self.violations.iter().take(5) {
+            let _ = writeln!(s, "    {v}");
+        }
+        if let Some(file) = &self.repro_file {
+            let _ = writeln!(s, "  reproduce with: server replay {file}");
+        }
+        for f in &self.failures {
+            let _ = writeln!(s, "  FAIL: {f}");
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statistics() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 50.0), 50.0);
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&v, 100.0), 100.0);
+        assert_eq!(percentile(&[], 50.0), 0.0);
+        assert!((slope(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]) - 2.0).abs() < 1e-12);
+        assert!(resident_bytes().is_some_and(|b| b > 1 << 20));
+    }
+
+    #[test]
+    fn thresholds_fail_the_run() {
+        let mut r = SoakReport {
+            ticks: 100,
+            tick_budget_ms: 16.0,
+            tick_p99_ms: 4.0,
+            tick_max_ms: 10.0,
+            bandwidth_cap: 65536,
+            client_out_bytes_per_s_p99: 30_000.0,
+            warmup_s: 10.0,
+            memory_samples: vec![
+                (5.0, 50 << 20),
+                (10.0, 100 << 20),
+                (20.0, 100 << 20),
+                (30.0, 100 << 20),
+            ],
+            ..SoakReport::default()
+        };
+        r.fit_memory();
+        assert!(r.memory_growth.abs() < 1e-9, "flat after warm-up");
+        assert!(r.evaluate(Thresholds::default()).is_empty());
+        r.tick_p99_ms = 9.0;
+        r.memory_samples.push((40.0, 120 << 20));
+        r.fit_memory();
+        let failures = r.evaluate(Thresholds::default()).to_vec();
+        assert_eq!(failures.len(), 2, "{failures:?}");
+        assert!(r.summary().contains("FAILED"));
+        assert!(r.to_json().contains("\"tick_p99_ms\": 9.0"));
+    }
+}

@@ -1,0 +1,285 @@
+//! Reproduction files: when a soak run breaks an invariant, it writes the world (and checker)
+//! state from its last in-memory checkpoint plus every input since, so `server replay <file>`
+//! steps the same ticks and flags the same violation on the same tick. The file is postcard
+//! with a magic and version in front.
+
+use std::path::Path;
+
+use engine_content::MapData;
+use serde::{Deserialize, Serialize};
+
+use super::invariants::{InvariantChecker, Violation};
+use crate::sim::world::{Input, World, WorldConfig, WorldError};
+
+const MAGIC: &[u8; 8] = b"ENGREPRO";
+const FORMAT: u32 = 1;
+
+/// Everything needed to reproduce one violation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Repro {
+    /// Map content digest (hex) and where it came from.
+    pub map_digest: String,
+    pub map_source: String,
+    pub world_config: WorldConfig,
+    /// The world and checker as they were after this tick.
+    pub start_tick: u64,
+    pub world_state: Vec<u8>,
+    pub checker: InvariantChecker,
+    /// Inputs of every tick after `start_tick` up to the violation's tick, in order.
+    pub inputs: Vec<(u64, Vec<Input>)>,
+    pub violation: Violation,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReproError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: not a reproduction file ({reason})")]
+    Format { path: String, reason: String },
+    #[error("the reproduction is for map {wanted}, but {loaded} was loaded (pass --map)")]
+    WrongMap { wanted: String, loaded: String },
+    #[error("restoring the world: {0}")]
+    World(#[from] WorldError),
+}
+
+impl Repro {
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend_from_slice(&FORMAT.to_le_bytes());
+        bytes.extend(postcard::to_allocvec(self).expect("plain data serialises"));
+        bytes
+    }
+
+    pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, ReproError> {
+        let fail = |reason: String| ReproError::Format {
+            path: path.to_string(),
+            reason,
+        };
+        if bytes.len() < 12 || &bytes[..8] != MAGIC {
+            return Err(fail("missing ENGREPRO header".into()));
+        }
+        let format = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if format != FORMAT {
+            return Err(fail(format!("format {format}, this server reads {FORMAT}")));
+        }
+        postcard::from_bytes(&bytes[12..]).map_err(|e| fail(e.to_string()))
+    }
+
+    pub fn write(&self, path: &Path) -> Result<(), ReproError> {
+        std::fs::write(path, self.to_bytes()).map_err(|source| ReproError::Io {
+            path: path.display().to_string(),
+            source,
+        })
+    }
+
+    pub fn read(path: &Path) -> Result<Self, ReproError> {
+        let bytes = std::fs::read(path).map_err(|source| ReproError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_bytes(&bytes, &path.display().to_string())
+    }
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayOutcome {
+    /// Every violation seen, in order.
+    pub violations: Vec<Violation>,
+    /// Whether the recorded violation was seen again, identically.
+    pub reproduced: bool,
+    pub ticks: u64,
+}
+
+/// Restores the world and checker and steps the recorded inputs, checking every tick.
+pub fn replay(map: &MapData, repro: &Repro) -> Result<ReplayOutcome, ReproError> {
+    if map.digest_hex() != repro.map_digest {
+        return Err(ReproError::WrongMap {
+            wanted: format!("{} ({})", repro.map_source, repro.map_digest),
+            loaded: format!("{} ({})", map.source, map.digest_hex()),
+        });
+    }
+    let mut world = World::load_state(map, repro.world_config.clone(), &repro.world_state)?;
+    let mut checker = repro.checker.clone();
+    let mut violations = Vec::new();
+    let mut ticks = 0;
+    for (tick, inputs) in &repro.inputs {
+        let events = world.step(*tick, inputs);
+        violations.extend(checker.check(&world, *tick, inputs, &events));
+        ticks += 1;
+    }
+    let reproduced = violations.contains(&repro.violation);
+    Ok(ReplayOutcome {
+        violations,
+        reproduced,
+        ticks,
+    })
+}
+
+/// Keeps what a reproduction needs while a soak runs: an in-memory checkpoint every
+/// `interval` ticks and the inputs since. Memory stays bounded by one interval of inputs.
+#[derive(Debug)]
+pub struct Recorder {
+    interval: u64,
+    map_digest: String,
+    map_source: String,
+    world_config: WorldConfig,
+    start_tick: u64,
+    world_state: Vec<u8>,
+    checker: InvariantChecker,
+    inputs: Vec<(u64, Vec<Input>)>,
+    /// The previous checkpoint, kept so a violation right after a checkpoint still has history
+    /// behind it (the stuck check needs two seconds).
+    previous: Option<Snapshot>,
+}
+
+/// A checkpoint and the inputs after it: (tick, world state, checker, inputs).
+type Snapshot = (u64, Vec<u8>, InvariantChecker, Vec<(u64, Vec<Input>)>);
+
+impl Recorder {
+    /// Starts from the world and checker as they are now.
+    pub fn new(map: &MapData, world: &World, checker: &InvariantChecker, interval: u64) -> Self {
+        Self {
+            interval: interval.max(1),
+            map_digest: map.digest_hex(),
+            map_source: map.source.clone(),
+            world_config: world.config.clone(),
+            start_tick: world.tick(),
+            world_state: world.save_state(),
+            checker: checker.clone(),
+            inputs: Vec::new(),
+            previous: None,
+        }
+    }
+
+    /// Records a tick's inputs; call after checking it, passing the world and checker as they
+    /// are after the tick.
+    pub fn record(
+        &mut self,
+        tick: u64,
+        inputs: &[Input],
+        world: &World,
+        checker: &InvariantChecker,
+    ) {
+        self.inputs.push((tick, inputs.to_vec()));
+        if tick - self.start_tick >= self.interval {
+            let old = (
+                self.start_tick,
+                std::mem::replace(&mut self.world_state, world.save_state()),
+                std::mem::replace(&mut self.checker, checker.clone()),
+                std::mem::take(&mut self.inputs),
+            );
+            self.previous = Some(old);
+            self.start_tick = tick;
+        }
+    }
+
+    /// The reproduction of a violation seen on the last recorded tick.
+    pub fn repro(&self, violation: Violation) -> Repro {
+        let (start_tick, world_state, checker, inputs) = match &self.previous {
+            Some((tick, state, checker, inputs)) => {
+                let mut all = inputs.clone();
+                all.extend(self.inputs.iter().cloned());
+                (*tick, state.clone(), checker.clone(), all)
+            }
+            None => (
+                self.start_tick,
+                self.world_state.clone(),
+                self.checker.clone(),
+                self.inputs.clone(),
+            ),
+        };
+        Repro {
+            map_digest: self.map_digest.clone(),
+            map_source: self.map_source.clone(),
+            world_config: self.world_config.clone(),
+            start_tick,
+            world_state,
+            checker,
+            inputs,
+            violation,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bots::WanderBot;
+    use crate::sim::physics_socket::Body;
+    use crate::soak::invariants::InvariantConfig;
+    use glam::DVec3;
+
+    #[test]
+    fn a_recorded_violation_replays_on_the_same_tick() {
+        let map = engine_content::default_map();
+        let mut world = World::new(&map, WorldConfig::default()).unwrap();
+        let mut bots: Vec<WanderBot> = (0..4)
+            .map(|c| WanderBot::new(c, world.add_player(c), 99 + u64::from(c)))
+            .collect();
+        let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
+        let mut recorder = Recorder::new(&map, &world, &checker, 120);
+        let victim = world.controlled_by(2).unwrap();
+        let mut inputs = Vec::new();
+        let mut seen = None;
+        for _ in 0..900 {
+            inputs.clear();
+            for b in &mut bots {
+                b.inputs(&mut inputs);
+            }
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &inputs);
+            // Plant a fault that plays out deterministically later: at tick 100 one character
+            // is moved outside the arena, 50 m up, and falls past the map's floor seconds
+            // later, after the recorder's checkpoints.
+            if tick == 100
+                && let Some(Body::Character { state, .. }) = world
+                    .scene_mut()
+                    .get_mut(victim)
+                    .and_then(|e| e.physics.as_mut())
+                    .map(|p| &mut p.body)
+            {
+                state.position = DVec3::new(60.0, 50.0, 60.0);
+                state.velocity = DVec3::ZERO;
+            }
+            let found = checker.check(&world, tick, &inputs, &events);
+            recorder.record(tick, &inputs, &world, &checker);
+            if let Some(v) = found.into_iter().next() {
+                seen = Some(v);
+                break;
+            }
+        }
+        let violation = seen.expect("the planted fault is found");
+        assert!(
+            matches!(violation, Violation::BelowMap { entity, .. } if entity == victim),
+            "{violation:?}"
+        );
+        let at = violation.tick();
+        assert!(at > 240, "the fall takes seconds; found at {at}");
+        let repro = recorder.repro(violation.clone());
+        assert!(
+            repro.start_tick > 100 && repro.start_tick < at,
+            "start {}",
+            repro.start_tick
+        );
+        let bytes = repro.to_bytes();
+        let back = Repro::from_bytes(&bytes, "mem").unwrap();
+        assert_eq!(back, repro);
+        let outcome = replay(&map, &back).unwrap();
+        assert!(outcome.reproduced, "{:?}", outcome.violations);
+        assert_eq!(outcome.violations.first(), Some(&violation));
+        assert_eq!(outcome.ticks, at - repro.start_tick);
+        // A tampered repro (different inputs) does not claim a reproduction it did not see.
+        let mut tampered = back.clone();
+        tampered.violation = Violation::NonFinite {
+            tick: at,
+            entity: victim,
+        };
+        assert!(!replay(&map, &tampered).unwrap().reproduced);
+        assert!(Repro::from_bytes(&bytes[..20], "mem").is_err());
+    }
+}

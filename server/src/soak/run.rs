@@ -1,0 +1,754 @@
+//! The soak runner behind `server soak` and `server replay`: an in-process server on
+//! `127.0.0.1:0` (optionally behind the impairment relay), N headless bots over real loopback
+//! QUIC driven by bot scripts (with churn), the invariant checker on every tick inside the
+//! server's tick loop ([`SoakHook`]), the reproduction recorder, a live progress line, and the
+//! final [`SoakReport`] judged against the thresholds.
+//!
+//! This is a shell: it reads the clock, stderr's terminal status and files.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use engine_content::MapData;
+use engine_netclient::bot::{Bot, BotConfig, BotDriver, BotScript, Drive, SharedDriver};
+use engine_netclient::net::ConnectConfig;
+use engine_protocol::EntityId;
+use engine_protocol::messages::DisconnectReason;
+use glam::DVec3;
+use tracing::{info, warn};
+
+use super::impair::{self, Impairment};
+use super::invariants::{InvariantChecker, InvariantConfig, Violation};
+use super::report::{SoakReport, Thresholds, percentile, resident_bytes};
+use super::repro::{Recorder, Repro, replay};
+use super::script::{self, Observed, Script, ScriptRunner};
+use crate::net::host::{ConnId, Host, HostConfig};
+use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
+use crate::net::tls::CertSource;
+use crate::replication::ReplicationConfig;
+use crate::sim::events::Event;
+use crate::sim::physics_socket::Body;
+use crate::sim::rng::SimRng;
+use crate::sim::world::WorldConfig;
+
+/// Most violations kept in the report (the count goes on).
+const MAX_VIOLATIONS_KEPT: usize = 100;
+
+fn duration_arg(s: &str) -> Result<Duration, String> {
+    script::parse_duration(s).map(Duration::from_secs_f64)
+}
+
+/// `server soak` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SoakArgs {
+    /// Headless bots (real QUIC clients).
+    #[arg(long, default_value_t = 8)]
+    pub bots: u32,
+    /// How long to run: 90s, 2m, 3h.
+    #[arg(long, default_value = "60s", value_parser = duration_arg)]
+    pub duration: Duration,
+    /// Bot script (assets/soak/README.md); every bot runs it. Default: the shipped scripts,
+    /// bot i running script i mod count.
+    #[arg(long, value_name = "FILE")]
+    pub script: Option<PathBuf>,
+    /// Seed of the scripts' random choices and of the impairment (bot i uses seed + i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Added one-way latency per direction, milliseconds.
+    #[arg(long, default_value_t = 0.0)]
+    pub latency: f64,
+    /// Latency spread (±), milliseconds.
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter: f64,
+    /// Datagram loss probability per direction (0.02 = 2 %).
+    #[arg(long, default_value_t = 0.0)]
+    pub loss: f64,
+    /// Share of the bots that leave and rejoin per minute (0.1 = 10 %), on top of the scripts'
+    /// own `leave` steps.
+    #[arg(long, default_value_t = 0.0)]
+    pub churn: f64,
+    /// Measurements before this are not judged (default: a quarter of the run, at most 30 s).
+    #[arg(long, value_parser = duration_arg)]
+    pub warmup: Option<Duration>,
+    /// Map file; the default arena when omitted.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    #[arg(long, default_value_t = 60)]
+    pub tick_rate: u32,
+    #[arg(long, default_value_t = 30)]
+    pub snapshot_rate: u32,
+    /// Per-client outbound cap, bytes per second.
+    #[arg(long, default_value_t = 64 * 1024)]
+    pub bandwidth_cap: u32,
+    /// Write the JSON report here.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Where reproduction files (and the server's certificate) go.
+    #[arg(long, default_value = "soak-out")]
+    pub out_dir: PathBuf,
+    /// Threshold: tick p99 as a share of the tick budget.
+    #[arg(long, default_value_t = Thresholds::default().tick_p99_share)]
+    pub max_tick_p99: f64,
+    /// Threshold: longest tick as a share of the budget.
+    #[arg(long, default_value_t = Thresholds::default().tick_max_share)]
+    pub max_tick: f64,
+    /// Threshold: resident memory growth after warm-up (0.05 = 5 %).
+    #[arg(long, default_value_t = Thresholds::default().memory_growth)]
+    pub max_memory_growth: f64,
+    /// Threshold: per-client outbound p99 as a share of the cap.
+    #[arg(long, default_value_t = Thresholds::default().outbound_share)]
+    pub max_outbound: f64,
+    /// Threshold: invariant violations allowed.
+    #[arg(long, default_value_t = Thresholds::default().violations)]
+    pub max_violations: usize,
+    /// Self-test of the violation pipeline: at this tick, lift one bot's character 50 m up
+    /// outside the arena so it falls below the map, which must be caught and reproduced.
+    #[arg(long, value_name = "TICK")]
+    pub plant_fault: Option<u64>,
+}
+
+impl SoakArgs {
+    fn thresholds(&self) -> Thresholds {
+        Thresholds {
+            tick_p99_share: self.max_tick_p99,
+            tick_max_share: self.max_tick,
+            memory_growth: self.max_memory_growth,
+            outbound_share: self.max_outbound,
+            violations: self.max_violations,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.bots == 0 || self.bots > 1024 {
+            bail!("--bots must be within 1..=1024, got {}", self.bots);
+        }
+        if self.duration < Duration::from_secs(1) {
+            bail!("--duration must be at least 1 s");
+        }
+        for (name, v) in [("--latency", self.latency), ("--jitter", self.jitter)] {
+            if !(v.is_finite() && (0.0..=10_000.0).contains(&v)) {
+                bail!("{name} must be between 0 and 10000 ms, got {v}");
+            }
+        }
+        if !(self.loss.is_finite() && (0.0..1.0).contains(&self.loss)) {
+            bail!("--loss must be within [0, 1), got {}", self.loss);
+        }
+        if !(self.churn.is_finite() && (0.0..=60.0).contains(&self.churn)) {
+            bail!(
+                "--churn must be within [0, 60] (a share per minute), got {}",
+                self.churn
+            );
+        }
+        if !(1..=1000).contains(&self.tick_rate)
+            || self.snapshot_rate == 0
+            || self.snapshot_rate > self.tick_rate
+        {
+            bail!("--tick-rate must be within 1..=1000 and --snapshot-rate within 1..=tick rate");
+        }
+        if self.bandwidth_cap < 4096 {
+            bail!("--bandwidth-cap must be at least 4096");
+        }
+        Ok(())
+    }
+}
+
+/// What the tick loop publishes for the progress line and the report.
+#[derive(Debug, Default)]
+struct Live {
+    tick: u64,
+    tick_p99_window_ms: f64,
+    players: usize,
+    out_bytes_per_s: f64,
+    /// Filled when the server stops.
+    ticks_judged: Vec<f32>,
+    traffic: Vec<f64>,
+    violations: Vec<Violation>,
+    violation_count: u64,
+    repro_file: Option<PathBuf>,
+    checks: u64,
+    inputs_dropped: u64,
+    ticks: u64,
+}
+
+/// Invariant checks, reproduction recording and measurements inside the tick loop.
+struct SoakHook {
+    map: MapData,
+    checker: InvariantChecker,
+    recorder: Recorder,
+    membership: u64,
+    recorder_interval: u64,
+    warmup: Duration,
+    durations: Vec<f32>,
+    window: Vec<f32>,
+    last_publish: Duration,
+    last_traffic: Duration,
+    /// Per-client outbound rates are measured over windows this long.
+    traffic_window: Duration,
+    traffic_prev: std::collections::BTreeMap<ConnId, u64>,
+    traffic: Vec<f64>,
+    violations: Vec<Violation>,
+    violation_count: u64,
+    repro_file: Option<PathBuf>,
+    out_dir: PathBuf,
+    plant_fault: Option<u64>,
+    ticks: u64,
+    live: Arc<Mutex<Live>>,
+}
+
+impl SoakHook {
+    fn membership(host: &Host) -> u64 {
+        let s = host.stats();
+        s.joins + s.leaves + s.map_changes
+    }
+
+    /// Lifts a player; returns it (the move is a teleport, not motion).
+    fn plant(&self, host: &mut Host) -> Option<EntityId> {
+        let Some(victim) = host.clients().into_iter().find_map(|c| c.player) else {
+            warn!("--plant-fault: no player in game yet; nothing planted");
+            return None;
+        };
+        if let Some(Body::Character { state, .. }) = host
+            .world_mut()
+            .scene_mut()
+            .get_mut(victim)
+            .and_then(|e| e.physics.as_mut())
+            .map(|p| &mut p.body)
+        {
+            state.position = DVec3::new(60.0, 50.0, 60.0);
+            state.velocity = DVec3::ZERO;
+            info!(%victim, "planted fault: character lifted outside the arena");
+            return Some(victim);
+        }
+        None
+    }
+
+    fn publish(&self, final_: bool, host: &Host) {
+        let mut live = self.live.lock().unwrap_or_else(|p| p.into_inner());
+        live.tick = host.tick();
+        live.players = host.players();
+        let w: Vec<f64> = self.window.iter().map(|&v| f64::from(v)).collect();
+        live.tick_p99_window_ms = percentile(&w, 99.0);
+        live.checks = self.checker.checks;
+        live.violation_count = self.violation_count;
+        live.repro_file.clone_from(&self.repro_file);
+        live.ticks = self.ticks;
+        if let Some(&last) = self.traffic.last() {
+            live.out_bytes_per_s = last;
+        }
+        if final_ {
+            live.ticks_judged.clone_from(&self.durations);
+            live.traffic.clone_from(&self.traffic);
+            live.violations.clone_from(&self.violations);
+            let stats = host.stats();
+            live.inputs_dropped = stats.inputs_dropped_departed
+                + host
+                    .clients()
+                    .iter()
+                    .map(|c| {
+                        c.input.rate_limited + c.input.frames_rate_limited + c.input.frames_overflow
+                    })
+                    .sum::<u64>();
+        }
+    }
+}
+
+impl LoopHook for SoakHook {
+    fn after_tick(&mut self, host: &mut Host, events: &[Event], took: Duration, now: Duration) {
+        let tick = host.tick();
+        self.ticks += 1;
+        let mut planted = Vec::new();
+        if self.plant_fault == Some(tick)
+            && let Some(victim) = self.plant(host)
+        {
+            // Checked as the teleport it is; the recording restarts after it (it is not an
+            // input, so a replay could not redo it).
+            planted.extend_from_slice(events);
+            planted.push(Event::Respawned {
+                entity: victim,
+                position: DVec3::new(60.0, 50.0, 60.0),
+            });
+        }
+        let events = if planted.is_empty() { events } else { &planted };
+        let found = self
+            .checker
+            .check(host.world(), tick, host.last_inputs(), events);
+        let membership = Self::membership(host);
+        if membership != self.membership || !planted.is_empty() {
+            // Joins and leaves happen between ticks, outside the recorded inputs: restart the
+            // recording from this tick's world so a reproduction never spans one.
+            self.membership = membership;
+            self.recorder = Recorder::new(
+                &self.map,
+                host.world(),
+                &self.checker,
+                self.recorder_interval,
+            );
+        } else {
+            self.recorder
+                .record(tick, host.last_inputs(), host.world(), &self.checker);
+        }
+        for v in found {
+            self.violation_count += 1;
+            if self.repro_file.is_none() {
+                let repro = self.recorder.repro(v.clone());
+                let path = self.out_dir.join(format!("violation-{tick}.repro"));
+                match repro.write(&path) {
+                    Ok(()) => {
+                        warn!(violation = %v, file = %path.display(), "invariant broken; reproduction written");
+                        self.repro_file = Some(path);
+                    }
+                    Err(e) => warn!(error = %e, "could not write the reproduction"),
+                }
+            }
+            if self.violations.len() < MAX_VIOLATIONS_KEPT {
+                self.violations.push(v);
+            }
+        }
+        let ms = (took.as_secs_f64() * 1e3) as f32;
+        self.window.push(ms);
+        if now >= self.warmup {
+            self.durations.push(ms);
+        }
+    }
+
+    fn poll(&mut self, host: &mut Host, now: Duration) -> bool {
+        if now.saturating_sub(self.last_traffic) >= self.traffic_window {
+            let secs = now.saturating_sub(self.last_traffic).as_secs_f64();
+            let mut next = std::collections::BTreeMap::new();
+            for c in host.clients() {
+                let out = c.session.stream_bytes_out + c.session.datagram_bytes_out;
+                // Only connections that existed for the whole window give a rate.
+                if let Some(&before) = self.traffic_prev.get(&c.conn)
+                    && now >= self.warmup
+                {
+                    self.traffic.push(out.saturating_sub(before) as f64 / secs);
+                }
+                next.insert(c.conn, out);
+            }
+            self.traffic_prev = next;
+            self.last_traffic = now;
+        }
+        if now.saturating_sub(self.last_publish) >= Duration::from_secs(1) {
+            self.publish(false, host);
+            self.window.clear();
+            self.last_publish = now;
+        }
+        false
+    }
+
+    fn before_shutdown(&mut self, host: &mut Host, _now: Duration) {
+        self.publish(true, host);
+    }
+}
+
+/// Feeds a bot its script's commands with churn on top.
+struct SoakDriver {
+    runner: ScriptRunner,
+    rng: SimRng,
+    /// Probability per input frame of a churn leave.
+    churn_per_frame: f64,
+}
+
+impl BotDriver for SoakDriver {
+    fn next(&mut self, own: Option<glam::Vec3>) -> Drive {
+        let action = self.runner.tick(own.map(|p| Observed { x: p.x, z: p.z }));
+        let mut leave_for = action.leave_for.map(Duration::from_secs_f64);
+        if leave_for.is_none()
+            && self.churn_per_frame > 0.0
+            && self.rng.f64() < self.churn_per_frame
+        {
+            leave_for = Some(Duration::from_secs_f64(1.0 + 2.0 * self.rng.f64()));
+        }
+        Drive {
+            commands: action.commands,
+            leave_for,
+        }
+    }
+}
+
+static PANICS: AtomicU64 = AtomicU64::new(0);
+
+fn count_panics() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            PANICS.fetch_add(1, Ordering::SeqCst);
+            previous(info);
+        }));
+    });
+}
+
+fn scripts(args: &SoakArgs) -> Result<Vec<Script>> {
+    match &args.script {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading script {}", path.display()))?;
+            if text.len() > script::MAX_SCRIPT_BYTES {
+                bail!(
+                    "{}: longer than {} bytes",
+                    path.display(),
+                    script::MAX_SCRIPT_BYTES
+                );
+            }
+            Ok(vec![script::parse(&text, &path.display().to_string())?])
+        }
+        None => Ok(script::shipped()),
+    }
+}
+
+/// Per-bot bookkeeping of the runner.
+struct BotSlot {
+    bot: Bot,
+    frames_total: u64,
+    frames_last: u64,
+    connections_last: u32,
+}
+
+fn progress_line(elapsed: f64, total: f64, live: &Live, bots: u32, width: usize) -> String {
+    let done = (elapsed / total).clamp(0.0, 1.0);
+    let filled = (done * width as f64).round() as usize;
+    format!(
+        "[{}{}] {:>5.0}/{:.0} s  tick {}  p99 {:.2} ms  clients {}/{}  out {:.1} KB/s per client  violations {}",
+        "#".repeat(filled),
+        "-".repeat(width - filled),
+        elapsed,
+        total,
+        live.tick,
+        live.tick_p99_window_ms,
+        live.players,
+        bots,
+        live.out_bytes_per_s / 1024.0,
+        live.violation_count,
+    )
+}
+
+/// Runs a soak and returns its judged report (the caller prints and exits).
+#[allow(
+    clippy::disallowed_methods,
+    reason = "the soak runner is a real-time shell"
+)]
+pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
+    args.validate()?;
+    count_panics();
+    let map = crate::ops::serve::load_map(args.map.as_deref())?;
+    let scripts = scripts(args)?;
+    std::fs::create_dir_all(&args.out_dir)
+        .with_context(|| format!("creating {}", args.out_dir.display()))?;
+    let world = WorldConfig {
+        tick_rate: args.tick_rate,
+        seed: args.seed,
+        ..WorldConfig::default()
+    };
+    let host_config = HostConfig {
+        max_clients: args.bots + 8,
+        replication: ReplicationConfig {
+            snapshot_rate: args.snapshot_rate,
+            bytes_per_second: args.bandwidth_cap,
+            ..ReplicationConfig::default()
+        },
+        bots: 0,
+        bot_seed: args.seed,
+        ..HostConfig::default()
+    };
+    let host = Host::new(&map, world, host_config.clone())?;
+    let warmup = args
+        .warmup
+        .unwrap_or_else(|| (args.duration / 4).min(Duration::from_secs(30)));
+    let checker = InvariantChecker::new(InvariantConfig::default(), &map);
+    let recorder_interval = u64::from(args.tick_rate);
+    let live = Arc::new(Mutex::new(Live::default()));
+    let hook = SoakHook {
+        recorder: Recorder::new(&map, host.world(), &checker, recorder_interval),
+        membership: 0,
+        map: map.clone(),
+        checker,
+        recorder_interval,
+        warmup,
+        durations: Vec::new(),
+        window: Vec::new(),
+        last_publish: Duration::ZERO,
+        last_traffic: Duration::ZERO,
+        traffic_window: (args.duration / 8).clamp(Duration::from_secs(1), Duration::from_secs(5)),
+        traffic_prev: Default::default(),
+        traffic: Vec::new(),
+        violations: Vec::new(),
+        violation_count: 0,
+        repro_file: None,
+        out_dir: args.out_dir.clone(),
+        plant_fault: args.plant_fault,
+        ticks: 0,
+        live: live.clone(),
+    };
+    let options = ServerOptions {
+        bind: "127.0.0.1:0".parse().expect("literal"),
+        cert: CertSource::SelfSigned {
+            state_dir: args.out_dir.join("state"),
+        },
+        rendezvous: None,
+        host: host_config,
+        run: LoopConfig::default(),
+        io_threads: 1,
+    };
+    let server = RunningServer::start_with_hook(host, options, Box::new(hook))
+        .context("starting the soak server")?;
+    let fingerprint = server.fingerprint();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("soak-bots")
+        .enable_all()
+        .build()
+        .context("starting the bots' runtime")?;
+    let imp = Impairment {
+        latency: Duration::from_secs_f64(args.latency / 1e3),
+        jitter: Duration::from_secs_f64(args.jitter / 1e3),
+        loss: args.loss,
+        seed: args.seed,
+    };
+    let relay = if imp.is_none() {
+        None
+    } else {
+        Some(
+            runtime
+                .block_on(impair::start(server.addr(), imp))
+                .context("starting the impairment relay")?,
+        )
+    };
+    let target = relay.as_ref().map_or(server.addr(), |r| r.addr);
+    info!(%target, bots = args.bots, "soak: server up, starting bots");
+
+    let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
+    let mut slots = Vec::new();
+    let start = Instant::now();
+    {
+        let _guard = runtime.enter();
+        for i in 0..args.bots {
+            let script = &scripts[i as usize % scripts.len()];
+            let seed = args.seed.wrapping_add(u64::from(i));
+            let driver = SoakDriver {
+                runner: ScriptRunner::new(script, seed, args.tick_rate),
+                rng: SimRng::new(seed ^ 0x005e_edc4_u64),
+                churn_per_frame,
+            };
+            let mut connect = ConnectConfig::new(target);
+            connect.fingerprint = Some(fingerprint);
+            connect.session.name = format!("soak-{i}-{}", script.name);
+            connect.backoff.initial = Duration::from_millis(100);
+            connect.backoff.max = Duration::from_secs(1);
+            let mut config = BotConfig::new(connect, BotScript::Driven(SharedDriver::new(driver)));
+            // The report needs only the bot's counters (inputs sent, connections, drops), not
+            // its logs of spawns, events and match updates: keeping even a few dozen of each
+            // per bot fills up over the run and reads as resident-memory growth.
+            config.record_frames = false;
+            config.max_records = 0;
+            slots.push(BotSlot {
+                bot: Bot::start(config)?,
+                frames_total: 0,
+                frames_last: 0,
+                connections_last: 0,
+            });
+        }
+    }
+
+    let total = args.duration.as_secs_f64();
+    let tty = std::io::stderr().is_terminal();
+    let mut memory = Vec::new();
+    let mut rtts = Vec::new();
+    let mut last_line = Instant::now();
+    let mut next_sample = Duration::ZERO;
+    while start.elapsed() < args.duration {
+        std::thread::sleep(Duration::from_millis(200));
+        let elapsed = start.elapsed();
+        if elapsed < next_sample {
+            continue;
+        }
+        next_sample += Duration::from_secs(1);
+        if let Some(rss) = resident_bytes() {
+            memory.push((elapsed.as_secs_f64(), rss));
+        }
+        for s in &mut slots {
+            let c = s.bot.client();
+            let (frames, rtt) = c.with_session(|x| (x.stats().frames_applied, x.clock().rtt()));
+            let conns = c.connections();
+            if conns != s.connections_last {
+                s.frames_total += s.frames_last;
+                s.frames_last = 0;
+                s.connections_last = conns;
+            }
+            s.frames_last = frames;
+            if let Some(rtt) = rtt
+                && elapsed >= warmup
+            {
+                rtts.push(rtt.as_secs_f64() * 1e3);
+            }
+        }
+        if server.is_finished() {
+            warn!("the server stopped during the soak");
+            break;
+        }
+        let live_now = live.lock().unwrap_or_else(|p| p.into_inner());
+        let line = progress_line(elapsed.as_secs_f64(), total, &live_now, args.bots, 24);
+        drop(live_now);
+        if tty {
+            eprint!("\r{line}");
+        } else if last_line.elapsed() >= Duration::from_secs(5) {
+            eprintln!("{line}");
+            last_line = Instant::now();
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let measured = start.elapsed();
+
+    // Bots leave first (their goodbyes are normal quits), then the server stops.
+    let mut connects = 0u64;
+    let mut disconnects = 0u64;
+    let mut unexpected = 0u64;
+    let mut inputs_sent = 0u64;
+    let mut snapshots = 0u64;
+    let records = runtime.block_on(async {
+        let mut handles = Vec::new();
+        for s in slots {
+            let c = s.bot.client();
+            connects += u64::from(c.connections());
+            for d in c.drops() {
+                disconnects += 1;
+                if !matches!(d, DisconnectReason::ClientQuit) {
+                    unexpected += 1;
+                }
+            }
+            snapshots += s.frames_total + s.frames_last;
+            handles.push(tokio::spawn(s.bot.stop()));
+        }
+        let mut records = Vec::new();
+        for h in handles {
+            if let Ok(r) = h.await {
+                records.push(r);
+            }
+        }
+        records
+    });
+    for r in &records {
+        inputs_sent += r.inputs_sent;
+    }
+    let relay_stats = relay.as_ref().map(|r| {
+        (
+            r.stats.dropped.load(Ordering::Relaxed),
+            r.stats.forwarded.load(Ordering::Relaxed),
+        )
+    });
+    drop(relay);
+    server.shutdown();
+    runtime.shutdown_timeout(Duration::from_millis(500));
+
+    let live = live.lock().unwrap_or_else(|p| p.into_inner());
+    let ticks: Vec<f64> = live.ticks_judged.iter().map(|&v| f64::from(v)).collect();
+    let budget_ms = 1e3 / f64::from(args.tick_rate);
+    let mut report = SoakReport {
+        bots: args.bots,
+        scripts: if args.script.is_some() {
+            scripts.iter().map(|s| s.name.clone()).collect()
+        } else {
+            scripts
+                .iter()
+                .take(args.bots as usize)
+                .map(|s| s.name.clone())
+                .collect()
+        },
+        seed: args.seed,
+        duration_s: measured.as_secs_f64(),
+        warmup_s: warmup.as_secs_f64(),
+        tick_rate: args.tick_rate,
+        ticks: live.ticks,
+        tick_budget_ms: budget_ms,
+        tick_p50_ms: percentile(&ticks, 50.0),
+        tick_p99_ms: percentile(&ticks, 99.0),
+        tick_max_ms: ticks.iter().copied().fold(0.0, f64::max),
+        memory_samples: memory,
+        bandwidth_cap: args.bandwidth_cap,
+        client_out_bytes_per_s_p50: percentile(&live.traffic, 50.0),
+        client_out_bytes_per_s_p99: percentile(&live.traffic, 99.0),
+        rtt_ms_p50: percentile(&rtts, 50.0),
+        rtt_ms_p99: percentile(&rtts, 99.0),
+        latency_ms: args.latency,
+        jitter_ms: args.jitter,
+        loss: args.loss,
+        relay_dropped: relay_stats.map_or(0, |s| s.0),
+        relay_forwarded: relay_stats.map_or(0, |s| s.1),
+        connects,
+        disconnects,
+        unexpected_disconnects: unexpected,
+        inputs_sent,
+        inputs_dropped_by_server: live.inputs_dropped,
+        snapshots_received: snapshots,
+        invariant_checks: live.checks,
+        violations: live.violations.clone(),
+        repro_file: live.repro_file.as_ref().map(|p| p.display().to_string()),
+        panics: PANICS.load(Ordering::SeqCst),
+        ..SoakReport::default()
+    };
+    report.fit_memory();
+    report.evaluate(args.thresholds());
+    if let Some(path) = &args.report {
+        std::fs::write(path, report.to_json())
+            .with_context(|| format!("writing the report {}", path.display()))?;
+    }
+    Ok(report)
+}
+
+/// `server replay` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// A reproduction file written by `server soak` (violation-<tick>.repro).
+    pub file: PathBuf,
+    /// The map the soak ran on, when it was not the default arena.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+}
+
+/// Replays a reproduction: returns the text to print and whether the recorded violation
+/// reproduced.
+pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
+    use std::fmt::Write;
+    let repro = Repro::read(&args.file)?;
+    let map = crate::ops::serve::load_map(args.map.as_deref())?;
+    let outcome = replay(&map, &repro)?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "replayed {} ticks from tick {} on {} (recorded: {})",
+        outcome.ticks, repro.start_tick, repro.map_source, repro.violation
+    );
+    for v in &outcome.violations {
+        let _ = writeln!(s, "  {v}");
+    }
+    let _ = writeln!(
+        s,
+        "{}",
+        if outcome.reproduced {
+            "reproduced: the recorded violation happened again on the same tick"
+        } else {
+            "NOT reproduced"
+        }
+    );
+    Ok((s, outcome.reproduced))
+}
+
+/// The reproduction files in a directory, oldest tick first.
+pub fn repro_files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "repro"))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}

@@ -1,0 +1,505 @@
+//! The `server` binary as an operator runs it: the ready line, /metrics /healthz /readyz, the
+//! stdin console, SIGTERM → countdown → clients told → final checkpoint → exit 0, `kill -9` and
+//! `--resume`, a corrupt newest checkpoint falling back to the previous one, configuration
+//! errors naming the key, Agones against a fake SDK server, and the soak / replay subcommands.
+#![allow(
+    clippy::disallowed_methods,
+    reason = "process tests wait on real time for a real server"
+)]
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use engine_netclient::bot::{Bot, BotConfig, BotScript};
+use engine_netclient::net::ConnectConfig;
+use engine_protocol::messages::{DisconnectReason, Fingerprint};
+
+const BIN: &str = env!("CARGO_BIN_EXE_server");
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("engine-ops-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+struct Proc {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    out: Receiver<String>,
+    err: Arc<Mutex<String>>,
+}
+
+fn lines(r: impl Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for l in BufReader::new(r).lines().map_while(Result::ok) {
+            if tx.send(l).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+fn start(dir: &Path, extra: &[&str]) -> Proc {
+    let mut cmd = Command::new(BIN);
+    cmd.current_dir(dir)
+        .args(["--bind", "127.0.0.1:0", "--no-advertise", "--state-dir"])
+        .arg(dir.join("state"));
+    if !extra.contains(&"--metrics-addr") {
+        cmd.args(["--metrics-addr", "off"]);
+    }
+    let mut child = cmd
+        .args(extra)
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("server binary starts");
+    let out = lines(child.stdout.take().unwrap());
+    let err = Arc::new(Mutex::new(String::new()));
+    let errs = lines(child.stderr.take().unwrap());
+    let sink = err.clone();
+    std::thread::spawn(move || {
+        for l in errs {
+            let mut s = sink.lock().unwrap();
+            s.push_str(&l);
+            s.push('\n');
+        }
+    });
+    Proc {
+        stdin: child.stdin.take(),
+        child,
+        out,
+        err,
+    }
+}
+
+impl Proc {
+    fn line(&self, pred: impl Fn(&str) -> bool, what: &str) -> String {
+        loop {
+            match self.out.recv_timeout(Duration::from_secs(30)) {
+                Ok(l) if pred(&l) => return l,
+                Ok(_) => {}
+                Err(_) => {
+                    std::thread::sleep(Duration::from_millis(300));
+                    panic!("no {what} on stdout; stderr:\n{}", self.err.lock().unwrap())
+                }
+            }
+        }
+    }
+
+    fn ready(&self) -> Ready {
+        let l = self.line(|l| l.starts_with("ready "), "ready line");
+        let field = |k: &str| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix(k))
+                .unwrap_or_else(|| panic!("{k} in {l}"))
+                .to_string()
+        };
+        Ready {
+            addr: field("addr=").parse().unwrap(),
+            fingerprint: field("fingerprint=").parse().unwrap(),
+            metrics: field("metrics="),
+            line: l,
+        }
+    }
+
+    fn send(&mut self, line: &str) {
+        let s = self.stdin.as_mut().unwrap();
+        writeln!(s, "{line}").unwrap();
+        s.flush().unwrap();
+    }
+
+    fn term(&self) {
+        let ok = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+
+    fn wait(&mut self, timeout: Duration) -> i32 {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s.code().unwrap_or(-1);
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "server did not exit; stderr:\n{}",
+                self.err.lock().unwrap()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn stderr_has(&self, needle: &str, timeout: Duration) -> bool {
+        let deadline = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < deadline {
+            if self.err.lock().unwrap().contains(needle) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+struct Ready {
+    addr: SocketAddr,
+    fingerprint: Fingerprint,
+    metrics: String,
+    line: String,
+}
+
+fn get(addr: &str, path: &str) -> (u16, String) {
+    let mut s = TcpStream::connect(addr).unwrap();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    let status = text.split(' ').nth(1).unwrap().parse().unwrap();
+    let body = text.split_once("\r\n\r\n").unwrap().1.to_string();
+    (status, body)
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("state/checkpoints"))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    v.retain(|p| p.extension().is_some_and(|e| e == "ckpt"));
+    v.sort();
+    v
+}
+
+fn tick_of(p: &Path) -> u64 {
+    let n = p.file_stem().unwrap().to_str().unwrap();
+    n.trim_start_matches("checkpoint-").parse().unwrap()
+}
+
+#[test]
+fn ready_line_metrics_console_and_sigterm_countdown() {
+    let dir = temp_dir("serve");
+    let port = free_port();
+    let metrics = format!("127.0.0.1:{port}");
+    let mut p = start(
+        &dir,
+        &[
+            "--metrics-addr",
+            &metrics,
+            "--shutdown-countdown-s",
+            "2",
+            "--bots",
+            "2",
+        ],
+    );
+    let ready = p.ready();
+    assert!(ready.line.contains("map=arena.glb"), "{}", ready.line);
+    assert!(ready.line.contains("tick_rate=60"), "{}", ready.line);
+    assert_eq!(ready.metrics, format!("http://{metrics}"));
+
+    // A real client joins, to hear the countdown.
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let bot = rt.block_on(async {
+        let mut c = ConnectConfig::new(ready.addr);
+        c.fingerprint = Some(ready.fingerprint);
+        c.reconnect = false;
+        let bot = Bot::start(BotConfig::new(c, BotScript::Idle)).unwrap();
+        bot.wait_joined(Duration::from_secs(10)).await.unwrap();
+        bot
+    });
+    std::thread::sleep(Duration::from_millis(1500));
+
+    let (status, body) = get(&metrics, "/metrics");
+    assert_eq!(status, 200);
+    let count: u64 = body
+        .lines()
+        .find_map(|l| l.strip_prefix("engine_tick_seconds_count "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(count > 30, "{count} ticks counted");
+    assert!(body.contains("engine_players 1"), "{body}");
+    assert!(body.contains("engine_entities"), "{body}");
+    assert_eq!(get(&metrics, "/healthz"), (200, "ok\n".into()));
+    assert_eq!(get(&metrics, "/readyz"), (200, "ready\n".into()));
+    assert_eq!(get(&metrics, "/nope").0, 404);
+
+    p.send("status");
+    let s = p.line(|l| l.starts_with("tick "), "status reply");
+    assert!(s.contains("1 players"), "{s}");
+    p.send("frobnicate now");
+    p.line(|l| l.contains("unknown command `frobnicate`"), "help");
+    p.line(|l| l.contains("shutdown cancel"), "help text");
+    p.send("say hello players");
+    p.line(|l| l.contains("said to 1 players"), "say reply");
+
+    p.term();
+    // Not ready while counting down; the process still runs.
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(get(&metrics, "/readyz").0, 503);
+    assert_eq!(p.wait(Duration::from_secs(15)), 0);
+    let record = rt.block_on(bot.stop());
+    let notices: Vec<&str> = record.notices.iter().map(|(_, t)| t.as_str()).collect();
+    assert!(notices.contains(&"hello players"), "{notices:?}");
+    assert!(
+        notices
+            .iter()
+            .any(|t| t.starts_with("server shutting down in 2 s") && t.contains("SIGTERM")),
+        "{notices:?}"
+    );
+    assert!(
+        record
+            .closes
+            .iter()
+            .any(|(r, by_peer)| *r == DisconnectReason::ServerShutdown && *by_peer),
+        "{:?}",
+        record.closes
+    );
+    assert!(!checkpoints(&dir).is_empty(), "final checkpoint written");
+    assert!(p.err.lock().unwrap().contains("final checkpoint"));
+}
+
+#[test]
+fn kill_9_then_resume_and_a_corrupt_checkpoint_falls_back() {
+    let dir = temp_dir("resume");
+    let mut p = start(&dir, &["--checkpoint-interval-s", "1", "--bots", "2"]);
+    p.ready();
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while checkpoints(&dir).len() < 3 {
+        assert!(std::time::Instant::now() < deadline, "no checkpoints");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    p.child.kill().unwrap(); // SIGKILL: no goodbye, no final checkpoint.
+    p.child.wait().unwrap();
+    let files = checkpoints(&dir);
+    let newest = tick_of(files.last().unwrap());
+
+    let mut q = start(&dir, &["--resume", "--checkpoint-interval-s", "0"]);
+    q.ready();
+    assert!(
+        q.stderr_has(
+            &format!("resumed from checkpoint tick {newest}"),
+            Duration::from_secs(5)
+        ),
+        "{}",
+        q.err.lock().unwrap()
+    );
+    q.send("status");
+    let s = q.line(|l| l.starts_with("tick "), "status");
+    let tick: u64 = s[5..].split(' ').next().unwrap().parse().unwrap();
+    assert!(tick >= newest, "resumed at {tick}, checkpoint {newest}");
+    q.child.kill().unwrap();
+    q.child.wait().unwrap();
+
+    // Truncate the newest checkpoint: the previous good one is used, with a message.
+    let files = checkpoints(&dir);
+    let newest = files.last().unwrap().clone();
+    let bytes = std::fs::read(&newest).unwrap();
+    std::fs::write(&newest, &bytes[..bytes.len() / 2]).unwrap();
+    let previous = tick_of(&files[files.len() - 2]);
+    let r = start(&dir, &["--resume", "--checkpoint-interval-s", "0"]);
+    r.ready();
+    assert!(
+        r.stderr_has("rejected", Duration::from_secs(5)),
+        "{}",
+        r.err.lock().unwrap()
+    );
+    assert!(r.err.lock().unwrap().contains("truncated"));
+    assert!(
+        r.stderr_has(
+            &format!("resumed from checkpoint tick {previous}"),
+            Duration::from_secs(5)
+        ),
+        "{}",
+        r.err.lock().unwrap()
+    );
+}
+
+#[test]
+fn invalid_configuration_refuses_to_start_naming_the_key() {
+    let dir = temp_dir("config");
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args(["--tick-rate", "0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("`tick_rate`"), "{err}");
+
+    std::fs::write(dir.join("server.toml"), "tick_rate = 60\nmax_playerz = 3\n").unwrap();
+    let out = Command::new(BIN).current_dir(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("server.toml:2:"), "{err}");
+    assert!(err.contains("max_playerz"), "{err}");
+
+    let out = Command::new(BIN)
+        .arg("--print-default-config")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("tick_rate = 60"), "{text}");
+    assert!(text.contains("# "), "commented");
+}
+
+#[test]
+fn agones_sees_ready_health_and_shutdown() {
+    let dir = temp_dir("agones");
+    let sdk = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = sdk.local_addr().unwrap().port();
+    let seen = Arc::new(Mutex::new(Vec::<String>::new()));
+    {
+        let seen = seen.clone();
+        std::thread::spawn(move || {
+            for s in sdk.incoming() {
+                let Ok(mut s) = s else { continue };
+                let mut buf = vec![0u8; 4096];
+                let n = s.read(&mut buf).unwrap_or(0);
+                let text = String::from_utf8_lossy(&buf[..n]).to_string();
+                if let Some(path) = text.split(' ').nth(1) {
+                    seen.lock().unwrap().push(path.to_string());
+                }
+                let _ = s.write_all(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\n{}");
+            }
+        });
+    }
+    let mut child = Command::new(BIN)
+        .current_dir(&dir)
+        .args([
+            "--bind",
+            "127.0.0.1:0",
+            "--metrics-addr",
+            "off",
+            "--no-advertise",
+            "--orchestrator",
+            "agones",
+            "--shutdown-countdown-s",
+            "0",
+            "--state-dir",
+        ])
+        .arg(dir.join("state"))
+        .env("AGONES_SDK_HTTP_PORT", port.to_string())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = lines(child.stdout.take().unwrap());
+    out.recv_timeout(Duration::from_secs(30))
+        .expect("ready line");
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !seen.lock().unwrap().iter().any(|p| p == "/health") {
+        assert!(std::time::Instant::now() < deadline, "{:?}", seen.lock());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(seen.lock().unwrap()[0], "/ready");
+    Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    assert_eq!(
+        seen.lock().unwrap().last().map(String::as_str),
+        Some("/shutdown")
+    );
+}
+
+#[test]
+fn short_soak_passes_and_a_planted_fault_replays() {
+    let dir = temp_dir("soak");
+    let report = dir.join("report.json");
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args([
+            "soak",
+            "--bots",
+            "4",
+            "--duration",
+            "8s",
+            "--churn",
+            "3",
+            "--seed",
+            "7",
+            "--report",
+        ])
+        .arg(&report)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("soak PASSED: 4 bots"), "{stdout}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(json["ticks"].as_u64().unwrap() > 300, "{json}");
+    assert!(json["tick_p99_ms"].as_f64().unwrap() > 0.0);
+    assert!(json["client_out_bytes_per_s_p50"].as_f64().unwrap() > 100.0);
+    assert!(json["snapshots_received"].as_u64().unwrap() > 100);
+    assert!(json["invariant_checks"].as_u64().unwrap() > 1000);
+    assert_eq!(json["violations"].as_array().unwrap().len(), 0);
+    assert!(json["memory_samples"].as_array().unwrap().len() >= 5);
+
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args([
+            "soak",
+            "--bots",
+            "2",
+            "--duration",
+            "9s",
+            "--plant-fault",
+            "120",
+            "--out-dir",
+            "faults",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    assert!(stdout.contains("FAILED"), "{stdout}");
+    assert!(stdout.contains("fell below the map"), "{stdout}");
+    let repro = std::fs::read_dir(dir.join("faults"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "repro"))
+        .expect("a reproduction file");
+    let out = Command::new(BIN)
+        .arg("replay")
+        .arg(&repro)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("reproduced"), "{text}");
+    assert!(text.contains("fell below the map"), "{text}");
+}

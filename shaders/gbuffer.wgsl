@@ -1,0 +1,177 @@
+// gbuffer.wgsl — the G-buffer pass (client/src/render/passes/gbuffer.rs): every visible opaque
+// surface once, no lighting. Normal + parallax mapping, and the detail map at UV × detail_scale
+// perturbing diffuse, normal and gloss. MASK materials are alpha-tested (discarded below the
+// cutoff); BLEND materials never come here (the forward pass draws them).
+//
+// group 0: Frame (common.wgsl)
+// group 1: binding 0 objects: array<Object> (model and previous-frame model), indexed by
+//          instance_index (the draw's first instance)
+// group 2: the material: binding 0 MaterialParams, 1 diffuse (rgb sRGB, a emissive), 2 normal
+//          (xyz, a height), 3 detail (xyz normal, a diffuse/gloss modulation), 4 emissive (rgb
+//          sRGB), 5 sampler
+// vertex buffer 0: scene::Vertex (position, normal, tangent, uv)
+// entry points: fs_main (OPAQUE: no discard anywhere, so the rasteriser can depth-test before
+//               shading) and fs_masked (MASK: the alpha test's discard)
+// targets: 0 albedo+emissive (Rgba8Unorm), 1 normals (Rgba16Float: oct shading, oct plane; view
+//          space), 2 velocity (Rg16Float, screen uv), 3 phong packed (R8Unorm)
+
+struct Object {
+    model: mat4x4<f32>,
+    prev_model: mat4x4<f32>,
+};
+
+struct MaterialParams {
+    diffuse_color: vec4<f32>,
+    // rgb emissive factor, w = 1 when the diffuse alpha is emissive strength
+    emissive: vec4<f32>,
+    // specular, exponent index, height scale (m), normal scale
+    params: vec4<f32>,
+    // detail scale, detail height scale, detail normal strength (0 without a map),
+    // 1 when there is an emissive map
+    detail: vec4<f32>,
+    // alpha-test cutoff (MASK; 0: none), 1 when the diffuse map's alpha is opacity
+    alpha: vec4<f32>,
+};
+
+@group(1) @binding(0) var<storage, read> objects: array<Object>;
+
+@group(2) @binding(0) var<uniform> material: MaterialParams;
+@group(2) @binding(1) var diffuse_map: texture_2d<f32>;
+@group(2) @binding(2) var normal_map: texture_2d<f32>;
+@group(2) @binding(3) var detail_map: texture_2d<f32>;
+@group(2) @binding(4) var emissive_map: texture_2d<f32>;
+@group(2) @binding(5) var material_sampler: sampler;
+
+struct VsIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+    @builtin(instance_index) instance: u32,
+};
+
+struct VsOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) view_pos: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv: vec2<f32>,
+    @location(4) cur_clip: vec4<f32>,
+    @location(5) prev_clip: vec4<f32>,
+};
+
+@vertex
+fn vs_main(v: VsIn) -> VsOut {
+    let object = objects[v.instance];
+    let world = object.model * vec4<f32>(v.position, 1.0);
+    let prev_world = object.prev_model * vec4<f32>(v.position, 1.0);
+    let view_pos = frame.view * world;
+    var out: VsOut;
+    out.clip = frame.proj * view_pos;
+    out.view_pos = view_pos.xyz;
+    out.normal = (frame.view * (object.model * vec4<f32>(v.normal, 0.0))).xyz;
+    out.tangent = vec4<f32>((frame.view * (object.model * vec4<f32>(v.tangent.xyz, 0.0))).xyz, v.tangent.w);
+    out.uv = v.uv;
+    out.cur_clip = out.clip;
+    out.prev_clip = frame.prev_view_proj * prev_world;
+    return out;
+}
+
+struct GbufferOut {
+    @location(0) albedo: vec4<f32>,
+    @location(1) normals: vec4<f32>,
+    @location(2) velocity: vec2<f32>,
+    @location(3) material: f32,
+};
+
+// One G-buffer surface and its opacity (for the alpha test). The height, detail and emissive
+// maps are sampled only by materials that have them (uniform branches on the material block):
+// without a height map there is no parallax shift, without a detail map no perturbation.
+struct Shaded {
+    out: GbufferOut,
+    opacity: f32,
+};
+
+fn shade(in: VsOut, front: bool) -> Shaded {
+    var n = normalize(in.normal);
+    if !front {
+        n = -n;
+    }
+    var t = in.tangent.xyz - n * dot(n, in.tangent.xyz);
+    t = t / max(length(t), 1e-8);
+    let b = cross(n, t) * select(-1.0, 1.0, in.tangent.w >= 0.0);
+
+    // Parallax mapping with offset limiting: the relief height at the surface point shifts
+    // the lookup away from the eye (u runs along t, v along -b). UV units per metre on this
+    // surface come from the screen-space derivatives (the relief depth is in metres).
+    let height_scale = material.params.z;
+    var uv_p = in.uv;
+    if height_scale > 0.0 {
+        let dpx = dpdx(in.view_pos);
+        let dpy = dpdy(in.view_pos);
+        let dux = dpdx(in.uv);
+        let duy = dpdy(in.uv);
+        let area_world = length(cross(dpx, dpy));
+        let area_uv = abs(dux.x * duy.y - dux.y * duy.x);
+        let uv_per_metre = sqrt(area_uv / max(area_world, 1e-20));
+        let v = normalize(-in.view_pos);
+        let v_ts = vec3<f32>(dot(v, t), dot(v, b), dot(v, n));
+        let dir_uv = vec2<f32>(-v_ts.x, v_ts.y) / max(v_ts.z, 0.35) * uv_per_metre * height_scale;
+        let h = textureSample(normal_map, material_sampler, in.uv).a;
+        uv_p = in.uv + dir_uv * (1.0 - h);
+    }
+
+    let diffuse = textureSample(diffuse_map, material_sampler, uv_p);
+    var n_ts = vec3<f32>(0.0, 0.0, 1.0);
+    if material.params.w != 0.0 {
+        let nmap = textureSample(normal_map, material_sampler, uv_p);
+        n_ts = nmap.xyz * 2.0 - 1.0;
+        n_ts = vec3<f32>(n_ts.xy * material.params.w, n_ts.z);
+    }
+    // The detail map's neutral value: flat normal, modulation 1.
+    var detail = vec4<f32>(0.5, 0.5, 1.0, 0.5);
+    if material.detail.z > 0.0 {
+        detail = textureSample(detail_map, material_sampler, uv_p * material.detail.x);
+    }
+    var emissive_tex = vec3<f32>(1.0);
+    if material.detail.w > 0.5 {
+        emissive_tex = textureSample(emissive_map, material_sampler, uv_p).rgb;
+    }
+
+    // Tangent-space normal, perturbed by the detail normal (whiteout blend).
+    let d_raw = detail.xyz * 2.0 - 1.0;
+    let d_ts = vec3<f32>(d_raw.xy * material.detail.z, d_raw.z);
+    let blended = normalize(vec3<f32>(n_ts.xy + d_ts.xy, n_ts.z * max(d_ts.z, 1e-3)));
+    let shading_n = normalize(t * blended.x + b * blended.y + n * blended.z);
+
+    // Detail alpha modulates diffuse and gloss around 1 (2·a); the gloss G defaults to 0.5.
+    let detail_mod = 2.0 * detail.a;
+    let albedo = clamp(diffuse.rgb * material.diffuse_color.rgb * detail_mod, vec3<f32>(0.0), vec3<f32>(1.0));
+    let gloss = clamp(0.5 * detail_mod, 0.0, 1.0);
+    let emissive = clamp(diffuse.a * material.emissive.w + luminance(material.emissive.rgb * emissive_tex), 0.0, 1.0);
+
+    let cur = in.cur_clip.xy / in.cur_clip.w;
+    let prev = in.prev_clip.xy / max(in.prev_clip.w, 1e-6);
+    var s: Shaded;
+    s.out.albedo = vec4<f32>(albedo, emissive);
+    s.out.normals = vec4<f32>(oct_encode(shading_n), oct_encode(n));
+    s.out.velocity = (cur - prev) * vec2<f32>(0.5, -0.5);
+    s.out.material = pack_phong(material.params.x * gloss, u32(material.params.y));
+    s.opacity = material.diffuse_color.a * select(1.0, diffuse.a, material.alpha.y > 0.5);
+    return s;
+}
+
+@fragment
+fn fs_main(in: VsOut, @builtin(front_facing) front: bool) -> GbufferOut {
+    return shade(in, front).out;
+}
+
+// glTF MASK: fragments less opaque than the cutoff are not surfaces.
+@fragment
+fn fs_masked(in: VsOut, @builtin(front_facing) front: bool) -> GbufferOut {
+    let s = shade(in, front);
+    if s.opacity < material.alpha.x {
+        discard;
+    }
+    return s.out;
+}
