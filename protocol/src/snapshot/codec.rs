@@ -169,9 +169,18 @@ fn write_header(buf: &mut [u8], h: &PartHeader) {
 
 /// What changes for one index between baseline and current.
 #[derive(Clone, Copy)]
-enum Change {
-    Enter(EntityId, QState),
-    Update(QState, QState),
+enum Change<'a> {
+    Enter(EntityId, &'a QState),
+    Update(&'a QState, &'a QState),
+    Leave,
+}
+
+/// Which change, before the states it refers to are borrowed.
+#[derive(Clone, Copy)]
+enum Pending {
+    Enter(EntityId),
+    /// The baseline's grid state is cached at this position, or was computed.
+    Update(Option<usize>),
     Leave,
 }
 
@@ -183,7 +192,7 @@ fn write_body(
     tick: u32,
     age: u32,
     delta: bool,
-    change: Change,
+    change: Change<'_>,
 ) {
     match change {
         Change::Enter(id, q) => {
@@ -198,7 +207,7 @@ fn write_body(
             for v in q.velocity {
                 w.write_signed(v);
             }
-            write_animation(w, tick, &q);
+            write_animation(w, tick, q);
         }
         Change::Leave => w.write(0b11, 2),
         Change::Update(b, c) => {
@@ -226,7 +235,7 @@ fn write_body(
                 }
             }
             if anim {
-                write_animation_fields(w, tick, &c);
+                write_animation_fields(w, tick, c);
             }
         }
     }
@@ -302,21 +311,24 @@ fn check_order(previous: &mut Option<u32>, e: &EntityState) -> Result<(), Encode
     Ok(())
 }
 
-#[inline]
+/// Puts `e` on the grid into `out` (from the memo when it holds this exact state). Writes in
+/// place rather than returning the state: moving it through a `Result` costs more than
+/// quantising on this path.
+#[inline(always)]
 fn grid(
     memo: &[Option<(EntityState, QState)>],
     cfg: &CodecConfig,
     e: &EntityState,
-) -> Result<QState, EncodeError> {
+    out: &mut QState,
+) -> Result<(), EncodeError> {
     if u32::from(e.animation) >= 1 << ANIMATION_BITS {
         return Err(EncodeError::Animation(e.animation));
     }
-    if let Some(Some((state, q))) = memo.get(e.id.index as usize)
-        && state == e
-    {
-        return Ok(*q);
-    }
-    Ok(cfg.to_grid(e))
+    *out = match memo.get(e.id.index as usize) {
+        Some(Some((state, q))) if state == e => *q,
+        _ => cfg.to_grid(e),
+    };
+    Ok(())
 }
 
 impl SnapshotEncoder {
@@ -444,55 +456,68 @@ impl SnapshotEncoder {
         let (cur, base) = (&current.entities, &base_frame.entities);
         let (mut i, mut j) = (0, 0);
         let (mut last_cur, mut last_base) = (None, None);
+        // Grid states of the entry being written (borrowed by `Change`).
+        let mut qc = QState::default();
+        let mut qb_computed = QState::default();
         loop {
             // The next index in merged order, and what changed there.
-            let (index, change) = match (cur.get(i), base.get(j)) {
+            let (index, kind) = match (cur.get(i), base.get(j)) {
                 (None, None) => break,
                 (Some(c), Some(b)) if c.id.index == b.id.index => {
                     check_order(&mut last_cur, c)?;
                     check_order(&mut last_base, b)?;
-                    let cached = base_grid.map(|g| g[j]);
+                    let cached = base_grid.map(|g| &g[j]);
+                    let at = j;
                     i += 1;
                     j += 1;
                     // Bit-identical states (entities the server did not touch) skip the grid.
                     if c == b
                         && let Some(qb) = cached
                     {
-                        keep(qb);
+                        keep(*qb);
                         continue;
                     }
-                    let qc = grid(memo, cfg, c)?;
+                    grid(memo, cfg, c, &mut qc)?;
                     keep(qc);
                     if c.id.generation != b.id.generation {
-                        (c.id.index, Change::Enter(c.id, qc))
+                        (c.id.index, Pending::Enter(c.id))
                     } else {
-                        let qb = match cached {
-                            Some(qb) => qb,
-                            None => grid(memo, cfg, b)?,
-                        };
-                        if qc == qb {
-                            continue;
+                        match cached {
+                            Some(qb) if *qb == qc => continue,
+                            Some(_) => (c.id.index, Pending::Update(Some(at))),
+                            None => {
+                                grid(memo, cfg, b, &mut qb_computed)?;
+                                if qb_computed == qc {
+                                    continue;
+                                }
+                                (c.id.index, Pending::Update(None))
+                            }
                         }
-                        (c.id.index, Change::Update(qb, qc))
                     }
                 }
                 (Some(c), Some(b)) if b.id.index < c.id.index => {
                     check_order(&mut last_base, b)?;
                     j += 1;
-                    (b.id.index, Change::Leave)
+                    (b.id.index, Pending::Leave)
                 }
                 (Some(c), _) => {
                     check_order(&mut last_cur, c)?;
                     i += 1;
-                    let qc = grid(memo, cfg, c)?;
+                    grid(memo, cfg, c, &mut qc)?;
                     keep(qc);
-                    (c.id.index, Change::Enter(c.id, qc))
+                    (c.id.index, Pending::Enter(c.id))
                 }
                 (None, Some(b)) => {
                     check_order(&mut last_base, b)?;
                     j += 1;
-                    (b.id.index, Change::Leave)
+                    (b.id.index, Pending::Leave)
                 }
+            };
+            let change = match kind {
+                Pending::Enter(id) => Change::Enter(id, &qc),
+                Pending::Update(Some(at)) => Change::Update(&base_grid.expect("cached")[at], &qc),
+                Pending::Update(None) => Change::Update(&qb_computed, &qc),
+                Pending::Leave => Change::Leave,
             };
             let mark = w.checkpoint();
             w.write_unsigned(index - expected);
@@ -549,15 +574,14 @@ impl SnapshotEncoder {
         let qc = cfg.to_grid(cur);
         let age = baseline_tick.map_or(0, |b| tick.saturating_sub(b));
         let delta = baseline_tick.is_some();
-        let change = match base {
-            Some(b) if b.id == cur.id => {
-                let qb = cfg.to_grid(b);
-                if qb == qc {
-                    return 0;
-                }
-                Change::Update(qb, qc)
-            }
-            _ => Change::Enter(cur.id, qc),
+        let qb = match base {
+            Some(b) if b.id == cur.id => Some(cfg.to_grid(b)),
+            _ => None,
+        };
+        let change = match &qb {
+            Some(qb) if *qb == qc => return 0,
+            Some(qb) => Change::Update(qb, &qc),
+            None => Change::Enter(cur.id, &qc),
         };
         let mut w = fresh_part(&mut self.spare);
         let start = w.bit_len();

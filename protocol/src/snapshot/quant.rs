@@ -86,8 +86,14 @@ pub enum QRot {
     General { largest: u8, rest: [u16; 3] },
 }
 
+impl Default for QRot {
+    fn default() -> Self {
+        QRot::Yaw(0)
+    }
+}
+
 /// One entity's state on the grid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
 pub struct QState {
     pub position: [u32; 3],
     pub rotation: QRot,
@@ -194,6 +200,7 @@ impl CodecConfig {
 
     /// Puts a state on the grid. Non-finite values become the bounds' minimum corner (position),
     /// the identity (rotation) or zero (velocity); they never reach the wire.
+    #[inline]
     pub fn to_grid(&self, s: &EntityState) -> QState {
         let mut position = [0; 3];
         for (axis, cell) in position.iter_mut().enumerate() {
@@ -279,6 +286,7 @@ impl CodecConfig {
 }
 
 /// Puts a rotation on the grid; a pure heading (rotation about +Y) takes the short form.
+#[inline]
 pub fn quantize_rotation(rotation: Quat) -> QRot {
     let length_squared = rotation.length_squared();
     let r = if rotation.is_finite() && length_squared > 1e-12 {
