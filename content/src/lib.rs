@@ -19,7 +19,9 @@ pub use entities::{
     ELEVATOR_DEFAULT_DOOR_TIMEOUT_S, ELEVATOR_DEFAULT_SPEED, ELEVATOR_DEFAULT_WAIT_S,
 };
 pub use error::MapError;
-pub use gltf_map::{GltfFile, load_map_bytes, load_map_file, open_gltf_bytes, open_gltf_file};
+pub use gltf_map::{
+    GltfFile, light_properties, load_map_bytes, load_map_file, open_gltf_bytes, open_gltf_file,
+};
 pub use map::{
     Aabb, EntityKind, EntityMarker, Feature, Light, LightKind, MapData, Transform, TriMesh,
 };

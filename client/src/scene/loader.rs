@@ -10,11 +10,10 @@ use std::collections::HashMap;
 use glam::{Mat3, Mat4, Quat, Vec2, Vec3};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::json::Value;
-use gltf::khr_lights_punctual::Kind;
 use gltf::mesh::Mode;
 use gltf::texture::{MagFilter, MinFilter, WrappingMode};
 
-use engine_content::{GltfFile, Light, LightKind};
+use engine_content::{GltfFile, Light};
 
 use super::error::SceneError;
 use super::material::{
@@ -957,50 +956,7 @@ fn make_light(
     light: &gltf::khr_lights_punctual::Light<'_>,
     world: &Mat4,
 ) -> Result<Light, String> {
-    let kind = match light.kind() {
-        Kind::Directional => LightKind::Directional,
-        Kind::Point => LightKind::Point,
-        Kind::Spot {
-            inner_cone_angle,
-            outer_cone_angle,
-        } => LightKind::Spot {
-            inner_cone: inner_cone_angle,
-            outer_cone: outer_cone_angle,
-        },
-    };
-    let color = light.color();
-    let intensity = light.intensity();
-    let range = light.range();
-    let cones = match kind {
-        LightKind::Spot {
-            inner_cone,
-            outer_cone,
-        } => [inner_cone, outer_cone],
-        _ => [0.0; 2],
-    };
-    let values = color
-        .iter()
-        .chain([&intensity])
-        .chain(range.iter())
-        .chain(&cones);
-    if !values.clone().all(|v| v.is_finite()) {
-        return Err("light colour, intensity, range or cone angle is not finite".to_owned());
-    }
-    if intensity < 0.0 || range.is_some_and(|r| r <= 0.0) {
-        return Err("light intensity must not be negative and range must be positive".into());
-    }
-    if let LightKind::Spot {
-        inner_cone,
-        outer_cone,
-    } = kind
-        && !(0.0 <= inner_cone
-            && inner_cone < outer_cone
-            && outer_cone <= std::f32::consts::FRAC_PI_2)
-    {
-        return Err(format!(
-            "spot cone angles must satisfy 0 <= inner ({inner_cone}) < outer ({outer_cone}) <= π/2"
-        ));
-    }
+    let (kind, color, intensity, range) = engine_content::light_properties(light)?;
     let direction = world
         .transform_vector3(Vec3::NEG_Z)
         .try_normalize()
