@@ -84,9 +84,9 @@ struct GbufferOut {
     @location(3) material: f32,
 };
 
-// One G-buffer surface and its opacity (for the alpha test). The height, detail and emissive
-// maps are sampled only by materials that have them (uniform branches on the material block):
-// without a height map there is no parallax shift, without a detail map no perturbation.
+// One G-buffer surface and its opacity (for the alpha test). Every map is sampled; the material
+// block's flags select the neutral value where a material has no such map: without a height
+// map there is no parallax shift, without a detail map no perturbation.
 struct Shaded {
     out: GbufferOut,
     opacity: f32,
@@ -104,39 +104,44 @@ fn shade(in: VsOut, front: bool) -> Shaded {
     // Parallax mapping with offset limiting: the relief height at the surface point shifts
     // the lookup away from the eye (u runs along t, v along -b). UV units per metre on this
     // surface come from the screen-space derivatives (the relief depth is in metres).
+    //
+    // No `if` here depends on the material block alone: on lavapipe such branches made this
+    // pass cost about twice as much (measured 20 → 9 ms at 640×360 for the arena, whose
+    // materials alternate every frame; likely its uniform inlining re-specialising the shader
+    // per bound material). So every map is sampled (absent maps are bound as neutral 1×1
+    // textures) and the material's flags pick the results with `select`.
     let height_scale = material.params.z;
-    var uv_p = in.uv;
-    if height_scale > 0.0 {
-        let dpx = dpdx(in.view_pos);
-        let dpy = dpdy(in.view_pos);
-        let dux = dpdx(in.uv);
-        let duy = dpdy(in.uv);
-        let area_world = length(cross(dpx, dpy));
-        let area_uv = abs(dux.x * duy.y - dux.y * duy.x);
-        let uv_per_metre = sqrt(area_uv / max(area_world, 1e-20));
-        let v = normalize(-in.view_pos);
-        let v_ts = vec3<f32>(dot(v, t), dot(v, b), dot(v, n));
-        let dir_uv = vec2<f32>(-v_ts.x, v_ts.y) / max(v_ts.z, 0.35) * uv_per_metre * height_scale;
-        let h = textureSample(normal_map, material_sampler, in.uv).a;
-        uv_p = in.uv + dir_uv * (1.0 - h);
-    }
+    let dpx = dpdx(in.view_pos);
+    let dpy = dpdy(in.view_pos);
+    let dux = dpdx(in.uv);
+    let duy = dpdy(in.uv);
+    let area_world = length(cross(dpx, dpy));
+    let area_uv = abs(dux.x * duy.y - dux.y * duy.x);
+    let uv_per_metre = sqrt(area_uv / max(area_world, 1e-20));
+    let v = normalize(-in.view_pos);
+    let v_ts = vec3<f32>(dot(v, t), dot(v, b), dot(v, n));
+    let dir_uv = vec2<f32>(-v_ts.x, v_ts.y) / max(v_ts.z, 0.35) * uv_per_metre * height_scale;
+    let h = textureSample(normal_map, material_sampler, in.uv).a;
+    let uv_p = select(in.uv, in.uv + dir_uv * (1.0 - h), height_scale > 0.0);
 
     let diffuse = textureSample(diffuse_map, material_sampler, uv_p);
-    var n_ts = vec3<f32>(0.0, 0.0, 1.0);
-    if material.params.w != 0.0 {
-        let nmap = textureSample(normal_map, material_sampler, uv_p);
-        n_ts = nmap.xyz * 2.0 - 1.0;
-        n_ts = vec3<f32>(n_ts.xy * material.params.w, n_ts.z);
-    }
+    let nmap = textureSample(normal_map, material_sampler, uv_p).xyz * 2.0 - 1.0;
+    let n_ts = select(
+        vec3<f32>(0.0, 0.0, 1.0),
+        vec3<f32>(nmap.xy * material.params.w, nmap.z),
+        material.params.w != 0.0,
+    );
     // The detail map's neutral value: flat normal, modulation 1.
-    var detail = vec4<f32>(0.5, 0.5, 1.0, 0.5);
-    if material.detail.z > 0.0 {
-        detail = textureSample(detail_map, material_sampler, uv_p * material.detail.x);
-    }
-    var emissive_tex = vec3<f32>(1.0);
-    if material.detail.w > 0.5 {
-        emissive_tex = textureSample(emissive_map, material_sampler, uv_p).rgb;
-    }
+    let detail = select(
+        vec4<f32>(0.5, 0.5, 1.0, 0.5),
+        textureSample(detail_map, material_sampler, uv_p * material.detail.x),
+        material.detail.z > 0.0,
+    );
+    let emissive_tex = select(
+        vec3<f32>(1.0),
+        textureSample(emissive_map, material_sampler, uv_p).rgb,
+        material.detail.w > 0.5,
+    );
 
     // Tangent-space normal, perturbed by the detail normal (whiteout blend).
     let d_raw = detail.xyz * 2.0 - 1.0;
