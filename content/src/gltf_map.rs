@@ -756,67 +756,14 @@ impl<'a> Walker<'a> {
         acc: &gltf::Accessor<'_>,
         usage: &str,
     ) -> Result<Option<Elements<'a>>, MapError> {
-        let fail = |p: String| self.accessor_error(acc, usage, p);
-        if acc.sparse().is_some() {
-            return Err(fail("sparse accessors are not supported".to_owned()));
-        }
-        let count = acc.count();
-        let elem = acc.size();
-        let Some(view) = acc.view() else {
-            if count > MAX_ZERO_FILLED_ELEMENTS {
-                return Err(fail(format!(
-                    "{count} elements without a buffer view is too many"
-                )));
-            }
-            return Ok(None);
-        };
-        let buffer: &'a [u8] = &self.buffers[view.buffer().index()];
-        let view_end = view
-            .offset()
-            .checked_add(view.length())
-            .filter(|&e| e <= buffer.len());
-        let Some(view_end) = view_end else {
-            return Err(fail(format!(
-                "buffer view {} (offset {}, length {}) reaches past the end of buffer {} ({} \
-                 bytes)",
-                view.index(),
-                view.offset(),
-                view.length(),
-                view.buffer().index(),
-                buffer.len()
-            )));
-        };
-        let stride = view.stride().unwrap_or(elem);
-        if stride < elem {
-            return Err(fail(format!(
-                "byteStride {stride} is smaller than an element ({elem})"
-            )));
-        }
-        let needed = match count {
-            0 => Some(acc.offset()),
-            n => (n - 1)
-                .checked_mul(stride)
-                .and_then(|b| b.checked_add(elem))
-                .and_then(|b| b.checked_add(acc.offset())),
-        };
-        match needed {
-            Some(n) if n <= view.length() => {}
-            _ => {
-                return Err(fail(format!(
-                    "{count} elements of {elem} bytes (stride {stride}) from offset {} reach past \
-                     the end of buffer view {} ({} bytes)",
-                    acc.offset(),
-                    view.index(),
-                    view.length()
-                )));
-            }
-        }
-        let start = view.offset() + acc.offset();
-        Ok(Some(Elements {
-            bytes: &buffer[start..view_end],
-            stride,
-            count,
-        }))
+        let buffers: &'a [Cow<'a, [u8]>] = self.buffers;
+        Ok(accessor_bytes(buffers, acc)
+            .map_err(|p| self.accessor_error(acc, usage, p))?
+            .map(|(bytes, stride)| Elements {
+                bytes,
+                stride,
+                count: acc.count(),
+            }))
     }
 
     fn read_positions(
@@ -879,6 +826,75 @@ impl<'a> Walker<'a> {
             })
             .collect())
     }
+}
+
+/// An accessor's bytes from its element 0 and its stride, range-checked against its buffer view
+/// and buffer (no sparse accessors; a stride at least one element; every element inside the
+/// view); `None` for an accessor without a buffer view (all zeros, at most 2^20 elements).
+/// Shared by the map loader and the client's render loader.
+pub fn accessor_bytes<'b, B: AsRef<[u8]>>(
+    buffers: &'b [B],
+    acc: &gltf::Accessor<'_>,
+) -> Result<Option<(&'b [u8], usize)>, String> {
+    if acc.sparse().is_some() {
+        return Err("sparse accessors are not supported".to_owned());
+    }
+    let count = acc.count();
+    let elem = acc.size();
+    let Some(view) = acc.view() else {
+        if count > MAX_ZERO_FILLED_ELEMENTS {
+            return Err(format!(
+                "{count} elements without a buffer view is too many"
+            ));
+        }
+        return Ok(None);
+    };
+    let buffer = buffers
+        .get(view.buffer().index())
+        .map(AsRef::as_ref)
+        .ok_or_else(|| format!("buffer {} does not exist", view.buffer().index()))?;
+    let view_end = view
+        .offset()
+        .checked_add(view.length())
+        .filter(|&e| e <= buffer.len())
+        .ok_or_else(|| {
+            format!(
+                "buffer view {} (offset {}, length {}) reaches past the end of buffer {} ({} \
+                 bytes)",
+                view.index(),
+                view.offset(),
+                view.length(),
+                view.buffer().index(),
+                buffer.len()
+            )
+        })?;
+    let stride = view.stride().unwrap_or(elem);
+    if stride < elem {
+        return Err(format!(
+            "byteStride {stride} is smaller than an element ({elem})"
+        ));
+    }
+    let needed = match count {
+        0 => Some(acc.offset()),
+        n => (n - 1)
+            .checked_mul(stride)
+            .and_then(|b| b.checked_add(elem))
+            .and_then(|b| b.checked_add(acc.offset())),
+    };
+    match needed {
+        Some(need) if need <= view.length() => {}
+        _ => {
+            return Err(format!(
+                "{count} elements of {elem} bytes (stride {stride}) from offset {} reach past the \
+                 end of buffer view {} ({} bytes)",
+                acc.offset(),
+                view.index(),
+                view.length()
+            ));
+        }
+    }
+    let start = view.offset() + acc.offset();
+    Ok(Some((&buffer[start..view_end], stride)))
 }
 
 /// The kind, colour, intensity and range of a `KHR_lights_punctual` light, checked: every value

@@ -20,7 +20,8 @@ pub use entities::{
 };
 pub use error::MapError;
 pub use gltf_map::{
-    GltfFile, light_properties, load_map_bytes, load_map_file, open_gltf_bytes, open_gltf_file,
+    GltfFile, accessor_bytes, light_properties, load_map_bytes, load_map_file, open_gltf_bytes,
+    open_gltf_file,
 };
 pub use map::{
     Aabb, EntityKind, EntityMarker, Feature, Light, LightKind, MapData, Transform, TriMesh,

@@ -24,8 +24,6 @@ use super::octree::{OctreeConfig, RenderOctree};
 use super::texture::{SamplerInfo, Texture, TextureUsage, decode_rgba8};
 use super::{EntityMesh, RenderScene};
 
-/// Accessors without a buffer view are zeros; refuse absurd counts instead of allocating.
-const MAX_ZERO_FILLED_ELEMENTS: usize = 1 << 20;
 /// Deepest node nesting accepted.
 const MAX_NODE_DEPTH: usize = 256;
 
@@ -478,66 +476,8 @@ impl<'a> Loader<'a> {
         acc: &gltf::Accessor<'_>,
         usage: &str,
     ) -> Result<Option<(&'a [u8], usize)>, SceneError> {
-        let fail = |p: String| self.accessor_error(acc, usage, p);
-        if acc.sparse().is_some() {
-            return Err(fail("sparse accessors are not supported".to_owned()));
-        }
-        let count = acc.count();
-        let elem = acc.size();
-        let Some(view) = acc.view() else {
-            if count > MAX_ZERO_FILLED_ELEMENTS {
-                return Err(fail(format!(
-                    "{count} elements without a buffer view is too many"
-                )));
-            }
-            return Ok(None);
-        };
         let buffers: &'a [Vec<u8>] = &self.gltf.buffers;
-        let buffer = buffers
-            .get(view.buffer().index())
-            .ok_or_else(|| fail(format!("buffer {} does not exist", view.buffer().index())))?;
-        let view_end = view
-            .offset()
-            .checked_add(view.length())
-            .filter(|&e| e <= buffer.len())
-            .ok_or_else(|| {
-                fail(format!(
-                    "buffer view {} (offset {}, length {}) reaches past the end of buffer {} ({} \
-                     bytes)",
-                    view.index(),
-                    view.offset(),
-                    view.length(),
-                    view.buffer().index(),
-                    buffer.len()
-                ))
-            })?;
-        let stride = view.stride().unwrap_or(elem);
-        if stride < elem {
-            return Err(fail(format!(
-                "byteStride {stride} is smaller than an element ({elem})"
-            )));
-        }
-        let needed = match count {
-            0 => Some(acc.offset()),
-            n => (n - 1)
-                .checked_mul(stride)
-                .and_then(|b| b.checked_add(elem))
-                .and_then(|b| b.checked_add(acc.offset())),
-        };
-        match needed {
-            Some(need) if need <= view.length() => {}
-            _ => {
-                return Err(fail(format!(
-                    "{count} elements of {elem} bytes (stride {stride}) from offset {} reach past \
-                     the end of buffer view {} ({} bytes)",
-                    acc.offset(),
-                    view.index(),
-                    view.length()
-                )));
-            }
-        }
-        let start = view.offset() + acc.offset();
-        Ok(Some((&buffer[start..view_end], stride)))
+        engine_content::accessor_bytes(buffers, acc).map_err(|p| self.accessor_error(acc, usage, p))
     }
 
     /// `N`-component float vectors; with `allow_normalized`, also normalised unsigned
