@@ -709,34 +709,12 @@ impl<'a> Walker<'a> {
                 vertex_count: positions.len(),
             });
         }
-        let tris = match mode {
-            Mode::Triangles => {
-                if !verts.len().is_multiple_of(3) {
-                    return Err(MapError::Primitive {
-                        file: self.file.to_owned(),
-                        mesh,
-                        primitive: prim.index(),
-                        problem: format!(
-                            "TRIANGLES primitive has {} vertices, not a multiple of 3",
-                            verts.len()
-                        ),
-                    });
-                }
-                verts.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
-            }
-            Mode::TriangleStrip => (0..verts.len().saturating_sub(2))
-                .map(|i| {
-                    if i % 2 == 0 {
-                        [verts[i], verts[i + 1], verts[i + 2]]
-                    } else {
-                        [verts[i], verts[i + 2], verts[i + 1]]
-                    }
-                })
-                .collect(),
-            _ => (1..verts.len().saturating_sub(1))
-                .map(|i| [verts[i], verts[i + 1], verts[0]])
-                .collect(),
-        };
+        let tris = triangle_list(mode, &verts).map_err(|problem| MapError::Primitive {
+            file: self.file.to_owned(),
+            mesh,
+            primitive: prim.index(),
+            problem,
+        })?;
         Ok(Some((positions, tris)))
     }
 
@@ -826,6 +804,36 @@ impl<'a> Walker<'a> {
             })
             .collect())
     }
+}
+
+/// The triangles of a `TRIANGLES`, `TRIANGLE_STRIP` or `TRIANGLE_FAN` primitive's vertex
+/// sequence, as index triples with glTF's winding (strips alternate; fans pivot on the first
+/// vertex). A `TRIANGLES` sequence whose length is not a multiple of 3 is an error. Shared by the
+/// map loader and the client's render loader.
+pub fn triangle_list(mode: Mode, verts: &[u32]) -> Result<Vec<[u32; 3]>, String> {
+    Ok(match mode {
+        Mode::Triangles => {
+            if !verts.len().is_multiple_of(3) {
+                return Err(format!(
+                    "TRIANGLES primitive has {} indices, not a multiple of 3",
+                    verts.len()
+                ));
+            }
+            verts.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
+        }
+        Mode::TriangleStrip => (0..verts.len().saturating_sub(2))
+            .map(|i| {
+                if i % 2 == 0 {
+                    [verts[i], verts[i + 1], verts[i + 2]]
+                } else {
+                    [verts[i], verts[i + 2], verts[i + 1]]
+                }
+            })
+            .collect(),
+        _ => (1..verts.len().saturating_sub(1))
+            .map(|i| [verts[i], verts[i + 1], verts[0]])
+            .collect(),
+    })
 }
 
 /// An accessor's bytes from its element 0 and its stride, range-checked against its buffer view

@@ -21,7 +21,7 @@ pub use entities::{
 pub use error::MapError;
 pub use gltf_map::{
     GltfFile, accessor_bytes, light_properties, load_map_bytes, load_map_file, open_gltf_bytes,
-    open_gltf_file,
+    open_gltf_file, triangle_list,
 };
 pub use map::{
     Aabb, EntityKind, EntityMarker, Feature, Light, LightKind, MapData, Transform, TriMesh,

@@ -397,33 +397,8 @@ impl<'a> Loader<'a> {
                 format!("vertex index {bad} is out of range ({n} vertices)"),
             ));
         }
-        let tris: Vec<[u32; 3]> = match mode {
-            Mode::Triangles => {
-                if !verts.len().is_multiple_of(3) {
-                    return Err(self.prim_error(
-                        mesh,
-                        pi,
-                        format!(
-                            "TRIANGLES primitive has {} indices, not a multiple of 3",
-                            verts.len()
-                        ),
-                    ));
-                }
-                verts.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
-            }
-            Mode::TriangleStrip => (0..verts.len().saturating_sub(2))
-                .map(|i| {
-                    if i % 2 == 0 {
-                        [verts[i], verts[i + 1], verts[i + 2]]
-                    } else {
-                        [verts[i], verts[i + 2], verts[i + 1]]
-                    }
-                })
-                .collect(),
-            _ => (1..verts.len().saturating_sub(1))
-                .map(|i| [verts[i], verts[i + 1], verts[0]])
-                .collect(),
-        };
+        let tris = engine_content::triangle_list(mode, &verts)
+            .map_err(|problem| self.prim_error(mesh, pi, problem))?;
         let mut p = LocalPrim {
             positions,
             normals: Vec::new(),
