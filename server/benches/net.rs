@@ -18,9 +18,13 @@
     reason = "a benchmark times work with the clock"
 )]
 
+mod common;
+
+use common::{clear_spots, result, terrain_map};
+
 use std::time::{Duration, Instant};
 
-use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
+use engine_content::MapData;
 use engine_protocol::messages::{
     ClientCommand, ClientDatagram, ClientMsg, InputFrame, InputPacket, MAX_CLIENT_MESSAGE,
     PROTOCOL_VERSION, encode_frame,
@@ -28,66 +32,9 @@ use engine_protocol::messages::{
 use engine_protocol::snapshot::{SNAPSHOT_TAG, peek_header};
 use engine_server::net::host::{ConnId, FIRST_NET_CLIENT, Host, HostConfig, Transmit};
 use engine_server::replication::ReplicationStats;
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::terrain::procedural_terrain;
-use engine_server::sim::physics::triangle::Ray;
 use engine_server::sim::physics_socket::PhysicsCommand;
 use engine_server::sim::world::{World, WorldConfig};
 use glam::{DVec3, Vec3};
-
-fn result(name: &str, value: f64) {
-    println!("RESULT {name} {value:.4}");
-}
-
-fn terrain_map(size_cells: usize) -> MapData {
-    let (positions, indices) = procedural_terrain(size_cells, 1.0, [0.0, 0.0], 5);
-    let bounds = Aabb::from_points(positions.iter().copied()).expect("non-empty terrain");
-    MapData {
-        source: format!("terrain-{size_cells}"),
-        digest: [0; 32],
-        world: TriMesh { positions, indices },
-        features: Vec::new(),
-        entities: vec![EntityMarker {
-            name: "spawn".into(),
-            kind: EntityKind::PlayerSpawn,
-            transform: Transform {
-                translation: [0.0, 20.0, 0.0],
-                ..Transform::IDENTITY
-            },
-            mesh: None,
-        }],
-        lights: Vec::new(),
-        bounds,
-    }
-}
-
-/// Ground points on a grid where a standing character is clear of geometry, at most `n`.
-fn clear_spots(world: &World, half: f64, spacing: f64, n: usize) -> Vec<DVec3> {
-    let scene = CollisionScene::world_only(world.octree());
-    let mut scratch = QueryScratch::default();
-    let radii = DVec3::new(0.4, 0.9, 0.4);
-    let mut out = Vec::new();
-    let mut z = -half;
-    while z <= half && out.len() < n {
-        let mut x = -half;
-        while x <= half && out.len() < n {
-            if let Some(h) =
-                world
-                    .octree()
-                    .cast_ray(&Ray::new(DVec3::new(x, 80.0, z), -DVec3::Y, 300.0))
-                && h.normal.y > 0.8
-            {
-                let centre = h.point + DVec3::new(0.0, 1.05, 0.0);
-                if scene.clearance(centre, radii + DVec3::splat(0.1), &mut scratch) > 1.0 + 1e-3 {
-                    out.push(h.point);
-                }
-            }
-            x += spacing;
-        }
-        z += spacing;
-    }
-    out
-}
 
 fn teleport(host: &mut Host, client: u32, feet: DVec3) {
     let Some(id) = host.world().controlled_by(client) else {
@@ -281,7 +228,7 @@ fn tick_share() {
     let map = terrain_map(420);
     let n = 10_000;
     let probe = World::new(&map, WorldConfig::default()).expect("terrain world");
-    let spots = clear_spots(&probe, 205.0, 3.9, n + 64);
+    let spots = clear_spots(&probe, [-205.0, -205.0], [205.0, 205.0], 3.9, n + 64);
     assert!(spots.len() >= n, "only {} clear spots", spots.len());
     let spots = &spots[..n];
     // Clients' players stand among the crowd, spread over the field.
@@ -368,7 +315,7 @@ fn bytes_256() {
     let map = terrain_map(160);
     let probe = World::new(&map, WorldConfig::default()).expect("terrain world");
     // 256 wanderers within 40 m of the centre: all within the 60 m interest radius.
-    let spots: Vec<DVec3> = clear_spots(&probe, 40.0, 3.6, 600)
+    let spots: Vec<DVec3> = clear_spots(&probe, [-40.0, -40.0], [40.0, 40.0], 3.6, 600)
         .into_iter()
         .filter(|p| p.x.hypot(p.z) < 40.0)
         .take(256)

@@ -14,51 +14,17 @@
     reason = "a benchmark times work with the clock"
 )]
 
+mod common;
+
+use common::{clear_spots, result, terrain_map};
+
 use std::time::{Duration, Instant};
 
-use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
 use engine_server::bots::WanderBot;
 use engine_server::sim::logic::{LogicSocket, WeaponKind};
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::terrain::procedural_terrain;
-use engine_server::sim::physics::triangle::Ray;
 use engine_server::sim::physics_socket::PhysicsCommand;
 use engine_server::sim::world::{World, WorldConfig};
 use glam::DVec3;
-
-fn result(name: &str, value: f64) {
-    println!("RESULT {name} {value:.4}");
-}
-
-/// Ground points on a grid over `[lo, hi]` (x, z) where a standing character is clear of
-/// geometry, at most `n`.
-fn clear_spots(world: &World, lo: [f64; 2], hi: [f64; 2], spacing: f64, n: usize) -> Vec<DVec3> {
-    let scene = CollisionScene::world_only(world.octree());
-    let mut scratch = QueryScratch::default();
-    let radii = DVec3::new(0.4, 0.9, 0.4);
-    let mut out = Vec::new();
-    let mut z = lo[1];
-    while z <= hi[1] && out.len() < n {
-        let mut x = lo[0];
-        while x <= hi[0] && out.len() < n {
-            if let Some(h) =
-                world
-                    .octree()
-                    .cast_ray(&Ray::new(DVec3::new(x, 60.0, z), -DVec3::Y, 200.0))
-                && h.normal.y > 0.9
-            {
-                // Feet on the ground, clear of everything else by 10 cm.
-                let centre = h.point + DVec3::new(0.0, 1.05, 0.0);
-                if scene.clearance(centre, radii + DVec3::splat(0.1), &mut scratch) > 1.0 + 1e-3 {
-                    out.push(h.point);
-                }
-            }
-            x += spacing;
-        }
-        z += spacing;
-    }
-    out
-}
 
 struct Setup {
     world: World,
@@ -135,28 +101,6 @@ fn measure(s: &mut Setup, ticks: usize) -> (Duration, Duration, f64) {
     times.sort_unstable();
     let p99 = times[(times.len() - 1) * 99 / 100];
     (mean, p99, projectiles as f64 / ticks as f64)
-}
-
-fn terrain_map(size_cells: usize) -> MapData {
-    let (positions, indices) = procedural_terrain(size_cells, 1.0, [0.0, 0.0], 5);
-    let bounds = Aabb::from_points(positions.iter().copied()).expect("non-empty terrain");
-    MapData {
-        source: format!("terrain-{size_cells}"),
-        digest: [0; 32],
-        world: TriMesh { positions, indices },
-        features: Vec::new(),
-        entities: vec![EntityMarker {
-            name: "spawn".into(),
-            kind: EntityKind::PlayerSpawn,
-            transform: Transform {
-                translation: [0.0, 20.0, 0.0],
-                ..Transform::IDENTITY
-            },
-            mesh: None,
-        }],
-        lights: Vec::new(),
-        bounds,
-    }
 }
 
 fn main() {
