@@ -324,11 +324,26 @@ fn grid(
     if u32::from(e.animation) >= 1 << ANIMATION_BITS {
         return Err(EncodeError::Animation(e.animation));
     }
-    *out = match memo.get(e.id.index as usize) {
+    *out = memo_grid(memo, cfg, e);
+    Ok(())
+}
+
+/// The memo when it was prepared with `cfg`, else nothing.
+fn memo_for<'m>(
+    memo: &'m [Option<(EntityState, QState)>],
+    prepared: Option<&CodecConfig>,
+    cfg: &CodecConfig,
+) -> &'m [Option<(EntityState, QState)>] {
+    if prepared == Some(cfg) { memo } else { &[] }
+}
+
+/// `e` on the grid, from the memo when it holds this exact state.
+#[inline(always)]
+fn memo_grid(memo: &[Option<(EntityState, QState)>], cfg: &CodecConfig, e: &EntityState) -> QState {
+    match memo.get(e.id.index as usize) {
         Some(Some((state, q))) if state == e => *q,
         _ => cfg.to_grid(e),
-    };
-    Ok(())
+    }
 }
 
 impl SnapshotEncoder {
@@ -339,7 +354,11 @@ impl SnapshotEncoder {
     /// Quantises the world's entity states once per snapshot tick, before encoding it for each
     /// client: per-client frames built from these states then skip the quantisation. Optional
     /// (encoding is the same without it, only slower); `cfg` must be the one encoding uses.
-    pub fn prepare(&mut self, cfg: &CodecConfig, states: &[EntityState]) {
+    pub fn prepare<'s>(
+        &mut self,
+        cfg: &CodecConfig,
+        states: impl IntoIterator<Item = &'s EntityState>,
+    ) {
         if self.memo_cfg.as_ref() != Some(cfg) {
             self.memo.clear();
             self.memo_cfg = Some(cfg.clone());
@@ -409,11 +428,7 @@ impl SnapshotEncoder {
         if max_payload < MIN_PAYLOAD {
             return Err(EncodeError::PayloadTooSmall(max_payload));
         }
-        let memo: &[Option<(EntityState, QState)>] = if self.memo_cfg.as_ref() == Some(cfg) {
-            &self.memo
-        } else {
-            &[]
-        };
+        let memo = memo_for(&self.memo, self.memo_cfg.as_ref(), cfg);
         let tick = current.tick;
         let (baseline, base_grid) = match baseline {
             Some((b, _)) if b.tick >= tick => {
@@ -571,11 +586,13 @@ impl SnapshotEncoder {
         base: Option<&EntityState>,
         cur: &EntityState,
     ) -> u32 {
-        let qc = cfg.to_grid(cur);
+        let memo = memo_for(&self.memo, self.memo_cfg.as_ref(), cfg);
+        let on_grid = |e: &EntityState| memo_grid(memo, cfg, e);
+        let qc = on_grid(cur);
         let age = baseline_tick.map_or(0, |b| tick.saturating_sub(b));
         let delta = baseline_tick.is_some();
         let qb = match base {
-            Some(b) if b.id == cur.id => Some(cfg.to_grid(b)),
+            Some(b) if b.id == cur.id => Some(on_grid(b)),
             _ => None,
         };
         let change = match &qb {

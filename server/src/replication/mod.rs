@@ -490,6 +490,14 @@ impl Replicator {
                 self.always.push(e.id.index);
             }
         }
+        // Quantise the world once for every client's budget planning and encoding this tick.
+        let slots = &self.slots;
+        self.encoder.prepare(
+            &self.codec,
+            self.present
+                .iter()
+                .filter_map(|&i| slots[i as usize].as_ref().map(|r| &r.state)),
+        );
         scores.sort_by(|a, b| b.frags.cmp(&a.frags).then(a.entity.cmp(&b.entity)));
         scores.truncate(SCORE_ROWS);
         self.match_info = MatchInfo {
