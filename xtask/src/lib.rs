@@ -1,6 +1,8 @@
-//! Project automation library behind `cargo xtask`: asset generation (`assets`).
+//! Project automation library behind `cargo xtask`: asset generation (`assets`) and the
+//! lock-file policy (`lock_policy`).
 
 pub mod assets;
+pub mod lock_policy;
 
 use std::path::PathBuf;
 

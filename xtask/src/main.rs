@@ -10,6 +10,7 @@ const USAGE: &str = "usage: cargo xtask <subcommand>
 subcommands:
   gen-assets            regenerate assets/ (maps, models, textures, README.md)
   gen-assets --check    fail if the committed assets differ from the generator
+  lock-policy           fail if a committed Cargo.lock breaks the dependency policy
   help                  show this message";
 
 fn gen_assets(args: &[String]) -> Result<()> {
@@ -52,9 +53,35 @@ fn gen_assets(args: &[String]) -> Result<()> {
     }
 }
 
+fn lock_policy() -> Result<()> {
+    let root = xtask::repo_root();
+    let mut problems = Vec::new();
+    let mut checked = Vec::new();
+    for file in ["Cargo.lock", "fuzz/Cargo.lock"] {
+        let path = root.join(file);
+        if file != "Cargo.lock" && !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        problems.extend(xtask::lock_policy::check(file, &text));
+        checked.push(file);
+    }
+    if !problems.is_empty() {
+        bail!("lock-file policy violated:\n  {}", problems.join("\n  "));
+    }
+    writeln!(
+        std::io::stdout().lock(),
+        "lock-policy: {} keep the policy",
+        checked.join(" and ")
+    )?;
+    Ok(())
+}
+
 fn run(args: &[String]) -> Result<()> {
     match args.first().map(String::as_str) {
         Some("gen-assets") => gen_assets(&args[1..]),
+        Some("lock-policy") if args.len() == 1 => lock_policy(),
         Some("help" | "-h" | "--help") => {
             writeln!(std::io::stdout().lock(), "{USAGE}")?;
             Ok(())

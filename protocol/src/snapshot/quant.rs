@@ -160,13 +160,15 @@ impl CodecConfig {
         let mut axis_bits = [0; 3];
         let mut axis_max = [0; 3];
         for axis in 0..3 {
-            let cells = (f64::from(extent[axis]) / f64::from(POSITION_STEP)).ceil() as u64 + 1;
-            let bits = 64 - (cells - 1).leading_zeros();
-            if bits > MAX_AXIS_BITS {
+            // Grid steps across the axis; checked as a float first, because finite bounds far
+            // apart overflow the extent to infinity (found by fuzzing a peer's `Welcome`).
+            let steps = (f64::from(extent[axis]) / f64::from(POSITION_STEP)).ceil();
+            if !steps.is_finite() || steps >= f64::from(1u32 << MAX_AXIS_BITS) {
                 return Err(ConfigError::TooLarge {
                     extent: extent[axis],
                 });
             }
+            let bits = 64 - (steps as u64).leading_zeros();
             axis_bits[axis] = bits.max(1);
             axis_max[axis] = ((1u64 << axis_bits[axis]) - 1) as u32;
         }
@@ -431,6 +433,26 @@ mod tests {
             assert_eq!(quantize_rotation(d), g, "grid not stable for {q}");
         }
         assert!(worst <= 0.1, "worst rotation error {worst}°");
+    }
+
+    #[test]
+    fn bounds_too_far_apart_for_f32_are_an_error_not_an_overflow() {
+        // Fuzzing regression (server_msg target): a `Welcome` with finite bounds whose extent
+        // overflows f32 overflowed the cell count (a panic with overflow checks).
+        let (min, max) = (Vec3::new(-3e38, 0.0, 0.0), Vec3::new(3e38, 1.0, 1.0));
+        let r = CodecConfig::try_new(min, max, 60);
+        assert!(matches!(r, Err(ConfigError::TooLarge { .. })), "{r:?}");
+        let fallback = CodecConfig::new(Vec3::splat(-1000.0), Vec3::splat(1000.0), 60);
+        assert_eq!(CodecConfig::new(min, max, 60), fallback);
+        // The largest extent the grid holds still works, one step more does not.
+        let limit = ((1u32 << MAX_AXIS_BITS) - 1) as f32 * POSITION_STEP - 2.0 * BOUNDS_MARGIN;
+        let ok = CodecConfig::try_new(Vec3::ZERO, Vec3::new(limit, 1.0, 1.0), 60);
+        assert_eq!(ok.map(|c| c.axis_bits()[0]), Ok(MAX_AXIS_BITS));
+        let over = CodecConfig::try_new(Vec3::ZERO, Vec3::new(limit + 1.0, 1.0, 1.0), 60);
+        assert!(
+            matches!(over, Err(ConfigError::TooLarge { .. })),
+            "{over:?}"
+        );
     }
 
     #[test]
