@@ -19,7 +19,7 @@ use thiserror::Error;
 use tracing::{info, warn};
 
 use super::endpoint::{
-    AcceptConfig, ConnHandle, EndpointStats, NetEvent, accept_loop, transport_config,
+    AcceptConfig, ConnHandle, EndpointStats, NetEvent, accept_loop, bind_server, transport_config,
 };
 use super::host::{ConnId, Host, HostConfig, Transmit};
 use super::tls::{CertSource, TlsError, advertise, load_identity, server_config};
@@ -159,11 +159,14 @@ impl RunningServer {
             .enable_all()
             .build()
             .map_err(ServerError::Runtime)?;
+        let stats = Arc::new(EndpointStats::default());
         let endpoint = {
             let _guard = runtime.enter();
-            quinn::Endpoint::server(server, options.bind).map_err(|source| ServerError::Bind {
-                addr: options.bind,
-                source,
+            bind_server(server, options.bind, stats.clone()).map_err(|source| {
+                ServerError::Bind {
+                    addr: options.bind,
+                    source,
+                }
             })?
         };
         let addr = endpoint.local_addr().map_err(|source| ServerError::Bind {
@@ -181,11 +184,11 @@ impl RunningServer {
             None => None,
         };
         let (tx, rx) = std::sync::mpsc::channel();
-        let stats = Arc::new(EndpointStats::default());
         let accept = AcceptConfig {
             max_connections: options.host.max_clients as usize * 2 + 16,
             handshake_timeout: s.handshake_timeout,
             close_linger: s.close_linger,
+            limits: options.host.limits,
         };
         runtime.spawn(accept_loop(endpoint.clone(), tx, accept, stats.clone()));
         let host = Arc::new(Mutex::new(host));
@@ -231,6 +234,11 @@ impl RunningServer {
 
     pub fn endpoint_stats(&self) -> &EndpointStats {
         &self.stats
+    }
+
+    /// The shell's counters, shared (the metrics endpoint renders them).
+    pub fn endpoint_stats_shared(&self) -> Arc<EndpointStats> {
+        self.stats.clone()
     }
 
     /// Locks the host (briefly: the tick thread waits meanwhile).

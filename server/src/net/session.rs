@@ -30,6 +30,8 @@ pub struct SessionConfig {
     pub close_linger: Duration,
     /// Unwritten control-stream bytes beyond which the client is too slow and is dropped.
     pub max_stream_backlog: usize,
+    /// Longest control-stream message accepted (payload bytes, at most `MAX_CLIENT_MESSAGE`).
+    pub max_message: usize,
 }
 
 impl Default for SessionConfig {
@@ -40,6 +42,7 @@ impl Default for SessionConfig {
             keep_alive: Duration::from_secs(1),
             close_linger: Duration::from_millis(500),
             max_stream_backlog: 1 << 20,
+            max_message: MAX_CLIENT_MESSAGE,
         }
     }
 }
@@ -77,6 +80,8 @@ pub struct SessionStats {
     pub messages_rejected: u64,
     /// Messages the host tried to send that were too large (a server bug; not sent).
     pub messages_unsendable: u64,
+    /// Control-stream bytes that arrived after the session began closing (not buffered).
+    pub stream_bytes_ignored: u64,
     pub keep_alives: u64,
 }
 
@@ -113,7 +118,7 @@ impl Session {
                 asked: false,
             },
             config,
-            reader: FrameReader::new(MAX_CLIENT_MESSAGE),
+            reader: FrameReader::new(config.max_message.min(MAX_CLIENT_MESSAGE)),
             stream_out: Vec::new(),
             datagrams_out: VecDeque::new(),
             events: VecDeque::new(),
@@ -154,11 +159,14 @@ impl Session {
 
     /// Bytes received on the client's control stream.
     pub fn handle_stream(&mut self, now: Duration, bytes: &[u8]) {
-        if matches!(self.state, State::Closed) {
+        self.stats.stream_bytes_in += bytes.len() as u64;
+        if matches!(self.state, State::Closed | State::Closing { .. }) {
+            // Nothing a closing client says matters; buffering it would let it grow the
+            // reader without bound until the transport closes.
+            self.stats.stream_bytes_ignored += bytes.len() as u64;
             return;
         }
         self.last_heard = now;
-        self.stats.stream_bytes_in += bytes.len() as u64;
         self.reader.push(bytes);
         if let State::Handshake { asked: false, .. } = self.state
             && let Some(version) = peek_hello_version(self.reader.pending())
@@ -603,5 +611,38 @@ mod tests {
                 by_peer: true
             })
         );
+    }
+
+    #[test]
+    fn a_closing_session_buffers_nothing_more_and_long_frames_are_refused() {
+        let mut s = Session::new(ms(0), SessionConfig::default());
+        s.handle_stream(ms(1), &hello(PROTOCOL_VERSION));
+        s.poll_event();
+        s.accept(ms(1), welcome());
+        // A second Hello is a violation: the session starts closing.
+        s.handle_stream(ms(2), &hello(PROTOCOL_VERSION));
+        assert_eq!(s.phase(), Phase::Closing);
+        // Whatever follows is counted, not buffered (it used to grow the reader until the
+        // transport closed).
+        for _ in 0..100 {
+            s.handle_stream(ms(3), &[0x55; 1024]);
+        }
+        assert_eq!(s.reader.pending().len(), 0);
+        assert_eq!(s.stats().stream_bytes_ignored, 100 * 1024);
+
+        // A configured message limit below the protocol's: a longer declared length closes.
+        let config = SessionConfig {
+            max_message: 64,
+            ..SessionConfig::default()
+        };
+        let mut s = Session::new(ms(0), config);
+        let mut frame = 65u32.to_le_bytes().to_vec();
+        frame.extend([1; 65]);
+        s.handle_stream(ms(1), &frame);
+        assert!(matches!(
+            s.poll_close(),
+            Some(DisconnectReason::ProtocolViolation { detail }) if detail.contains("exceeds")
+        ));
+        assert_eq!(s.stats().messages_rejected, 1);
     }
 }

@@ -6,7 +6,10 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
+use engine_protocol::messages::{MAX_CLIENT_DATAGRAM, MAX_CLIENT_MESSAGE};
 use serde::{Deserialize, Serialize};
+
+use crate::net::limits::NetLimits;
 
 /// Log line format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -59,10 +62,27 @@ pub struct ServerConfig {
     pub cert_file: Option<PathBuf>,
     pub key_file: Option<PathBuf>,
     pub orchestrator: Orchestrator,
+    /// Connections (handshaking or playing) from one IP address at once.
+    pub max_connections_per_ip: u32,
+    /// New handshakes per second from all addresses (excess Initials ignored before TLS).
+    pub handshakes_per_s: u32,
+    /// New handshakes per second from one IP address.
+    pub handshakes_per_ip_per_s: u32,
+    /// Datagrams per second one client may send (excess dropped and counted).
+    pub client_messages_per_s: u32,
+    /// Bytes per second one client may send (datagrams and control stream).
+    pub client_bytes_per_s: u32,
+    /// Seconds over a client rate limit before the client is disconnected; 0 only drops.
+    pub rate_limit_kick_s: u32,
+    /// Longest control-stream message a client may send (payload bytes).
+    pub max_message_bytes: u32,
+    /// Longest datagram a client may send (bytes).
+    pub max_datagram_bytes: u32,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
+        let limits = NetLimits::default();
         Self {
             bind: "0.0.0.0:4433".parse().expect("valid literal"),
             max_players: 16,
@@ -81,6 +101,30 @@ impl Default for ServerConfig {
             cert_file: None,
             key_file: None,
             orchestrator: Orchestrator::None,
+            max_connections_per_ip: limits.max_connections_per_ip,
+            handshakes_per_s: limits.handshakes_per_s,
+            handshakes_per_ip_per_s: limits.handshakes_per_ip_per_s,
+            client_messages_per_s: limits.client_messages_per_s,
+            client_bytes_per_s: limits.client_bytes_per_s,
+            rate_limit_kick_s: limits.rate_limit_kick_s,
+            max_message_bytes: limits.max_stream_message as u32,
+            max_datagram_bytes: limits.max_datagram as u32,
+        }
+    }
+}
+
+impl ServerConfig {
+    /// The connection and traffic limits this configuration sets.
+    pub fn net_limits(&self) -> NetLimits {
+        NetLimits {
+            max_connections_per_ip: self.max_connections_per_ip,
+            handshakes_per_s: self.handshakes_per_s,
+            handshakes_per_ip_per_s: self.handshakes_per_ip_per_s,
+            client_messages_per_s: self.client_messages_per_s,
+            client_bytes_per_s: self.client_bytes_per_s,
+            rate_limit_kick_s: self.rate_limit_kick_s,
+            max_stream_message: self.max_message_bytes as usize,
+            max_datagram: self.max_datagram_bytes as usize,
         }
     }
 }
@@ -169,6 +213,30 @@ pub struct ConfigFlags {
     /// `agones` reports Ready/Health/Shutdown to the Agones SDK sidecar.
     #[arg(long, value_enum)]
     pub orchestrator: Option<Orchestrator>,
+    /// Connections from one IP address at once.
+    #[arg(long)]
+    pub max_connections_per_ip: Option<u32>,
+    /// New handshakes per second, all addresses together.
+    #[arg(long)]
+    pub handshakes_per_s: Option<u32>,
+    /// New handshakes per second from one IP address.
+    #[arg(long)]
+    pub handshakes_per_ip_per_s: Option<u32>,
+    /// Datagrams per second one client may send.
+    #[arg(long)]
+    pub client_messages_per_s: Option<u32>,
+    /// Bytes per second one client may send.
+    #[arg(long)]
+    pub client_bytes_per_s: Option<u32>,
+    /// Seconds over a client rate limit before disconnecting it (0: only drop).
+    #[arg(long)]
+    pub rate_limit_kick_s: Option<u32>,
+    /// Longest control-stream message a client may send, bytes.
+    #[arg(long)]
+    pub max_message_bytes: Option<u32>,
+    /// Longest datagram a client may send, bytes.
+    #[arg(long)]
+    pub max_datagram_bytes: Option<u32>,
 }
 
 /// An address or `off`.
@@ -252,7 +320,15 @@ impl ServerConfig {
             idle_timeout_s,
             bots,
             seed,
-            orchestrator
+            orchestrator,
+            max_connections_per_ip,
+            handshakes_per_s,
+            handshakes_per_ip_per_s,
+            client_messages_per_s,
+            client_bytes_per_s,
+            rate_limit_kick_s,
+            max_message_bytes,
+            max_datagram_bytes
         );
         if let Some(v) = &f.map {
             self.map = Some(v.clone());
@@ -340,6 +416,7 @@ impl ServerConfig {
         if self.bots > 1024 {
             return Err(invalid("bots", format!("{} is above 1024", self.bots)));
         }
+        self.validate_limits()?;
         if self.cert_file.is_some() != self.key_file.is_some() {
             return Err(invalid(
                 if self.cert_file.is_some() {
@@ -365,6 +442,63 @@ impl ServerConfig {
             }
         }
         Ok(())
+    }
+}
+
+impl ServerConfig {
+    fn validate_limits(&self) -> Result<(), ConfigError> {
+        let within = |key: &'static str, v: u32, lo: u32, hi: u32, why: &str| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(invalid(key, format!("{v} is outside {lo}..={hi}{why}")))
+            }
+        };
+        within(
+            "max_connections_per_ip",
+            self.max_connections_per_ip,
+            1,
+            1024,
+            "",
+        )?;
+        within("handshakes_per_s", self.handshakes_per_s, 1, 100_000, "")?;
+        within(
+            "handshakes_per_ip_per_s",
+            self.handshakes_per_ip_per_s,
+            1,
+            self.handshakes_per_s.max(1),
+            " (at most handshakes_per_s)",
+        )?;
+        // A client sends an input datagram per tick, an ack per snapshot and two pings a second.
+        within(
+            "client_messages_per_s",
+            self.client_messages_per_s,
+            self.tick_rate + self.snapshot_rate + 2,
+            1_000_000,
+            " (a client legitimately sends tick_rate + snapshot_rate + 2 a second)",
+        )?;
+        within(
+            "client_bytes_per_s",
+            self.client_bytes_per_s,
+            4096,
+            1 << 30,
+            "",
+        )?;
+        within("rate_limit_kick_s", self.rate_limit_kick_s, 0, 3600, "")?;
+        within(
+            "max_message_bytes",
+            self.max_message_bytes,
+            64,
+            MAX_CLIENT_MESSAGE as u32,
+            " (the protocol's limit is the maximum)",
+        )?;
+        within(
+            "max_datagram_bytes",
+            self.max_datagram_bytes,
+            128,
+            MAX_CLIENT_DATAGRAM as u32,
+            " (the protocol's limit is the maximum)",
+        )
     }
 }
 
@@ -435,6 +569,29 @@ seed = {seed}
 # key_file = "key.pem"
 # "none", or "agones" to report Ready/Health/Shutdown to the Agones SDK sidecar.
 orchestrator = "none"
+
+# Limits against hostile or broken peers (PROTOCOL.md, "Limits"). Each rejection is counted in
+# engine_limit_rejections_total{{limit=...}}.
+# Connections (handshaking or playing) from one IP address at once; more are refused.
+max_connections_per_ip = {per_ip}
+# New handshakes per second from all addresses together (one second of burst); excess Initial
+# packets are ignored before any TLS work (a real client retransmits).
+handshakes_per_s = {hs}
+# New handshakes per second from one IP address (one second of burst; at most handshakes_per_s).
+handshakes_per_ip_per_s = {hs_ip}
+# Datagrams per second one client may send, one second of burst (at least
+# tick_rate + snapshot_rate + 2); excess dropped unread and counted.
+client_messages_per_s = {msgs}
+# Bytes per second one client may send (datagrams and control stream, one second of burst);
+# excess datagrams dropped, control-stream bytes over it disconnect.
+client_bytes_per_s = {bytes}
+# Seconds of continuous excess over a client rate limit before the client is disconnected
+# (ProtocolViolation); 0 only drops.
+rate_limit_kick_s = {kick}
+# Longest control-stream message a client may send, payload bytes (64..=1024).
+max_message_bytes = {max_msg}
+# Longest datagram a client may send, bytes (128..=512); longer ones are dropped and counted.
+max_datagram_bytes = {max_dgram}
 "#,
         bind = d.bind,
         max_players = d.max_players,
@@ -447,6 +604,14 @@ orchestrator = "none"
         idle = d.idle_timeout_s,
         bots = d.bots,
         seed = d.seed,
+        per_ip = d.max_connections_per_ip,
+        hs = d.handshakes_per_s,
+        hs_ip = d.handshakes_per_ip_per_s,
+        msgs = d.client_messages_per_s,
+        bytes = d.client_bytes_per_s,
+        kick = d.rate_limit_kick_s,
+        max_msg = d.max_message_bytes,
+        max_dgram = d.max_datagram_bytes,
     )
 }
 
@@ -515,5 +680,62 @@ mod tests {
         assert_eq!((c.tick_rate, c.snapshot_rate), (120, 30));
         assert_eq!(c.metrics_addr, None);
         c.validate().unwrap();
+    }
+
+    #[test]
+    fn limits_are_keys_flags_and_validated() {
+        let c = ServerConfig::from_toml(
+            "max_connections_per_ip = 2\nhandshakes_per_s = 10\nhandshakes_per_ip_per_s = 3\n\
+             client_messages_per_s = 200\nclient_bytes_per_s = 8192\nrate_limit_kick_s = 0\n\
+             max_message_bytes = 256\nmax_datagram_bytes = 300\n",
+            "s.toml",
+        )
+        .unwrap();
+        c.validate().unwrap();
+        let l = c.net_limits();
+        assert_eq!(
+            (
+                l.max_connections_per_ip,
+                l.handshakes_per_s,
+                l.handshakes_per_ip_per_s
+            ),
+            (2, 10, 3)
+        );
+        assert_eq!((l.client_messages_per_s, l.client_bytes_per_s), (200, 8192));
+        assert_eq!(
+            (l.rate_limit_kick_s, l.max_stream_message, l.max_datagram),
+            (0, 256, 300)
+        );
+        assert_eq!(ServerConfig::default().net_limits(), NetLimits::default());
+        let mut f = c.clone();
+        f.apply(&ConfigFlags {
+            handshakes_per_s: Some(50),
+            max_datagram_bytes: Some(512),
+            ..ConfigFlags::default()
+        });
+        assert_eq!((f.handshakes_per_s, f.max_datagram_bytes), (50, 512));
+        let bad = |change: fn(&mut ServerConfig)| {
+            let mut c = ServerConfig::default();
+            change(&mut c);
+            match c.validate() {
+                Err(ConfigError::Invalid { key, .. }) => key,
+                other => panic!("{other:?}"),
+            }
+        };
+        assert_eq!(
+            bad(|c| c.max_connections_per_ip = 0),
+            "max_connections_per_ip"
+        );
+        assert_eq!(
+            bad(|c| c.handshakes_per_ip_per_s = 100),
+            "handshakes_per_ip_per_s"
+        );
+        assert_eq!(
+            bad(|c| c.client_messages_per_s = 60),
+            "client_messages_per_s"
+        );
+        assert_eq!(bad(|c| c.client_bytes_per_s = 100), "client_bytes_per_s");
+        assert_eq!(bad(|c| c.max_message_bytes = 4096), "max_message_bytes");
+        assert_eq!(bad(|c| c.max_datagram_bytes = 513), "max_datagram_bytes");
     }
 }

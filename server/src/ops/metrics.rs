@@ -1,13 +1,16 @@
 //! Operational metrics: counters, gauges and the tick-time histogram the server loop and the
-//! net shell update, rendered in the Prometheus text format, and the health and readiness
+//! net shell update (the shell's limit rejections, UDP and handshake counters are read from its
+//! shared `EndpointStats`), rendered in the Prometheus text format, and the health and readiness
 //! verdicts behind `/healthz` and `/readyz` (see [`super::http`]). Time is passed in as the
 //! duration since the server started; nothing here reads a clock.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
+
+use crate::net::endpoint::EndpointStats;
 
 /// Upper bounds of the tick-time histogram buckets, seconds.
 pub const TICK_BUCKETS: [f64; 11] = [
@@ -56,6 +59,7 @@ pub struct Metrics {
     shutting_down: AtomicBool,
     clients: Mutex<BTreeMap<u32, ClientTraffic>>,
     disconnects: Mutex<BTreeMap<String, u64>>,
+    endpoint: OnceLock<Arc<EndpointStats>>,
 }
 
 impl Metrics {
@@ -83,6 +87,7 @@ impl Metrics {
             shutting_down: AtomicBool::new(false),
             clients: Mutex::new(BTreeMap::new()),
             disconnects: Mutex::new(BTreeMap::new()),
+            endpoint: OnceLock::new(),
         }
     }
 
@@ -113,6 +118,11 @@ impl Metrics {
         w.over[slot] = over;
         w.next = (slot + 1) % HEALTH_WINDOW;
         w.filled = (w.filled + 1).min(HEALTH_WINDOW);
+    }
+
+    /// The network shell's counters, rendered from then on (set once, when the server is up).
+    pub fn set_endpoint(&self, stats: Arc<EndpointStats>) {
+        let _ = self.endpoint.set(stats);
     }
 
     pub fn set_ready(&self, ready: bool) {
@@ -325,7 +335,63 @@ impl Metrics {
         {
             let _ = writeln!(out, "engine_disconnects_total{{reason=\"{reason}\"}} {n}");
         }
+        if let Some(e) = self.endpoint.get() {
+            render_endpoint(&mut out, e);
+        }
         out
+    }
+}
+
+/// The shell's counters: one rejection family labelled by the limit, and the raw traffic.
+fn render_endpoint(out: &mut String, e: &EndpointStats) {
+    let load = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let _ = writeln!(
+        out,
+        "# HELP engine_limit_rejections_total Packets, handshakes and connections rejected by a \
+         network limit, by limit."
+    );
+    let _ = writeln!(out, "# TYPE engine_limit_rejections_total counter");
+    for (limit, n) in e.rejections() {
+        let _ = writeln!(
+            out,
+            "engine_limit_rejections_total{{limit=\"{limit}\"}} {n}"
+        );
+    }
+    for (name, kind, help, value) in [
+        (
+            "engine_udp_datagrams_received_total",
+            "counter",
+            "UDP datagrams the QUIC endpoint received (garbage included).",
+            load(&e.udp_datagrams_in),
+        ),
+        (
+            "engine_udp_bytes_received_total",
+            "counter",
+            "UDP bytes the QUIC endpoint received.",
+            load(&e.udp_bytes_in),
+        ),
+        (
+            "engine_handshakes_failed_total",
+            "counter",
+            "Handshakes started that did not reach a control stream (TLS, ALPN, timeout).",
+            load(&e.handshakes_failed),
+        ),
+        (
+            "engine_connections_open",
+            "gauge",
+            "Connections admitted and not yet ended (handshaking or playing).",
+            load(&e.connections_open),
+        ),
+        (
+            "engine_datagrams_unsent_total",
+            "counter",
+            "Server datagrams the transport could not send.",
+            load(&e.datagrams_unsent),
+        ),
+    ] {
+        let _ = writeln!(out, "# HELP {name} {help}");
+        let _ = writeln!(out, "# TYPE {name} {kind}");
+        let _ = writeln!(out, "{name} {value}");
     }
 }
 
@@ -375,6 +441,21 @@ mod tests {
             text.contains("engine_disconnects_total{reason=\"idle_timeout\"} 1\n"),
             "{text}"
         );
+        assert!(
+            !text.contains("engine_limit_rejections_total"),
+            "no shell yet"
+        );
+        let shell = Arc::new(EndpointStats::default());
+        shell.handshakes_ignored_ip_rate.store(7, Ordering::Relaxed);
+        shell.udp_datagrams_in.store(99, Ordering::Relaxed);
+        m.set_endpoint(shell);
+        let text = m.render();
+        assert!(
+            text.contains("engine_limit_rejections_total{limit=\"handshake_rate_per_ip\"} 7\n"),
+            "{text}"
+        );
+        assert!(text.contains("engine_limit_rejections_total{limit=\"message_rate\"} 0\n"));
+        assert!(text.contains("engine_udp_datagrams_received_total 99\n"));
     }
 
     #[test]

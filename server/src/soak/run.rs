@@ -27,6 +27,7 @@ use super::report::{SoakReport, Thresholds, percentile, resident_bytes};
 use super::repro::{Recorder, Repro, replay};
 use super::script::{self, Observed, Script, ScriptRunner};
 use crate::net::host::{ConnId, Host, HostConfig};
+use crate::net::limits::NetLimits;
 use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
 use crate::net::tls::CertSource;
 use crate::replication::ReplicationConfig;
@@ -453,6 +454,14 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         },
         bots: 0,
         bot_seed: args.seed,
+        // Every bot connects from 127.0.0.1: the per-address limits must admit them all.
+        limits: NetLimits {
+            max_connections_per_ip: args.bots + 8,
+            handshakes_per_s: (args.bots * 2).max(64),
+            handshakes_per_ip_per_s: (args.bots * 2).max(64),
+            client_messages_per_s: (args.tick_rate * 4 + 64).max(400),
+            ..NetLimits::default()
+        },
         ..HostConfig::default()
     };
     let host = Host::new(&map, world, host_config.clone())?;
