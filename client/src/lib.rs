@@ -1,9 +1,10 @@
-//! Rendering client: the deferred renderer (`render`, over the render data in `scene`), headless
-//! rendering (`headless`), the terminal client (`connect`), the network layer and bots
-//! (re-exported from `engine-netclient`), and the map report a player or map author uses to check
-//! what a map file contains before joining a server with it. The window and input arrive with the
-//! client-app issue.
+//! Rendering client: the deferred renderer (`render`, over the render data in `scene`), the
+//! player's application (`app`: window, input, settings, HUD, the game over the network),
+//! headless rendering of a map (`headless`), the terminal client (`connect`), the network layer
+//! and bots (re-exported from `engine-netclient`), and the map report a player or map author
+//! uses to check what a map file contains before joining a server with it.
 
+pub mod app;
 pub mod connect;
 pub mod headless;
 pub mod render;

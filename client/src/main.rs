@@ -1,12 +1,19 @@
-//! `client`: the rendering client. `client --headless …` renders a map offscreen and writes a
-//! PNG (the frame or one debug view); `client inspect-map [FILE]` loads a map exactly as the
-//! client will and prints what it contains, or the loader's error.
+//! `client`: the rendering client. With no arguments it opens the game window and joins the
+//! server on this machine (its certificate found automatically); `--connect host:port
+//! --cert-hash <sha256>` joins a remote one. `client --headless --connect …` plays offscreen and
+//! writes a screenshot; `client --headless …` without `--connect` renders a map to a PNG (the
+//! frame or one debug view); `client inspect-map [FILE]` loads a map exactly as the client will
+//! and prints what it contains, or the loader's error.
 
+use std::net::{SocketAddr, ToSocketAddrs as _};
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args as ClapArgs, Parser, Subcommand};
+use engine_client::app::{config, game::GameOptions, headless_live, window};
 use engine_client::headless::{self, HeadlessOptions};
+use engine_protocol::messages::Fingerprint;
 
 #[derive(Debug, Parser)]
 #[command(name = "client", about = "Rendering client for the deferred engine")]
@@ -14,7 +21,47 @@ struct Args {
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
+    play: PlayArgs,
+    #[command(flatten)]
     headless: HeadlessArgs,
+}
+
+#[derive(Debug, ClapArgs)]
+struct PlayArgs {
+    /// Server to join, HOST:PORT (default: the server on this machine, 127.0.0.1:4433).
+    #[arg(long, value_name = "HOST:PORT")]
+    connect: Option<String>,
+    /// SHA-256 of the server's certificate (the server prints it); found automatically for a
+    /// server on this machine.
+    #[arg(long, value_name = "SHA256")]
+    cert_hash: Option<Fingerprint>,
+    /// Player name (overrides the settings file).
+    #[arg(long)]
+    name: Option<String>,
+    /// Settings file (default: client.toml in the user's config directory, created on first run).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Where F12 saves screenshots.
+    #[arg(long, value_name = "DIR")]
+    screenshot_dir: Option<PathBuf>,
+    /// Leave the game after this many seconds (scripted runs).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Vsync on or off (overrides the settings file).
+    #[arg(long, value_name = "on|off")]
+    vsync: Option<OnOff>,
+    /// Start fullscreen.
+    #[arg(long)]
+    fullscreen: bool,
+    /// Do not reconnect when the connection drops.
+    #[arg(long)]
+    no_reconnect: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum OnOff {
+    On,
+    Off,
 }
 
 #[derive(Debug, ClapArgs)]
@@ -22,7 +69,8 @@ struct HeadlessArgs {
     /// Render offscreen (no window) and write a screenshot.
     #[arg(long)]
     headless: bool,
-    /// Map file (.glb or .gltf); the embedded default arena when omitted.
+    /// Map file (.glb or .gltf): offscreen, the map to render (the embedded default arena when
+    /// omitted); when joining, a local copy of the server's map (its SHA-256 must match).
     #[arg(long)]
     map: Option<PathBuf>,
     /// Camera as x,y,z,yaw,pitch (metres, degrees; yaw 0 looks along +Z, 90 along +X).
@@ -95,10 +143,113 @@ fn main() -> Result<()> {
                 print!("{}", engine_client::map_report(&map));
             }
         }
+        None if args.headless.headless && args.play.connect.is_some() => {
+            run_headless_live(&args.play, &args.headless)?;
+        }
         None if args.headless.headless => run_headless(&args.headless)?,
-        None => bail!(
-            "nothing to do: use `client --headless --screenshot out.png …` or `client inspect-map`"
-        ),
+        None => run_window(&args.play, &args.headless)?,
+    }
+    Ok(())
+}
+
+fn resolve_server(connect: Option<&str>) -> Result<SocketAddr> {
+    let text = connect.unwrap_or("127.0.0.1:4433");
+    text.to_socket_addrs()
+        .with_context(|| format!("--connect {text}: not HOST:PORT or the host is unknown"))?
+        .next()
+        .with_context(|| format!("--connect {text}: the host has no address"))
+}
+
+fn game_options(play: &PlayArgs, map: Option<PathBuf>, name: String) -> Result<GameOptions> {
+    if let Some(s) = play.seconds
+        && !(s.is_finite() && s > 0.0)
+    {
+        bail!("--seconds must be a positive number, got {s}");
+    }
+    Ok(GameOptions {
+        server: resolve_server(play.connect.as_deref())?,
+        fingerprint: play.cert_hash,
+        name,
+        map,
+        reconnect: !play.no_reconnect,
+    })
+}
+
+fn default_screenshot_dir() -> PathBuf {
+    std::env::var_os("XDG_PICTURES_DIR")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join("Pictures")))
+        .map_or_else(
+            || PathBuf::from("screenshots"),
+            |p| p.join("deferred-engine"),
+        )
+}
+
+fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+    let loaded = config::load(play.config.as_deref());
+    let warning = loaded
+        .error
+        .as_ref()
+        .map(|e| format!("{e}; using the default settings"));
+    if let Some(w) = &warning {
+        tracing::warn!("{w}");
+        #[allow(
+            clippy::print_stderr,
+            reason = "the player must see why the settings are off"
+        )]
+        {
+            eprintln!("client: {w}");
+        }
+    }
+    if loaded.created
+        && let Some(p) = &loaded.path
+    {
+        tracing::info!(path = %p.display(), "wrote the default settings");
+    }
+    let mut cfg = loaded.config;
+    if let Some(v) = play.vsync {
+        cfg.vsync = v == OnOff::On;
+    }
+    cfg.fullscreen |= play.fullscreen;
+    let name = play.name.clone().unwrap_or_else(|| cfg.name.clone());
+    let options = window::WindowOptions {
+        game: game_options(play, h.map.clone(), name)?,
+        config: cfg,
+        screenshot_dir: play
+            .screenshot_dir
+            .clone()
+            .unwrap_or_else(default_screenshot_dir),
+        seconds: play.seconds,
+        warning,
+    };
+    let report = window::run(options)?;
+    tracing::info!(?report, "window closed");
+    Ok(())
+}
+
+fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+    let Some(screenshot) = h.screenshot.clone() else {
+        bail!("--headless --connect needs --screenshot FILE.png");
+    };
+    let name = play.name.clone().unwrap_or_else(|| "headless".into());
+    let options = headless_live::LiveOptions {
+        game: game_options(play, h.map.clone(), name)?,
+        size: headless::parse_size(&h.size)?,
+        frames: h.frames,
+        screenshot,
+        timeout: Duration::from_secs_f64(play.seconds.unwrap_or(15.0)),
+    };
+    let report = headless_live::run(&options).context("headless game")?;
+    #[allow(clippy::print_stdout, reason = "the summary is this command's output")]
+    {
+        println!(
+            "rendered {} frames in game, {} entities in view, eye {:?}, wrote {}",
+            report.frames_in_game,
+            report.entities,
+            report.eye,
+            options.screenshot.display()
+        );
     }
     Ok(())
 }

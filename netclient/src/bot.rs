@@ -9,7 +9,7 @@ use std::time::Duration;
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
     ClientCommand, DespawnReason, DisconnectReason, EntityKind, GameEvent, MatchInfo, ModelKind,
-    Welcome,
+    PlayerStatus, Welcome,
 };
 use engine_protocol::snapshot::Frame;
 
@@ -130,6 +130,8 @@ pub struct BotRecord {
     pub matches: Vec<(u32, MatchInfo)>,
     /// Server notices (operator messages, shutdown countdown): (tick, text).
     pub notices: Vec<(u32, String)>,
+    /// The bot's own status as the server last sent it: (tick, status).
+    pub status: Option<(u32, PlayerStatus)>,
     /// Why sessions ended, and whether the server ended them.
     pub closes: Vec<(DisconnectReason, bool)>,
     /// Input frames sent, over all connections.
@@ -390,6 +392,7 @@ fn drain(client: &NetClient, record: &Mutex<BotRecord>, max: usize) {
             ClientEvent::Notice { tick, text } => {
                 push_bounded(&mut r.notices, (tick, text), max, d)
             }
+            ClientEvent::Status { tick, status } => r.status = Some((tick, status)),
             ClientEvent::Frame(f) => push_bounded(&mut r.frames, (now, f), max, d),
             ClientEvent::Closed { reason, by_peer } => {
                 push_bounded(&mut r.closes, (reason, by_peer), max, d);

@@ -16,7 +16,7 @@ use crate::EntityId;
 /// in-band with a clear reason instead of as an opaque TLS alert.
 pub const ALPN: &[u8] = b"deferred-engine";
 /// Version of everything in this crate that goes on the wire (messages and snapshot codec).
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Longest `ServerMsg::Notice` text, bytes.
 pub const MAX_NOTICE_LEN: usize = 512;
 /// Default UDP port of the dedicated server.
@@ -550,6 +550,34 @@ pub enum ServerMsg {
         tick: u32,
         text: String,
     },
+    /// The receiving player's own vitals and weapon, for the HUD: sent when they change (at
+    /// most once per snapshot). Added in version 3.
+    Status {
+        tick: u32,
+        status: PlayerStatus,
+    },
+}
+
+/// What a player knows of itself that the snapshots do not carry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlayerStatus {
+    pub health: f32,
+    pub max_health: f32,
+    pub ammo: u32,
+    pub max_ammo: u32,
+    pub alive: bool,
+}
+
+impl PlayerStatus {
+    /// Finite, `0 <= health <= max_health <= 1e6`, `ammo <= max_ammo`.
+    pub fn is_valid(&self) -> bool {
+        self.health.is_finite()
+            && self.max_health.is_finite()
+            && self.health >= 0.0
+            && self.health <= self.max_health
+            && self.max_health <= 1e6
+            && self.ammo <= self.max_ammo
+    }
 }
 
 impl ServerMsg {
@@ -607,6 +635,15 @@ impl ServerMsg {
                         len: text.len(),
                         max: MAX_NOTICE_LEN,
                     });
+                }
+                Ok(())
+            }
+            ServerMsg::Status { status, .. } => {
+                in_phase("Status", Phase::InGame)?;
+                if !status.is_valid() {
+                    return Err(VerifyError::Invalid(
+                        "Status with non-finite or out-of-range values",
+                    ));
                 }
                 Ok(())
             }
@@ -946,6 +983,40 @@ mod tests {
         let ack = ClientDatagram::Ack { tick: 3 };
         assert!(ack.verify(Phase::Handshake).is_err());
         assert!(ack.verify(Phase::InGame).is_ok());
+    }
+
+    #[test]
+    fn status_is_checked_for_phase_and_range() {
+        let ok = PlayerStatus {
+            health: 40.0,
+            max_health: 100.0,
+            ammo: 3,
+            max_ammo: 50,
+            alive: true,
+        };
+        let msg = |status| ServerMsg::Status { tick: 7, status };
+        assert!(msg(ok).verify(Phase::InGame).is_ok());
+        assert!(msg(ok).verify(Phase::Handshake).is_err());
+        for bad in [
+            PlayerStatus {
+                health: f32::NAN,
+                ..ok
+            },
+            PlayerStatus {
+                health: 101.0,
+                ..ok
+            },
+            PlayerStatus { health: -1.0, ..ok },
+            PlayerStatus {
+                max_health: f32::INFINITY,
+                ..ok
+            },
+            PlayerStatus { ammo: 51, ..ok },
+        ] {
+            assert!(msg(bad).verify(Phase::InGame).is_err(), "{bad:?}");
+        }
+        let bytes = postcard::to_allocvec(&msg(ok)).unwrap();
+        assert_eq!(postcard::from_bytes::<ServerMsg>(&bytes).unwrap(), msg(ok));
     }
 
     #[test]

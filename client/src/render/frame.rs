@@ -583,6 +583,53 @@ impl Renderer {
         encoder.finish()
     }
 
+    /// Draws only `hud` over a cleared frame (the client's connection-state screens, which
+    /// have no world to show).
+    pub fn render_overlay(
+        &mut self,
+        hud: &HudLayer,
+        background: wgpu::Color,
+    ) -> Result<(), RenderError> {
+        let scope = self
+            .gpu
+            .device
+            .push_error_scope(wgpu::ErrorFilter::Validation);
+        let size = self.targets.size();
+        self.uniforms = FrameUniforms::new(
+            &Camera::new(Vec3::ZERO, 0.0, 0.0),
+            None,
+            size,
+            &FrameEnv::default(),
+        );
+        self.prev_view_proj = None;
+        self.gpu
+            .queue
+            .write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&self.uniforms));
+        self.hud.prepare(&self.gpu, hud);
+        let mut encoder = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("overlay"),
+            });
+        clear_target(&mut encoder, &self.targets.output.view, background);
+        let ctx = FrameCtx {
+            gpu: &self.gpu,
+            targets: &self.targets,
+            layouts: &self.layouts,
+            frame_bind_group: &self.frame_bind_group,
+            uniforms: &self.uniforms,
+            hdr_current: 0,
+            profiler: None,
+        };
+        self.hud.encode(&mut encoder, &ctx);
+        self.gpu.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Validation(e.to_string()));
+        }
+        Ok(())
+    }
+
     /// Reads the final frame back as RGBA8 (sRGB).
     pub fn read_output(&self) -> Result<image::RgbaImage, RenderError> {
         let bytes = readback::read_texture(&self.gpu, &self.targets.output.texture)?;

@@ -1,5 +1,5 @@
-//! Device and queue creation for offscreen rendering, and the renderer's error type. With no
-//! usable adapter the error names the backends tried and every adapter that was found.
+//! Device and queue creation, offscreen or for a window's surface, and the renderer's error
+//! type. With no usable adapter the error names the backends tried and every adapter found.
 
 use thiserror::Error;
 
@@ -28,6 +28,9 @@ pub enum RenderError {
     /// Reading a texture back from the GPU failed.
     #[error("reading the frame back failed: {0}")]
     Readback(String),
+    /// The window's surface could not be created or configured.
+    #[error("cannot present to the window: {0}")]
+    Surface(String),
     /// A wgpu validation error caught while recording or submitting.
     #[error("GPU validation error: {0}")]
     Validation(String),
@@ -60,14 +63,41 @@ impl Gpu {
         Self::with_instance(desc)
     }
 
+    /// Opens the best adapter that can present to `window`, and the window's surface. Honours
+    /// the same environment variables as [`Gpu::new_headless`].
+    pub fn for_window<W>(
+        window: std::sync::Arc<W>,
+    ) -> Result<(Self, wgpu::Surface<'static>), RenderError>
+    where
+        W: wgpu::WindowHandle + wgpu::rwh::HasDisplayHandle + std::fmt::Debug + 'static,
+    {
+        let desc =
+            wgpu::InstanceDescriptor::new_with_display_handle_from_env(Box::new(window.clone()));
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let surface = instance
+            .create_surface(window)
+            .map_err(|e| RenderError::Surface(e.to_string()))?;
+        let gpu = Self::open(instance, backends, Some(&surface))?;
+        Ok((gpu, surface))
+    }
+
     fn with_instance(desc: wgpu::InstanceDescriptor) -> Result<Self, RenderError> {
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
+        Self::open(instance, backends, None)
+    }
+
+    fn open(
+        instance: wgpu::Instance,
+        backends: wgpu::Backends,
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Self, RenderError> {
         let options = wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::from_env()
                 .unwrap_or(wgpu::PowerPreference::HighPerformance),
             force_fallback_adapter: false,
-            compatible_surface: None,
+            compatible_surface: surface,
             apply_limit_buckets: false,
         };
         let adapter = match pollster::block_on(instance.request_adapter(&options)) {

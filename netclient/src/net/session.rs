@@ -14,8 +14,8 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{
     ClientCommand, ClientDatagram, ClientMsg, DespawnReason, DisconnectReason, EntityKind,
     FrameReader, GameEvent, INPUT_REDUNDANCY, InputFrame, InputPacket, MAX_CLIENT_MESSAGE,
-    MAX_SERVER_MESSAGE, MatchInfo, ModelKind, PROTOCOL_VERSION, Phase, ServerDatagram, ServerMsg,
-    Welcome, encode_frame,
+    MAX_SERVER_MESSAGE, MatchInfo, ModelKind, PROTOCOL_VERSION, Phase, PlayerStatus,
+    ServerDatagram, ServerMsg, Welcome, encode_frame,
 };
 use engine_protocol::snapshot::{AssemblerStats, CodecConfig, Frame, FrameAssembler};
 use glam::Vec3;
@@ -86,6 +86,11 @@ pub enum ClientEvent {
     Notice {
         tick: u32,
         text: String,
+    },
+    /// The player's own health and ammunition changed.
+    Status {
+        tick: u32,
+        status: PlayerStatus,
     },
     /// A frame entered the interpolation buffer (only with `emit_frames`).
     Frame(Frame),
@@ -407,6 +412,9 @@ impl ClientSession {
             }
             ServerMsg::Notice { tick, text } => {
                 self.events.push_back(ClientEvent::Notice { tick, text });
+            }
+            ServerMsg::Status { tick, status } => {
+                self.events.push_back(ClientEvent::Status { tick, status });
             }
         }
     }

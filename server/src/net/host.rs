@@ -21,6 +21,7 @@ use engine_protocol::snapshot::CodecConfig;
 use glam::Vec3;
 
 use super::input::{InputLimits, InputStats, InputValidator};
+use super::limits::NetLimits;
 use super::session::{Session, SessionConfig, SessionEvent, SessionStats};
 use crate::bots::WanderBot;
 use crate::replication::{
@@ -48,6 +49,8 @@ pub struct HostConfig {
     pub bot_seed: u64,
     /// Datagram size used until the transport reports one.
     pub default_max_datagram: usize,
+    /// Connection caps and rate limits the network shell applies.
+    pub limits: NetLimits,
 }
 
 impl Default for HostConfig {
@@ -59,6 +62,7 @@ impl Default for HostConfig {
             bots: 0,
             bot_seed: 2011,
             default_max_datagram: 1200,
+            limits: NetLimits::default(),
         }
     }
 }
@@ -94,6 +98,8 @@ pub struct HostStats {
     pub inputs_dropped_departed: u64,
     pub notices: u64,
     pub map_changes: u64,
+    /// Connections closed before they joined (refused, protocol violation, handshake timeout).
+    pub handshakes_abandoned: u64,
 }
 
 /// Most departures kept for `take_departures` (older ones are dropped).
@@ -532,6 +538,9 @@ impl Host {
             if matches!(reason, DisconnectReason::VersionMismatch { .. }) {
                 self.stats.refused_version += 1;
             }
+            if c.client.is_none() {
+                self.stats.handshakes_abandoned += 1;
+            }
             self.transmits.push_back(Transmit::Close { conn, reason });
         }
     }
@@ -706,6 +715,10 @@ impl Host {
                 view.charge(c.session.send(now, m));
             }
             if let Some(m) = self.replicator.match_update(view) {
+                view.charge(c.session.send(now, &m));
+            }
+            let status = view.player.and_then(|p| self.world.player_status(p));
+            if let Some(m) = self.replicator.status_update(view, status) {
                 view.charge(c.session.send(now, &m));
             }
             for (tick, e) in &events {

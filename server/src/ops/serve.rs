@@ -110,8 +110,10 @@ pub fn world_and_host(config: &ServerConfig) -> (WorldConfig, HostConfig) {
         max_clients: config.max_players,
         session: SessionConfig {
             idle_timeout: Duration::from_secs(u64::from(config.idle_timeout_s)),
+            max_message: config.max_message_bytes as usize,
             ..SessionConfig::default()
         },
+        limits: config.net_limits(),
         replication: ReplicationConfig {
             snapshot_rate: config.snapshot_rate,
             bytes_per_second: config.bandwidth_cap,
@@ -631,6 +633,7 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
     let server = RunningServer::start_with_hook(host, options, Box::new(hook))
         .context("starting the server")?;
     let addr = server.addr();
+    metrics.set_endpoint(server.endpoint_stats_shared());
 
     if let Some(l) = metrics_listener {
         let m = metrics.clone();
@@ -664,7 +667,7 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         addr
     };
     info!(
-        "connect with: client connect {connect_to} --fingerprint {}",
+        "connect with: client --connect {connect_to} --cert-hash {}",
         server.fingerprint()
     );
     info!(

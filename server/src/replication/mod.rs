@@ -17,7 +17,7 @@ pub mod priority;
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
     DespawnReason, ElevatorPhase, EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, MatchInfo, ModelKind,
-    RejectCode, ScoreRow, ServerMsg,
+    PlayerStatus, RejectCode, ScoreRow, ServerMsg,
 };
 use engine_protocol::snapshot::{
     CodecConfig, EntityState, Frame, SnapshotEncoder, SnapshotHistory,
@@ -125,6 +125,7 @@ pub struct ClientView {
     tokens: f64,
     last_match: Option<MatchInfo>,
     last_match_tick: u32,
+    last_status: Option<PlayerStatus>,
     stats: ReplicationStats,
 }
 
@@ -140,6 +141,7 @@ impl ClientView {
             tokens: config.bytes_per_second as f64 / config.snapshot_rate.max(1) as f64,
             last_match: None,
             last_match_tick: 0,
+            last_status: None,
             stats: ReplicationStats::default(),
         }
     }
@@ -539,6 +541,23 @@ impl Replicator {
         Some(ServerMsg::Match {
             tick: self.tick,
             info: self.match_info.clone(),
+        })
+    }
+
+    /// The player's own status message if it changed since the last one this client got.
+    pub fn status_update(
+        &self,
+        view: &mut ClientView,
+        status: Option<PlayerStatus>,
+    ) -> Option<ServerMsg> {
+        let status = status.filter(PlayerStatus::is_valid)?;
+        if view.last_status == Some(status) {
+            return None;
+        }
+        view.last_status = Some(status);
+        Some(ServerMsg::Status {
+            tick: self.tick,
+            status,
         })
     }
 

@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 
 use engine_content::{EntityKind, MapData};
 use engine_protocol::EntityId;
+use engine_protocol::messages::PlayerStatus;
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -569,6 +570,31 @@ impl World {
 
     pub fn rule(&self) -> Option<EntityId> {
         self.state.rule
+    }
+
+    /// A player's vitals and its weapon's ammunition, as its HUD shows them; `None` when
+    /// `player` is not a player.
+    pub fn player_status(&self, player: EntityId) -> Option<PlayerStatus> {
+        let scene = &self.state.scene;
+        let Some(LogicSocket::Player(p)) = scene.get(player)?.logic.as_ref() else {
+            return None;
+        };
+        let (ammo, max_ammo) = p
+            .weapon
+            .and_then(|w| scene.get(w))
+            .and_then(|w| match &w.logic {
+                Some(LogicSocket::Weapon(w)) => Some((w.ammo, w.max_ammo)),
+                _ => None,
+            })
+            .unwrap_or((0, 0));
+        let max_health = p.vitals.max_health.max(0.0);
+        Some(PlayerStatus {
+            health: p.vitals.health.clamp(0.0, max_health),
+            max_health,
+            ammo: ammo.min(max_ammo),
+            max_ammo,
+            alive: p.vitals.alive,
+        })
     }
 
     /// Advances the world to `tick` (normally `self.tick() + 1`) with `inputs`.

@@ -13,6 +13,7 @@ pub mod light;
 pub mod material;
 pub mod motion_blur;
 pub mod particles;
+pub mod present;
 pub mod shadow;
 pub mod skybox;
 pub mod ssao;

@@ -1,0 +1,557 @@
+//! One player's game, whatever shows it: the connection ([`NetClient`] on its own runtime), the
+//! map the server names (loaded on join, reloaded when the server changes maps), the input
+//! sent once per server tick, the first-person camera on the player's interpolated entity,
+//! the other entities, lights and effects, and the HUD or the screen of the connection's state.
+//! The window (`app::window`) and the headless live mode (`app::headless_live`) both drive it a
+//! frame at a time with [`GameClient::frame`], then present or read back the renderer's output.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use engine_protocol::EntityId;
+use engine_protocol::messages::{ClientCommand, DisconnectReason, Fingerprint, GameEvent};
+use glam::Vec3;
+
+use super::hud::{self, DebugStats, HudState, Screen};
+use super::input::{InputState, yaw_of};
+use super::world::{EYE_HEIGHT, WorldView, resolve_map};
+use crate::net::{ClientEvent, ConnectConfig, ConnectionStatus, InterpolatedEntity, NetClient};
+use crate::render::{
+    Camera, Features, FrameDesc, FrameEnv, FrameStats, HudLayer, RenderError, Renderer,
+};
+
+/// Behind the connection-state screens.
+const SCREEN_BACKGROUND: wgpu::Color = wgpu::Color {
+    r: 0.02,
+    g: 0.025,
+    b: 0.035,
+    a: 1.0,
+};
+
+/// How to join.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GameOptions {
+    pub server: SocketAddr,
+    /// The certificate's SHA-256; found in the local rendezvous file when `None`.
+    pub fingerprint: Option<Fingerprint>,
+    pub name: String,
+    /// A local copy of the server's map (its digest must match).
+    pub map: Option<PathBuf>,
+    /// Reconnect with backoff when the connection drops.
+    pub reconnect: bool,
+}
+
+/// What went wrong before the game could start.
+#[derive(Debug, thiserror::Error)]
+pub enum GameError {
+    #[error("cannot start the network runtime: {0}")]
+    Runtime(std::io::Error),
+    #[error(transparent)]
+    Connect(#[from] crate::net::ConnectError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+/// What one frame did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameReport {
+    pub in_game: bool,
+    /// The camera position drawn (the player's eye), when in game.
+    pub eye: Option<Vec3>,
+    pub stats: FrameStats,
+    pub entities: usize,
+}
+
+/// Counters over the whole session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GameCounters {
+    pub frames: u64,
+    pub input_frames: u64,
+    pub fire_commands: u64,
+    pub map_loads: u64,
+}
+
+/// The player's game.
+#[derive(Debug)]
+pub struct GameClient {
+    // Field order is drop order: the connection goes before its runtime.
+    net: NetClient,
+    runtime: tokio::runtime::Runtime,
+    options: GameOptions,
+    pub input: InputState,
+    world: Option<WorldView>,
+    /// Why the map could not be shown: the session is over.
+    fatal: Option<String>,
+    pub hud: HudState,
+    names: BTreeMap<EntityId, String>,
+    view: Vec<InterpolatedEntity>,
+    player: Option<EntityId>,
+    /// The player entity the look angles were last taken from.
+    look_from: Option<EntityId>,
+    tick_rate: u32,
+    max_input_rate: u32,
+    last_input: Option<Duration>,
+    last_frame: Option<Duration>,
+    frame_times: std::collections::VecDeque<f64>,
+    reconnect_since: Option<(u32, Duration)>,
+    connect_since: Duration,
+    snapshot_meter: (Duration, u64, f64),
+    /// The last frame was in game (transitions are logged).
+    was_in_game: bool,
+    pub debug: bool,
+    pub features: Features,
+    layer: HudLayer,
+    env: FrameEnv,
+    pub counters: GameCounters,
+}
+
+impl GameClient {
+    /// Starts connecting.
+    pub fn connect(options: GameOptions, input: InputState) -> Result<Self, GameError> {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .thread_name("client-net")
+            .enable_all()
+            .build()
+            .map_err(GameError::Runtime)?;
+        let mut config = ConnectConfig::new(options.server);
+        config.fingerprint = options.fingerprint;
+        config.session.name = options.name.clone();
+        config.reconnect = options.reconnect;
+        let net = {
+            let _guard = runtime.enter();
+            NetClient::start(config)?
+        };
+        Ok(Self {
+            net,
+            runtime,
+            options,
+            input,
+            world: None,
+            fatal: None,
+            hud: HudState::default(),
+            names: BTreeMap::new(),
+            view: Vec::new(),
+            player: None,
+            look_from: None,
+            tick_rate: 60,
+            max_input_rate: 120,
+            last_input: None,
+            last_frame: None,
+            frame_times: std::collections::VecDeque::new(),
+            reconnect_since: None,
+            connect_since: Duration::ZERO,
+            snapshot_meter: (Duration::ZERO, 0, 0.0),
+            was_in_game: false,
+            debug: false,
+            features: Features::default(),
+            layer: HudLayer::new(),
+            env: FrameEnv::default(),
+            counters: GameCounters::default(),
+        })
+    }
+
+    /// The connection.
+    pub fn net(&self) -> &NetClient {
+        &self.net
+    }
+
+    /// Time since the client started (the connection's clock).
+    pub fn now(&self) -> Duration {
+        self.net.now()
+    }
+
+    /// The entity this client plays, once joined.
+    pub fn player(&self) -> Option<EntityId> {
+        self.player
+    }
+
+    /// The loaded world, once joined and the map is loaded.
+    pub fn world(&self) -> Option<&WorldView> {
+        self.world.as_ref()
+    }
+
+    /// The screen the connection's state calls for.
+    pub fn screen(&self) -> Screen {
+        if let Some(reason) = &self.fatal {
+            return Screen::Disconnected {
+                reason: reason.clone(),
+            };
+        }
+        let now = self.now();
+        match self.net.status() {
+            ConnectionStatus::Connecting { attempt } => Screen::Connecting {
+                server: self.options.server.to_string(),
+                attempt,
+                stage: 0,
+                elapsed: now.saturating_sub(self.connect_since),
+            },
+            ConnectionStatus::Connected => {
+                let map = self
+                    .net
+                    .with_session(|s| s.welcome().map(|w| w.map.clone()))
+                    .unwrap_or_default();
+                if self.world.is_none() {
+                    Screen::Loading { map, stage: 2 }
+                } else if self.player_entity().is_none() {
+                    Screen::Loading { map, stage: 3 }
+                } else {
+                    Screen::InGame
+                }
+            }
+            ConnectionStatus::Reconnecting {
+                attempt,
+                delay,
+                last,
+            } => {
+                let since = self
+                    .reconnect_since
+                    .filter(|(a, _)| *a == attempt)
+                    .map_or(now, |(_, t)| t);
+                Screen::Reconnecting {
+                    attempt,
+                    remaining: delay.saturating_sub(now.saturating_sub(since)),
+                    last,
+                }
+            }
+            ConnectionStatus::Closed { reason } => Screen::Disconnected {
+                reason: describe_reason(&reason),
+            },
+        }
+    }
+
+    fn player_entity(&self) -> Option<&InterpolatedEntity> {
+        let id = self.player?;
+        self.view.iter().find(|e| e.id == id)
+    }
+
+    fn name_of(&self, id: EntityId) -> String {
+        if Some(id) == self.player {
+            return "you".into();
+        }
+        self.names
+            .get(&id)
+            .cloned()
+            .unwrap_or_else(|| format!("#{}", id.index))
+    }
+
+    fn handle_events(&mut self, now_s: f64) {
+        for event in self.net.take_events() {
+            match event {
+                ClientEvent::Joined(w) => {
+                    self.player = Some(w.player);
+                    self.look_from = None;
+                    self.tick_rate = w.tick_rate.max(1);
+                    self.max_input_rate = w.max_input_rate.max(1);
+                    self.hud.health = Some((100.0, 100.0));
+                    self.hud.alive = true;
+                    let reload = self
+                        .world
+                        .as_ref()
+                        .is_none_or(|v| !v.digest_hex().eq_ignore_ascii_case(&w.map_digest));
+                    if reload {
+                        self.world = None;
+                    }
+                    self.hud
+                        .push_message(now_s, format!("joined the game on {}", w.map));
+                }
+                ClientEvent::Spawned { entity, name, .. } => {
+                    self.names.insert(entity, name);
+                }
+                ClientEvent::Despawned { entity, .. } => {
+                    self.names.remove(&entity);
+                }
+                ClientEvent::Game { event, .. } => self.on_game_event(now_s, &event),
+                ClientEvent::Match { info, .. } => {
+                    self.hud.match_line = Some(match info.winner {
+                        Some(w) => format!("{} won the match", self.name_of(w)),
+                        None => {
+                            let mine = self
+                                .player
+                                .and_then(|p| info.scores.iter().find(|r| r.entity == p))
+                                .map_or(0, |r| r.frags);
+                            let leader = info.scores.first().map_or(0, |r| r.frags);
+                            format!(
+                                "first to {} frags - you {mine}, leader {leader}",
+                                info.frag_limit
+                            )
+                        }
+                    });
+                }
+                ClientEvent::Notice { text, .. } => self.hud.push_message(now_s, text),
+                ClientEvent::Status { status, .. } => {
+                    self.hud.health = Some((status.health, status.max_health));
+                    self.hud.ammo = Some((status.ammo, status.max_ammo));
+                    self.hud.alive = status.alive;
+                }
+                ClientEvent::Closed { reason, by_peer } => {
+                    if by_peer {
+                        self.hud
+                            .push_message(now_s, format!("server: {}", describe_reason(&reason)));
+                    }
+                    self.player = None;
+                }
+                ClientEvent::Frame(_) => {}
+            }
+        }
+    }
+
+    fn on_game_event(&mut self, now_s: f64, event: &GameEvent) {
+        let me = self.player;
+        match event {
+            GameEvent::Damaged { target, health, .. } if Some(*target) == me => {
+                let max = self.hud.health.map_or(100.0, |(_, m)| m);
+                self.hud.health = Some((*health, max));
+            }
+            GameEvent::Died { victim, killer } => {
+                if Some(*victim) == me {
+                    self.hud.alive = false;
+                    self.hud.health = Some((0.0, self.hud.health.map_or(100.0, |(_, m)| m)));
+                }
+                let text = match killer {
+                    Some(k) if k != victim => {
+                        format!("{} fragged {}", self.name_of(*k), self.name_of(*victim))
+                    }
+                    _ => format!("{} died", self.name_of(*victim)),
+                };
+                self.hud.push_message(now_s, text);
+            }
+            GameEvent::Respawned { entity, .. } if Some(*entity) == me => {
+                self.hud.alive = true;
+                self.hud.health = Some((self.hud.health.map_or(100.0, |(_, m)| m), 100.0));
+                self.look_from = None;
+            }
+            GameEvent::Crushed { rider, .. } => {
+                let text = format!("{} was crushed", self.name_of(*rider));
+                self.hud.push_message(now_s, text);
+            }
+            GameEvent::MatchOver { winner, frags } => {
+                let text = match winner {
+                    Some(w) => format!("match over: {} wins with {frags} frags", self.name_of(*w)),
+                    None => "match over".into(),
+                };
+                self.hud.push_message(now_s, text);
+            }
+            GameEvent::MatchRestarted => self.hud.push_message(now_s, "new match".into()),
+            _ => {}
+        }
+        if let Some(world) = &mut self.world {
+            let view = &self.view;
+            world.on_event(event, |id| view.iter().find(|e| e.id == id).copied());
+        }
+    }
+
+    /// The player's status as the server last told it (health, ammunition).
+    pub fn set_status(&mut self, health: (f32, f32), ammo: (u32, u32), alive: bool) {
+        self.hud.health = Some(health);
+        self.hud.ammo = Some(ammo);
+        self.hud.alive = alive;
+    }
+
+    /// Sends this tick's input frame when one is due (once per server tick, and at once when a
+    /// one-shot action was pressed, never above the server's input rate).
+    fn send_input(&mut self, now: Duration, urgent: bool) {
+        if self.net.status() != ConnectionStatus::Connected || self.player.is_none() {
+            return;
+        }
+        let tick = Duration::from_secs_f64(1.0 / f64::from(self.tick_rate));
+        let floor = Duration::from_secs_f64(1.25 / f64::from(self.max_input_rate));
+        let since = self.last_input.map(|t| now.saturating_sub(t));
+        let due = since.is_none_or(|s| s >= tick || (urgent && s >= floor));
+        if !due {
+            return;
+        }
+        let commands = self.input.commands();
+        self.counters.fire_commands += commands
+            .iter()
+            .filter(|c| matches!(c, ClientCommand::Fire))
+            .count() as u64;
+        self.net.send_input(&commands);
+        self.counters.input_frames += 1;
+        self.last_input = Some(now);
+    }
+
+    /// Sends input now if due; call as soon as a key or button changes, so a press does not
+    /// wait for the next frame.
+    pub fn input_changed(&mut self) {
+        let now = self.now();
+        self.send_input(now, true);
+    }
+
+    /// Runs one frame: network events, input, the world or the state screen, the HUD; renders
+    /// into `renderer`'s output (present or read it back afterwards).
+    pub fn frame(&mut self, renderer: &mut Renderer) -> Result<FrameReport, GameError> {
+        let now = self.now();
+        let now_s = now.as_secs_f64();
+        let dt = self
+            .last_frame
+            .map_or(0.0, |t| now.saturating_sub(t).as_secs_f64());
+        self.last_frame = Some(now);
+        if dt > 0.0 {
+            self.frame_times.push_back(dt);
+            if self.frame_times.len() > 60 {
+                self.frame_times.pop_front();
+            }
+        }
+        self.counters.frames += 1;
+        self.handle_events(now_s);
+        self.hud.expire(now_s);
+        match self.net.status() {
+            ConnectionStatus::Reconnecting { attempt, .. }
+                if self.reconnect_since.is_none_or(|(a, _)| a != attempt) =>
+            {
+                self.reconnect_since = Some((attempt, now));
+            }
+            ConnectionStatus::Connecting { .. } if self.reconnect_since.take().is_some() => {
+                self.connect_since = now;
+            }
+            _ => {}
+        }
+        // Load the server's map after the loading screen has been shown once.
+        let welcome = self.net.with_session(|s| s.welcome().cloned());
+        if self.world.is_none()
+            && self.fatal.is_none()
+            && self.net.status() == ConnectionStatus::Connected
+            && let Some(w) = welcome.filter(|_| self.counters.frames > 1)
+        {
+            {
+                match resolve_map(&w.map, &w.map_digest, self.options.map.as_deref())
+                    .map_err(|e| e.to_string())
+                    .and_then(|scene| WorldView::new(renderer, scene).map_err(|e| e.to_string()))
+                {
+                    Ok(world) => {
+                        self.world = Some(world);
+                        self.counters.map_loads += 1;
+                    }
+                    Err(reason) => {
+                        tracing::error!(%reason, "cannot show the server's map");
+                        self.fatal = Some(reason);
+                        let net = &mut self.net;
+                        self.runtime.block_on(net.close());
+                    }
+                }
+            }
+        }
+        self.net.entities(&mut self.view);
+        // Take the look angles from the player's entity when it (re)appears.
+        if let Some(p) = self.player_entity().copied()
+            && self.look_from != Some(p.id)
+        {
+            self.input.set_look(yaw_of(p.rotation), 0.0);
+            self.look_from = Some(p.id);
+        }
+        self.send_input(now, false);
+        if let Some(world) = &mut self.world {
+            world.advance(dt as f32);
+        }
+        let size = renderer.targets.size();
+        self.layer.clear();
+        let screen = self.screen();
+        let mut report = FrameReport {
+            entities: self.view.len(),
+            ..Default::default()
+        };
+        let me = self.player_entity().copied();
+        let debug = self.debug.then(|| self.debug_stats(renderer));
+        let in_game = screen == Screen::InGame && self.world.is_some() && me.is_some();
+        if in_game != self.was_in_game {
+            self.was_in_game = in_game;
+            if in_game {
+                tracing::info!(server = %self.options.server, "in game");
+            } else {
+                tracing::info!(?screen, "left the game view");
+            }
+        }
+        let (Screen::InGame, Some(world), Some(me)) = (&screen, self.world.as_mut(), me) else {
+            hud::screen(&mut self.layer, size, &screen);
+            renderer.render_overlay(&self.layer, SCREEN_BACKGROUND)?;
+            return Ok(report);
+        };
+        let eye = me.position + Vec3::Y * EYE_HEIGHT;
+        let camera = Camera::new(eye, self.input.yaw, self.input.pitch);
+        hud::in_game(&mut self.layer, size, &self.hud, debug.as_ref());
+        world.build(&self.view, &self.names, Some(me.id), eye);
+        renderer.set_particles(world.particle_instances());
+        self.env.time = now_s as f32;
+        let desc = FrameDesc {
+            camera,
+            env: self.env,
+            scene: &world.gpu,
+            octree: Some(&world.map.static_octree),
+            draws: world.draws(),
+            objects: world.objects(),
+            lights: world.lights(),
+            hud: Some(&self.layer),
+            debug_view: None,
+            features: self.features,
+        };
+        self.env.frame = self.env.frame.wrapping_add(1);
+        report.stats = renderer.render(&desc)?;
+        report.in_game = true;
+        report.eye = Some(eye);
+        Ok(report)
+    }
+
+    fn debug_stats(&mut self, renderer: &Renderer) -> DebugStats {
+        let now = self.now();
+        let mean = if self.frame_times.is_empty() {
+            0.0
+        } else {
+            self.frame_times.iter().sum::<f64>() / self.frame_times.len() as f64
+        };
+        let (rtt, interp, loss, frames, tick) = self.net.with_session(|s| {
+            let st = s.stats();
+            let loss = st.assembler.abandoned as f64
+                / (st.assembler.frames + st.assembler.abandoned).max(1) as f64;
+            (
+                s.clock().rtt(),
+                s.interpolation_delay(),
+                loss,
+                st.assembler.frames,
+                s.clock().server_tick(now),
+            )
+        });
+        let (at, count, rate) = self.snapshot_meter;
+        if now >= at + Duration::from_secs(1) {
+            let r = (frames.saturating_sub(count)) as f64 / (now - at).as_secs_f64();
+            self.snapshot_meter = (now, frames, r);
+        }
+        DebugStats {
+            fps: if mean > 0.0 { 1.0 / mean } else { 0.0 },
+            frame_ms: mean * 1e3,
+            gpu_passes: renderer.pass_times(),
+            ping_ms: rtt.map(|r| r.as_secs_f64() * 1e3),
+            loss_percent: loss * 100.0,
+            snapshots_per_s: if rate > 0.0 {
+                rate
+            } else {
+                self.snapshot_meter.2
+            },
+            interp_ms: interp.as_secs_f64() * 1e3,
+            entities: self.view.len(),
+            stale: self.view.iter().filter(|e| e.stale).count(),
+            particles: self.world.as_ref().map_or(0, |w| w.effect_counts().0),
+            adapter: format!(
+                "{} ({:?})",
+                renderer.gpu.info.name, renderer.gpu.info.backend
+            ),
+            server_tick: tick,
+        }
+    }
+
+    /// Leaves the game (the server logs `ClientQuit`) and waits up to a second for the goodbye.
+    pub fn close(&mut self) {
+        let net = &mut self.net;
+        self.runtime.block_on(net.close());
+    }
+}
+
+/// A disconnect reason as a sentence for the player.
+pub fn describe_reason(reason: &DisconnectReason) -> String {
+    match reason {
+        DisconnectReason::ClientQuit => "you left the game".into(),
+        other => other.to_string(),
+    }
+}

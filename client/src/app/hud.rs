@@ -1,0 +1,478 @@
+//! What the player reads on screen, as [`HudLayer`] shapes and text: one screen per connection
+//! state (connecting with its progress, loading the map, disconnected with the server's reason,
+//! reconnecting with a countdown), and in game the crosshair, health, ammunition, match state
+//! and the message feed (kills, the match's end, operator notices), plus the F3 debug overlay
+//! (frame rate and time, GPU time per pass, ping, loss, snapshot rate, interpolation delay,
+//! entity count). Pure layout from plain data; tested without a GPU.
+
+use std::time::Duration;
+
+use crate::render::HudLayer;
+
+const WHITE: [f32; 4] = [1.0, 1.0, 1.0, 1.0];
+const DIM: [f32; 4] = [0.75, 0.78, 0.82, 1.0];
+const PANEL: [f32; 4] = [0.0, 0.0, 0.0, 0.55];
+const ACCENT: [f32; 4] = [0.35, 0.75, 1.0, 1.0];
+const WARN: [f32; 4] = [1.0, 0.45, 0.3, 1.0];
+const GOOD: [f32; 4] = [0.45, 0.95, 0.5, 1.0];
+
+/// The screen to show.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Screen {
+    /// Handshaking with the server; `stage` of [`CONNECT_STAGES`] reached.
+    Connecting {
+        server: String,
+        attempt: u32,
+        stage: usize,
+        elapsed: Duration,
+    },
+    /// Joined; the map is loading or the first snapshot has not arrived.
+    Loading {
+        map: String,
+        stage: usize,
+    },
+    InGame,
+    /// The connection dropped and the client will try again in `remaining`.
+    Reconnecting {
+        attempt: u32,
+        remaining: Duration,
+        last: String,
+    },
+    /// The session is over.
+    Disconnected {
+        reason: String,
+    },
+}
+
+/// The steps of joining, in order.
+pub const CONNECT_STAGES: [&str; 4] = [
+    "QUIC handshake",
+    "joining the game",
+    "loading the map",
+    "waiting for the first snapshot",
+];
+
+/// The in-game state the HUD shows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HudState {
+    pub health: Option<(f32, f32)>,
+    pub ammo: Option<(u32, u32)>,
+    pub alive: bool,
+    /// "first to N frags — you 3, leader 5", or the winner.
+    pub match_line: Option<String>,
+    /// Recent messages with the time (seconds) they arrived.
+    pub messages: Vec<(f64, String)>,
+    /// A one-line warning shown until dismissed (e.g. an invalid settings file).
+    pub warning: Option<String>,
+    /// Whether the mouse is captured (else a hint to click).
+    pub mouse_captured: bool,
+}
+
+/// How long a message stays on screen.
+pub const MESSAGE_SECONDS: f64 = 6.0;
+/// Most messages kept.
+const MAX_MESSAGES: usize = 6;
+
+impl HudState {
+    /// Adds a message at `now` (seconds), dropping the oldest beyond the limit.
+    pub fn push_message(&mut self, now: f64, text: String) {
+        self.messages.push((now, text));
+        if self.messages.len() > MAX_MESSAGES {
+            self.messages.remove(0);
+        }
+    }
+
+    /// Forgets messages older than [`MESSAGE_SECONDS`].
+    pub fn expire(&mut self, now: f64) {
+        self.messages.retain(|(t, _)| now - t < MESSAGE_SECONDS);
+    }
+}
+
+/// The numbers of the debug overlay.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DebugStats {
+    pub fps: f64,
+    pub frame_ms: f64,
+    pub gpu_passes: Vec<(&'static str, f64)>,
+    pub ping_ms: Option<f64>,
+    pub loss_percent: f64,
+    pub snapshots_per_s: f64,
+    pub interp_ms: f64,
+    pub entities: usize,
+    pub stale: usize,
+    pub particles: usize,
+    pub adapter: String,
+    pub server_tick: Option<f64>,
+}
+
+fn centred(layer: &mut HudLayer, w: f32, y: f32, scale: f32, color: [f32; 4], text: &str) {
+    let tw = HudLayer::text_width(text, scale);
+    layer.text(((w - tw) * 0.5).max(4.0), y, scale, color, text);
+}
+
+fn scale_for(width: f32) -> f32 {
+    (width / 640.0).clamp(1.0, 4.0).floor()
+}
+
+/// Lays out a connection-state screen over a dark background.
+pub fn screen(layer: &mut HudLayer, size: (u32, u32), s: &Screen) {
+    let (w, h) = (size.0 as f32, size.1 as f32);
+    let k = scale_for(w);
+    let big = 2.0 * k;
+    let mut y = h * 0.38;
+    match s {
+        Screen::Connecting {
+            server,
+            attempt,
+            stage,
+            elapsed,
+        } => {
+            centred(layer, w, y, big, WHITE, &format!("Connecting to {server}"));
+            y += 30.0 * k;
+            progress(layer, w, y, k, *stage);
+            y += 24.0 * k;
+            let detail = if *attempt > 1 {
+                format!(
+                    "{} (attempt {attempt}, {:.1} s)",
+                    CONNECT_STAGES[(*stage).min(3)],
+                    elapsed.as_secs_f64()
+                )
+            } else {
+                format!(
+                    "{} ({:.1} s)",
+                    CONNECT_STAGES[(*stage).min(3)],
+                    elapsed.as_secs_f64()
+                )
+            };
+            centred(layer, w, y, k, DIM, &detail);
+        }
+        Screen::Loading { map, stage } => {
+            centred(layer, w, y, big, WHITE, &format!("Loading {map}"));
+            y += 30.0 * k;
+            progress(layer, w, y, k, *stage);
+            y += 24.0 * k;
+            centred(layer, w, y, k, DIM, CONNECT_STAGES[(*stage).min(3)]);
+        }
+        Screen::Reconnecting {
+            attempt,
+            remaining,
+            last,
+        } => {
+            centred(layer, w, y, big, WARN, "Connection lost");
+            y += 30.0 * k;
+            centred(layer, w, y, k, DIM, last);
+            y += 18.0 * k;
+            centred(
+                layer,
+                w,
+                y,
+                k,
+                WHITE,
+                &format!(
+                    "Reconnecting in {:.1} s (attempt {attempt})",
+                    remaining.as_secs_f64()
+                ),
+            );
+        }
+        Screen::Disconnected { reason } => {
+            centred(layer, w, y, big, WARN, "Disconnected");
+            y += 30.0 * k;
+            for line in wrap(reason, ((w / (6.0 * k)) as usize).clamp(20, 120)) {
+                centred(layer, w, y, k, WHITE, &line);
+                y += 14.0 * k;
+            }
+            y += 10.0 * k;
+            centred(layer, w, y, k, DIM, "Close the window to quit");
+        }
+        Screen::InGame => {}
+    }
+}
+
+fn progress(layer: &mut HudLayer, w: f32, y: f32, k: f32, stage: usize) {
+    let bw = (w * 0.4).max(120.0);
+    let x = (w - bw) * 0.5;
+    let done = (stage.min(CONNECT_STAGES.len()) as f32) / CONNECT_STAGES.len() as f32;
+    layer.rect(x, y, bw, 8.0 * k, PANEL);
+    layer.rect(x, y, bw * done.max(0.02), 8.0 * k, ACCENT);
+    layer.rect_outline(x, y, bw, 8.0 * k, 1.0, DIM);
+}
+
+/// Splits `text` into lines of at most `width` characters at spaces.
+pub fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split_whitespace() {
+        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// Lays out the in-game HUD and, when `debug` is given, the debug overlay.
+pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Option<&DebugStats>) {
+    let (w, h) = (size.0 as f32, size.1 as f32);
+    let k = scale_for(w);
+    // Crosshair.
+    let (cx, cy) = ((w * 0.5).floor(), (h * 0.5).floor());
+    let (gap, len, t) = (3.0 * k, 7.0 * k, k.max(1.0));
+    for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+        layer.line(
+            [cx + dx * gap, cy + dy * gap],
+            [cx + dx * (gap + len), cy + dy * (gap + len)],
+            t,
+            WHITE,
+        );
+    }
+    // Health and ammunition, bottom left and bottom right.
+    let bottom = h - 28.0 * k;
+    if let Some((health, max)) = hud.health {
+        let frac = if max > 0.0 {
+            (health / max).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let colour = if frac > 0.3 { GOOD } else { WARN };
+        layer.rect(10.0 * k, bottom - 4.0 * k, 150.0 * k, 24.0 * k, PANEL);
+        layer.rect(
+            14.0 * k,
+            bottom + 10.0 * k,
+            (142.0 * k * frac).max(0.0),
+            5.0 * k,
+            colour,
+        );
+        layer.text(
+            14.0 * k,
+            bottom - 1.0 * k,
+            k,
+            colour,
+            &format!("HEALTH {:.0}", health.max(0.0)),
+        );
+    }
+    if let Some((ammo, max)) = hud.ammo {
+        let text = format!("AMMO {ammo}/{max}");
+        let tw = HudLayer::text_width(&text, 1.5 * k);
+        layer.rect(
+            w - tw - 20.0 * k,
+            bottom - 4.0 * k,
+            tw + 10.0 * k,
+            24.0 * k,
+            PANEL,
+        );
+        let colour = if ammo == 0 { WARN } else { WHITE };
+        layer.text(w - tw - 15.0 * k, bottom + 1.0 * k, 1.5 * k, colour, &text);
+    }
+    if !hud.alive && hud.health.is_some() {
+        centred(layer, w, h * 0.3, 2.0 * k, WARN, "You are dead");
+        centred(layer, w, h * 0.3 + 24.0 * k, k, WHITE, "Press respawn (R)");
+    }
+    // Match state, top centre.
+    if let Some(line) = &hud.match_line {
+        let tw = HudLayer::text_width(line, k);
+        layer.rect(
+            (w - tw) * 0.5 - 6.0 * k,
+            6.0 * k,
+            tw + 12.0 * k,
+            16.0 * k,
+            PANEL,
+        );
+        centred(layer, w, 10.0 * k, k, WHITE, line);
+    }
+    // Messages, top right, newest last.
+    let mut y = 30.0 * k;
+    for (_, text) in &hud.messages {
+        let tw = HudLayer::text_width(text, k);
+        layer.rect(
+            w - tw - 16.0 * k,
+            y - 3.0 * k,
+            tw + 10.0 * k,
+            14.0 * k,
+            PANEL,
+        );
+        layer.text(w - tw - 11.0 * k, y, k, WHITE, text);
+        y += 16.0 * k;
+    }
+    if let Some(warning) = &hud.warning {
+        let line = wrap(warning, ((w / (6.0 * k)) as usize).clamp(20, 160));
+        let mut y = h - 70.0 * k - 14.0 * k * line.len() as f32;
+        for l in line {
+            centred(layer, w, y, k, WARN, &l);
+            y += 14.0 * k;
+        }
+    }
+    if !hud.mouse_captured {
+        centred(
+            layer,
+            w,
+            h * 0.62,
+            k,
+            DIM,
+            "Click to capture the mouse (Esc releases it)",
+        );
+    }
+    if let Some(d) = debug {
+        overlay(layer, k, d);
+    }
+}
+
+/// The debug overlay's lines.
+pub fn overlay_lines(d: &DebugStats) -> Vec<String> {
+    let mut lines = vec![
+        format!("{:.0} fps  {:.1} ms/frame", d.fps, d.frame_ms),
+        format!(
+            "ping {}  loss {:.1}%",
+            d.ping_ms.map_or("-".into(), |p| format!("{p:.1} ms")),
+            d.loss_percent
+        ),
+        format!(
+            "snapshots {:.0}/s  interp {:.0} ms",
+            d.snapshots_per_s, d.interp_ms
+        ),
+        format!(
+            "entities {} ({} stale)  particles {}",
+            d.entities, d.stale, d.particles
+        ),
+        format!(
+            "server tick {}",
+            d.server_tick.map_or("-".into(), |t| format!("{t:.0}"))
+        ),
+    ];
+    if d.gpu_passes.is_empty() {
+        lines.push("gpu: no timestamps on this adapter".into());
+    } else {
+        let total: f64 = d.gpu_passes.iter().map(|(_, ms)| ms).sum();
+        lines.push(format!("gpu {total:.2} ms"));
+        for (name, ms) in &d.gpu_passes {
+            lines.push(format!("  {name:<14} {ms:6.2} ms"));
+        }
+    }
+    if !d.adapter.is_empty() {
+        lines.push(d.adapter.clone());
+    }
+    lines
+}
+
+fn overlay(layer: &mut HudLayer, k: f32, d: &DebugStats) {
+    let lines = overlay_lines(d);
+    let width = lines
+        .iter()
+        .map(|l| HudLayer::text_width(l, k))
+        .fold(0.0, f32::max);
+    layer.rect(
+        6.0 * k,
+        6.0 * k,
+        width + 12.0 * k,
+        (lines.len() as f32 * 12.0 + 8.0) * k,
+        PANEL,
+    );
+    let mut y = 10.0 * k;
+    for l in &lines {
+        layer.text(12.0 * k, y, k, ACCENT, l);
+        y += 12.0 * k;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_screen_draws_something_and_in_game_draws_no_screen() {
+        let screens = [
+            Screen::Connecting {
+                server: "127.0.0.1:4433".into(),
+                attempt: 2,
+                stage: 0,
+                elapsed: Duration::from_millis(1500),
+            },
+            Screen::Loading {
+                map: "arena.glb".into(),
+                stage: 2,
+            },
+            Screen::Reconnecting {
+                attempt: 3,
+                remaining: Duration::from_millis(700),
+                last: "timed out".into(),
+            },
+            Screen::Disconnected {
+                reason: "kicked by the operator: spamming".into(),
+            },
+        ];
+        for s in &screens {
+            let mut l = HudLayer::new();
+            screen(&mut l, (640, 360), s);
+            assert!(l.quads().len() > 10, "{s:?}");
+        }
+        let mut l = HudLayer::new();
+        screen(&mut l, (640, 360), &Screen::InGame);
+        assert!(l.is_empty());
+    }
+
+    #[test]
+    fn the_progress_bar_grows_with_the_stage() {
+        let bar = |stage| {
+            let mut l = HudLayer::new();
+            screen(
+                &mut l,
+                (640, 360),
+                &Screen::Loading {
+                    map: "m".into(),
+                    stage,
+                },
+            );
+            // The accent quad is the filled part; its width is axis_x[0].
+            l.quads()
+                .iter()
+                .find(|q| q.color == ACCENT)
+                .map(|q| q.axis_x[0])
+                .unwrap()
+        };
+        assert!(bar(1) < bar(2) && bar(2) < bar(3));
+    }
+
+    #[test]
+    fn the_hud_shows_what_it_is_given() {
+        let mut hud = HudState {
+            health: Some((30.0, 100.0)),
+            ammo: Some((0, 30)),
+            alive: true,
+            mouse_captured: true,
+            ..Default::default()
+        };
+        let mut plain = HudLayer::new();
+        in_game(&mut plain, (640, 360), &hud, None);
+        hud.push_message(1.0, "bot 2 fragged player".into());
+        hud.match_line = Some("first to 10 frags".into());
+        let mut more = HudLayer::new();
+        in_game(&mut more, (640, 360), &hud, None);
+        assert!(more.quads().len() > plain.quads().len() + 20);
+        // Low health and an empty magazine are drawn in the warning colour.
+        assert!(plain.quads().iter().any(|q| q.color == WARN));
+        hud.expire(1.0 + MESSAGE_SECONDS);
+        assert!(hud.messages.is_empty());
+        let mut with_debug = HudLayer::new();
+        let stats = DebugStats {
+            gpu_passes: vec![("gbuffer", 1.5), ("light", 2.0)],
+            ..Default::default()
+        };
+        in_game(&mut with_debug, (640, 360), &hud, Some(&stats));
+        assert!(with_debug.quads().len() > plain.quads().len());
+        let lines = overlay_lines(&stats);
+        assert!(lines.iter().any(|l| l.contains("gpu 3.50 ms")), "{lines:?}");
+    }
+
+    #[test]
+    fn wrapping_keeps_words_whole() {
+        assert_eq!(
+            wrap("server shutting down in 5 s: maintenance", 16),
+            vec!["server shutting", "down in 5 s:", "maintenance"]
+        );
+    }
+}

@@ -1,0 +1,481 @@
+//! The game world as the renderer draws it: the map the server names plus the built-in models
+//! in one [`GpuScene`], and, per frame, the draw list, object transforms and lights made from
+//! the interpolated entities, plus the transient effects the game's events cause (a muzzle
+//! flash light and sparks when someone fires, sparks and a flash where a shot hits, a bigger
+//! burst where a rocket explodes; projectiles carry a light of their own).
+//!
+//! Which map to load is decided by [`resolve_map`]: the embedded default when the server's
+//! digest is the default map's, else a local file whose SHA-256 must match the server's.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use engine_protocol::EntityId;
+use engine_protocol::messages::{GameEvent, ModelKind};
+use glam::{Mat4, Quat, Vec3};
+
+use crate::net::InterpolatedEntity;
+use crate::render::{DrawCmd, GpuScene, ObjectTransform, Renderer};
+use crate::scene::particles::{ParticleDesc, ParticleInstance, ParticleSystem};
+use crate::scene::{BuiltinModel, Light, LightKind, RenderScene, SceneError};
+
+/// Height of the eyes above the player's ellipsoid centre (the server's `EYE_HEIGHT`).
+pub const EYE_HEIGHT: f32 = 0.7;
+/// Player ellipsoid half-height: the model's feet are this far below the entity position.
+pub const PLAYER_HALF_HEIGHT: f32 = 0.9;
+/// Most particles alive at once.
+const MAX_PARTICLES: usize = 4096;
+/// Most transient lights (flashes) alive at once; older ones go first.
+const MAX_FLASHES: usize = 32;
+
+/// Why the client cannot show the server's map.
+#[derive(Debug, thiserror::Error)]
+pub enum MapLoadError {
+    #[error(
+        "the server runs map '{name}' (sha256 {digest}), which this client does not have: pass \
+         --map <file> with a copy of it"
+    )]
+    Missing { name: String, digest: String },
+    #[error(
+        "the server's map '{name}' has sha256 {server}, but the local file {path} has sha256 \
+         {local}: they are different maps; get the server's version"
+    )]
+    Mismatch {
+        name: String,
+        server: String,
+        local: String,
+        path: PathBuf,
+    },
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+}
+
+/// Loads the map the server announced: the embedded default when the digest is its digest,
+/// else `local` (or `maps/<name>` in the working directory) if its digest matches.
+pub fn resolve_map(
+    name: &str,
+    digest: &str,
+    local: Option<&Path>,
+) -> Result<RenderScene, MapLoadError> {
+    let default = engine_content::default_map_ref();
+    if digest.eq_ignore_ascii_case(&default.digest_hex()) && local.is_none() {
+        return Ok(crate::scene::default_map_scene()?);
+    }
+    let candidate = match local {
+        Some(p) => p.to_path_buf(),
+        None => {
+            let file = Path::new(name).file_name().map(PathBuf::from);
+            match file
+                .map(|f| Path::new("maps").join(f))
+                .filter(|p| p.is_file())
+            {
+                Some(p) => p,
+                None if digest.eq_ignore_ascii_case(&default.digest_hex()) => {
+                    return Ok(crate::scene::default_map_scene()?);
+                }
+                None => {
+                    return Err(MapLoadError::Missing {
+                        name: name.into(),
+                        digest: digest.into(),
+                    });
+                }
+            }
+        }
+    };
+    let scene = crate::scene::load_scene_file(&candidate)?;
+    let local = hex(&scene.digest);
+    if !local.eq_ignore_ascii_case(digest) {
+        return Err(MapLoadError::Mismatch {
+            name: name.into(),
+            server: digest.into(),
+            local,
+            path: candidate,
+        });
+    }
+    Ok(scene)
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Where one model's triangles are in the GPU scene.
+#[derive(Debug, Clone, PartialEq)]
+struct ModelDraw {
+    mesh: u32,
+    /// (material, first index, index count) per submesh.
+    parts: Vec<(u32, u32, u32)>,
+    /// Applied before the entity's own transform (e.g. feet to the ellipsoid's bottom).
+    local: Mat4,
+}
+
+/// A flash of light that fades out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Flash {
+    position: Vec3,
+    color: [f32; 3],
+    intensity: f32,
+    range: f32,
+    born: f32,
+    life: f32,
+}
+
+/// The map and models on the GPU, and the effects of the game's events.
+#[derive(Debug)]
+pub struct WorldView {
+    pub map: RenderScene,
+    pub gpu: GpuScene,
+    models: BTreeMap<&'static str, ModelDraw>,
+    /// The map's own entity meshes (the elevator), by node name: drawn where the server's
+    /// entity of that name is.
+    map_entities: BTreeMap<String, ModelDraw>,
+    particles: ParticleSystem,
+    flashes: Vec<Flash>,
+    time: f32,
+    // Per-frame scratch.
+    draws: Vec<DrawCmd>,
+    objects: Vec<ObjectTransform>,
+    lights: Vec<Light>,
+    previous: BTreeMap<EntityId, Mat4>,
+    instances: Vec<ParticleInstance>,
+}
+
+fn model_key(model: ModelKind) -> &'static str {
+    match model {
+        ModelKind::Player | ModelKind::Soldier => "player",
+        ModelKind::Projectile => "projectile",
+        ModelKind::ElevatorPlatform => "elevator_platform",
+    }
+}
+
+impl WorldView {
+    /// Uploads `map` and the built-in models.
+    pub fn new(renderer: &Renderer, map: RenderScene) -> Result<Self, SceneError> {
+        let device = &renderer.gpu.device;
+        let mut meshes = vec![crate::render::gpu_scene::upload_mesh(
+            device,
+            &map.source,
+            &map.static_mesh.vertices,
+            map.static_octree.indices(),
+        )];
+        let mut materials = map.materials.clone();
+        let mut textures = map.textures.clone();
+        let mut map_entities = BTreeMap::new();
+        for e in &map.entities {
+            let mesh = meshes.len() as u32;
+            meshes.push(crate::render::gpu_scene::upload_mesh(
+                device,
+                &e.name,
+                &e.mesh.vertices,
+                &e.mesh.indices,
+            ));
+            let (_, rotation, _) = e.transform.to_scale_rotation_translation();
+            let scale = e.transform.to_scale_rotation_translation().0;
+            map_entities.insert(
+                e.name.clone(),
+                ModelDraw {
+                    mesh,
+                    parts: e
+                        .mesh
+                        .submeshes
+                        .iter()
+                        .map(|s| (s.material, s.indices.start, s.indices.end - s.indices.start))
+                        .collect(),
+                    local: Mat4::from_scale_rotation_translation(scale, rotation, Vec3::ZERO),
+                },
+            );
+        }
+        let mut models = BTreeMap::new();
+        for (key, builtin, local) in [
+            (
+                "player",
+                BuiltinModel::Player,
+                Mat4::from_translation(Vec3::new(0.0, -PLAYER_HALF_HEIGHT, 0.0)),
+            ),
+            ("projectile", BuiltinModel::Projectile, Mat4::IDENTITY),
+            (
+                "elevator_platform",
+                BuiltinModel::ElevatorPlatform,
+                Mat4::IDENTITY,
+            ),
+        ] {
+            let scene = builtin.load()?;
+            let material_base = materials.len() as u32;
+            let texture_base = textures.len();
+            for m in &scene.materials {
+                let mut m = m.clone();
+                for t in [
+                    &mut m.diffuse_texture,
+                    &mut m.normal_texture,
+                    &mut m.detail_texture,
+                    &mut m.emissive_texture,
+                ] {
+                    *t = t.map(|i| i + texture_base);
+                }
+                materials.push(m);
+            }
+            textures.extend(scene.textures.iter().cloned());
+            let mesh = meshes.len() as u32;
+            meshes.push(crate::render::gpu_scene::upload_mesh(
+                device,
+                builtin.file_name(),
+                &scene.static_mesh.vertices,
+                &scene.static_mesh.indices,
+            ));
+            models.insert(
+                key,
+                ModelDraw {
+                    mesh,
+                    parts: scene
+                        .static_mesh
+                        .submeshes
+                        .iter()
+                        .map(|s| {
+                            (
+                                material_base + s.material,
+                                s.indices.start,
+                                s.indices.end - s.indices.start,
+                            )
+                        })
+                        .collect(),
+                    local,
+                },
+            );
+        }
+        let gpu = crate::render::gpu_scene::upload_scene(
+            device,
+            &renderer.gpu.queue,
+            &renderer.gbuffer.material_layout,
+            meshes,
+            &textures,
+            &materials,
+        );
+        Ok(Self {
+            map,
+            gpu,
+            models,
+            map_entities,
+            particles: ParticleSystem::new(MAX_PARTICLES, 0x5eed),
+            flashes: Vec::new(),
+            time: 0.0,
+            draws: Vec::new(),
+            objects: Vec::new(),
+            lights: Vec::new(),
+            previous: BTreeMap::new(),
+            instances: Vec::new(),
+        })
+    }
+
+    /// The map's digest, hex.
+    pub fn digest_hex(&self) -> String {
+        hex(&self.map.digest)
+    }
+
+    fn flash(&mut self, position: Vec3, color: [f32; 3], intensity: f32, range: f32, life: f32) {
+        if !position.is_finite() {
+            return;
+        }
+        if self.flashes.len() >= MAX_FLASHES {
+            self.flashes.remove(0);
+        }
+        self.flashes.push(Flash {
+            position,
+            color,
+            intensity,
+            range,
+            born: self.time,
+            life,
+        });
+    }
+
+    /// Reacts to one of the game's events; `entity` finds an entity's current state.
+    pub fn on_event(
+        &mut self,
+        event: &GameEvent,
+        entity: impl Fn(EntityId) -> Option<InterpolatedEntity>,
+    ) {
+        match event {
+            GameEvent::Fired { shooter, .. } => {
+                if let Some(e) = entity(*shooter) {
+                    let forward = e.rotation * Vec3::Z;
+                    let muzzle = e.position + Vec3::Y * (EYE_HEIGHT - 0.15) + forward * 0.6;
+                    self.flash(muzzle, [1.0, 0.75, 0.4], 6.0, 6.0, 0.08);
+                    self.particles
+                        .burst(&ParticleDesc::MUZZLE_SPARK, muzzle, forward, 10);
+                }
+            }
+            GameEvent::Hit {
+                point: Some(p),
+                shooter,
+                ..
+            } => {
+                let point = Vec3::from(*p);
+                let back = entity(*shooter)
+                    .map(|s| (s.position - point).normalize_or_zero())
+                    .filter(|d| *d != Vec3::ZERO)
+                    .unwrap_or(Vec3::Y);
+                self.flash(point + back * 0.1, [1.0, 0.6, 0.3], 2.0, 3.0, 0.1);
+                self.particles.burst(&ParticleDesc::IMPACT, point, back, 16);
+            }
+            GameEvent::Exploded { point, .. } => {
+                let point = Vec3::from(*point);
+                self.flash(point, [1.0, 0.55, 0.2], 30.0, 12.0, 0.35);
+                self.particles
+                    .burst(&ParticleDesc::IMPACT, point, Vec3::Y, 60);
+                self.particles
+                    .burst(&ParticleDesc::SMOKE, point, Vec3::Y, 20);
+            }
+            _ => {}
+        }
+    }
+
+    /// Advances the effects by `dt` seconds.
+    pub fn advance(&mut self, dt: f32) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        self.time += dt.min(0.25);
+        self.particles.update(dt.min(0.25));
+        let now = self.time;
+        self.flashes.retain(|f| now - f.born < f.life);
+    }
+
+    /// Live particles and flash lights (for the debug overlay).
+    pub fn effect_counts(&self) -> (usize, usize) {
+        (self.particles.particles().len(), self.flashes.len())
+    }
+
+    /// Builds this frame's draws, objects and lights from `entities`; `hide` (the local
+    /// player's own body in first person) is not drawn. Read them back with
+    /// [`WorldView::draws`], [`WorldView::objects`] and [`WorldView::lights`].
+    pub fn build(
+        &mut self,
+        entities: &[InterpolatedEntity],
+        names: &BTreeMap<EntityId, String>,
+        hide: Option<EntityId>,
+        eye: Vec3,
+    ) {
+        self.draws.clear();
+        self.objects.clear();
+        self.objects.push(ObjectTransform::IDENTITY);
+        self.lights.clear();
+        self.lights.extend(self.map.lights.iter().cloned());
+        let mut next = BTreeMap::new();
+        for e in entities {
+            if Some(e.id) == hide || !e.position.is_finite() {
+                continue;
+            }
+            let draw = names
+                .get(&e.id)
+                .and_then(|n| self.map_entities.get(n))
+                .filter(|_| e.model == ModelKind::ElevatorPlatform)
+                .or_else(|| self.models.get(model_key(e.model)));
+            let Some(draw) = draw else { continue };
+            let rotation = if e.rotation.is_finite() {
+                e.rotation.normalize()
+            } else {
+                Quat::IDENTITY
+            };
+            let model = Mat4::from_rotation_translation(rotation, e.position) * draw.local;
+            let prev = self.previous.get(&e.id).copied().unwrap_or(model);
+            next.insert(e.id, model);
+            let object = self.objects.len() as u32;
+            self.objects.push(ObjectTransform::new(model, prev));
+            for &(material, first_index, index_count) in &draw.parts {
+                self.draws.push(DrawCmd {
+                    mesh: draw.mesh,
+                    material,
+                    first_index,
+                    index_count,
+                    object,
+                });
+            }
+            if e.model == ModelKind::Projectile {
+                self.lights.push(point_light(
+                    "projectile",
+                    e.position,
+                    [1.0, 0.5, 0.2],
+                    4.0,
+                    5.0,
+                ));
+            }
+        }
+        self.previous = next;
+        for f in &self.flashes {
+            let fade = 1.0 - ((self.time - f.born) / f.life).clamp(0.0, 1.0);
+            self.lights.push(point_light(
+                "flash",
+                f.position,
+                f.color,
+                f.intensity * fade,
+                f.range,
+            ));
+        }
+        self.instances.clear();
+        self.particles.instances(eye, &mut self.instances);
+    }
+
+    /// The draws of the last [`WorldView::build`] (static world draws come from the octree).
+    pub fn draws(&self) -> &[DrawCmd] {
+        &self.draws
+    }
+
+    /// Object transforms of the last build; 0 is the static world.
+    pub fn objects(&self) -> &[ObjectTransform] {
+        &self.objects
+    }
+
+    /// The map's lights plus the entities' and effects' lights of the last build.
+    pub fn lights(&self) -> &[Light] {
+        &self.lights
+    }
+
+    /// The particle instances of the last [`WorldView::build`].
+    pub fn particle_instances(&self) -> &[ParticleInstance] {
+        &self.instances
+    }
+}
+
+fn point_light(name: &str, position: Vec3, color: [f32; 3], intensity: f32, range: f32) -> Light {
+    Light {
+        name: name.into(),
+        kind: LightKind::Point,
+        color,
+        intensity,
+        range: Some(range),
+        position: position.to_array(),
+        direction: [0.0, -1.0, 0.0],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_map_resolves_by_digest_and_a_wrong_file_is_a_mismatch() {
+        let digest = engine_content::default_map_ref().digest_hex();
+        let scene = resolve_map("arena.glb", &digest, None).unwrap();
+        assert_eq!(hex(&scene.digest), digest);
+        match resolve_map("other.glb", &"ab".repeat(32), None) {
+            Err(MapLoadError::Missing { name, .. }) => assert_eq!(name, "other.glb"),
+            other => panic!("{other:?}"),
+        }
+        // A local copy of the default map claimed to be a different map.
+        let dir = std::env::temp_dir().join(format!("resolve-map-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("arena.glb");
+        std::fs::write(&file, engine_content::DEFAULT_MAP_GLB).unwrap();
+        let wanted = "cd".repeat(32);
+        match resolve_map("arena.glb", &wanted, Some(&file)) {
+            Err(e @ MapLoadError::Mismatch { .. }) => {
+                let m = e.to_string();
+                assert!(m.contains(&wanted) && m.contains(&digest), "{m}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // The same file with the right digest loads.
+        assert!(resolve_map("arena.glb", &digest, Some(&file)).is_ok());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

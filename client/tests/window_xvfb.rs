@@ -1,0 +1,360 @@
+//! The real `client` binary in a real window: an Xvfb display (lavapipe renders), a real server
+//! on loopback, and synthetic X input from `xdotool` going through winit exactly as a player's
+//! keyboard and mouse would. Asserts that the server saw the player join, move (W held) and fire
+//! (mouse clicks after a click captured the mouse), that F12 wrote a screenshot matching the
+//! golden of the spawn view, that the renderer followed a window resize, and that closing the
+//! window left the game cleanly (the server records `ClientQuit`). `scripts/test.sh` installs
+//! Xvfb and xdotool; without them this test fails with the command to install them.
+#![allow(
+    clippy::disallowed_methods,
+    reason = "a process test waits on real time for a real window and server"
+)]
+
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::{Duration, Instant};
+
+use engine_protocol::messages::{DisconnectReason, PlayerStatus};
+use engine_server::net::host::HostConfig;
+use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
+use engine_server::net::tls::CertSource;
+use engine_server::sim::world::ClientId;
+use engine_server::sim::world::WorldConfig;
+
+const CLIENT: &str = env!("CARGO_BIN_EXE_client");
+const W: u32 = 480;
+const H: u32 = 270;
+
+fn need(tool: &str) {
+    let found = Command::new("sh")
+        .args(["-c", &format!("command -v {tool}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        found,
+        "{tool} is missing: run ./scripts/test.sh (it installs xvfb and xdotool) or \
+         `apt-get install -y xvfb xdotool`"
+    );
+}
+
+struct Display {
+    child: Child,
+    name: String,
+}
+
+impl Drop for Display {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn xvfb() -> Display {
+    need("Xvfb");
+    need("xdotool");
+    for n in 0..20 {
+        let number = 90 + (std::process::id() % 50) + n * 7;
+        if Path::new(&format!("/tmp/.X11-unix/X{number}")).exists() {
+            continue;
+        }
+        let mut child = Command::new("Xvfb")
+            .arg(format!(":{number}"))
+            .args(["-screen", "0", "800x600x24", "-nolisten", "tcp"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb starts");
+        let socket = format!("/tmp/.X11-unix/X{number}");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline && !Path::new(&socket).exists() {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        if Path::new(&socket).exists() {
+            return Display {
+                child,
+                name: format!(":{number}"),
+            };
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    panic!("no free X display number for Xvfb");
+}
+
+fn xdotool(display: &Display, args: &[&str]) -> String {
+    let out = Command::new("xdotool")
+        .args(args)
+        .env("DISPLAY", &display.name)
+        .output()
+        .expect("xdotool runs");
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+fn lines(r: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for l in BufReader::new(r).lines().map_while(Result::ok) {
+            if tx.send(l).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("engine-window-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn server(dir: &Path) -> RunningServer {
+    let map = engine_content::default_map();
+    // No soldiers: nobody else moves or shoots, so the spawn view is the same every run.
+    let world = WorldConfig {
+        soldiers: false,
+        ..WorldConfig::default()
+    };
+    let options = ServerOptions {
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        cert: CertSource::SelfSigned {
+            state_dir: dir.to_path_buf(),
+        },
+        rendezvous: Some(dir.join("rendezvous")),
+        host: HostConfig::default(),
+        run: LoopConfig::default(),
+        io_threads: 1,
+    };
+    RunningServer::start(&map, world, options).expect("server starts")
+}
+
+/// The player's client id, position and status on the server, once it has joined.
+fn player(server: &RunningServer) -> Option<(ClientId, glam::DVec3, PlayerStatus)> {
+    let host = server.host();
+    let c = host.clients().into_iter().find(|c| c.name == "xvfb")?;
+    let (client, id) = (c.client?, c.player?);
+    let entity = host.world().scene().get(id)?;
+    let position = entity.physics.as_ref()?.position();
+    Some((client, position, host.world().player_status(id)?))
+}
+
+/// The player's heading on the server.
+fn yaw(server: &RunningServer) -> Option<f64> {
+    let host = server.host();
+    let c = host.clients().into_iter().find(|c| c.name == "xvfb")?;
+    Some(host.world().scene().get(c.player?)?.physics.as_ref()?.yaw)
+}
+
+fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn goldens_dir() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
+        .join("../tests/goldens")
+}
+
+fn flip_mean(reference: &image::RgbImage, test: &image::RgbImage) -> f32 {
+    let r = nv_flip::FlipImageRgb8::with_data(reference.width(), reference.height(), reference);
+    let t = nv_flip::FlipImageRgb8::with_data(test.width(), test.height(), test);
+    let error = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    nv_flip::FlipPool::from_image(&error).mean()
+}
+
+fn screenshots(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    v.retain(|p| p.extension().is_some_and(|e| e == "png"));
+    v.sort();
+    v
+}
+
+#[test]
+fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
+    let display = xvfb();
+    let dir = temp_dir("play");
+    let server = server(&dir.join("state"));
+    let config = dir.join("client.toml");
+    std::fs::write(
+        &config,
+        format!("[window]\nwidth = {W}\nheight = {H}\n[player]\nname = \"xvfb\"\n"),
+    )
+    .unwrap();
+    let shots = dir.join("shots");
+    let mut client = Command::new(CLIENT)
+        .arg("--connect")
+        .arg(server.addr().to_string())
+        .arg("--cert-hash")
+        .arg(server.fingerprint().to_string())
+        .arg("--config")
+        .arg(&config)
+        .arg("--screenshot-dir")
+        .arg(&shots)
+        .args(["--seconds", "120"])
+        .env("DISPLAY", &display.name)
+        .env("RUST_LOG", "engine_client=info")
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("client starts");
+    let log = lines(client.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    let mut wait_log = |needle: &str, timeout: Duration| {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match log.recv_timeout(left) {
+                Ok(l) => {
+                    let hit = l.contains(needle);
+                    seen.push(l);
+                    if hit {
+                        return;
+                    }
+                }
+                Err(_) => panic!(
+                    "no `{needle}` from the client; it said:\n{}",
+                    seen.join("\n")
+                ),
+            }
+        }
+    };
+    wait_log("in game", Duration::from_secs(60));
+    let (client_id, spawn, before) =
+        wait_for(Duration::from_secs(10), "the player on the server", || {
+            player(&server)
+        });
+    assert!(before.alive && before.ammo == before.max_ammo && before.max_ammo > 0);
+    let window = wait_for(Duration::from_secs(10), "the window", || {
+        let id = xdotool(&display, &["search", "--name", "Deferred engine"]);
+        id.lines().next().map(str::to_string)
+    });
+    xdotool(&display, &["windowfocus", &window]);
+    // Let interpolation settle on the spawn (the HUD's join message fades in 6 s anyway).
+    std::thread::sleep(Duration::from_secs(1));
+
+    // F12: the screenshot of the spawn view, through the client's own path.
+    xdotool(&display, &["key", "--window", &window, "F12"]);
+    let first = wait_for(Duration::from_secs(20), "the F12 screenshot", || {
+        screenshots(&shots).into_iter().next()
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let shot = image::open(&first).expect("a PNG").to_rgb8();
+    assert_eq!((shot.width(), shot.height()), (W, H));
+    let golden = goldens_dir().join("client_window_spawn.png");
+    if std::env::var("UPDATE_GOLDENS").is_ok_and(|v| v == "1") {
+        shot.save(&golden).unwrap();
+    } else {
+        let reference = image::open(&golden)
+            .unwrap_or_else(|e| panic!("{}: {e} (UPDATE_GOLDENS=1 creates it)", golden.display()))
+            .to_rgb8();
+        let mean = flip_mean(&reference, &shot);
+        eprintln!("F12 screenshot vs golden: FLIP mean {mean:.4}");
+        assert!(
+            mean <= 0.06,
+            "F12 screenshot differs from the golden: FLIP mean {mean:.4} (> 0.06), {}",
+            first.display()
+        );
+    }
+
+    // A click captures the mouse; W held walks. Mouse events go through XTest (winit reads
+    // the mouse through XInput2, which synthetic XSendEvent clicks do not reach); keys are sent
+    // to the window.
+    xdotool(
+        &display,
+        &[
+            "mousemove",
+            "--window",
+            &window,
+            &(W / 2).to_string(),
+            &(H / 2).to_string(),
+        ],
+    );
+    xdotool(&display, &["click", "1"]);
+    xdotool(&display, &["keydown", "--window", &window, "w"]);
+    let moved = wait_for(Duration::from_secs(15), "the player to walk", || {
+        let (_, p, _) = player(&server)?;
+        let d = (p - spawn).length();
+        (d > 1.5).then_some(d)
+    });
+    xdotool(&display, &["keyup", "--window", &window, "w"]);
+    // Mouse-look: moving the captured mouse right turns the player right (its yaw falls: the
+    // heading grows towards +X, which is screen-left in the right-handed view).
+    let yaw0 = yaw(&server).expect("the player's yaw");
+    let turned = wait_for(Duration::from_secs(15), "the player to turn", || {
+        xdotool(&display, &["mousemove_relative", "--", "40", "0"]);
+        std::thread::sleep(Duration::from_millis(100));
+        let d = engine_client::app::input::wrap_angle((yaw(&server)? - yaw0) as f32);
+        (d < -0.1).then_some(d)
+    });
+    // Clicks while captured fire.
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let fired = loop {
+        xdotool(&display, &["click", "1"]);
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some((_, _, s)) = player(&server)
+            && s.ammo < before.ammo
+        {
+            break before.ammo - s.ammo;
+        }
+        if Instant::now() > deadline {
+            xdotool(&display, &["windowclose", &window]);
+            std::thread::sleep(Duration::from_secs(3));
+            let _ = client.kill();
+            let rest: Vec<String> = log.try_iter().collect();
+            panic!(
+                "the player never fired; the client said:\n{}\n{}",
+                seen.join("\n"),
+                rest.join("\n")
+            );
+        }
+    };
+
+    // The renderer follows the window's new size: the next screenshot has it.
+    xdotool(&display, &["windowsize", &window, "400", "300"]);
+    std::thread::sleep(Duration::from_millis(800));
+    xdotool(&display, &["key", "--window", &window, "F12"]);
+    let second = wait_for(Duration::from_secs(20), "the second screenshot", || {
+        screenshots(&shots).into_iter().nth(1)
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let resized = image::open(&second).expect("a PNG");
+    assert_eq!((resized.width(), resized.height()), (400, 300));
+
+    // Closing the window leaves the game: the server hears ClientQuit.
+    xdotool(&display, &["windowclose", &window]);
+    let status = wait_for(Duration::from_secs(20), "the client to exit", || {
+        client.try_wait().unwrap()
+    });
+    let left = wait_for(Duration::from_secs(10), "the departure", || {
+        server
+            .host()
+            .take_departures()
+            .into_iter()
+            .find(|d| d.client == client_id)
+    });
+    assert_eq!(left.reason, DisconnectReason::ClientQuit);
+    assert!(status.success(), "client exit status {status}");
+    eprintln!(
+        "window client: walked {moved:.2} m, turned {:.1} degrees, fired {fired} rounds, \
+         screenshots {} and {}",
+        turned.to_degrees(),
+        first.display(),
+        second.display()
+    );
+    server.shutdown();
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,198 @@
+//! The client's game loop against a live server over loopback QUIC, headless: it joins, loads
+//! the server's map, renders frames in game (the first-person view with the HUD), and after the
+//! server restarts on the same address it is back in game within 5 s. A map the client does not
+//! have ends the session with a message that names the map and its digest.
+#![allow(
+    clippy::disallowed_methods,
+    reason = "waits on a real server over real time"
+)]
+
+#[path = "common/loopback.rs"]
+mod loopback;
+
+use std::time::{Duration, Instant};
+
+use engine_client::app::game::GameOptions;
+use engine_client::app::headless_live::HeadlessGame;
+use engine_client::app::hud::Screen;
+use engine_client::app::input::Action;
+use engine_server::net::host::HostConfig;
+use loopback::{start, start_on, state_dir};
+
+fn options(server: &engine_server::net::run::RunningServer, name: &str) -> GameOptions {
+    GameOptions {
+        server: server.addr(),
+        fingerprint: Some(server.fingerprint()),
+        name: name.into(),
+        map: None,
+        reconnect: true,
+    }
+}
+
+/// Standard deviation of the luma of an image.
+fn luma_spread(img: &image::RgbaImage) -> f64 {
+    let l: Vec<f64> = img
+        .pixels()
+        .map(|p| 0.2126 * f64::from(p[0]) + 0.7152 * f64::from(p[1]) + 0.0722 * f64::from(p[2]))
+        .collect();
+    let mean = l.iter().sum::<f64>() / l.len() as f64;
+    (l.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / l.len() as f64).sqrt()
+}
+
+#[test]
+fn headless_client_plays_renders_and_is_back_in_game_within_5_s_of_a_restart() {
+    let dir = state_dir("client-live");
+    let server = start(&dir, HostConfig::default(), false);
+    let addr = server.addr();
+    let mut g = HeadlessGame::connect(options(&server, "live"), (320, 180)).expect("client");
+    let first = g.until_in_game(Duration::from_secs(30)).expect("frames");
+    assert!(first.in_game, "not in game: {:?}", g.game.screen());
+    let mut last = first;
+    for _ in 0..5 {
+        last = g.frame().expect("frame");
+        assert!(last.in_game);
+    }
+    // The camera is at the player's eye, on the server's player.
+    let eye = last.eye.expect("an eye in game");
+    let id = g.game.player().expect("a player");
+    let on_server = server
+        .host()
+        .world()
+        .scene()
+        .get(id)
+        .and_then(|e| e.physics.as_ref().map(|p| p.position()))
+        .expect("the player on the server");
+    let d = (eye.as_dvec3() - on_server).length();
+    assert!(d < 1.0, "eye {eye} vs server player {on_server} ({d:.3} m)");
+    let image = g.renderer.read_output().expect("readback");
+    assert_eq!(image.dimensions(), (320, 180));
+    assert!(
+        luma_spread(&image) > 8.0,
+        "the frame is flat: {}",
+        luma_spread(&image)
+    );
+    // The crosshair is drawn at the centre: white pixels next to it.
+    let bright = (150..=170)
+        .flat_map(|x| (80..=100).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            let p = image.get_pixel(x, y);
+            p[0] > 230 && p[1] > 230 && p[2] > 230
+        })
+        .count();
+    assert!(
+        bright >= 6,
+        "no crosshair at the centre ({bright} white pixels)"
+    );
+
+    // The elevator (a replicated entity) is drawn with its own transform.
+    let world = g.game.world().expect("the world");
+    assert!(!world.draws().is_empty() && world.objects().len() >= 2);
+    assert!(
+        world
+            .draws()
+            .iter()
+            .all(|d| (d.object as usize) < world.objects().len())
+    );
+    let map_lights = world.map.lights.len();
+    // Firing: the server applies it, the Fired event comes back, a muzzle flash lights up and
+    // sparks fly.
+    g.game.input.action(Action::Fire, true);
+    g.game.input_changed();
+    let fired = Instant::now();
+    let (flash, sparks) = loop {
+        g.frame().expect("frame");
+        let w = g.game.world().expect("the world");
+        let (particles, flashes) = w.effect_counts();
+        if flashes > 0 && particles > 0 {
+            assert!(
+                w.lights().len() > map_lights,
+                "the flash is one of the frame's lights"
+            );
+            break (flashes, particles);
+        }
+        assert!(
+            fired.elapsed() < Duration::from_secs(5),
+            "no muzzle flash 5 s after firing"
+        );
+    };
+    g.game.input.action(Action::Fire, false);
+    g.game.input_changed();
+    eprintln!("firing: {flash} flash lights, {sparks} particles");
+
+    // The server restarts on the same address (same certificate from the state directory).
+    server.shutdown();
+    let down = Instant::now();
+    let mut left = false;
+    while down.elapsed() < Duration::from_secs(2) {
+        let r = g.frame().expect("frame");
+        if !r.in_game {
+            left = true;
+            break;
+        }
+    }
+    assert!(left, "the client did not notice the shutdown");
+    let server = start_on(&dir, addr, HostConfig::default(), false);
+    let restarted = Instant::now();
+    let back = loop {
+        let r = g.frame().expect("frame");
+        if r.in_game && g.game.net().connections() >= 2 {
+            break restarted.elapsed();
+        }
+        assert!(
+            restarted.elapsed() < Duration::from_secs(10),
+            "not back in game 10 s after the restart: {:?}",
+            g.game.screen()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(
+        back <= Duration::from_secs(5),
+        "back in game {:.2} s after the restart (goal 5 s)",
+        back.as_secs_f64()
+    );
+    eprintln!("back in game {:.2} s after the restart", back.as_secs_f64());
+    g.game.close();
+    server.shutdown();
+}
+
+#[test]
+fn a_map_the_client_does_not_have_ends_the_session_with_its_name_and_digest() {
+    let dir = state_dir("client-live-map");
+    let server = start(&dir, HostConfig::default(), false);
+    let digest = engine_content::default_map_ref().digest_hex();
+    // A local "copy" that is not the server's map.
+    let other = dir.join("arena.glb");
+    std::fs::create_dir_all(&*dir).unwrap();
+    let mut bytes = engine_content::DEFAULT_MAP_GLB.to_vec();
+    // The same map with one name changed (a space in the JSON chunk becomes '_'): still valid,
+    // a different file.
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let space = bytes[20..20 + json_len]
+        .iter()
+        .position(|&b| b == b' ')
+        .expect("a space in a name");
+    bytes[20 + space] = b'_';
+    std::fs::write(&other, &bytes).unwrap();
+    let mut o = options(&server, "wrong-map");
+    o.map = Some(other.clone());
+    let mut g = HeadlessGame::connect(o, (160, 90)).expect("client");
+    let start = Instant::now();
+    let reason = loop {
+        g.frame().expect("frame");
+        if let Screen::Disconnected { reason } = g.game.screen() {
+            break reason;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{:?}",
+            g.game.screen()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(
+        reason.contains("arena.glb") && reason.contains(&digest),
+        "{reason}"
+    );
+    assert!(reason.contains(&other.display().to_string()), "{reason}");
+    server.shutdown();
+}
