@@ -8,6 +8,8 @@ need_apt=()
 # CPU Vulkan (lavapipe) and a virtual X display for the renderer and window tests.
 [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || [ -e /usr/share/vulkan/icd.d/lvp_icd.json ] || need_apt+=(mesa-vulkan-drivers libvulkan1)
 command -v Xvfb >/dev/null 2>&1 || need_apt+=(xvfb)
+# Synthetic keyboard and mouse input for the window test (client/tests/window_xvfb.rs).
+command -v xdotool >/dev/null 2>&1 || need_apt+=(xdotool)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "installing: ${need_apt[*]}"
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
@@ -18,4 +20,40 @@ command -v cargo-nextest >/dev/null 2>&1 || cargo install --locked cargo-nextest
 echo "== fmt";    cargo fmt --all -- --check
 echo "== clippy"; cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== assets"; cargo xtask gen-assets --check
+# --- hostile-peer suite: the aioquic peer's virtual environment (issue 8; tests/peers/) ---
+ENGINE_VENV="${ENGINE_VENV:-/var/tmp/engine-venv}"
+export ENGINE_VENV
+if ! "$ENGINE_VENV/bin/python3" -c "import aioquic" >/dev/null 2>&1; then
+  echo "creating $ENGINE_VENV (aioquic for tests/peers/aioquic_peer.py)"
+  python3 -m venv "$ENGINE_VENV"
+  "$ENGINE_VENV/bin/pip" install -q aioquic==1.9.3
+fi
+# --- end hostile-peer suite ---
 echo "== tests";  cargo nextest run --workspace --locked --no-fail-fast
+
+# The CI soak (issue 7; README "Soak tests"): 32 bots for 2 minutes with 10 % churn per minute
+# over loopback QUIC must pass the default thresholds (0 panics and invariant violations, tick
+# p99 <= 50 % of the budget, max tick <= budget, memory growth <= 5 % after warm-up, per-client
+# outbound within the cap). A release build, as servers are run: the dev profile's larger
+# per-connection futures fragment the heap under churn and read as memory growth. The report
+# stays in $SOAK_DIR (a temp dir unless set) with any reproduction file.
+echo "== soak"
+SOAK_DIR="${SOAK_DIR:-$(mktemp -d)}"
+MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-server --bin server -- soak --bots 32 \
+  --duration 2m --churn 0.1 --seed 2011 --report "$SOAK_DIR/soak.json" --out-dir "$SOAK_DIR"
+
+# --- fuzzing and supply chain (issue 8; fuzz/README.md) ---
+echo "== fuzz";   ./scripts/fuzz.sh smoke
+echo "== supply chain"
+cargo xtask lock-policy
+# cargo-deny repeats the bans and sources with its own reading of the lock when it is installed
+# (`cargo install --locked cargo-deny --root /var/tmp/engine-tools`, ~10 min to build, so CI
+# does not build it); its advisories check needs the RustSec database, which lives on GitHub
+# and cannot be fetched from this network (fuzz/README.md).
+export PATH="/var/tmp/engine-tools/bin:$PATH"
+if command -v cargo-deny >/dev/null 2>&1; then
+  # cargo metadata (under cargo-deny) needs every locked crate downloaded, other platforms too.
+  cargo fetch --locked -q
+  cargo deny --offline check bans sources
+fi
+# --- end fuzzing and supply chain ---

@@ -283,6 +283,140 @@ fn ready_line_metrics_console_and_sigterm_countdown() {
 }
 
 #[test]
+fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_them() {
+    let dir = temp_dir("map-switch");
+    // A second, different map: the arena with one name changed (a space in the JSON chunk
+    // becomes '_'), so its digest differs.
+    let mut bytes = engine_content::DEFAULT_MAP_GLB.to_vec();
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let space = bytes[20..20 + json_len]
+        .iter()
+        .position(|&b| b == b' ')
+        .expect("a space in a name");
+    bytes[20 + space] = b'_';
+    let other = dir.join("arena-b.glb");
+    std::fs::write(&other, &bytes).unwrap();
+    let new_digest = engine_content::load_map_file(&other).unwrap().digest_hex();
+    let old_digest = engine_content::default_map_ref().digest_hex();
+    assert_ne!(new_digest, old_digest);
+    let truncated = dir.join("broken.glb");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+
+    let mut p = start(&dir, &[]);
+    let ready = p.ready();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let bot = rt.block_on(async {
+        let mut c = ConnectConfig::new(ready.addr);
+        c.fingerprint = Some(ready.fingerprint);
+        let bot = Bot::start(BotConfig::new(c, BotScript::Idle)).unwrap();
+        bot.wait_joined(Duration::from_secs(10)).await.unwrap();
+        bot
+    });
+    // Files that cannot be played are refused and the world stays.
+    p.send("map /nonexistent/nowhere.glb");
+    p.line(
+        |l| l.contains("cannot load map") && l.contains("staying on arena.glb"),
+        "refusal",
+    );
+    p.send(&format!("map {}", truncated.display()));
+    p.line(
+        |l| l.contains("cannot load map") && l.contains("staying on arena.glb"),
+        "refusal",
+    );
+    p.send("status");
+    let s = p.line(|l| l.starts_with("tick "), "status reply");
+    assert!(
+        s.contains("map arena.glb") && s.contains("1 players"),
+        "{s}"
+    );
+
+    p.send(&format!("map {}", other.display()));
+    p.line(
+        |l| l.contains("switched to") && l.contains("arena-b.glb"),
+        "switch reply",
+    );
+    // The player is told why, reconnects by itself and is welcomed on the new map.
+    let deadline = std::time::Instant::now() + Duration::from_secs(15);
+    loop {
+        let r = bot.record();
+        if r.welcomes.len() >= 2 {
+            let w = r.welcomes.last().unwrap();
+            assert_eq!(w.map_digest, new_digest, "{w:?}");
+            assert!(w.map.contains("arena-b.glb"), "{w:?}");
+            assert!(
+                r.closes.iter().any(|(reason, by_peer)| matches!(
+                    reason,
+                    DisconnectReason::MapChange { .. }
+                ) && *by_peer),
+                "{:?}",
+                r.closes
+            );
+            break;
+        }
+        drop(r);
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the player did not rejoin on the new map"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    p.send("status");
+    let s = p.line(|l| l.starts_with("tick "), "status reply");
+    assert!(s.contains("arena-b.glb") && s.contains("1 players"), "{s}");
+    let client = p.line(
+        |l| l.trim_start().starts_with("client "),
+        "the status's client line",
+    );
+    let id: u32 = client.split_whitespace().nth(1).unwrap().parse().unwrap();
+
+    // kick: the player hears why (it reconnects by itself afterwards).
+    p.send(&format!("kick {id} camping"));
+    p.line(
+        |l| l.contains(&format!("kicked client {id}: camping")),
+        "kick reply",
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !bot.record().closes.iter().any(|(r, by_peer)| {
+        matches!(r, DisconnectReason::Kicked { detail } if detail.contains("camping")) && *by_peer
+    }) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the kick never arrived"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    p.send("kick 999999");
+    p.line(|l| l.contains("no client 999999"), "unknown client");
+
+    // checkpoint: written to the state directory.
+    let before = checkpoints(&dir).last().cloned();
+    p.send("checkpoint");
+    p.line(
+        |l| l.contains("checkpoint of tick") && l.contains("queued"),
+        "checkpoint reply",
+    );
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while checkpoints(&dir).last().cloned() == before {
+        assert!(std::time::Instant::now() < deadline, "no checkpoint file");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+
+    // shutdown with a delay and a reason, cancelled; then a short one that runs out.
+    p.send("shutdown 60 maintenance");
+    p.line(
+        |l| l.contains("shutting down in 60 s: maintenance"),
+        "shutdown reply",
+    );
+    p.send("shutdown cancel");
+    p.line(|l| l.contains("shutdown cancelled"), "cancel reply");
+    p.send("shutdown cancel");
+    p.line(|l| l.contains("no shutdown pending"), "nothing to cancel");
+    p.send("shutdown 1 done testing");
+    assert_eq!(p.wait(Duration::from_secs(20)), 0);
+    rt.block_on(bot.stop());
+}
+
+#[test]
 fn kill_9_then_resume_and_a_corrupt_checkpoint_falls_back() {
     let dir = temp_dir("resume");
     let mut p = start(&dir, &["--checkpoint-interval-s", "1", "--bots", "2"]);
