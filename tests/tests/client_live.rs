@@ -122,15 +122,29 @@ fn headless_client_plays_renders_and_is_back_in_game_within_5_s_of_a_restart() {
     // The server restarts on the same address (same certificate from the state directory).
     server.shutdown();
     let down = Instant::now();
-    let mut left = false;
-    while down.elapsed() < Duration::from_secs(2) {
+    let mut screens = Vec::new();
+    while down.elapsed() < Duration::from_secs(3) {
         let r = g.frame().expect("frame");
         if !r.in_game {
-            left = true;
+            screens.push(g.game.screen());
+        }
+        if screens
+            .iter()
+            .any(|s| matches!(s, Screen::Reconnecting { .. }))
+        {
             break;
         }
     }
-    assert!(left, "the client did not notice the shutdown");
+    // The player sees the connection was lost and when the next attempt comes.
+    let countdown = screens.iter().find_map(|s| match s {
+        Screen::Reconnecting {
+            remaining, last, ..
+        } => Some((*remaining, last.clone())),
+        _ => None,
+    });
+    let (remaining, last) = countdown.unwrap_or_else(|| panic!("no reconnect screen: {screens:?}"));
+    assert!(remaining <= Duration::from_secs(5), "{remaining:?}");
+    assert!(last.contains("shut"), "the reason shown: {last}");
     let server = start_on(&dir, addr, HostConfig::default(), false);
     let restarted = Instant::now();
     let back = loop {

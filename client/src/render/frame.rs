@@ -393,15 +393,7 @@ impl Renderer {
         if let Some(p) = &self.profiler {
             p.begin_frame();
         }
-        let ctx = FrameCtx {
-            gpu: &self.gpu,
-            targets: &self.targets,
-            layouts: &self.layouts,
-            frame_bind_group: &self.frame_bind_group,
-            uniforms: &self.uniforms,
-            hdr_current: 0,
-            profiler: self.profiler.as_ref(),
-        };
+        let ctx = self.frame_ctx(true);
         let calls = self.forward.encode_opaque(
             &mut encoder,
             &ctx,
@@ -524,15 +516,7 @@ impl Renderer {
         if let Some(p) = &self.profiler {
             p.begin_frame();
         }
-        let mut ctx = FrameCtx {
-            gpu,
-            targets: &self.targets,
-            layouts: &self.layouts,
-            frame_bind_group: &self.frame_bind_group,
-            uniforms: &self.uniforms,
-            hdr_current: 0,
-            profiler: self.profiler.as_ref(),
-        };
+        let mut ctx = self.frame_ctx(true);
         // 1. Shadow maps, 2. G-buffer.
         self.shadow.encode(
             &mut encoder,
@@ -583,6 +567,19 @@ impl Renderer {
         encoder.finish()
     }
 
+    /// What every pass of a frame reads; `timed` attaches the profiler (when there is one).
+    fn frame_ctx(&self, timed: bool) -> FrameCtx<'_> {
+        FrameCtx {
+            gpu: &self.gpu,
+            targets: &self.targets,
+            layouts: &self.layouts,
+            frame_bind_group: &self.frame_bind_group,
+            uniforms: &self.uniforms,
+            hdr_current: 0,
+            profiler: self.profiler.as_ref().filter(|_| timed),
+        }
+    }
+
     /// Draws only `hud` over a cleared frame (the client's connection-state screens, which
     /// have no world to show).
     pub fn render_overlay(
@@ -613,15 +610,7 @@ impl Renderer {
                 label: Some("overlay"),
             });
         clear_target(&mut encoder, &self.targets.output.view, background);
-        let ctx = FrameCtx {
-            gpu: &self.gpu,
-            targets: &self.targets,
-            layouts: &self.layouts,
-            frame_bind_group: &self.frame_bind_group,
-            uniforms: &self.uniforms,
-            hdr_current: 0,
-            profiler: None,
-        };
+        let ctx = self.frame_ctx(false);
         self.hud.encode(&mut encoder, &ctx);
         self.gpu.queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
