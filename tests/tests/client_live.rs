@@ -210,3 +210,34 @@ fn a_map_the_client_does_not_have_ends_the_session_with_its_name_and_digest() {
     assert!(reason.contains(&other.display().to_string()), "{reason}");
     server.shutdown();
 }
+
+#[test]
+fn client_headless_connect_renders_frames_in_game_and_writes_the_screenshot() {
+    let dir = state_dir("client-live-cli");
+    let server = start(&dir, HostConfig::default(), false);
+    std::fs::create_dir_all(&*dir).unwrap();
+    let shot = dir.join("live.png");
+    let options = engine_client::app::headless_live::LiveOptions {
+        game: options(&server, "cli"),
+        size: (256, 144),
+        frames: 5,
+        screenshot: shot.clone(),
+        timeout: Duration::from_secs(30),
+    };
+    let report = engine_client::app::headless_live::run(&options).expect("a live headless run");
+    assert_eq!(report.frames_in_game, 5);
+    assert!(report.entities >= 1 && report.eye.is_some(), "{report:?}");
+    let image = image::open(&shot).expect("the screenshot").to_rgba8();
+    assert_eq!(image.dimensions(), (256, 144));
+    assert!(luma_spread(&image) > 8.0, "the frame is flat");
+    // It left cleanly: the server has no player any more.
+    let start = Instant::now();
+    while server.host().players() > 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(5),
+            "the player is still in game"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    server.shutdown();
+}
