@@ -202,6 +202,11 @@ async fn a_handshake_flood_from_many_ports_is_rate_limited_and_a_real_client_sti
         0,
         "the rates, not the connection cap, stopped the flood"
     );
+    // Under that load new addresses were asked to prove themselves with a Retry first.
+    assert!(
+        load(&stats.handshakes_retried) > 0,
+        "no address-validation Retry during the flood"
+    );
     // A new legitimate client right after the flood joins (its Initial may be ignored once;
     // it retransmits).
     let late = bot(&server, "late", BotScript::Idle);

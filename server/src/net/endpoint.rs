@@ -1,6 +1,7 @@
 //! The tokio + quinn shell: binds the UDP endpoint (through a socket wrapper that counts every
-//! datagram received), accepts connections (the `HandshakeGate` refuses or ignores an Initial
-//! over a connection cap or a handshake rate before any TLS work is done), waits for the
+//! datagram received), accepts connections (under handshake load an unvalidated address is
+//! first sent a stateless Retry; the `HandshakeGate` refuses or ignores an Initial over a
+//! connection cap or a handshake rate before any TLS work is done), waits for the
 //! client's control stream, then runs one reader task (stream bytes), one datagram task and one
 //! writer task per connection, each applying the connection's `TrafficLimiter` before anything
 //! is forwarded. It only moves bytes: everything it receives goes to the tick thread as a
@@ -74,6 +75,9 @@ pub struct EndpointStats {
     pub handshakes_ignored_ip_rate: AtomicU64,
     /// Initials ignored: the global handshake rate (or the address table is full).
     pub handshakes_ignored_rate: AtomicU64,
+    /// Initials from unvalidated addresses answered with a stateless Retry (under handshake
+    /// load; spoofed sources never come back).
+    pub handshakes_retried: AtomicU64,
     /// Handshakes started that did not produce a control stream (TLS failure, wrong ALPN, a
     /// client refusing our certificate, timeout).
     pub handshakes_failed: AtomicU64,
@@ -94,13 +98,14 @@ pub struct EndpointStats {
 
 impl EndpointStats {
     /// `(label, count)` of every rejection kind, for the `engine_limit_rejections_total` metric.
-    pub fn rejections(&self) -> [(&'static str, u64); 9] {
+    pub fn rejections(&self) -> [(&'static str, u64); 10] {
         let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
         [
             ("connections_total", l(&self.handshakes_refused)),
             ("connections_per_ip", l(&self.handshakes_refused_per_ip)),
             ("handshake_rate_per_ip", l(&self.handshakes_ignored_ip_rate)),
             ("handshake_rate", l(&self.handshakes_ignored_rate)),
+            ("address_validation_retry", l(&self.handshakes_retried)),
             ("datagram_too_large", l(&self.datagrams_oversized)),
             ("message_rate", l(&self.datagrams_rate_limited)),
             ("byte_rate", l(&self.datagrams_byte_limited)),
@@ -290,10 +295,18 @@ pub async fn accept_loop(
     )));
     while let Some(incoming) = endpoint.accept().await {
         let ip = incoming.remote_address().ip();
-        let verdict = gate
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .admit(origin.elapsed(), ip);
+        let now = origin.elapsed();
+        let mut g = gate.lock().unwrap_or_else(|p| p.into_inner());
+        if !incoming.remote_address_validated() && g.wants_address_validation(now) {
+            drop(g);
+            stats.handshakes_retried.fetch_add(1, Ordering::Relaxed);
+            if let Err(e) = incoming.retry() {
+                e.into_incoming().ignore();
+            }
+            continue;
+        }
+        let verdict = g.admit(now, ip);
+        drop(g);
         if let Err(rejection) = verdict {
             let counter = match rejection {
                 HandshakeRejection::TooManyConnections => &stats.handshakes_refused,

@@ -98,6 +98,16 @@ impl TokenBucket {
         }
     }
 
+    /// The share of the capacity available at `now`, 0..=1.
+    pub fn level(&mut self, now: Duration) -> f64 {
+        self.refill(now);
+        if self.cap > 0.0 {
+            self.tokens / self.cap
+        } else {
+            0.0
+        }
+    }
+
     /// Whether the bucket would be full at `now` (nothing to remember about it).
     pub fn full_at(&self, now: Duration) -> bool {
         let dt = self
@@ -199,6 +209,14 @@ impl HandshakeGate {
         state.open += 1;
         self.open += 1;
         Ok(())
+    }
+
+    /// Whether an Initial from an address not yet validated should first be answered with a
+    /// stateless Retry: once half of the global handshake budget is spent. A flood with
+    /// spoofed source addresses then costs one small Retry packet each, keeps no state and
+    /// never reaches the rate limits, which stay for peers that proved their address.
+    pub fn wants_address_validation(&mut self, now: Duration) -> bool {
+        self.global.level(now) < 0.5
     }
 
     /// A connection admitted from `ip` ended.
@@ -317,6 +335,26 @@ mod tests {
 
     fn ip(last: u8) -> IpAddr {
         IpAddr::from([10, 0, 0, last])
+    }
+
+    #[test]
+    fn address_validation_is_wanted_once_half_the_global_budget_is_spent() {
+        let limits = NetLimits {
+            handshakes_per_s: 10,
+            handshakes_per_ip_per_s: 10,
+            max_connections_per_ip: 100,
+            ..NetLimits::default()
+        };
+        let mut g = HandshakeGate::new(limits, 1000);
+        assert!(!g.wants_address_validation(ms(0)));
+        for i in 0..5 {
+            assert!(g.admit(ms(0), ip(i)).is_ok());
+        }
+        assert!(!g.wants_address_validation(ms(0)), "exactly half left");
+        assert!(g.admit(ms(0), ip(9)).is_ok());
+        assert!(g.wants_address_validation(ms(0)));
+        // The bucket refills at 10/s: 100 ms later one token is back, so it is half full.
+        assert!(!g.wants_address_validation(ms(100)));
     }
 
     #[test]
