@@ -33,8 +33,8 @@ echo "== tests";  cargo nextest run --workspace --locked --no-fail-fast
 
 # The CI soak (issue 7; README "Soak tests"): 32 bots for 2 minutes with 10 % churn per minute
 # over loopback QUIC must pass the default thresholds (0 panics and invariant violations, tick
-# p99 <= 50 % of the budget, max tick <= budget, memory growth <= 5 % after warm-up, per-client
-# outbound within the cap). A release build, as servers are run: the dev profile's larger
+# p99 <= 50 % of the budget, max tick (CPU time) <= budget, live-heap growth <= 5 % after
+# warm-up, per-client outbound within the cap). A release build, as servers are run: the dev profile's larger
 # per-connection futures fragment the heap under churn and read as memory growth. The report
 # stays in $SOAK_DIR (a temp dir unless set) with any reproduction file.
 echo "== soak"

@@ -7,9 +7,19 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use engine_server::heap;
 use engine_server::ops::config::default_config_toml;
 use engine_server::ops::serve::{self, RunFlags};
 use engine_server::soak::run::{ReplayArgs, SoakArgs, replay_file, soak};
+
+/// The system allocator with a count of live bytes (`engine_server::heap`): the soak's memory
+/// check and the `engine_heap_bytes` metric read it.
+#[global_allocator]
+static ALLOCATOR: cap::Cap<std::alloc::System> = cap::Cap::new(std::alloc::System, usize::MAX);
+
+fn live_heap_bytes() -> usize {
+    ALLOCATOR.allocated()
+}
 
 #[derive(Debug, Parser)]
 #[command(name = "server", about = "Authoritative dedicated server (QUIC)")]
@@ -37,6 +47,7 @@ enum Command {
     reason = "reports and defaults are the commands' output"
 )]
 fn main() -> ExitCode {
+    heap::set_probe(live_heap_bytes);
     let args = Args::parse();
     if args.print_default_config {
         print!("{}", default_config_toml());

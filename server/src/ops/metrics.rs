@@ -227,7 +227,7 @@ impl Metrics {
             load(&self.tick_sum_ns) as f64 * 1e-9
         );
         let _ = writeln!(out, "engine_tick_seconds_count {count}");
-        let gauges: [(&str, &str, &str, u64); 9] = [
+        let gauges: [(&str, &str, &str, u64); 10] = [
             (
                 "engine_tick_max_seconds",
                 "gauge",
@@ -257,6 +257,12 @@ impl Metrics {
                 "gauge",
                 "Entities in the world.",
                 load(&self.entities),
+            ),
+            (
+                "engine_heap_bytes",
+                "gauge",
+                "Live heap bytes (allocated and not freed; 0 without the counting allocator).",
+                crate::heap::live_bytes().unwrap_or(0),
             ),
             (
                 "engine_inputs_dropped_total",

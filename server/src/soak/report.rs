@@ -43,6 +43,22 @@ pub fn percentile(samples: &[f64], p: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
+/// (slope in bytes per minute, growth as a share of the first value) of the samples at or
+/// after `warmup_s`, by least squares.
+fn fit_growth(samples: &[(f64, u64)], warmup_s: f64) -> (f64, f64) {
+    let after: Vec<(f64, f64)> = samples
+        .iter()
+        .filter(|(t, _)| *t >= warmup_s)
+        .map(|&(t, b)| (t, b as f64))
+        .collect();
+    let s = slope(&after);
+    let growth = match (after.first(), after.last()) {
+        (Some(&(t0, b0)), Some(&(t1, _))) if b0 > 0.0 && t1 > t0 => s * (t1 - t0) / b0,
+        _ => 0.0,
+    };
+    (s * 60.0, growth)
+}
+
 /// Least-squares slope of `(x, y)` points; 0 with fewer than two.
 pub fn slope(points: &[(f64, f64)]) -> f64 {
     if points.len() < 2 {
@@ -81,11 +97,20 @@ pub struct SoakReport {
     pub tick_p50_ms: f64,
     pub tick_p99_ms: f64,
     pub tick_max_ms: f64,
+    /// CPU time the tick thread spent per tick (its own work: wall time minus the time it was
+    /// not running because the scheduler gave the core to another thread).
+    pub tick_cpu_p99_ms: f64,
+    pub tick_cpu_max_ms: f64,
     /// (seconds since start, resident bytes).
     pub memory_samples: Vec<(f64, u64)>,
     pub memory_slope_bytes_per_min: f64,
     /// Growth from the first to the last sample after warm-up (least-squares fit), as a share.
     pub memory_growth: f64,
+    /// (seconds since start, live heap bytes), when the binary counts allocations.
+    pub heap_samples: Vec<(f64, u64)>,
+    pub heap_slope_bytes_per_min: f64,
+    /// Live-heap growth after warm-up (least-squares fit), as a share.
+    pub heap_growth: f64,
     pub bandwidth_cap: u32,
     pub client_out_bytes_per_s_p50: f64,
     pub client_out_bytes_per_s_p99: f64,
@@ -114,20 +139,23 @@ pub struct SoakReport {
 }
 
 impl SoakReport {
-    /// Fills `memory_slope_bytes_per_min` and `memory_growth` from the samples after warm-up.
+    /// Fills the slopes and growths of resident memory and the live heap from the samples
+    /// after warm-up.
     pub fn fit_memory(&mut self) {
-        let after: Vec<(f64, f64)> = self
-            .memory_samples
-            .iter()
-            .filter(|(t, _)| *t >= self.warmup_s)
-            .map(|&(t, b)| (t, b as f64))
-            .collect();
-        let s = slope(&after);
-        self.memory_slope_bytes_per_min = s * 60.0;
-        self.memory_growth = match (after.first(), after.last()) {
-            (Some(&(t0, b0)), Some(&(t1, _))) if b0 > 0.0 && t1 > t0 => s * (t1 - t0) / b0,
-            _ => 0.0,
-        };
+        (self.memory_slope_bytes_per_min, self.memory_growth) =
+            fit_growth(&self.memory_samples, self.warmup_s);
+        (self.heap_slope_bytes_per_min, self.heap_growth) =
+            fit_growth(&self.heap_samples, self.warmup_s);
+    }
+
+    /// The growth the memory threshold judges: the live heap's when it was measured (a leak
+    /// is something kept), else resident memory's.
+    pub fn judged_memory_growth(&self) -> (f64, &'static str) {
+        if self.heap_samples.len() >= 2 {
+            (self.heap_growth, "live heap")
+        } else {
+            (self.memory_growth, "resident memory")
+        }
     }
 
     /// Judges the run; fills and returns `failures`.
@@ -148,18 +176,26 @@ impl SoakReport {
                 self.tick_budget_ms
             ));
         }
-        if self.tick_max_ms > t.tick_max_share * self.tick_budget_ms {
+        // The longest tick is judged on the work the tick thread did (CPU time): on a shared
+        // machine a wall-clock outlier can be the scheduler running the bots' threads instead.
+        let longest = if self.tick_cpu_max_ms > 0.0 {
+            self.tick_cpu_max_ms
+        } else {
+            self.tick_max_ms
+        };
+        if longest > t.tick_max_share * self.tick_budget_ms {
             f.push(format!(
                 "longest tick {:.2} ms is above {:.0}% of the {:.2} ms budget",
-                self.tick_max_ms,
+                longest,
                 t.tick_max_share * 100.0,
                 self.tick_budget_ms
             ));
         }
-        if self.memory_growth > t.memory_growth {
+        let (growth, what) = self.judged_memory_growth();
+        if growth > t.memory_growth {
             f.push(format!(
-                "resident memory grew {:.1}% after warm-up (limit {:.1}%)",
-                self.memory_growth * 100.0,
+                "{what} grew {:.1}% after warm-up (limit {:.1}%)",
+                growth * 100.0,
                 t.memory_growth * 100.0
             ));
         }
@@ -207,6 +243,13 @@ impl SoakReport {
             "  tick      p50 {:.3} ms  p99 {:.3} ms  max {:.3} ms  (budget {:.2} ms)",
             self.tick_p50_ms, self.tick_p99_ms, self.tick_max_ms, self.tick_budget_ms
         );
+        if self.tick_cpu_max_ms > 0.0 {
+            let _ = writeln!(
+                s,
+                "  tick CPU  p99 {:.3} ms  max {:.3} ms  (the tick thread's own work)",
+                self.tick_cpu_p99_ms, self.tick_cpu_max_ms
+            );
+        }
         let last = self.memory_samples.last().map_or(0, |m| m.1);
         let _ = writeln!(
             s,
@@ -215,6 +258,15 @@ impl SoakReport {
             self.memory_slope_bytes_per_min / 1024.0,
             self.memory_growth * 100.0
         );
+        if let Some(&(_, live)) = self.heap_samples.last() {
+            let _ = writeln!(
+                s,
+                "  heap      {:.1} MiB live, {:+.1} KiB/min after warm-up ({:+.2}%)",
+                live as f64 / (1024.0 * 1024.0),
+                self.heap_slope_bytes_per_min / 1024.0,
+                self.heap_growth * 100.0
+            );
+        }
         let _ = writeln!(
             s,
             "  traffic   per client out p50 {:.0} B/s  p99 {:.0} B/s  (cap {} B/s)",
@@ -303,5 +355,44 @@ mod tests {
         assert_eq!(failures.len(), 2, "{failures:?}");
         assert!(r.summary().contains("FAILED"));
         assert!(r.to_json().contains("\"tick_p99_ms\": 9.0"));
+    }
+
+    #[test]
+    fn with_a_live_heap_memory_is_judged_on_it_and_the_longest_tick_on_cpu_time() {
+        let mut r = SoakReport {
+            ticks: 100,
+            tick_budget_ms: 16.0,
+            tick_p99_ms: 2.0,
+            // A preempted tick: long on the wall clock, short on the CPU.
+            tick_max_ms: 40.0,
+            tick_cpu_max_ms: 3.0,
+            bandwidth_cap: 65536,
+            warmup_s: 10.0,
+            // Resident memory steps up (allocator high-water), the live heap stays flat.
+            memory_samples: vec![(10.0, 100 << 20), (20.0, 110 << 20), (30.0, 110 << 20)],
+            heap_samples: vec![(10.0, 50 << 20), (20.0, 50 << 20), (30.0, 50 << 20)],
+            ..SoakReport::default()
+        };
+        r.fit_memory();
+        assert!(r.memory_growth > 0.05 && r.heap_growth.abs() < 1e-9);
+        assert!(
+            r.evaluate(Thresholds::default()).is_empty(),
+            "{:?}",
+            r.failures
+        );
+        // A leak in the heap fails, and so does a tick whose own work is over budget.
+        r.heap_samples.push((40.0, 60 << 20));
+        r.tick_cpu_max_ms = 20.0;
+        r.fit_memory();
+        let failures = r.evaluate(Thresholds::default()).to_vec();
+        assert_eq!(failures.len(), 2, "{failures:?}");
+        assert!(
+            failures.iter().any(|f| f.contains("live heap grew")),
+            "{failures:?}"
+        );
+        assert!(
+            failures.iter().any(|f| f.contains("longest tick 20.00")),
+            "{failures:?}"
+        );
     }
 }

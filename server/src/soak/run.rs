@@ -166,6 +166,7 @@ struct Live {
     out_bytes_per_s: f64,
     /// Filled when the server stops.
     ticks_judged: Vec<f32>,
+    cpu_judged: Vec<f32>,
     traffic: Vec<f64>,
     violations: Vec<Violation>,
     violation_count: u64,
@@ -184,6 +185,10 @@ struct SoakHook {
     recorder_interval: u64,
     warmup: Duration,
     durations: Vec<f32>,
+    /// CPU time of the tick thread per tick after warm-up (ms), and the thread's CPU clock
+    /// when the previous `after_tick` returned.
+    cpu_durations: Vec<f32>,
+    cpu_mark: Option<Duration>,
     window: Vec<f32>,
     last_publish: Duration,
     last_traffic: Duration,
@@ -242,6 +247,7 @@ impl SoakHook {
         }
         if final_ {
             live.ticks_judged.clone_from(&self.durations);
+            live.cpu_judged.clone_from(&self.cpu_durations);
             live.traffic.clone_from(&self.traffic);
             live.violations.clone_from(&self.violations);
             let stats = host.stats();
@@ -259,6 +265,15 @@ impl SoakHook {
 
 impl LoopHook for SoakHook {
     fn after_tick(&mut self, host: &mut Host, events: &[Event], took: Duration, now: Duration) {
+        // The tick thread's CPU time since the last hook returned: the tick (and the network
+        // work around it), without the hook's own checks and without time spent descheduled.
+        let cpu = thread_cpu_time();
+        if let Some(mark) = self.cpu_mark
+            && now >= self.warmup
+        {
+            self.cpu_durations
+                .push((cpu.saturating_sub(mark).as_secs_f64() * 1e3) as f32);
+        }
         let tick = host.tick();
         self.ticks += 1;
         let mut planted = Vec::new();
@@ -314,6 +329,7 @@ impl LoopHook for SoakHook {
         if now >= self.warmup {
             self.durations.push(ms);
         }
+        self.cpu_mark = Some(thread_cpu_time());
     }
 
     fn poll(&mut self, host: &mut Host, now: Duration) -> bool {
@@ -479,6 +495,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         recorder_interval,
         warmup,
         durations: Vec::new(),
+        cpu_durations: Vec::new(),
+        cpu_mark: None,
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
@@ -566,6 +584,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let total = args.duration.as_secs_f64();
     let tty = std::io::stderr().is_terminal();
     let mut memory = Vec::new();
+    let mut heap = Vec::new();
     let mut rtts = Vec::new();
     let mut last_line = Instant::now();
     let mut next_sample = Duration::ZERO;
@@ -578,6 +597,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         next_sample += Duration::from_secs(1);
         if let Some(rss) = resident_bytes() {
             memory.push((elapsed.as_secs_f64(), rss));
+        }
+        if let Some(live) = crate::heap::live_bytes() {
+            heap.push((elapsed.as_secs_f64(), live));
         }
         for s in &mut slots {
             let c = s.bot.client();
@@ -657,6 +679,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
 
     let live = live.lock().unwrap_or_else(|p| p.into_inner());
     let ticks: Vec<f64> = live.ticks_judged.iter().map(|&v| f64::from(v)).collect();
+    let cpu: Vec<f64> = live.cpu_judged.iter().map(|&v| f64::from(v)).collect();
     let budget_ms = 1e3 / f64::from(args.tick_rate);
     let mut report = SoakReport {
         bots: args.bots,
@@ -678,7 +701,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         tick_p50_ms: percentile(&ticks, 50.0),
         tick_p99_ms: percentile(&ticks, 99.0),
         tick_max_ms: ticks.iter().copied().fold(0.0, f64::max),
+        tick_cpu_p99_ms: percentile(&cpu, 99.0),
+        tick_cpu_max_ms: cpu.iter().copied().fold(0.0, f64::max),
         memory_samples: memory,
+        heap_samples: heap,
         bandwidth_cap: args.bandwidth_cap,
         client_out_bytes_per_s_p50: percentile(&live.traffic, 50.0),
         client_out_bytes_per_s_p99: percentile(&live.traffic, 99.0),
@@ -760,4 +786,13 @@ pub fn repro_files(dir: &Path) -> Vec<PathBuf> {
         .unwrap_or_default();
     v.sort();
     v
+}
+
+/// CPU time the calling thread has used.
+fn thread_cpu_time() -> Duration {
+    let t = rustix::time::clock_gettime(rustix::time::ClockId::ThreadCPUTime);
+    Duration::new(
+        u64::try_from(t.tv_sec).unwrap_or(0),
+        u32::try_from(t.tv_nsec).unwrap_or(0),
+    )
 }
