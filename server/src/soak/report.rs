@@ -83,6 +83,17 @@ pub fn resident_bytes() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// CPU time the hypervisor took from this machine's virtual CPUs so far, all CPUs together
+/// (Linux `/proc/stat` steal, in milliseconds), if known. A tick thread loses that time while
+/// its own CPU clock keeps running.
+pub fn host_steal_ms() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let jiffies: f64 = line.split_whitespace().nth(8)?.parse().ok()?;
+    // USER_HZ is 100 on Linux.
+    Some(jiffies * 10.0)
+}
+
 /// Everything a soak run measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SoakReport {
@@ -101,6 +112,8 @@ pub struct SoakReport {
     /// not running because the scheduler gave the core to another thread).
     pub tick_cpu_p99_ms: f64,
     pub tick_cpu_max_ms: f64,
+    /// CPU time the hypervisor stole from the machine during the run (ms, all CPUs).
+    pub host_steal_ms: Option<f64>,
     /// (seconds since start, resident bytes).
     pub memory_samples: Vec<(f64, u64)>,
     pub memory_slope_bytes_per_min: f64,
@@ -250,6 +263,12 @@ impl SoakReport {
                 self.tick_cpu_p99_ms, self.tick_cpu_max_ms
             );
         }
+        if let Some(steal) = self.host_steal_ms {
+            let _ = writeln!(
+                s,
+                "  host      {steal:.0} ms of CPU stolen by the hypervisor during the run"
+            );
+        }
         let last = self.memory_samples.last().map_or(0, |m| m.1);
         let _ = writeln!(
             s,
@@ -325,6 +344,7 @@ mod tests {
         assert_eq!(percentile(&[], 50.0), 0.0);
         assert!((slope(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]) - 2.0).abs() < 1e-12);
         assert!(resident_bytes().is_some_and(|b| b > 1 << 20));
+        assert!(host_steal_ms().is_some_and(|s| s >= 0.0));
     }
 
     #[test]

@@ -551,6 +551,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
     let mut slots = Vec::new();
     let start = Instant::now();
+    let steal_at_start = super::report::host_steal_ms();
     {
         let _guard = runtime.enter();
         for i in 0..args.bots {
@@ -703,6 +704,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         tick_max_ms: ticks.iter().copied().fold(0.0, f64::max),
         tick_cpu_p99_ms: percentile(&cpu, 99.0),
         tick_cpu_max_ms: cpu.iter().copied().fold(0.0, f64::max),
+        host_steal_ms: steal_at_start
+            .zip(super::report::host_steal_ms())
+            .map(|(a, b)| b - a),
         memory_samples: memory,
         heap_samples: heap,
         bandwidth_cap: args.bandwidth_cap,
