@@ -110,12 +110,10 @@ fn main() -> anyhow::Result<()> {
         let pressed = Instant::now();
         g.game.input.button(key, true);
         g.game.input_changed();
-        let mut frames = 0u32;
         let mut frame_start = Instant::now();
         let latency = loop {
             let r = g.frame()?;
             g.renderer.gpu.wait_idle()?;
-            frames += 1;
             if trial >= 2 {
                 frame_ms.push(frame_start.elapsed().as_secs_f64() * 1e3);
             }
@@ -136,7 +134,6 @@ fn main() -> anyhow::Result<()> {
             latencies.push(latency.as_secs_f64() * 1e3);
             delays.push(delay.as_secs_f64() * 1e3);
         }
-        let _ = frames;
     }
     g.game.close();
     server.shutdown();

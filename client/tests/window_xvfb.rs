@@ -323,16 +323,29 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
         }
     };
 
-    // The renderer follows the window's new size: the next screenshot has it.
+    // The renderer follows the window's new size: the next screenshot has it. F3 turns the
+    // debug overlay on (its text is drawn in the overlay's blue, top left).
     xdotool(&display, &["windowsize", &window, "400", "300"]);
-    std::thread::sleep(Duration::from_millis(800));
+    xdotool(&display, &["key", "--window", &window, "F3"]);
+    std::thread::sleep(Duration::from_millis(1500));
     xdotool(&display, &["key", "--window", &window, "F12"]);
     let second = wait_for(Duration::from_secs(20), "the second screenshot", || {
         screenshots(&shots).into_iter().nth(1)
     });
     std::thread::sleep(Duration::from_millis(300));
-    let resized = image::open(&second).expect("a PNG");
+    let resized = image::open(&second).expect("a PNG").to_rgb8();
     assert_eq!((resized.width(), resized.height()), (400, 300));
+    let overlay_text = (0..200)
+        .flat_map(|x| (0..60).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            let p = resized.get_pixel(x, y);
+            p[2] > 200 && p[1] > 150 && p[0] < 190
+        })
+        .count();
+    assert!(
+        overlay_text > 150,
+        "no debug overlay text top left ({overlay_text} pixels)"
+    );
 
     // Closing the window leaves the game: the server hears ClientQuit.
     xdotool(&display, &["windowclose", &window]);

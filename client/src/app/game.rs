@@ -98,6 +98,9 @@ pub struct GameClient {
     reconnect_since: Option<(u32, Duration)>,
     connect_since: Duration,
     snapshot_meter: (Duration, u64, f64),
+    /// Per-pass GPU times for the overlay and when they were read: reading waits for the GPU,
+    /// so it happens four times a second, not every frame.
+    gpu_passes: (Duration, Vec<(&'static str, f64)>),
     /// The last frame was in game (transitions are logged).
     was_in_game: bool,
     pub debug: bool,
@@ -144,6 +147,7 @@ impl GameClient {
             reconnect_since: None,
             connect_since: Duration::ZERO,
             snapshot_meter: (Duration::ZERO, 0, 0.0),
+            gpu_passes: (Duration::ZERO, Vec::new()),
             was_in_game: false,
             debug: false,
             features: Features::default(),
@@ -343,13 +347,6 @@ impl GameClient {
         }
     }
 
-    /// The player's status as the server last told it (health, ammunition).
-    pub fn set_status(&mut self, health: (f32, f32), ammo: (u32, u32), alive: bool) {
-        self.hud.health = Some(health);
-        self.hud.ammo = Some(ammo);
-        self.hud.alive = alive;
-    }
-
     /// Sends this tick's input frame when one is due (once per server tick, and at once when a
     /// one-shot action was pressed, never above the server's input rate).
     fn send_input(&mut self, now: Duration, urgent: bool) {
@@ -410,11 +407,11 @@ impl GameClient {
             _ => {}
         }
         // Load the server's map after the loading screen has been shown once.
-        let welcome = self.net.with_session(|s| s.welcome().cloned());
         if self.world.is_none()
             && self.fatal.is_none()
+            && self.counters.frames > 1
             && self.net.status() == ConnectionStatus::Connected
-            && let Some(w) = welcome.filter(|_| self.counters.frames > 1)
+            && let Some(w) = self.net.with_session(|s| s.welcome().cloned())
         {
             {
                 match resolve_map(&w.map, &w.map_digest, self.options.map.as_deref())
@@ -513,6 +510,9 @@ impl GameClient {
                 s.clock().server_tick(now),
             )
         });
+        if self.gpu_passes.1.is_empty() || now >= self.gpu_passes.0 + Duration::from_millis(250) {
+            self.gpu_passes = (now, renderer.pass_times());
+        }
         let (at, count, rate) = self.snapshot_meter;
         if now >= at + Duration::from_secs(1) {
             let r = (frames.saturating_sub(count)) as f64 / (now - at).as_secs_f64();
@@ -521,7 +521,7 @@ impl GameClient {
         DebugStats {
             fps: if mean > 0.0 { 1.0 / mean } else { 0.0 },
             frame_ms: mean * 1e3,
-            gpu_passes: renderer.pass_times(),
+            gpu_passes: self.gpu_passes.1.clone(),
             ping_ms: rtt.map(|r| r.as_secs_f64() * 1e3),
             loss_percent: loss * 100.0,
             snapshots_per_s: if rate > 0.0 {

@@ -131,19 +131,16 @@ pub fn screen(layer: &mut HudLayer, size: (u32, u32), s: &Screen) {
             y += 30.0 * k;
             progress(layer, w, y, k, *stage);
             y += 24.0 * k;
-            let detail = if *attempt > 1 {
-                format!(
-                    "{} (attempt {attempt}, {:.1} s)",
-                    CONNECT_STAGES[(*stage).min(3)],
-                    elapsed.as_secs_f64()
-                )
+            let attempt = if *attempt > 1 {
+                format!("attempt {attempt}, ")
             } else {
-                format!(
-                    "{} ({:.1} s)",
-                    CONNECT_STAGES[(*stage).min(3)],
-                    elapsed.as_secs_f64()
-                )
+                String::new()
             };
+            let detail = format!(
+                "{} ({attempt}{:.1} s)",
+                CONNECT_STAGES[(*stage).min(3)],
+                elapsed.as_secs_f64()
+            );
             centred(layer, w, y, k, DIM, &detail);
         }
         Screen::Loading { map, stage } => {

@@ -169,8 +169,7 @@ impl WorldView {
                 &e.mesh.vertices,
                 &e.mesh.indices,
             ));
-            let (_, rotation, _) = e.transform.to_scale_rotation_translation();
-            let scale = e.transform.to_scale_rotation_translation().0;
+            let (scale, rotation, _) = e.transform.to_scale_rotation_translation();
             map_entities.insert(
                 e.name.clone(),
                 ModelDraw {
