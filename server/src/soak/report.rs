@@ -114,6 +114,10 @@ pub struct SoakReport {
     pub tick_cpu_max_ms: f64,
     /// CPU time the hypervisor stole from the machine during the run (ms, all CPUs).
     pub host_steal_ms: Option<f64>,
+    /// Ticks during which steal was observed: their CPU time is not judged (the thread's
+    /// clock ran while its virtual CPU did not), only reported with its maximum.
+    pub ticks_with_steal: u64,
+    pub tick_cpu_max_with_steal_ms: f64,
     /// (seconds since start, resident bytes).
     pub memory_samples: Vec<(f64, u64)>,
     pub memory_slope_bytes_per_min: f64,
@@ -266,7 +270,9 @@ impl SoakReport {
         if let Some(steal) = self.host_steal_ms {
             let _ = writeln!(
                 s,
-                "  host      {steal:.0} ms of CPU stolen by the hypervisor during the run"
+                "  host      {steal:.0} ms of CPU stolen by the hypervisor during the run; {} ticks \
+                 saw steal (CPU max {:.3} ms there, not judged)",
+                self.ticks_with_steal, self.tick_cpu_max_with_steal_ms
             );
         }
         let last = self.memory_samples.last().map_or(0, |m| m.1);

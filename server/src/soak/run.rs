@@ -23,7 +23,7 @@ use tracing::{info, warn};
 
 use super::impair::{self, Impairment};
 use super::invariants::{InvariantChecker, InvariantConfig, Violation};
-use super::report::{SoakReport, Thresholds, percentile, resident_bytes};
+use super::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
 use super::repro::{Recorder, Repro, replay};
 use super::script::{self, Observed, Script, ScriptRunner};
 use crate::net::host::{ConnId, Host, HostConfig};
@@ -167,6 +167,8 @@ struct Live {
     /// Filled when the server stops.
     ticks_judged: Vec<f32>,
     cpu_judged: Vec<f32>,
+    /// CPU times of ticks during which the hypervisor stole CPU from the machine.
+    cpu_stolen: Vec<f32>,
     traffic: Vec<f64>,
     violations: Vec<Violation>,
     violation_count: u64,
@@ -189,6 +191,10 @@ struct SoakHook {
     /// when the previous `after_tick` returned.
     cpu_durations: Vec<f32>,
     cpu_mark: Option<Duration>,
+    /// Ticks whose interval saw hypervisor steal are kept apart: their CPU clock ran while
+    /// the virtual CPU did not.
+    cpu_stolen: Vec<f32>,
+    steal_mark: Option<f64>,
     window: Vec<f32>,
     last_publish: Duration,
     last_traffic: Duration,
@@ -248,6 +254,7 @@ impl SoakHook {
         if final_ {
             live.ticks_judged.clone_from(&self.durations);
             live.cpu_judged.clone_from(&self.cpu_durations);
+            live.cpu_stolen.clone_from(&self.cpu_stolen);
             live.traffic.clone_from(&self.traffic);
             live.violations.clone_from(&self.violations);
             let stats = host.stats();
@@ -268,12 +275,19 @@ impl LoopHook for SoakHook {
         // The tick thread's CPU time since the last hook returned: the tick (and the network
         // work around it), without the hook's own checks and without time spent descheduled.
         let cpu = thread_cpu_time();
+        let steal = host_steal_ms();
         if let Some(mark) = self.cpu_mark
             && now >= self.warmup
         {
-            self.cpu_durations
-                .push((cpu.saturating_sub(mark).as_secs_f64() * 1e3) as f32);
+            let ms = (cpu.saturating_sub(mark).as_secs_f64() * 1e3) as f32;
+            let stolen = steal.zip(self.steal_mark).is_some_and(|(s, m)| s > m);
+            if stolen {
+                self.cpu_stolen.push(ms);
+            } else {
+                self.cpu_durations.push(ms);
+            }
         }
+        self.steal_mark = steal;
         let tick = host.tick();
         self.ticks += 1;
         let mut planted = Vec::new();
@@ -497,6 +511,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         durations: Vec::new(),
         cpu_durations: Vec::new(),
         cpu_mark: None,
+        cpu_stolen: Vec::new(),
+        steal_mark: None,
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
@@ -551,7 +567,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
     let mut slots = Vec::new();
     let start = Instant::now();
-    let steal_at_start = super::report::host_steal_ms();
+    let steal_at_start = host_steal_ms();
     {
         let _guard = runtime.enter();
         for i in 0..args.bots {
@@ -704,9 +720,13 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         tick_max_ms: ticks.iter().copied().fold(0.0, f64::max),
         tick_cpu_p99_ms: percentile(&cpu, 99.0),
         tick_cpu_max_ms: cpu.iter().copied().fold(0.0, f64::max),
-        host_steal_ms: steal_at_start
-            .zip(super::report::host_steal_ms())
-            .map(|(a, b)| b - a),
+        host_steal_ms: steal_at_start.zip(host_steal_ms()).map(|(a, b)| b - a),
+        ticks_with_steal: live.cpu_stolen.len() as u64,
+        tick_cpu_max_with_steal_ms: live
+            .cpu_stolen
+            .iter()
+            .map(|&v| f64::from(v))
+            .fold(0.0, f64::max),
         memory_samples: memory,
         heap_samples: heap,
         bandwidth_cap: args.bandwidth_cap,
