@@ -195,6 +195,9 @@ struct SoakHook {
     /// the virtual CPU did not.
     cpu_stolen: Vec<f32>,
     steal_mark: Option<f64>,
+    /// The last tick's CPU time and whether steal showed up in its interval, until the next
+    /// tick says whether steal was booked just after it.
+    cpu_pending: Option<(f32, bool)>,
     window: Vec<f32>,
     last_publish: Duration,
     last_traffic: Duration,
@@ -212,6 +215,15 @@ struct SoakHook {
 }
 
 impl SoakHook {
+    /// Files one tick's CPU time as judged, or apart when the hypervisor stole time in it.
+    fn classify(&mut self, ms: f32, stolen: bool) {
+        if stolen {
+            self.cpu_stolen.push(ms);
+        } else {
+            self.cpu_durations.push(ms);
+        }
+    }
+
     fn membership(host: &Host) -> u64 {
         let s = host.stats();
         s.joins + s.leaves + s.map_changes
@@ -281,10 +293,10 @@ impl LoopHook for SoakHook {
         {
             let ms = (cpu.saturating_sub(mark).as_secs_f64() * 1e3) as f32;
             let stolen = steal.zip(self.steal_mark).is_some_and(|(s, m)| s > m);
-            if stolen {
-                self.cpu_stolen.push(ms);
-            } else {
-                self.cpu_durations.push(ms);
+            // The kernel books steal at its next timer tick, which may fall in the following
+            // interval: a tick counts as stolen when steal showed up in its interval or the next.
+            if let Some((previous, previous_stolen)) = self.cpu_pending.replace((ms, stolen)) {
+                self.classify(previous, previous_stolen || stolen);
             }
         }
         self.steal_mark = steal;
@@ -372,6 +384,9 @@ impl LoopHook for SoakHook {
     }
 
     fn before_shutdown(&mut self, host: &mut Host, _now: Duration) {
+        if let Some((ms, stolen)) = self.cpu_pending.take() {
+            self.classify(ms, stolen);
+        }
         self.publish(true, host);
     }
 }
@@ -513,6 +528,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         cpu_mark: None,
         cpu_stolen: Vec::new(),
         steal_mark: None,
+        cpu_pending: None,
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
