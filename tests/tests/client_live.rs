@@ -159,6 +159,8 @@ fn headless_client_plays_renders_and_is_back_in_game_within_5_s_of_a_restart() {
         );
         std::thread::sleep(Duration::from_millis(5));
     };
+    // The server's map did not change, so the client kept it rather than loading it again.
+    assert_eq!(g.game.counters.map_loads, 1);
     assert!(
         back <= Duration::from_secs(5),
         "back in game {:.2} s after the restart (goal 5 s)",

@@ -155,8 +155,6 @@ pub struct InputState {
     pressed: u16,
     pub yaw: f32,
     pub pitch: f32,
-    /// The player has moved the mouse since the yaw was last taken from the server.
-    pub looked: bool,
 }
 
 impl InputState {
@@ -170,7 +168,6 @@ impl InputState {
             pressed: 0,
             yaw: 0.0,
             pitch: 0.0,
-            looked: false,
         }
     }
 
@@ -210,7 +207,6 @@ impl InputState {
         let dy = if self.invert_y { -dy } else { dy };
         self.yaw = wrap_angle(self.yaw - dx as f32 * self.sensitivity);
         self.pitch = (self.pitch - dy as f32 * self.sensitivity).clamp(-MAX_PITCH, MAX_PITCH);
-        self.looked = true;
     }
 
     /// Sets the look angles (from the player's entity when it (re)appears).

@@ -136,7 +136,10 @@ pub struct WorldView {
     draws: Vec<DrawCmd>,
     objects: Vec<ObjectTransform>,
     lights: Vec<Light>,
+    /// Each drawn entity's model matrix this frame and last frame (for velocity), swapped
+    /// every frame so neither map is reallocated.
     previous: BTreeMap<EntityId, Mat4>,
+    current: BTreeMap<EntityId, Mat4>,
     instances: Vec<ParticleInstance>,
 }
 
@@ -261,6 +264,7 @@ impl WorldView {
             objects: Vec::new(),
             lights: Vec::new(),
             previous: BTreeMap::new(),
+            current: BTreeMap::new(),
             instances: Vec::new(),
         })
     }
@@ -357,9 +361,14 @@ impl WorldView {
         self.draws.clear();
         self.objects.clear();
         self.objects.push(ObjectTransform::IDENTITY);
-        self.lights.clear();
-        self.lights.extend(self.map.lights.iter().cloned());
-        let mut next = BTreeMap::new();
+        // The map's lights stay at the front from frame to frame; only the dynamic ones after
+        // them are rebuilt.
+        if self.lights.len() < self.map.lights.len() {
+            self.lights.clear();
+            self.lights.extend(self.map.lights.iter().cloned());
+        }
+        self.lights.truncate(self.map.lights.len());
+        self.current.clear();
         for e in entities {
             if Some(e.id) == hide || !e.position.is_finite() {
                 continue;
@@ -377,7 +386,7 @@ impl WorldView {
             };
             let model = Mat4::from_rotation_translation(rotation, e.position) * draw.local;
             let prev = self.previous.get(&e.id).copied().unwrap_or(model);
-            next.insert(e.id, model);
+            self.current.insert(e.id, model);
             let object = self.objects.len() as u32;
             self.objects.push(ObjectTransform::new(model, prev));
             for &(material, first_index, index_count) in &draw.parts {
@@ -399,7 +408,7 @@ impl WorldView {
                 ));
             }
         }
-        self.previous = next;
+        std::mem::swap(&mut self.previous, &mut self.current);
         for f in &self.flashes {
             let fade = 1.0 - ((self.time - f.born) / f.life).clamp(0.0, 1.0);
             self.lights.push(point_light(
