@@ -23,7 +23,7 @@ use engine_client::app::input::Binding;
 use engine_server::net::host::HostConfig;
 use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
 use engine_server::net::tls::CertSource;
-use engine_server::sim::world::WorldConfig;
+use engine_sim::world::WorldConfig;
 use winit::keyboard::KeyCode;
 
 fn arg(name: &str) -> Option<String> {
@@ -75,6 +75,7 @@ fn main() -> anyhow::Result<()> {
             name: "latency".into(),
             map: None,
             reconnect: false,
+            predict: true,
         },
         (w, h),
     )?;

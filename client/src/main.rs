@@ -56,6 +56,10 @@ struct PlayArgs {
     /// Do not reconnect when the connection drops.
     #[arg(long)]
     no_reconnect: bool,
+    /// Do not predict the own player: draw it where the server's snapshots put it (for
+    /// comparison; overrides `net.predict` in the settings file).
+    #[arg(long)]
+    no_predict: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -160,7 +164,12 @@ fn resolve_server(connect: Option<&str>) -> Result<SocketAddr> {
         .with_context(|| format!("--connect {text}: the host has no address"))
 }
 
-fn game_options(play: &PlayArgs, map: Option<PathBuf>, name: String) -> Result<GameOptions> {
+fn game_options(
+    play: &PlayArgs,
+    map: Option<PathBuf>,
+    name: String,
+    predict: bool,
+) -> Result<GameOptions> {
     if let Some(s) = play.seconds
         && !(s.is_finite() && s > 0.0)
     {
@@ -172,6 +181,7 @@ fn game_options(play: &PlayArgs, map: Option<PathBuf>, name: String) -> Result<G
         name,
         map,
         reconnect: !play.no_reconnect,
+        predict: predict && !play.no_predict,
     })
 }
 
@@ -214,7 +224,7 @@ fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
     cfg.fullscreen |= play.fullscreen;
     let name = play.name.clone().unwrap_or_else(|| cfg.name.clone());
     let options = window::WindowOptions {
-        game: game_options(play, h.map.clone(), name)?,
+        game: game_options(play, h.map.clone(), name, cfg.predict)?,
         config: cfg,
         screenshot_dir: play
             .screenshot_dir
@@ -234,7 +244,7 @@ fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
     };
     let name = play.name.clone().unwrap_or_else(|| "headless".into());
     let options = headless_live::LiveOptions {
-        game: game_options(play, h.map.clone(), name)?,
+        game: game_options(play, h.map.clone(), name, true)?,
         size: headless::parse_size(&h.size)?,
         frames: h.frames,
         screenshot,

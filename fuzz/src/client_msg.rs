@@ -54,6 +54,7 @@ pub fn welcome() -> Welcome {
         bounds_min: [-50.0; 3],
         bounds_max: [50.0; 3],
         max_input_rate: 120,
+        movement: engine_sim::movement::params(&engine_sim::world::WorldConfig::default()),
     }
 }
 

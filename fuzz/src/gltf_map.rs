@@ -6,7 +6,7 @@
 //! world built from it stays finite.
 
 use engine_content::{MapData, TriMesh, load_map_bytes};
-use engine_server::sim::world::{World, WorldConfig};
+use engine_sim::world::{World, WorldConfig};
 
 use crate::sim_input::check_world;
 

@@ -11,8 +11,8 @@ use engine_protocol::messages::{
     ModelKind, PROTOCOL_VERSION, Pong, ScoreRow, ServerMsg, Welcome, encode_frame,
 };
 use engine_server::ops::config::default_config_toml;
-use engine_server::sim::logic::Command;
-use engine_server::sim::world::Input;
+use engine_sim::logic::Command;
+use engine_sim::world::Input;
 use serde_json::json;
 
 use crate::records::push;
@@ -58,6 +58,7 @@ fn input(seq: u32, frames: usize) -> ClientDatagram {
                 ClientCommand::Fire
             },
         ],
+        ..Default::default()
     };
     ClientDatagram::Input(InputPacket {
         seq,
@@ -138,6 +139,7 @@ pub fn server_welcome() -> Welcome {
         bounds_min: [-64.0, -8.0, -64.0],
         bounds_max: [64.0, 24.0, 64.0],
         max_input_rate: 120,
+        movement: engine_sim::movement::params(&engine_sim::world::WorldConfig::default()),
     }
 }
 

@@ -4,3 +4,4 @@
 //! built-in script or by an external driver). Never depends on the server crate.
 pub mod bot;
 pub mod net;
+pub mod predict;

@@ -16,7 +16,7 @@ use crate::EntityId;
 /// in-band with a clear reason instead of as an opaque TLS alert.
 pub const ALPN: &[u8] = b"deferred-engine";
 /// Version of everything in this crate that goes on the wire (messages and snapshot codec).
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 /// Longest `ServerMsg::Notice` text, bytes.
 pub const MAX_NOTICE_LEN: usize = 512;
 /// Default UDP port of the dedicated server.
@@ -232,10 +232,38 @@ pub enum ClientCommand {
     Respawn,
 }
 
-/// The commands of one client tick.
+/// The commands of one client tick. The server applies one frame per tick, in sequence order
+/// (version 4), so a client predicting one tick per frame steps exactly as the server does.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct InputFrame {
     pub commands: Vec<ClientCommand>,
+    /// The tick the client was showing (its interpolated render time) when it sampled this
+    /// frame: whole ticks, then 1/256ths. The server resolves this frame's hitscan shots against
+    /// the world as it was then (lag compensation, capped). Added in version 4.
+    pub render_tick: u32,
+    pub render_frac: u8,
+}
+
+impl InputFrame {
+    /// A frame of `commands` sampled while showing tick `render_tick + render_frac / 256`.
+    pub fn new(commands: Vec<ClientCommand>, render_time_ticks: f64) -> Self {
+        let t = if render_time_ticks.is_finite() {
+            render_time_ticks.clamp(0.0, u32::MAX as f64)
+        } else {
+            0.0
+        };
+        let whole = t.floor();
+        Self {
+            commands,
+            render_tick: whole as u32,
+            render_frac: ((t - whole) * 256.0).floor().clamp(0.0, 255.0) as u8,
+        }
+    }
+
+    /// The render time in ticks.
+    pub fn render_time(&self) -> f64 {
+        self.render_tick as f64 + self.render_frac as f64 / 256.0
+    }
 }
 
 /// One input datagram: frames `seq, seq-1, ...` (newest first). The server applies each sequence
@@ -509,6 +537,59 @@ pub struct Welcome {
     pub bounds_max: [f32; 3],
     /// Most input datagrams per second the server accepts from this client.
     pub max_input_rate: u32,
+    /// The player's movement constants, so the client predicts with the server's values.
+    /// Added in version 4.
+    pub movement: MovementParams,
+}
+
+/// The constants of the shared movement step (`engine-sim`'s `movement`): gravity, the
+/// player's tuning and its character controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MovementParams {
+    pub gravity: f64,
+    pub walk_speed: f64,
+    pub run_speed: f64,
+    pub accel: f64,
+    pub air_accel: f64,
+    pub friction: f64,
+    pub jump_speed: f64,
+    pub radii: [f64; 3],
+    pub max_slope_deg: f64,
+    pub edge_support: f64,
+    pub skin: f64,
+    pub snap_distance: f64,
+    pub max_slides: u32,
+    /// Eyes above the ellipsoid centre.
+    pub eye_height: f64,
+}
+
+impl MovementParams {
+    /// Whether every value is one a client may predict with (finite, radii and speeds positive,
+    /// slides bounded).
+    pub fn is_valid(&self) -> bool {
+        let finite = [
+            self.gravity,
+            self.walk_speed,
+            self.run_speed,
+            self.accel,
+            self.air_accel,
+            self.friction,
+            self.jump_speed,
+            self.max_slope_deg,
+            self.edge_support,
+            self.skin,
+            self.snap_distance,
+            self.eye_height,
+        ]
+        .iter()
+        .chain(&self.radii)
+        .all(|v| v.is_finite());
+        finite
+            && self.radii.iter().all(|&r| r > 0.0 && r < 100.0)
+            && self.walk_speed >= 0.0
+            && self.run_speed >= 0.0
+            && (1..=16).contains(&self.max_slides)
+    }
 }
 
 /// Messages the server sends on the control stream. World messages carry the tick they belong
@@ -669,12 +750,17 @@ fn check_name(name: &str, what: &'static str, max: usize) -> Result<(), VerifyEr
 /// snapshot codec's `SNAPSHOT_TAG` (0xD5) starts a snapshot part, `PONG_TAG` a pong.
 pub const PONG_TAG: u8 = 0x01;
 
+/// First byte of an `OwnState` datagram (version 4).
+pub const OWN_STATE_TAG: u8 = 0x02;
+
 /// A server datagram, classified by its first byte.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum ServerDatagram<'a> {
     /// A snapshot part: the whole datagram, tag included, for the snapshot codec.
     Snapshot(&'a [u8]),
     Pong(Pong),
+    /// The receiving player's own movement state.
+    Own(Box<OwnState>),
 }
 
 impl<'a> ServerDatagram<'a> {
@@ -683,8 +769,109 @@ impl<'a> ServerDatagram<'a> {
             None => Err(DecodeError::Empty),
             Some(&crate::snapshot::SNAPSHOT_TAG) => Ok(ServerDatagram::Snapshot(bytes)),
             Some(&PONG_TAG) => Ok(ServerDatagram::Pong(decode_exact(&bytes[1..])?)),
+            Some(&OWN_STATE_TAG) => Ok(ServerDatagram::Own(Box::new(decode_exact(&bytes[1..])?))),
             Some(&k) => Err(DecodeError::UnknownDatagramKind(k)),
         }
+    }
+}
+
+/// Most movers an `OwnState` describes (the nearest to the player).
+pub const MAX_OWN_MOVERS: usize = 8;
+
+/// What the player stands on, as the server's character controller names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GroundContact {
+    /// A static triangle of the map, by index.
+    World(u32),
+    /// A mover (elevator platform), by its index in map order.
+    Mover(u32),
+    /// Another character, by entity slot index.
+    Body(u32),
+}
+
+/// A mover near the player, exactly as the server has it at the `OwnState`'s tick: enough to
+/// step it forward with the same kinematics (`ElevatorLogic::kinematics`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MoverSync {
+    /// Index of the elevator in map order (the map's platform mesh gives its shape).
+    pub id: u32,
+    pub offset: [f64; 3],
+    pub velocity: [f64; 3],
+    pub phase: ElevatorPhase,
+    pub floor: u32,
+    pub target: Option<u32>,
+    /// Tick at which the current timed phase ends.
+    pub until: u32,
+}
+
+/// The receiving player's own movement state after the server stepped `tick`, at full
+/// precision: what the client needs to rewind its prediction to the authoritative state and
+/// replay the inputs the server has not applied yet. Sent as a datagram (`OWN_STATE_TAG` then
+/// postcard) with every snapshot while the player exists. Added in version 4.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OwnState {
+    pub tick: u32,
+    pub entity: EntityId,
+    /// Highest input sequence number applied at or before `tick` (none before the first).
+    pub last_input: Option<u32>,
+    /// Ticks stepped since `last_input` was applied with no newer frame to apply (0: it was
+    /// applied on `tick`).
+    pub input_age: u16,
+    /// Input frames waiting in the server's queue after `tick`.
+    pub input_backlog: u16,
+    /// Ticks this player was stepped without a frame since it joined (wrapping).
+    pub input_starved: u32,
+    pub alive: bool,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    pub grounded: bool,
+    pub ground_normal: [f64; 3],
+    pub ground: Option<GroundContact>,
+    pub yaw: f64,
+    pub pitch: f64,
+    /// The held movement intent (the last `Move` applied).
+    pub forward: f32,
+    pub strafe: f32,
+    pub run: bool,
+    /// The weapon: rounds left, the first tick it may fire again and the ticks between shots.
+    pub ammo: u32,
+    pub next_fire_tick: u32,
+    pub fire_cooldown: u32,
+    pub movers: Vec<MoverSync>,
+}
+
+impl OwnState {
+    /// The datagram: `OWN_STATE_TAG` then the postcard body.
+    pub fn encode(&self) -> Result<Vec<u8>, EncodeError> {
+        let mut out = vec![OWN_STATE_TAG];
+        out.extend(postcard::to_allocvec(self)?);
+        Ok(out)
+    }
+
+    /// Whether the state is one a client may predict from: every number finite, at most
+    /// `MAX_OWN_MOVERS` movers.
+    pub fn verify(&self) -> Result<(), VerifyError> {
+        let vectors = [self.position, self.velocity, self.ground_normal];
+        let finite = vectors.iter().flatten().all(|v| v.is_finite())
+            && self.yaw.is_finite()
+            && self.pitch.is_finite()
+            && self.forward.is_finite()
+            && self.strafe.is_finite()
+            && self
+                .movers
+                .iter()
+                .all(|m| m.offset.iter().chain(&m.velocity).all(|v| v.is_finite()));
+        if !finite {
+            return Err(VerifyError::Invalid("own state with a non-finite value"));
+        }
+        if self.movers.len() > MAX_OWN_MOVERS {
+            return Err(VerifyError::TooLong {
+                what: "movers in own state",
+                len: self.movers.len(),
+                max: MAX_OWN_MOVERS,
+            });
+        }
+        Ok(())
     }
 }
 
@@ -1033,6 +1220,7 @@ mod tests {
                         },
                         ClientCommand::Jump,
                     ],
+                    ..Default::default()
                 };
                 INPUT_REDUNDANCY
             ],

@@ -32,8 +32,8 @@ use engine_protocol::messages::{
 use engine_protocol::snapshot::{SNAPSHOT_TAG, peek_header};
 use engine_server::net::host::{ConnId, FIRST_NET_CLIENT, Host, HostConfig, Transmit};
 use engine_server::replication::ReplicationStats;
-use engine_server::sim::physics_socket::PhysicsCommand;
-use engine_server::sim::world::{World, WorldConfig};
+use engine_sim::physics_socket::PhysicsCommand;
+use engine_sim::world::{World, WorldConfig};
 use glam::{DVec3, Vec3};
 
 fn teleport(host: &mut Host, client: u32, feet: DVec3) {
@@ -138,6 +138,7 @@ fn client_traffic(host: &mut Host, clients: &mut [Emulated], now: Duration, k: u
                         run: false,
                     },
                 ],
+                ..Default::default()
             },
         );
         c.frames.truncate(4);

@@ -20,10 +20,10 @@ use common::{clear_spots, result, terrain_map};
 
 use std::time::{Duration, Instant};
 
-use engine_server::bots::WanderBot;
-use engine_server::sim::logic::{LogicSocket, WeaponKind};
-use engine_server::sim::physics_socket::PhysicsCommand;
-use engine_server::sim::world::{World, WorldConfig};
+use engine_sim::bots::WanderBot;
+use engine_sim::logic::{LogicSocket, WeaponKind};
+use engine_sim::physics_socket::PhysicsCommand;
+use engine_sim::world::{World, WorldConfig};
 use glam::DVec3;
 
 struct Setup {

@@ -26,6 +26,7 @@ fn options(server: &engine_server::net::run::RunningServer, name: &str) -> GameO
         name: name.into(),
         map: None,
         reconnect: true,
+        predict: true,
     }
 }
 

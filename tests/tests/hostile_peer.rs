@@ -75,7 +75,7 @@ async fn random_bytes_on_the_udp_port_are_ignored() {
         server.host().stats().connections,
     );
     let sock = std::net::UdpSocket::bind("127.0.0.2:0").unwrap();
-    let mut rng = engine_server::sim::rng::SimRng::new(8);
+    let mut rng = engine_sim::rng::SimRng::new(8);
     for i in 0..400 {
         let len = 1 + (rng.f64() * 1400.0) as usize;
         let mut d: Vec<u8> = (0..len).map(|_| (rng.f64() * 256.0) as u8).collect();
@@ -708,7 +708,7 @@ async fn ack_spam_forcing_keyframes_stays_within_the_bandwidth_cap() {
     let t0 = server.host().tick();
     // Acks for ticks never sent (and ancient ones): no baseline is ever confirmed, so every
     // snapshot must be a keyframe; 300 a second.
-    let mut rng = engine_server::sim::rng::SimRng::new(3);
+    let mut rng = engine_sim::rng::SimRng::new(3);
     let mut interval = tokio::time::interval(Duration::from_millis(10));
     for _ in 0..200 {
         interval.tick().await;

@@ -18,7 +18,7 @@ use engine_protocol::messages::{
 use engine_protocol::snapshot::quant::POSITION_STEP;
 use engine_server::net::host::{Host, HostConfig};
 use engine_server::replication::ReplicationConfig;
-use engine_server::sim::world::WorldConfig;
+use engine_sim::world::WorldConfig;
 use glam::Vec3;
 use netsim::{LinkConfig, Net};
 
@@ -544,7 +544,7 @@ fn entities_leave_and_reenter_the_area_of_interest() {
         p.physics
             .as_mut()
             .unwrap()
-            .action(engine_server::sim::physics_socket::PhysicsCommand::Teleport(to));
+            .action(engine_sim::physics_socket::PhysicsCommand::Teleport(to));
     };
     // Far outside the arena: the soldiers leave the view, the elevator (always relevant) stays.
     teleport(&mut net, glam::DVec3::new(400.0, 50.0, 400.0));

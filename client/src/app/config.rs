@@ -25,6 +25,8 @@ pub struct ClientConfig {
     pub sensitivity: f32,
     pub invert_y: bool,
     pub name: String,
+    /// Predict the own player's movement (client-side prediction with reconciliation).
+    pub predict: bool,
     pub bindings: Bindings,
 }
 
@@ -38,6 +40,7 @@ impl Default for ClientConfig {
             sensitivity: 0.12,
             invert_y: false,
             name: "player".into(),
+            predict: true,
             bindings: Bindings::default(),
         }
     }
@@ -63,6 +66,12 @@ invert_y = false
 [player]
 # The name other players see (1..=32 characters).
 name = "player"
+
+[net]
+# Move your own player at once, predicted with the server's own movement code, and correct it
+# smoothly when the server disagrees; false waits for the server (a round trip plus the
+# interpolation delay). `--no-predict` turns it off for one run.
+predict = true
 
 # Key bindings: a key (a letter, a digit, Space, ShiftLeft, ShiftRight, ControlLeft, AltLeft,
 # Tab, Enter, Backspace, Up, Down, Left, Right, F1..F10) or a mouse button (MouseLeft,
@@ -99,7 +108,14 @@ struct FileConfig {
     window: FileWindow,
     mouse: FileMouse,
     player: FilePlayer,
+    net: FileNet,
     keys: BTreeMap<String, toml::Spanned<String>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct FileNet {
+    predict: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -165,6 +181,7 @@ impl ClientConfig {
         c.vsync = file.window.vsync.unwrap_or(c.vsync);
         c.fullscreen = file.window.fullscreen.unwrap_or(c.fullscreen);
         c.invert_y = file.mouse.invert_y.unwrap_or(c.invert_y);
+        c.predict = file.net.predict.unwrap_or(c.predict);
         if let Some(s) = &file.mouse.sensitivity {
             let v = *s.get_ref();
             if !(v.is_finite() && v > 0.0 && v <= 10.0) {

@@ -1,7 +1,9 @@
 //! One player's game, whatever shows it: the connection ([`NetClient`] on its own runtime), the
 //! map the server names (loaded on join, reloaded when the server changes maps), the input
-//! sent once per server tick, the first-person camera on the player's interpolated entity,
-//! the other entities, lights and effects, and the HUD or the screen of the connection's state.
+//! sent once per server tick ([`CommandClock`]), the own player predicted from it
+//! ([`Predictor`]: the camera moves on the next tick, not a round trip later; `--no-predict`
+//! draws the interpolated entity instead), the other entities, lights and effects, and the HUD
+//! or the screen of the connection's state.
 //! The window (`app::window`) and the headless live mode (`app::headless_live`) both drive it a
 //! frame at a time with [`GameClient::frame`], then present or read back the renderer's output.
 
@@ -10,11 +12,15 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use engine_netclient::predict::{self, CommandClock, PredictConfig, PredictStats, Predictor};
 use engine_protocol::EntityId;
-use engine_protocol::messages::{ClientCommand, DisconnectReason, Fingerprint, GameEvent};
+use engine_protocol::messages::{
+    AnimationKind, ClientCommand, DisconnectReason, EntityKind, Fingerprint, GameEvent,
+};
+use engine_sim::physics::scene::BodyObstacle;
 use glam::Vec3;
 
-use super::hud::{self, DebugStats, HudState, Screen};
+use super::hud::{self, DebugStats, HudState, PredictionLine, Screen};
 use super::input::{InputState, yaw_of};
 use super::world::{EYE_HEIGHT, WorldView, resolve_map};
 use crate::net::{ClientEvent, ConnectConfig, ConnectionStatus, InterpolatedEntity, NetClient};
@@ -41,6 +47,8 @@ pub struct GameOptions {
     pub map: Option<PathBuf>,
     /// Reconnect with backoff when the connection drops.
     pub reconnect: bool,
+    /// Predict the own player (client-side prediction with reconciliation).
+    pub predict: bool,
 }
 
 /// What went wrong before the game could start.
@@ -70,6 +78,8 @@ pub struct GameCounters {
     pub frames: u64,
     pub input_frames: u64,
     pub fire_commands: u64,
+    /// Shots the prediction showed at once (muzzle flash, recoil, the fire-sound hook).
+    pub predicted_shots: u64,
     pub map_loads: u64,
 }
 
@@ -91,8 +101,18 @@ pub struct GameClient {
     /// The player entity the look angles were last taken from.
     look_from: Option<EntityId>,
     tick_rate: u32,
-    max_input_rate: u32,
-    last_input: Option<Duration>,
+    /// Paces the input frames (one per server tick).
+    clock: Option<CommandClock>,
+    /// The own player's prediction, once the map is loaded (none with `--no-predict`).
+    predictor: Option<Predictor>,
+    /// The map's collision geometry, kept to rebuild the predictor on a rejoin.
+    physics_map: Option<engine_content::MapData>,
+    /// Visual recoil of predicted shots (radians of pitch, decaying).
+    recoil: f32,
+    /// Corrections per second for the overlay: (when counted, count then, rate).
+    correction_meter: (Duration, u64, f64),
+    /// Ticks replayed in the last frame.
+    replayed_this_frame: u32,
     last_frame: Option<Duration>,
     frame_times: std::collections::VecDeque<f64>,
     reconnect_since: Option<(u32, Duration)>,
@@ -140,8 +160,12 @@ impl GameClient {
             player: None,
             look_from: None,
             tick_rate: 60,
-            max_input_rate: 120,
-            last_input: None,
+            clock: None,
+            predictor: None,
+            physics_map: None,
+            recoil: 0.0,
+            correction_meter: (Duration::ZERO, 0, 0.0),
+            replayed_this_frame: 0,
             last_frame: None,
             frame_times: std::collections::VecDeque::new(),
             reconnect_since: None,
@@ -248,7 +272,9 @@ impl GameClient {
                     self.player = Some(w.player);
                     self.look_from = None;
                     self.tick_rate = w.tick_rate.max(1);
-                    self.max_input_rate = w.max_input_rate.max(1);
+                    // A new session: new sequence numbers, a new player entity.
+                    self.clock = None;
+                    self.predictor = None;
                     self.hud.health = Some((100.0, 100.0));
                     self.hud.alive = true;
                     let reload = self
@@ -257,6 +283,7 @@ impl GameClient {
                         .is_none_or(|v| !v.digest_hex().eq_ignore_ascii_case(&w.map_digest));
                     if reload {
                         self.world = None;
+                        self.physics_map = None;
                     }
                     self.hud
                         .push_message(now_s, format!("joined the game on {}", w.map));
@@ -341,40 +368,109 @@ impl GameClient {
             GameEvent::MatchRestarted => self.hud.push_message(now_s, "new match".into()),
             _ => {}
         }
-        if let Some(world) = &mut self.world {
+        // The prediction already showed the own shots.
+        let shown = self.predicting()
+            && matches!(event, GameEvent::Fired { shooter, .. } if Some(*shooter) == me);
+        if let Some(world) = &mut self.world
+            && !shown
+        {
             let view = &self.view;
             world.on_event(event, |id| view.iter().find(|e| e.id == id).copied());
         }
     }
 
-    /// Sends this tick's input frame when one is due (once per server tick, and at once when a
-    /// one-shot action was pressed, never above the server's input rate).
-    fn send_input(&mut self, now: Duration, urgent: bool) {
+    /// The other characters where they are drawn, as obstacles for the predicted player (the
+    /// dead are not solid).
+    fn others(&self) -> Vec<BodyObstacle> {
+        let (Some(me), Some(p)) = (self.player, self.predictor.as_ref()) else {
+            return Vec::new();
+        };
+        let die = AnimationKind::Die as u8;
+        predict::obstacles(
+            me,
+            p.radii(),
+            self.view
+                .iter()
+                .filter(|e| matches!(e.kind, EntityKind::Player | EntityKind::Soldier))
+                .filter(|e| e.animation != die && !e.stale)
+                .map(|e| (e.id, e.position.as_dvec3())),
+        )
+    }
+
+    /// Sends the input frames due (one per server tick) and predicts each one; takes the
+    /// server's newest own state first, so the frames are predicted from the freshest base.
+    fn send_input(&mut self, now: Duration) {
         if self.net.status() != ConnectionStatus::Connected || self.player.is_none() {
             return;
         }
-        let tick = Duration::from_secs_f64(1.0 / f64::from(self.tick_rate));
-        let floor = Duration::from_secs_f64(1.25 / f64::from(self.max_input_rate));
-        let since = self.last_input.map(|t| now.saturating_sub(t));
-        let due = since.is_none_or(|s| s >= tick || (urgent && s >= floor));
-        if !due {
-            return;
+        let others = if self.predictor.is_some() {
+            self.others()
+        } else {
+            Vec::new()
+        };
+        if let Some(own) = self.net.take_own_state() {
+            let clock = self
+                .clock
+                .get_or_insert_with(|| CommandClock::new(self.tick_rate));
+            clock.on_server_queue(now, own.input_backlog, own.input_starved);
+            if let Some(p) = &mut self.predictor {
+                let before = p.stats().replayed;
+                p.on_own_state(&own, &others);
+                self.replayed_this_frame += (p.stats().replayed - before) as u32;
+            }
         }
-        let commands = self.input.commands();
-        self.counters.fire_commands += commands
-            .iter()
-            .filter(|c| matches!(c, ClientCommand::Fire))
-            .count() as u64;
-        self.net.send_input(&commands);
-        self.counters.input_frames += 1;
-        self.last_input = Some(now);
+        let due = self
+            .clock
+            .get_or_insert_with(|| CommandClock::new(self.tick_rate))
+            .due(now);
+        for _ in 0..due {
+            let commands = self.input.commands();
+            self.counters.fire_commands += commands
+                .iter()
+                .filter(|c| matches!(c, ClientCommand::Fire))
+                .count() as u64;
+            let seq = self.net.send_input(&commands);
+            self.counters.input_frames += 1;
+            if let (Some(seq), Some(p)) = (seq, self.predictor.as_mut()) {
+                let outcome = p.on_input(seq, &commands, &others);
+                if outcome.fired {
+                    self.predicted_shot();
+                }
+            }
+        }
     }
 
-    /// Sends input now if due; call as soon as a key or button changes, so a press does not
-    /// wait for the next frame.
+    /// Cosmetic feedback of the player's own shot, at once: the muzzle flash and sparks, a
+    /// kick of the view, and the fire-sound hook (counted). Damage and hits stay the server's.
+    fn predicted_shot(&mut self) {
+        self.counters.predicted_shots += 1;
+        self.recoil = (self.recoil + 0.035).min(0.12);
+        if let (Some(world), Some(p)) = (self.world.as_mut(), self.predictor.as_ref())
+            && let Some(at) = p.position()
+        {
+            let (sy, cy) = self.input.yaw.sin_cos();
+            let (sp, cp) = self.input.pitch.sin_cos();
+            let forward = Vec3::new(sy * cp, sp, cy * cp);
+            world.own_shot(at.as_vec3() + Vec3::Y * EYE_HEIGHT, forward);
+        }
+    }
+
+    /// Sends input now if a frame is due; call as soon as a key or button changes.
     pub fn input_changed(&mut self) {
         let now = self.now();
-        self.send_input(now, true);
+        self.send_input(now);
+    }
+
+    /// Whether the own player is drawn from the prediction.
+    pub fn predicting(&self) -> bool {
+        self.predictor
+            .as_ref()
+            .is_some_and(|p| p.is_ready() && p.alive())
+    }
+
+    /// The prediction's counters, when predicting.
+    pub fn prediction_stats(&self) -> Option<PredictStats> {
+        self.predictor.as_ref().map(Predictor::stats)
     }
 
     /// Runs one frame: network events, input, the world or the state screen, the HUD; renders
@@ -416,10 +512,13 @@ impl GameClient {
             {
                 match resolve_map(&w.map, &w.map_digest, self.options.map.as_deref())
                     .map_err(|e| e.to_string())
-                    .and_then(|scene| WorldView::new(renderer, scene).map_err(|e| e.to_string()))
-                {
-                    Ok(world) => {
+                    .and_then(|map| {
+                        let view = WorldView::new(renderer, map.scene).map_err(|e| e.to_string());
+                        view.map(|v| (v, map.physics))
+                    }) {
+                    Ok((world, physics)) => {
                         self.world = Some(world);
+                        self.physics_map = Some(physics);
                         self.counters.map_loads += 1;
                     }
                     Err(reason) => {
@@ -431,6 +530,20 @@ impl GameClient {
                 }
             }
         }
+        // The predictor for this session's player, once the map is there.
+        if self.options.predict
+            && self.predictor.is_none()
+            && let Some(map) = &self.physics_map
+            && let Some(w) = self.net.with_session(|s| s.welcome().cloned())
+        {
+            match Predictor::new(map, &w, PredictConfig::default()) {
+                Ok(p) => self.predictor = Some(p),
+                Err(e) => {
+                    tracing::warn!(error = %e, "no prediction: the player is drawn from snapshots");
+                    self.options.predict = false;
+                }
+            }
+        }
         self.net.entities(&mut self.view);
         // Take the look angles from the player's entity when it (re)appears.
         if let Some(p) = self.player_entity().copied()
@@ -439,7 +552,12 @@ impl GameClient {
             self.input.set_look(yaw_of(p.rotation), 0.0);
             self.look_from = Some(p.id);
         }
-        self.send_input(now, false);
+        self.replayed_this_frame = 0;
+        self.send_input(now);
+        if let Some(p) = &mut self.predictor {
+            p.decay(Duration::from_secs_f64(dt));
+        }
+        self.recoil *= (-dt as f32 / 0.08).exp();
         if let Some(world) = &mut self.world {
             world.advance(dt as f32);
         }
@@ -466,8 +584,15 @@ impl GameClient {
             renderer.render_overlay(&self.layer, SCREEN_BACKGROUND)?;
             return Ok(report);
         };
-        let eye = me.position + Vec3::Y * EYE_HEIGHT;
-        let camera = Camera::new(eye, self.input.yaw, self.input.pitch);
+        let predicted = self
+            .predictor
+            .as_ref()
+            .filter(|p| p.is_ready() && p.alive())
+            .zip(self.clock.as_ref())
+            .and_then(|(p, clock)| p.display_position(clock.alpha(now)));
+        let body = predicted.map_or(me.position, |p| p.as_vec3());
+        let eye = body + Vec3::Y * EYE_HEIGHT;
+        let camera = Camera::new(eye, self.input.yaw, self.input.pitch + self.recoil);
         hud::in_game(&mut self.layer, size, &self.hud, debug.as_ref());
         world.build(&self.view, &self.names, Some(me.id), eye);
         renderer.set_particles(world.particle_instances());
@@ -538,6 +663,23 @@ impl GameClient {
                 renderer.gpu.info.name, renderer.gpu.info.backend
             ),
             server_tick: tick,
+            prediction: self.predictor.as_ref().map(|p| {
+                let st = p.stats();
+                let (at, count, rate) = self.correction_meter;
+                let rate = if now >= at + Duration::from_secs(1) {
+                    let r = st.corrections.saturating_sub(count) as f64 / (now - at).as_secs_f64();
+                    self.correction_meter = (now, st.corrections, r);
+                    r
+                } else {
+                    rate
+                };
+                PredictionLine {
+                    error_mm: st.last_error * 1e3,
+                    corrections_per_s: rate,
+                    replayed: self.replayed_this_frame,
+                    offset_mm: p.offset().length() * 1e3,
+                }
+            }),
         }
     }
 

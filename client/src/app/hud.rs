@@ -103,6 +103,20 @@ pub struct DebugStats {
     pub particles: usize,
     pub adapter: String,
     pub server_tick: Option<f64>,
+    /// Client-side prediction, when on.
+    pub prediction: Option<PredictionLine>,
+}
+
+/// The prediction's figures for the overlay.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PredictionLine {
+    /// Predicted vs authoritative position at the last checked tick, millimetres.
+    pub error_mm: f64,
+    pub corrections_per_s: f64,
+    /// Ticks replayed this frame.
+    pub replayed: u32,
+    /// The correction still being smoothed away, millimetres.
+    pub offset_mm: f64,
 }
 
 fn centred(layer: &mut HudLayer, w: f32, y: f32, scale: f32, color: [f32; 4], text: &str) {
@@ -341,6 +355,13 @@ pub fn overlay_lines(d: &DebugStats) -> Vec<String> {
             d.server_tick.map_or("-".into(), |t| format!("{t:.0}"))
         ),
     ];
+    lines.push(match d.prediction {
+        Some(p) => format!(
+            "predict err {:.1} mm  fix {:.1}/s  replay {}  smooth {:.0} mm",
+            p.error_mm, p.corrections_per_s, p.replayed, p.offset_mm
+        ),
+        None => "predict off".into(),
+    });
     if d.gpu_passes.is_empty() {
         lines.push("gpu: no timestamps on this adapter".into());
     } else {
@@ -463,6 +484,23 @@ mod tests {
         assert!(with_debug.quads().len() > plain.quads().len());
         let lines = overlay_lines(&stats);
         assert!(lines.iter().any(|l| l.contains("gpu 3.50 ms")), "{lines:?}");
+        assert!(lines.iter().any(|l| l == "predict off"), "{lines:?}");
+        let predicting = DebugStats {
+            prediction: Some(PredictionLine {
+                error_mm: 0.4,
+                corrections_per_s: 2.0,
+                replayed: 7,
+                offset_mm: 12.0,
+            }),
+            ..Default::default()
+        };
+        let lines = overlay_lines(&predicting);
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.contains("err 0.4 mm") && l.contains("replay 7")),
+            "{lines:?}"
+        );
     }
 
     #[test]

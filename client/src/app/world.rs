@@ -48,6 +48,16 @@ pub enum MapLoadError {
     },
     #[error(transparent)]
     Scene(#[from] SceneError),
+    #[error("the map's collision geometry: {0}")]
+    Physics(#[from] engine_content::MapError),
+}
+
+/// The server's map as the client needs it: what to draw, and what the predicted player
+/// collides with (the same file, through the simulation's loader).
+#[derive(Debug)]
+pub struct ResolvedMap {
+    pub scene: RenderScene,
+    pub physics: engine_content::MapData,
 }
 
 /// Loads the map the server announced: the embedded default when the digest is its digest,
@@ -56,10 +66,16 @@ pub fn resolve_map(
     name: &str,
     digest: &str,
     local: Option<&Path>,
-) -> Result<RenderScene, MapLoadError> {
+) -> Result<ResolvedMap, MapLoadError> {
     let default = engine_content::default_map_ref();
+    let embedded = || -> Result<ResolvedMap, MapLoadError> {
+        Ok(ResolvedMap {
+            scene: crate::scene::default_map_scene()?,
+            physics: engine_content::default_map(),
+        })
+    };
     if digest.eq_ignore_ascii_case(&default.digest_hex()) && local.is_none() {
-        return Ok(crate::scene::default_map_scene()?);
+        return embedded();
     }
     let candidate = match local {
         Some(p) => p.to_path_buf(),
@@ -71,7 +87,7 @@ pub fn resolve_map(
             {
                 Some(p) => p,
                 None if digest.eq_ignore_ascii_case(&default.digest_hex()) => {
-                    return Ok(crate::scene::default_map_scene()?);
+                    return embedded();
                 }
                 None => {
                     return Err(MapLoadError::Missing {
@@ -92,7 +108,8 @@ pub fn resolve_map(
             path: candidate,
         });
     }
-    Ok(scene)
+    let physics = engine_content::load_map_file(&candidate)?;
+    Ok(ResolvedMap { scene, physics })
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -291,6 +308,19 @@ impl WorldView {
         });
     }
 
+    /// A muzzle flash and sparks for a shot from `eye` along `forward`.
+    fn muzzle(&mut self, eye: Vec3, forward: Vec3) {
+        let muzzle = eye - Vec3::Y * 0.15 + forward * 0.6;
+        self.flash(muzzle, [1.0, 0.75, 0.4], 6.0, 6.0, 0.08);
+        self.particles
+            .burst(&ParticleDesc::MUZZLE_SPARK, muzzle, forward, 10);
+    }
+
+    /// The player's own shot as its prediction shows it (before the server's `Fired`).
+    pub fn own_shot(&mut self, eye: Vec3, forward: Vec3) {
+        self.muzzle(eye, forward);
+    }
+
     /// Reacts to one of the game's events; `entity` finds an entity's current state.
     pub fn on_event(
         &mut self,
@@ -301,10 +331,7 @@ impl WorldView {
             GameEvent::Fired { shooter, .. } => {
                 if let Some(e) = entity(*shooter) {
                     let forward = e.rotation * Vec3::Z;
-                    let muzzle = e.position + Vec3::Y * (EYE_HEIGHT - 0.15) + forward * 0.6;
-                    self.flash(muzzle, [1.0, 0.75, 0.4], 6.0, 6.0, 0.08);
-                    self.particles
-                        .burst(&ParticleDesc::MUZZLE_SPARK, muzzle, forward, 10);
+                    self.muzzle(e.position + Vec3::Y * EYE_HEIGHT, forward);
                 }
             }
             GameEvent::Hit {
@@ -463,8 +490,9 @@ mod tests {
     #[test]
     fn the_default_map_resolves_by_digest_and_a_wrong_file_is_a_mismatch() {
         let digest = engine_content::default_map_ref().digest_hex();
-        let scene = resolve_map("arena.glb", &digest, None).unwrap();
-        assert_eq!(hex(&scene.digest), digest);
+        let map = resolve_map("arena.glb", &digest, None).unwrap();
+        assert_eq!(hex(&map.scene.digest), digest);
+        assert_eq!(map.physics.digest_hex(), digest);
         match resolve_map("other.glb", &"ab".repeat(32), None) {
             Err(MapLoadError::Missing { name, .. }) => assert_eq!(name, "other.glb"),
             other => panic!("{other:?}"),

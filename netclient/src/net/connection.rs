@@ -240,9 +240,16 @@ impl NetClient {
         r
     }
 
-    /// Sends one input frame.
-    pub fn send_input(&self, commands: &[ClientCommand]) {
-        self.with_session(|s| s.send_input(commands));
+    /// Sends one input frame (one per server tick), stamped with the tick drawn now; returns
+    /// its sequence number.
+    pub fn send_input(&self, commands: &[ClientCommand]) -> Option<u32> {
+        let now = self.now();
+        self.with_session(|s| s.send_input(now, commands))
+    }
+
+    /// The player's newest exact state since the last call (prediction).
+    pub fn take_own_state(&self) -> Option<engine_protocol::messages::OwnState> {
+        self.with_session(|s| s.take_own_state())
     }
 
     /// Every entity as it should be drawn now.

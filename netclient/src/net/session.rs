@@ -14,7 +14,7 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{
     ClientCommand, ClientDatagram, ClientMsg, DespawnReason, DisconnectReason, EntityKind,
     FrameReader, GameEvent, INPUT_REDUNDANCY, InputFrame, InputPacket, MAX_CLIENT_MESSAGE,
-    MAX_SERVER_MESSAGE, MatchInfo, ModelKind, PROTOCOL_VERSION, Phase, PlayerStatus,
+    MAX_SERVER_MESSAGE, MatchInfo, ModelKind, OwnState, PROTOCOL_VERSION, Phase, PlayerStatus,
     ServerDatagram, ServerMsg, Welcome, encode_frame,
 };
 use engine_protocol::snapshot::{AssemblerStats, CodecConfig, Frame, FrameAssembler};
@@ -123,6 +123,10 @@ pub struct ClientStats {
     pub inputs: u64,
     pub pings: u64,
     pub pongs: u64,
+    /// The player's own exact state (prediction): taken, and dropped (not finite, too many
+    /// movers, another entity, or older than one already taken).
+    pub own_states: u64,
+    pub own_states_dropped: u64,
     pub assembler: AssemblerStats,
 }
 
@@ -165,6 +169,9 @@ pub struct ClientSession {
     match_info: Option<MatchInfo>,
     input_seq: u32,
     recent_inputs: VecDeque<InputFrame>,
+    /// The newest own state not yet taken, and the tick of the newest ever taken.
+    own: Option<OwnState>,
+    own_tick: Option<u32>,
     last_heard: Duration,
     next_ping: Duration,
     nonce: u32,
@@ -192,6 +199,8 @@ impl ClientSession {
             match_info: None,
             input_seq: 0,
             recent_inputs: VecDeque::new(),
+            own: None,
+            own_tick: None,
             last_heard: now,
             next_ping: now,
             nonce: 0,
@@ -493,8 +502,25 @@ impl ClientSession {
                     self.interp.retire(rt);
                 }
             }
+            Ok(ServerDatagram::Own(own)) => {
+                let newer = self
+                    .own_tick
+                    .is_none_or(|t| own.tick.wrapping_sub(t) as i32 > 0);
+                if own.verify().is_ok() && Some(own.entity) == self.player() && newer {
+                    self.stats.own_states += 1;
+                    self.own_tick = Some(own.tick);
+                    self.own = Some(*own);
+                } else {
+                    self.stats.own_states_dropped += 1;
+                }
+            }
             Err(_) => self.stats.datagrams_malformed += 1,
         }
+    }
+
+    /// The newest own state of the player since the last call (older ones are superseded).
+    pub fn take_own_state(&mut self) -> Option<OwnState> {
+        self.own.take()
     }
 
     /// Deadlines: handshake and idle timeouts, pings.
@@ -535,19 +561,20 @@ impl ClientSession {
         self.close_with(reason, true, false);
     }
 
-    /// Sends one input frame (call once per client tick); the datagram also repeats the last
-    /// few frames.
-    pub fn send_input(&mut self, commands: &[ClientCommand]) {
+    /// Sends one input frame (call once per server tick: the server applies one frame per
+    /// tick) stamped with the tick drawn at `now`; the datagram also repeats the last few
+    /// frames. Returns the frame's sequence number (`None` when not in game).
+    pub fn send_input(&mut self, now: Duration, commands: &[ClientCommand]) -> Option<u32> {
         if self.state != State::InGame {
-            return;
+            return None;
         }
         let n = commands
             .len()
             .min(engine_protocol::messages::MAX_COMMANDS_PER_FRAME);
         self.input_seq = self.input_seq.wrapping_add(1);
-        self.recent_inputs.push_front(InputFrame {
-            commands: commands[..n].to_vec(),
-        });
+        let render = self.render_tick(now).unwrap_or(0.0);
+        self.recent_inputs
+            .push_front(InputFrame::new(commands[..n].to_vec(), render));
         let keep = self
             .config
             .input_redundancy
@@ -562,10 +589,11 @@ impl ClientSession {
             if let Ok(b) = d.encode() {
                 self.stats.inputs += 1;
                 self.datagrams_out.push_back(b);
-                return;
+                return Some(self.input_seq);
             }
             frames.pop();
         }
+        Some(self.input_seq)
     }
 
     /// Sequence number of the last input frame sent.
@@ -641,6 +669,7 @@ mod tests {
             bounds_min: [-64.0; 3],
             bounds_max: [64.0; 3],
             max_input_rate: 120,
+            movement: engine_sim::movement::params(&engine_sim::world::WorldConfig::default()),
         };
         let codec = CodecConfig::new(
             Vec3::from_array(welcome.bounds_min),

@@ -2,10 +2,10 @@
 //! world's ground.
 
 use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::terrain::procedural_terrain;
-use engine_server::sim::physics::triangle::Ray;
-use engine_server::sim::world::World;
+use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::terrain::procedural_terrain;
+use engine_sim::physics::triangle::Ray;
+use engine_sim::world::World;
 use glam::DVec3;
 
 #[allow(clippy::print_stdout, reason = "a bench binary reports on stdout")]

@@ -23,12 +23,13 @@ use glam::Vec3;
 use super::input::{InputLimits, InputStats, InputValidator};
 use super::limits::NetLimits;
 use super::session::{Session, SessionConfig, SessionEvent, SessionStats};
-use crate::bots::WanderBot;
+use crate::replication::own::{InputPosition, own_state};
 use crate::replication::{
     ClientOutput, ClientView, ReplicationConfig, ReplicationStats, Replicator,
 };
-use crate::sim::events::Event;
-use crate::sim::world::{ClientId, Input, World, WorldConfig, WorldError};
+use engine_sim::bots::WanderBot;
+use engine_sim::events::Event;
+use engine_sim::world::{ClientId, Input, World, WorldConfig, WorldError};
 
 /// A connection, as the shell numbers them.
 pub type ConnId = u64;
@@ -571,6 +572,7 @@ impl Host {
             bounds_min: self.bounds.0.to_array(),
             bounds_max: self.bounds.1.to_array(),
             max_input_rate: InputLimits::new(tick_rate).max_rate(),
+            movement: engine_sim::movement::params(&self.world.config),
         };
         let config = self.replicator.config;
         let Some(c) = self.conns.get_mut(&conn) else {
@@ -728,6 +730,19 @@ impl Host {
             }
             for d in out.datagrams.drain(..) {
                 c.session.send_datagram(now, d);
+            }
+            // The player's exact state for its prediction, with every snapshot.
+            let input = InputPosition {
+                last_applied: c.input.applied(),
+                age: c.input.age(),
+                backlog: c.input.backlog().min(u16::MAX as usize) as u16,
+                starved: c.input.stats().ticks_starved as u32,
+            };
+            if let Some(own) = c.player.and_then(|p| own_state(&self.world, p, input))
+                && let Ok(bytes) = own.encode()
+            {
+                view.charge(bytes.len());
+                c.session.send_datagram(now, bytes);
             }
             self.pump(id, now);
         }

@@ -4,14 +4,21 @@
 //! (finite, clamped). Clients send intents — move, look, jump, fire, use, respawn — never
 //! positions, so the worst a client can do is what a player could do.
 //!
-//! Deterministic: time is passed in. Output is the sim's `Command`s in sequence order.
+//! The frames then go to the simulation one per tick, oldest first (a jitter buffer): one input
+//! frame is one tick of the player, exactly as the client's predictor steps it. A backlog
+//! beyond `max_backlog` frames is caught up by applying the excess in one tick; a tick with no
+//! frame steps the player on its held intent (counted as starved).
+//!
+//! Deterministic: time is passed in. Output is the sim's `Command`s in sequence order, each
+//! frame led by `Command::View` (the tick the client was showing, for lag compensation).
 
 use std::collections::BTreeMap;
 use std::time::Duration;
 
 use engine_protocol::messages::{ClientCommand, InputPacket};
 
-use crate::sim::logic::Command;
+use engine_sim::logic::{Command, ViewTime};
+use engine_sim::movement::sanitize;
 
 /// Limits for one client.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,6 +32,8 @@ pub struct InputLimits {
     pub seq_window: u32,
     /// Frames queued but not yet applied; beyond this the oldest are dropped.
     pub max_queued: usize,
+    /// Frames the jitter buffer may hold after a tick; more are applied at once to catch up.
+    pub max_backlog: usize,
 }
 
 impl InputLimits {
@@ -35,6 +44,8 @@ impl InputLimits {
             burst_s: 0.25,
             seq_window: 64,
             max_queued: 2 * tick_rate.max(1) as usize,
+            // 100 ms of frames, at least 3.
+            max_backlog: (tick_rate as usize).div_ceil(10).max(3),
         }
     }
 
@@ -62,6 +73,12 @@ pub struct InputStats {
     pub frames_overflow: u64,
     /// Sequence numbers skipped (frames never received, even through the repeats).
     pub frames_missing: u64,
+    /// Frames that arrived after a newer one had been applied (dropped: their intent is stale).
+    pub frames_late: u64,
+    /// Frames applied in a tick besides its own, to bring the backlog down to `max_backlog`.
+    pub frames_caught_up: u64,
+    /// Ticks the player was stepped with no frame to apply (after its first).
+    pub ticks_starved: u64,
     pub commands: u64,
     pub commands_non_finite: u64,
     pub commands_clamped: u64,
@@ -82,6 +99,8 @@ pub struct InputValidator {
     queue: BTreeMap<u32, Vec<Command>>,
     /// Highest sequence number handed to the simulation.
     applied: Option<u32>,
+    /// Ticks since `applied` was applied with nothing newer to apply.
+    age: u16,
     stats: InputStats,
 }
 
@@ -97,6 +116,7 @@ impl InputValidator {
             seen: 0,
             queue: BTreeMap::new(),
             applied: None,
+            age: 0,
             stats: InputStats::default(),
         }
     }
@@ -132,17 +152,21 @@ impl InputValidator {
             if !self.mark_seen(seq) {
                 continue;
             }
+            if self.applied.is_some_and(|a| !is_newer(seq, a)) {
+                self.stats.frames_late += 1;
+                continue;
+            }
             if self.frame_tokens < 1.0 {
                 self.stats.frames_rate_limited += 1;
                 continue;
             }
             self.frame_tokens -= 1.0;
-            // A frame that arrives after later ones were applied is still applied (late, not
-            // lost): it goes out with the next tick.
-            let commands = frame
-                .commands
-                .iter()
-                .filter_map(|c| self.validate(*c))
+            let view = Command::View(ViewTime {
+                tick: frame.render_tick,
+                frac: frame.render_frac,
+            });
+            let commands = std::iter::once(view)
+                .chain(frame.commands.iter().filter_map(|c| self.validate(*c)))
                 .collect();
             self.stats.frames_accepted += 1;
             self.queue.insert(seq, commands);
@@ -201,70 +225,68 @@ impl InputValidator {
 
     fn validate(&mut self, c: ClientCommand) -> Option<Command> {
         self.stats.commands += 1;
-        let clamp = |v: f32, lo: f32, hi: f32, clamped: &mut bool| {
-            if v < lo || v > hi {
-                *clamped = true;
+        match sanitize(c) {
+            Ok((command, clamped)) => {
+                if clamped {
+                    self.stats.commands_clamped += 1;
+                }
+                Some(command)
             }
-            v.clamp(lo, hi)
-        };
-        let mut clamped = false;
-        let out = match c {
-            ClientCommand::Move {
-                forward,
-                strafe,
-                run,
-            } => {
-                if !(forward.is_finite() && strafe.is_finite()) {
-                    self.stats.commands_non_finite += 1;
-                    return None;
-                }
-                Command::Move {
-                    forward: clamp(forward, -1.0, 1.0, &mut clamped),
-                    strafe: clamp(strafe, -1.0, 1.0, &mut clamped),
-                    run,
-                }
+            Err(_) => {
+                self.stats.commands_non_finite += 1;
+                None
             }
-            ClientCommand::Look { yaw, pitch } => {
-                if !(yaw.is_finite() && pitch.is_finite()) {
-                    self.stats.commands_non_finite += 1;
-                    return None;
-                }
-                use std::f32::consts::{FRAC_PI_2, PI, TAU};
-                let wrapped = (yaw + PI).rem_euclid(TAU) - PI;
-                Command::Look {
-                    yaw: wrapped,
-                    pitch: clamp(pitch, -FRAC_PI_2, FRAC_PI_2, &mut clamped),
-                }
-            }
-            ClientCommand::Jump => Command::Jump,
-            ClientCommand::Fire => Command::Fire,
-            ClientCommand::Use => Command::Use,
-            ClientCommand::Respawn => Command::Respawn,
-        };
-        if clamped {
-            self.stats.commands_clamped += 1;
         }
-        Some(out)
     }
 
-    /// The commands due this tick, in sequence order (every accepted frame exactly once), with
-    /// the sequence numbers they came from.
-    pub fn drain(&mut self, mut f: impl FnMut(u32, Command)) {
-        // Serial order from the oldest queued: wrap-around safe because the queue spans less
-        // than the window.
-        let mut frames: Vec<(u32, Vec<Command>)> =
-            std::mem::take(&mut self.queue).into_iter().collect();
-        if let Some(newest) = self.newest {
-            frames.sort_by_key(|(s, _)| std::cmp::Reverse(newest.wrapping_sub(*s)));
-        }
-        for (seq, commands) in frames {
-            if self.applied.is_none_or(|a| is_newer(seq, a)) {
-                self.applied = Some(seq);
-            }
+    /// This tick's frame: the oldest queued one (frames in between that never arrived are
+    /// skipped), plus the oldest of a backlog beyond `max_backlog`, each frame's commands in
+    /// order with its sequence number. Returns how many frames it applied (0: the player is
+    /// stepped on its held intent).
+    pub fn drain(&mut self, mut f: impl FnMut(u32, Command)) -> usize {
+        let mut applied = 0;
+        while let Some(seq) = self.oldest_queued() {
+            let Some(commands) = self.queue.remove(&seq) else {
+                break;
+            };
+            self.applied = Some(seq);
             for c in commands {
                 f(seq, c);
             }
+            applied += 1;
+            if self.queue.len() <= self.limits.max_backlog {
+                break;
+            }
+            self.stats.frames_caught_up += 1;
         }
+        if applied > 0 {
+            self.age = 0;
+        } else if self.applied.is_some() {
+            self.age = self.age.saturating_add(1);
+            self.stats.ticks_starved += 1;
+        }
+        applied
+    }
+
+    /// The queued frame that comes first in serial order (the queue spans less than the
+    /// window, so this is wrap-around safe).
+    fn oldest_queued(&self) -> Option<u32> {
+        let newest = self.newest?;
+        self.queue
+            .keys()
+            .copied()
+            .max_by_key(|&s| newest.wrapping_sub(s))
+    }
+
+    /// Frames waiting for later ticks.
+    pub fn backlog(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// Ticks since the last applied frame was applied with no newer one to apply (0: this tick
+    /// applied one).
+    pub fn age(&self) -> u16 {
+        self.age
     }
 
     /// Highest sequence number applied so far.
@@ -293,14 +315,22 @@ mod tests {
                         strafe: 0.0,
                         run: false,
                     }],
+                    ..Default::default()
                 })
                 .collect(),
         }
     }
 
-    fn drained(v: &mut InputValidator) -> Vec<u32> {
+    /// Sequence numbers of the frames applied over the next `ticks` ticks.
+    fn drained(v: &mut InputValidator, ticks: usize) -> Vec<u32> {
         let mut seqs = Vec::new();
-        v.drain(|s, _| seqs.push(s));
+        for _ in 0..ticks {
+            v.drain(|s, c| {
+                if !matches!(c, Command::View(_)) {
+                    seqs.push(s)
+                }
+            });
+        }
         seqs
     }
 
@@ -312,14 +342,22 @@ mod tests {
         // 2 and 3 lost; 4 carries 1..=4.
         v.handle_packet(t(4), &packet(4, 4));
         v.handle_packet(t(5), &packet(5, 4));
-        assert_eq!(drained(&mut v), vec![1, 2, 3, 4, 5]);
+        assert_eq!(drained(&mut v, 1), vec![1], "one frame per tick");
+        assert_eq!(drained(&mut v, 5), vec![2, 3, 4, 5]);
+        assert_eq!((v.age(), v.stats().ticks_starved), (1, 1));
         assert_eq!(v.stats().frames_duplicate, 4);
         assert_eq!(v.stats().frames_missing, 0);
         // Reordered: 7 arrives before 6.
         v.handle_packet(t(7), &packet(7, 1));
         v.handle_packet(t(7), &packet(6, 1));
-        assert_eq!(drained(&mut v), vec![6, 7]);
-        assert_eq!(v.applied(), Some(7));
+        assert_eq!(drained(&mut v, 2), vec![6, 7]);
+        assert_eq!((v.applied(), v.age()), (Some(7), 0));
+        // A frame older than one applied is late: dropped, not applied out of order.
+        v.handle_packet(t(8), &packet(9, 1));
+        assert_eq!(drained(&mut v, 1), vec![9]);
+        v.handle_packet(t(8), &packet(8, 1));
+        assert_eq!(drained(&mut v, 1), Vec::<u32>::new());
+        assert_eq!(v.stats().frames_late, 1);
     }
 
     #[test]
@@ -369,11 +407,17 @@ mod tests {
                         pitch: 0.0,
                     },
                 ],
+                ..Default::default()
             }],
         };
         v.handle_packet(Duration::ZERO, &p);
         let mut got = Vec::new();
         v.drain(|_, c| got.push(c));
+        assert_eq!(
+            got.remove(0),
+            Command::View(ViewTime { tick: 0, frac: 0 }),
+            "each frame starts with its view time"
+        );
         assert_eq!(got.len(), 2);
         assert_eq!(
             got[0],
@@ -400,6 +444,6 @@ mod tests {
         assert_eq!(v.stats().frames_missing, 199);
         v.handle_packet(Duration::ZERO, &packet(101, 1));
         assert_eq!(v.stats().frames_stale, 1);
-        assert_eq!(drained(&mut v), vec![100, 300]);
+        assert_eq!(drained(&mut v, 2), vec![100, 300]);
     }
 }

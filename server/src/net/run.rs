@@ -23,9 +23,9 @@ use super::endpoint::{
 };
 use super::host::{ConnId, Host, HostConfig, Transmit};
 use super::tls::{CertSource, TlsError, advertise, load_identity, server_config};
-use crate::sim::events::Event;
-use crate::sim::world::{WorldConfig, WorldError};
-use crate::tick::{FixedStep, TickStats};
+use engine_sim::events::Event;
+use engine_sim::tick::{FixedStep, TickStats};
+use engine_sim::world::{WorldConfig, WorldError};
 
 /// How the tick loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]

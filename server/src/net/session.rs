@@ -478,6 +478,7 @@ mod tests {
             bounds_min: [-1.0; 3],
             bounds_max: [1.0; 3],
             max_input_rate: 120,
+            movement: engine_sim::movement::params(&engine_sim::world::WorldConfig::default()),
         }
     }
 

@@ -38,6 +38,9 @@ pub struct ServerConfig {
     pub tick_rate: u32,
     /// Snapshots per second sent to each client.
     pub snapshot_rate: u32,
+    /// Lag compensation: the most milliseconds a hitscan shot is rewound to what its shooter
+    /// saw; 0 turns it off.
+    pub max_unlag_ms: u32,
     /// Map file; the embedded default arena when empty.
     pub map: Option<PathBuf>,
     /// Outbound bytes per second per client.
@@ -88,6 +91,7 @@ impl Default for ServerConfig {
             max_players: 16,
             tick_rate: 60,
             snapshot_rate: 30,
+            max_unlag_ms: 250,
             map: None,
             bandwidth_cap: 64 * 1024,
             state_dir: crate::net::tls::default_state_dir(),
@@ -346,6 +350,12 @@ impl ServerConfig {
 
     /// Checks every value and their combinations.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_unlag_ms > 1000 {
+            return Err(invalid(
+                "max_unlag_ms",
+                format!("{} is outside 0..=1000", self.max_unlag_ms),
+            ));
+        }
         if !(1..=1024).contains(&self.max_players) {
             return Err(invalid(
                 "max_players",
@@ -543,6 +553,9 @@ max_players = {max_players}
 tick_rate = {tick_rate}
 # Snapshots per second per client; must divide tick_rate (30 default, 60 supported).
 snapshot_rate = {snapshot_rate}
+# Lag compensation: hitscan shots are resolved against the players as the shooter saw them,
+# rewound at most this many milliseconds (0..=1000; 0 turns it off).
+max_unlag_ms = {max_unlag_ms}
 # Map file (.glb or .gltf). Commented out: the embedded default arena.
 # map = "assets/maps/arena.glb"
 # Outbound bytes per second per client (snapshots are prioritised within it).
@@ -596,6 +609,7 @@ max_datagram_bytes = {max_dgram}
         bind = d.bind,
         max_players = d.max_players,
         tick_rate = d.tick_rate,
+        max_unlag_ms = d.max_unlag_ms,
         snapshot_rate = d.snapshot_rate,
         bandwidth_cap = d.bandwidth_cap,
         state_dir = d.state_dir.display(),

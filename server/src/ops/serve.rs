@@ -31,8 +31,8 @@ use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
 use crate::net::session::SessionConfig;
 use crate::net::tls::{CertSource, rendezvous_dir};
 use crate::replication::ReplicationConfig;
-use crate::sim::events::Event;
-use crate::sim::world::WorldConfig;
+use engine_sim::events::Event;
+use engine_sim::world::WorldConfig;
 
 /// Checkpoints kept in the state directory.
 pub const CHECKPOINTS_KEPT: usize = 5;
@@ -104,6 +104,7 @@ pub fn world_and_host(config: &ServerConfig) -> (WorldConfig, HostConfig) {
     let world = WorldConfig {
         tick_rate: config.tick_rate,
         seed: config.seed,
+        max_unlag_ms: f64::from(config.max_unlag_ms),
         ..WorldConfig::default()
     };
     let host = HostConfig {

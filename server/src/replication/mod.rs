@@ -12,24 +12,25 @@
 //! entities involved; the match state goes to everyone when it changes.
 
 pub mod interest;
+pub mod own;
 pub mod priority;
 
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    DespawnReason, ElevatorPhase, EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, MatchInfo, ModelKind,
-    PlayerStatus, RejectCode, ScoreRow, ServerMsg,
+    DespawnReason, EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, MatchInfo, ModelKind, PlayerStatus,
+    RejectCode, ScoreRow, ServerMsg,
 };
 use engine_protocol::snapshot::{
     CodecConfig, EntityState, Frame, SnapshotEncoder, SnapshotHistory,
 };
 use glam::{Quat, Vec3};
 
-use crate::sim::events::{Event, RejectReason};
-use crate::sim::logic::{ElevatorState, LogicSocket, MatchState};
-use crate::sim::physics_socket::Body;
-use crate::sim::render_socket::{Animation, ModelId};
-use crate::sim::scene::{EntityType, Scene};
-use crate::sim::world::{ClientId, World};
+use engine_sim::events::{Event, RejectReason};
+use engine_sim::logic::{LogicSocket, MatchState};
+use engine_sim::physics_socket::Body;
+use engine_sim::render_socket::{Animation, ModelId};
+use engine_sim::scene::{EntityType, Scene};
+use engine_sim::world::{ClientId, World};
 use interest::{Grid, InterestConfig, update_interest};
 use priority::{Candidate, PriorityConfig, choose};
 
@@ -341,13 +342,7 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
         } => (
             GameEvent::Elevator {
                 elevator,
-                phase: match state {
-                    ElevatorState::Open => ElevatorPhase::Open,
-                    ElevatorState::Closed => ElevatorPhase::Closed,
-                    ElevatorState::Closing => ElevatorPhase::Closing,
-                    ElevatorState::Moving => ElevatorPhase::Moving,
-                    ElevatorState::Waiting => ElevatorPhase::Waiting,
-                },
+                phase: own::phase_of(state),
                 floor,
             },
             [Some(elevator), None],

@@ -12,7 +12,7 @@ use std::time::Duration;
 use tokio::net::UdpSocket;
 use tokio::task::JoinHandle;
 
-use crate::sim::rng::SimRng;
+use engine_sim::rng::SimRng;
 
 /// What to do to the traffic, per direction.
 #[derive(Debug, Clone, Copy, PartialEq)]

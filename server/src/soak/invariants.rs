@@ -11,14 +11,14 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use crate::sim::events::Event;
-use crate::sim::logic::Command;
-use crate::sim::physics::scene::{
+use engine_sim::events::Event;
+use engine_sim::logic::Command;
+use engine_sim::physics::scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
 };
-use crate::sim::physics::triangle::Ray;
-use crate::sim::physics_socket::Body;
-use crate::sim::world::{Input, World};
+use engine_sim::physics::triangle::Ray;
+use engine_sim::physics_socket::Body;
+use engine_sim::world::{Input, World};
 
 /// Thresholds; the defaults are what CI's soak enforces.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -347,8 +347,8 @@ impl InvariantChecker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bots::WanderBot;
-    use crate::sim::world::WorldConfig;
+    use engine_sim::bots::WanderBot;
+    use engine_sim::world::WorldConfig;
 
     fn run(
         world: &mut World,

@@ -9,7 +9,7 @@ use engine_content::MapData;
 use serde::{Deserialize, Serialize};
 
 use super::invariants::{InvariantChecker, Violation};
-use crate::sim::world::{Input, World, WorldConfig, WorldError};
+use engine_sim::world::{Input, World, WorldConfig, WorldError};
 
 const MAGIC: &[u8; 8] = b"ENGREPRO";
 const FORMAT: u32 = 1;
@@ -209,9 +209,9 @@ impl Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bots::WanderBot;
-    use crate::sim::physics_socket::Body;
     use crate::soak::invariants::InvariantConfig;
+    use engine_sim::bots::WanderBot;
+    use engine_sim::physics_socket::Body;
     use glam::DVec3;
 
     #[test]

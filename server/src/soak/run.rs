@@ -31,10 +31,10 @@ use crate::net::limits::NetLimits;
 use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
 use crate::net::tls::CertSource;
 use crate::replication::ReplicationConfig;
-use crate::sim::events::Event;
-use crate::sim::physics_socket::Body;
-use crate::sim::rng::SimRng;
-use crate::sim::world::WorldConfig;
+use engine_sim::events::Event;
+use engine_sim::physics_socket::Body;
+use engine_sim::rng::SimRng;
+use engine_sim::world::WorldConfig;
 
 /// Most violations kept in the report (the count goes on).
 const MAX_VIOLATIONS_KEPT: usize = 100;

@@ -15,7 +15,7 @@
 
 use engine_protocol::messages::ClientCommand;
 
-use crate::sim::rng::SimRng;
+use engine_sim::rng::SimRng;
 
 /// A duration, in seconds.
 pub type Seconds = f64;

@@ -229,7 +229,10 @@ pub fn input(seq: u32, frames: Vec<Vec<ClientCommand>>) -> ClientDatagram {
         seq,
         frames: frames
             .into_iter()
-            .map(|commands| InputFrame { commands })
+            .map(|commands| InputFrame {
+                commands,
+                ..Default::default()
+            })
             .collect(),
     })
 }

@@ -12,7 +12,7 @@ use engine_client::net::{ConnectConfig, SessionConfig};
 use engine_server::net::host::HostConfig;
 use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
 use engine_server::net::tls::CertSource;
-use engine_server::sim::world::WorldConfig;
+use engine_sim::world::WorldConfig;
 
 /// A fresh, unique state directory for one test, removed when dropped.
 pub struct StateDir(PathBuf);

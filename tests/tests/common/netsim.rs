@@ -234,7 +234,7 @@ impl Net {
                 // Clients send their input for this tick just before it.
                 for c in &mut self.clients {
                     if c.sending && !c.gone {
-                        c.session.send_input(&c.commands);
+                        c.session.send_input(now, &c.commands);
                     }
                     c.session.handle_timeout(now);
                 }

@@ -61,7 +61,7 @@ fn get_tris_is_complete_on_the_arena() {
 #[test]
 fn get_tris_is_complete_on_a_terrain() {
     // The brute force is O(triangles) per box: use a 20k-triangle terrain for 10k boxes.
-    let (p, i) = engine_server::sim::physics::terrain::procedural_terrain(100, 1.0, [0.0, 0.0], 5);
+    let (p, i) = engine_sim::physics::terrain::procedural_terrain(100, 1.0, [0.0, 0.0], 5);
     check_completeness(&Mesh::new("terrain-20k", p, i), 10_000, 11);
 }
 
@@ -82,14 +82,14 @@ fn degenerate_and_duplicate_triangles_do_not_break_queries() {
     assert_eq!(out, vec![0, 1, 2, 3]);
     let hit = mesh
         .octree
-        .cast_ray(&engine_server::sim::physics::triangle::Ray::new(
+        .cast_ray(&engine_sim::physics::triangle::Ray::new(
             DVec3::new(0.2, 1.0, 0.2),
             -DVec3::Y,
             10.0,
         ))
         .unwrap();
     assert_eq!(hit.triangle, 0, "ties go to the lowest index");
-    let scene = engine_server::sim::physics::scene::CollisionScene::world_only(&mesh.octree);
+    let scene = engine_sim::physics::scene::CollisionScene::world_only(&mesh.octree);
     let mut scratch = Default::default();
     let c = scene
         .sweep(

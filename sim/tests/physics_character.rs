@@ -5,11 +5,11 @@
 mod common;
 
 use common::{Mesh, Rng};
-use engine_server::sim::physics::character::{
+use engine_sim::physics::character::{
     CharacterConfig, CharacterState, MoveError, MoveReport, move_character,
 };
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::triangle::Ray;
+use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::triangle::Ray;
 use glam::DVec3;
 
 const G: f64 = 9.81;

@@ -101,6 +101,23 @@ pub enum Command {
     Call {
         floor: u32,
     },
+    /// The tick the client was showing when it sampled the frame this command leads (the
+    /// server adds it from the frame's header); the frame's hitscan shots are resolved then.
+    View(ViewTime),
+}
+
+/// A client's render time: whole ticks and 1/256ths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ViewTime {
+    pub tick: u32,
+    pub frac: u8,
+}
+
+impl ViewTime {
+    /// In ticks.
+    pub fn ticks(&self) -> f64 {
+        self.tick as f64 + self.frac as f64 / 256.0
+    }
 }
 
 /// What a logic update asks the world to do to other entities.
@@ -117,6 +134,9 @@ pub enum Effect {
         shooter: EntityId,
         origin: DVec3,
         direction: DVec3,
+        /// What the shooter was seeing (a client's render time): hitscan is resolved against
+        /// the characters as they were then. `None` resolves it on the present.
+        view: Option<ViewTime>,
     },
     /// `user` pressed use.
     Use {

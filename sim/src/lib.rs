@@ -1,14 +1,21 @@
-//! Deterministic simulation: no clock, no sockets, no hash-map iteration order in results.
+//! The deterministic simulation shared by the server (which runs it authoritatively) and the
+//! client (which predicts its own player with the same code): no clock, no sockets, no hash-map
+//! iteration order in results.
 //!
 //! `world::World` is the core (scene + physics and logic modules + tick + random numbers);
 //! `scene` the entity database; `render_socket`, `physics_socket` and `logic` the three sockets;
 //! `physics` the collision library the physics module is built on.
+pub mod bots;
 pub mod events;
 pub mod index;
+pub mod lagcomp;
 pub mod logic;
+pub mod map;
+pub mod movement;
 pub mod physics;
 pub mod physics_socket;
 pub mod render_socket;
 pub mod rng;
 pub mod scene;
+pub mod tick;
 pub mod world;

@@ -17,14 +17,15 @@ use thiserror::Error;
 
 use super::events::{Event, RejectReason};
 use super::index::CharacterIndex;
+use super::lagcomp::{LagHistory, rewind_time};
 use super::logic::{
-    Command, Effect, ElevatorLogic, GameRuleLogic, LogicContext, LogicSocket, PlayerLogic,
-    ProjectileLogic, SoldierLogic, TriggerLogic, WeaponKind, WeaponLogic,
+    Command, Effect, GameRuleLogic, LogicContext, LogicSocket, PlayerLogic, ProjectileLogic,
+    SoldierLogic, TriggerLogic, ViewTime, WeaponKind, WeaponLogic,
 };
 use super::physics::character::{CharacterConfig, CharacterState};
-use super::physics::octree::{OctreeConfig, OctreeError, PhysicsOctree};
-use super::physics::scene::{CollisionScene, MoverShape, QueryScratch};
-use super::physics::triangle::{Ray, Triangle};
+use super::physics::octree::{OctreeError, PhysicsOctree};
+use super::physics::scene::{CollisionScene, QueryScratch};
+use super::physics::triangle::Ray;
 use super::physics_socket::{Body, PhysicsSocket};
 use super::render_socket::{ModelId, RenderSocket};
 use super::rng::SimRng;
@@ -57,6 +58,9 @@ pub struct WorldConfig {
     /// Spawn the map's soldiers.
     pub soldiers: bool,
     pub seed: u64,
+    /// Lag compensation: how far back (ms) a client's hitscan shot may be resolved, at the
+    /// render time its input frame names; 0 turns it off (shots resolve on the present).
+    pub max_unlag_ms: f64,
 }
 
 impl Default for WorldConfig {
@@ -70,6 +74,7 @@ impl Default for WorldConfig {
             respawn_delay_s: 2.0,
             soldiers: true,
             seed: 2011,
+            max_unlag_ms: 250.0,
         }
     }
 }
@@ -81,6 +86,15 @@ impl WorldConfig {
 
     pub fn ticks(&self, seconds: f64) -> u64 {
         (seconds * self.tick_rate as f64).round().max(0.0) as u64
+    }
+
+    /// Ticks of hit volumes the lag compensation keeps: at least one second, and the cap.
+    fn lag_history_ticks(&self) -> usize {
+        if self.max_unlag_ms <= 0.0 {
+            return 0;
+        }
+        let cap = (self.max_unlag_ms / 1e3 * self.tick_rate as f64).ceil() as usize + 2;
+        cap.max(self.tick_rate as usize)
     }
 }
 
@@ -114,6 +128,11 @@ pub struct WorldStats {
     /// Effects still queued after the bounded number of rounds in one tick (a feedback loop
     /// between entities); they are dropped, and counted here.
     pub effects_dropped: u64,
+    /// Hitscan shots resolved at a past tick (lag compensation), the ticks they rewound in all,
+    /// and how many wanted more than `max_unlag_ms` (rewound that far only).
+    pub lagcomp_shots: u64,
+    pub lagcomp_rewind_ticks: u64,
+    pub lagcomp_capped: u64,
 }
 
 /// Everything that changes while the world runs; saved and restored whole.
@@ -129,6 +148,8 @@ struct State {
     /// Elevators and triggers: what `use` can reach (fixed once the map is populated).
     usables: Vec<EntityId>,
     stats: WorldStats,
+    /// Characters' hit volumes of the recent ticks (lag compensation).
+    lag: LagHistory,
 }
 
 #[derive(Debug)]
@@ -147,7 +168,7 @@ pub struct World {
 /// Height of the eyes above the ellipsoid centre.
 pub const EYE_HEIGHT: f64 = 0.7;
 
-fn v3(a: [f32; 3]) -> DVec3 {
+pub(crate) fn v3(a: [f32; 3]) -> DVec3 {
     DVec3::from(a.map(f64::from))
 }
 
@@ -164,15 +185,7 @@ impl World {
         if !(1..=1000).contains(&config.tick_rate) {
             return Err(WorldError::TickRate(config.tick_rate));
         }
-        let octree = PhysicsOctree::build(
-            &map.world.positions,
-            &map.world.indices,
-            OctreeConfig::default(),
-        )
-        .map_err(|source| WorldError::Octree {
-            map: map.source.clone(),
-            source,
-        })?;
+        let octree = crate::map::static_world(map)?;
         let spawns: Vec<(DVec3, f64)> = map
             .entities
             .iter()
@@ -197,6 +210,7 @@ impl World {
                 rule: None,
                 usables: Vec::new(),
                 stats: WorldStats::default(),
+                lag: LagHistory::new(config.lag_history_ticks()),
             },
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
@@ -211,53 +225,18 @@ impl World {
     fn populate(&mut self, map: &MapData) -> Result<(), WorldError> {
         let cfg = self.config.clone();
         let mut elevators: BTreeMap<String, EntityId> = BTreeMap::new();
-        for marker in &map.entities {
-            if let EntityKind::Elevator {
-                floors,
-                wait_s,
-                speed,
-                door_timeout_s,
-            } = &marker.kind
-            {
-                let mesh = marker
-                    .mesh
-                    .as_ref()
-                    .ok_or_else(|| WorldError::MoverWithoutMesh {
-                        map: map.source.clone(),
-                        name: marker.name.clone(),
-                    })?;
-                let rot = DQuat::from_array(marker.transform.rotation.map(f64::from));
-                let scale = v3(marker.transform.scale);
-                let tris = mesh
-                    .indices
-                    .iter()
-                    .map(|t| {
-                        let [a, b, c] = t.map(|i| rot * (v3(mesh.positions[i as usize]) * scale));
-                        Triangle::new(a, b, c)
-                    })
-                    .collect();
-                let offset = v3(marker.transform.translation);
-                let index = elevators.len() as u32;
-                let logic = ElevatorLogic::new(
-                    floors.iter().map(|&f| f as f64).collect(),
-                    *speed as f64,
-                    cfg.ticks(*wait_s as f64),
-                    cfg.ticks(*door_timeout_s as f64),
-                    cfg.ticks(0.5),
-                );
-                let id = self.state.scene.spawn(|id| Entity {
-                    id,
-                    name: marker.name.clone(),
-                    kind: EntityType::Elevator,
-                    parent: None,
-                    render: Some(RenderSocket::new(ModelId::ElevatorPlatform)),
-                    physics: Some(PhysicsSocket::new(Body::Mover {
-                        shape: MoverShape::new(index, tris, offset),
-                    })),
-                    logic: Some(LogicSocket::Elevator(logic)),
-                });
-                elevators.insert(marker.name.clone(), id);
-            }
+        for e in crate::map::elevators(map, &cfg)? {
+            let name = e.name.clone();
+            let id = self.state.scene.spawn(|id| Entity {
+                id,
+                name: e.name,
+                kind: EntityType::Elevator,
+                parent: None,
+                render: Some(RenderSocket::new(ModelId::ElevatorPlatform)),
+                physics: Some(PhysicsSocket::new(Body::Mover { shape: e.shape })),
+                logic: Some(LogicSocket::Elevator(e.logic)),
+            });
+            elevators.insert(name, id);
         }
         for marker in &map.entities {
             match &marker.kind {
@@ -622,6 +601,7 @@ impl World {
         self.physics_update(&mut effects, &mut events);
         self.characters.rebuild(&self.state.scene);
         self.apply_effects(&mut effects, &mut events);
+        self.state.lag.record(tick, &self.state.scene);
         events
     }
 
@@ -675,7 +655,7 @@ impl World {
             Command::Damage { .. } | Command::Call { .. } => {
                 return self.reject(input, RejectReason::Unsupported, events);
             }
-            Command::Jump | Command::Fire | Command::Use | Command::Respawn => {}
+            Command::Jump | Command::Fire | Command::Use | Command::Respawn | Command::View(_) => {}
         }
         let mut accepted = false;
         self.with_logic(input.entity, effects, events, |logic, ctx| {
@@ -767,7 +747,8 @@ impl World {
                         shooter,
                         origin,
                         direction,
-                    } => self.fire(weapon, shooter, origin, direction, effects, events),
+                        view,
+                    } => self.fire(weapon, shooter, origin, direction, view, effects, events),
                     Effect::Use { user } => self.use_nearby(user, effects, events),
                     Effect::Command { target, command } => {
                         self.command(target, command, effects, events)
@@ -820,14 +801,19 @@ impl World {
         }
     }
 
-    /// Resolves a shot: hitscan finds the nearest hit over the world and every living body;
-    /// a launcher spawns a projectile.
+    /// Resolves a shot: hitscan finds the nearest hit over the world and every living body (as
+    /// they were at the shooter's `view`, within `max_unlag_ms`); a launcher spawns a projectile.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "one effect's fields, passed through"
+    )]
     fn fire(
         &mut self,
         weapon: EntityId,
         shooter: EntityId,
         origin: DVec3,
         direction: DVec3,
+        view: Option<ViewTime>,
         effects: &mut Vec<Effect>,
         events: &mut Vec<Event>,
     ) {
@@ -853,7 +839,10 @@ impl World {
         events.push(Event::Fired { shooter, weapon });
         match kind {
             WeaponKind::Hitscan { damage, range } => {
-                let (target, point) = self.hitscan(shooter, origin, dir, range);
+                let (target, point) = match view {
+                    Some(v) => self.hitscan_at(v, shooter, origin, dir, range),
+                    None => self.hitscan(shooter, origin, dir, range),
+                };
                 events.push(Event::Hit {
                     shooter,
                     target,
@@ -929,6 +918,51 @@ impl World {
         }
         self.near = near;
         (best, best_t.is_finite().then(|| ray.at(best_t)))
+    }
+
+    /// Hitscan as the shooter saw it: the characters where they were at `view` (interpolated
+    /// between recorded ticks), rewound at most `max_unlag_ms`; the static world is the same
+    /// at every tick. A view at or after the present, or with lag compensation off, is the
+    /// present's hitscan. A target dead at the rewound tick, or dead now, is not hit.
+    pub fn hitscan_at(
+        &mut self,
+        view: ViewTime,
+        ignore: EntityId,
+        origin: DVec3,
+        dir: DVec3,
+        range: f64,
+    ) -> (Option<EntityId>, Option<DVec3>) {
+        // During this tick's effects the characters stand where the last tick left them.
+        let present = self.state.tick.saturating_sub(1);
+        let max_ticks = self.config.max_unlag_ms / 1e3 * self.config.tick_rate as f64;
+        let wanted = view.ticks();
+        let Some(at) =
+            rewind_time(wanted, present, max_ticks).filter(|_| self.state.lag.capacity() > 0)
+        else {
+            return self.hitscan(ignore, origin, dir, range);
+        };
+        let s = &mut self.state.stats;
+        s.lagcomp_shots += 1;
+        s.lagcomp_rewind_ticks += (present as f64 - at).round() as u64;
+        if wanted < at {
+            s.lagcomp_capped += 1;
+        }
+        let ray = Ray::new(origin, dir, range);
+        let wall = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
+        let scene = &self.state.scene;
+        let alive_now = |id: EntityId| match scene.get(id).and_then(|e| e.logic.as_ref()) {
+            Some(LogicSocket::Player(p)) => p.vitals.alive,
+            Some(LogicSocket::Soldier(s)) => s.vitals.alive,
+            _ => false,
+        };
+        let hit = self
+            .state
+            .lag
+            .cast(at, &ray, wall.min(range), ignore, alive_now);
+        match hit {
+            Some(h) => (Some(h.target), Some(ray.at(h.t))),
+            None => (None, wall.is_finite().then(|| ray.at(wall))),
+        }
     }
 
     /// Use: call the elevator whose platform or trigger the user stands in or next to.

@@ -2,10 +2,10 @@
 //! its way, and is blocked (reporting the rider crushed) rather than squeezing anyone into the
 //! ceiling; characters collide with each other through the broadphase.
 
-use engine_server::sim::physics::character::{CharacterConfig, CharacterState, move_character};
-use engine_server::sim::physics::movers::{MovableBody, MoverStep, push_mover};
-use engine_server::sim::physics::octree::{OctreeConfig, PhysicsOctree};
-use engine_server::sim::physics::scene::{
+use engine_sim::physics::character::{CharacterConfig, CharacterState, move_character};
+use engine_sim::physics::movers::{MovableBody, MoverStep, push_mover};
+use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
+use engine_sim::physics::scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch, box_triangles,
 };
 use glam::DVec3;
@@ -196,9 +196,9 @@ fn a_descending_platform_pushes_a_body_below_and_is_blocked_by_the_floor() {
 
 #[test]
 fn characters_do_not_walk_through_each_other() {
-    use engine_server::sim::logic::Command;
-    use engine_server::sim::physics_socket::PhysicsCommand;
-    use engine_server::sim::world::{Input, World, WorldConfig};
+    use engine_sim::logic::Command;
+    use engine_sim::physics_socket::PhysicsCommand;
+    use engine_sim::world::{Input, World, WorldConfig};
     let mut world = World::new(
         engine_content::default_map_ref(),
         WorldConfig {

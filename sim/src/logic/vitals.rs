@@ -5,9 +5,9 @@ use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
 use super::{LogicContext, Query, Value};
-use crate::sim::events::Event;
-use crate::sim::physics_socket::PhysicsCommand;
-use crate::sim::render_socket::Animation;
+use crate::events::Event;
+use crate::physics_socket::PhysicsCommand;
+use crate::render_socket::Animation;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Vitals {

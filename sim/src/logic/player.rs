@@ -5,9 +5,10 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, Effect, LogicContext, Query, Value, Vitals};
-use crate::sim::physics_socket::{Body, PhysicsCommand};
-use crate::sim::render_socket::Animation;
+use super::{Command, Effect, LogicContext, Query, Value, ViewTime, Vitals};
+use crate::movement::{self, MoveIntent};
+use crate::physics_socket::Body;
+use crate::render_socket::Animation;
 
 /// Movement tuning (metres, seconds).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -40,14 +41,15 @@ pub struct PlayerLogic {
     pub vitals: Vitals,
     pub frags: u32,
     pub deaths: u32,
-    pub forward: f32,
-    pub strafe: f32,
-    pub run: bool,
+    /// The held movement intent (the last `Move`).
+    pub intent: MoveIntent,
     pub jump_queued: bool,
     pub fire_queued: bool,
     pub use_queued: bool,
     pub weapon: Option<EntityId>,
     pub tuning: MoveTuning,
+    /// The render time of the frame being applied (lag compensation of this tick's shot).
+    pub view: Option<ViewTime>,
 }
 
 impl PlayerLogic {
@@ -56,14 +58,13 @@ impl PlayerLogic {
             vitals: Vitals::new(100.0, respawn_delay_ticks),
             frags: 0,
             deaths: 0,
-            forward: 0.0,
-            strafe: 0.0,
-            run: false,
+            intent: MoveIntent::default(),
             jump_queued: false,
             fire_queued: false,
             use_queued: false,
             weapon: None,
             tuning: MoveTuning::default(),
+            view: None,
         }
     }
 
@@ -91,11 +92,7 @@ impl PlayerLogic {
                 forward,
                 strafe,
                 run,
-            } => {
-                self.forward = forward.clamp(-1.0, 1.0);
-                self.strafe = strafe.clamp(-1.0, 1.0);
-                self.run = run;
-            }
+            } => self.intent.apply(forward, strafe, run),
             Command::Look { yaw, pitch } => {
                 if let Some(p) = ctx.physics.as_deref_mut() {
                     p.set_angle(yaw as f64, pitch as f64);
@@ -110,6 +107,7 @@ impl PlayerLogic {
                 }
             }
             Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
+            Command::View(v) => self.view = Some(v),
             Command::Call { .. } => return false,
         }
         true
@@ -128,10 +126,11 @@ impl PlayerLogic {
     }
 
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        let (jump, fire, use_) = (
+        let (jump, fire, use_, view) = (
             std::mem::take(&mut self.jump_queued),
             std::mem::take(&mut self.fire_queued),
             std::mem::take(&mut self.use_queued),
+            self.view.take(),
         );
         if self.vitals.dead_update(ctx) {
             return;
@@ -139,38 +138,17 @@ impl PlayerLogic {
         let Some(phys) = ctx.physics.as_deref_mut() else {
             return;
         };
-        let (fwd, right) = phys.heading_axes();
-        let mut wish = fwd * self.forward as f64 + right * self.strafe as f64;
-        if wish.length_squared() > 1.0 {
-            wish = wish.normalize();
-        }
-        let speed = if self.run {
-            self.tuning.run_speed
-        } else {
-            self.tuning.walk_speed
+        let yaw = phys.yaw;
+        let Body::Character { state, .. } = &mut phys.body else {
+            return;
         };
-        let grounded = matches!(&phys.body, Body::Character { state, .. } if state.grounded);
-        let v = phys.velocity();
-        let h = accelerate(
-            DVec3::new(v.x, 0.0, v.z),
-            wish,
-            speed,
-            grounded,
-            &self.tuning,
-            ctx.dt,
-        );
-        phys.action(PhysicsCommand::SetHorizontalVelocity(h));
-        if jump && grounded {
-            phys.action(PhysicsCommand::Impulse(DVec3::new(
-                0.0,
-                self.tuning.jump_speed,
-                0.0,
-            )));
-        }
+        let intent = self.intent;
+        let steer = movement::steer(state, yaw, &intent, jump, &self.tuning, ctx.dt);
+        let h = steer.horizontal;
         let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
         let look = phys.look_direction();
         if let Some(r) = ctx.render.as_deref_mut() {
-            let anim = if jump && grounded {
+            let anim = if steer.jumped {
                 Animation::Jump
             } else if fire {
                 Animation::Fire
@@ -189,6 +167,7 @@ impl PlayerLogic {
                 shooter: ctx.me,
                 origin: eye,
                 direction: look,
+                view,
             });
         }
         if use_ {

@@ -5,9 +5,9 @@
 mod common;
 
 use common::{Mesh, Rng, oracle};
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::terrain::terrain_height;
-use engine_server::sim::physics::triangle::Ray;
+use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::terrain::terrain_height;
+use engine_sim::physics::triangle::Ray;
 use glam::DVec3;
 
 const RADII: [DVec3; 3] = [

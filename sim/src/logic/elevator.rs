@@ -2,11 +2,12 @@
 //! command), waits there, closes its doors after a timeout, and when a rider would be squeezed the
 //! platform stops (the physics module blocks it) and the rider takes crush damage.
 
+use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::{Command, LogicContext, Query, Value};
-use crate::sim::events::Event;
-use crate::sim::physics_socket::PhysicsCommand;
+use crate::events::Event;
+use crate::physics_socket::PhysicsCommand;
 
 /// What the elevator is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -111,47 +112,72 @@ impl ElevatorLogic {
     }
 
     pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        let tick = ctx.tick;
-        let dt = ctx.dt;
         let Some(phys) = ctx.physics.as_deref_mut() else {
             return;
+        };
+        let motion = self.kinematics(ctx.tick, ctx.dt, phys.position().y);
+        if let Some(v) = motion.velocity {
+            phys.action(PhysicsCommand::SetVelocity(v));
+        }
+        if motion.changed {
+            self.emit(ctx);
+        }
+    }
+
+    /// The platform's timed states and motion for `tick`, given its current height `y`: advances
+    /// the state machine and returns the velocity to give the platform (while moving, and zero
+    /// on arrival) and whether the state changed. A pure function of the replicated elevator
+    /// state, so the client predicts a rider with it.
+    pub fn kinematics(&mut self, tick: u64, dt: f64, y: f64) -> Motion {
+        let mut motion = Motion {
+            velocity: None,
+            changed: false,
         };
         match self.state {
             ElevatorState::Open if tick >= self.until => {
                 self.state = ElevatorState::Closed;
-                self.emit(ctx);
+                motion.changed = true;
             }
             ElevatorState::Closing if tick >= self.until => {
                 self.state = ElevatorState::Moving;
-                self.emit(ctx);
+                motion.changed = true;
             }
             ElevatorState::Moving => {
                 let Some(target) = self.target else {
                     self.state = ElevatorState::Closed;
-                    return;
+                    return motion;
                 };
                 let goal = self.floors[target];
-                let y = phys.position().y;
                 let left = goal - y;
                 if left.abs() < 1e-9 {
-                    phys.action(PhysicsCommand::SetVelocity(glam::DVec3::ZERO));
+                    motion.velocity = Some(DVec3::ZERO);
                     self.floor = target;
                     self.target = None;
                     self.state = ElevatorState::Waiting;
                     self.until = tick + self.wait_ticks;
-                    self.emit(ctx);
+                    motion.changed = true;
                 } else {
                     // Arrive exactly: never overshoot the floor in the last step.
                     let v = left.signum() * self.speed.min(left.abs() / dt);
-                    phys.action(PhysicsCommand::SetVelocity(glam::DVec3::new(0.0, v, 0.0)));
+                    motion.velocity = Some(DVec3::new(0.0, v, 0.0));
                 }
             }
             ElevatorState::Waiting if tick >= self.until => {
                 self.state = ElevatorState::Open;
                 self.until = tick + self.door_timeout_ticks;
-                self.emit(ctx);
+                motion.changed = true;
             }
             _ => {}
         }
+        motion
     }
+}
+
+/// What [`ElevatorLogic::kinematics`] decided for one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Velocity to give the platform this tick, if it changes.
+    pub velocity: Option<DVec3>,
+    /// The state changed (the world reports it as an event).
+    pub changed: bool,
 }

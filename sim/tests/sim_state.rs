@@ -2,8 +2,8 @@
 //! at tick 3000 of a 6000-tick scripted run and restored into a fresh world finishes with the
 //! same state hash as the uninterrupted run. Bad saved state is an error, not a panic.
 
-use engine_server::bots::WanderBot;
-use engine_server::sim::world::{Input, World, WorldConfig, WorldError};
+use engine_sim::bots::WanderBot;
+use engine_sim::world::{Input, World, WorldConfig, WorldError};
 
 fn bots(world: &mut World, n: u32) -> Vec<WanderBot> {
     (0..n)

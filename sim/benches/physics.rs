@@ -16,12 +16,12 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use engine_server::sim::physics::broadphase::Broadphase;
-use engine_server::sim::physics::character::{CharacterConfig, CharacterState, move_character};
-use engine_server::sim::physics::octree::{OctreeConfig, PhysicsOctree};
-use engine_server::sim::physics::scene::{CollisionScene, QueryScratch};
-use engine_server::sim::physics::terrain::{procedural_terrain, terrain_height};
-use engine_server::sim::physics::triangle::Ray as OurRay;
+use engine_sim::physics::broadphase::Broadphase;
+use engine_sim::physics::character::{CharacterConfig, CharacterState, move_character};
+use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
+use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::terrain::{procedural_terrain, terrain_height};
+use engine_sim::physics::triangle::Ray as OurRay;
 use glam::DVec3;
 use parry3d_f64::math::{Pose, Vector};
 use parry3d_f64::query::{Ray, RayCast, ShapeCastOptions, cast_shapes};

@@ -5,7 +5,7 @@ use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
 use super::{Effect, LogicContext, LogicSocket, Query, Value};
-use crate::sim::events::Event;
+use crate::events::Event;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MatchState {

@@ -8,8 +8,8 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::{Command, Effect, LogicContext, LogicSocket, Query, Value, Vitals};
-use crate::sim::physics_socket::PhysicsCommand;
-use crate::sim::render_socket::Animation;
+use crate::physics_socket::PhysicsCommand;
+use crate::render_socket::Animation;
 
 /// Ticks between full look-arounds (10 Hz at 60 Hz).
 pub const THINK_TICKS: u64 = 6;
@@ -199,6 +199,7 @@ impl SoldierLogic {
                         shooter: ctx.me,
                         origin: eye,
                         direction: dir,
+                        view: None,
                     });
                 }
                 if let Some(r) = ctx.render.as_deref_mut() {

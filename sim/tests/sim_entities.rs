@@ -4,10 +4,10 @@
 //! events.
 
 use engine_protocol::EntityId;
-use engine_server::sim::events::Event;
-use engine_server::sim::logic::{Command, ElevatorState, LogicSocket, Query, Value, WeaponKind};
-use engine_server::sim::physics_socket::{Body, PhysicsCommand};
-use engine_server::sim::world::{Input, World, WorldConfig};
+use engine_sim::events::Event;
+use engine_sim::logic::{Command, ElevatorState, LogicSocket, Query, Value, WeaponKind};
+use engine_sim::physics_socket::{Body, PhysicsCommand};
+use engine_sim::world::{Input, World, WorldConfig};
 use glam::DVec3;
 
 struct Game {
@@ -702,7 +702,7 @@ fn the_match_ends_at_the_frag_limit_and_restarts() {
     let rule = g.world.rule().unwrap();
     assert!(matches!(
         g.value(rule, Query::MatchState),
-        Value::Match(engine_server::sim::logic::MatchState::Playing)
+        Value::Match(engine_sim::logic::MatchState::Playing)
     ));
 }
 

@@ -68,8 +68,7 @@ pub struct PhysicsSocket {
     pub pitch: f64,
 }
 
-/// Largest look pitch, just short of straight up/down.
-pub const MAX_PITCH: f64 = 89.0 * std::f64::consts::PI / 180.0;
+pub use crate::movement::MAX_PITCH;
 
 impl PhysicsSocket {
     pub fn new(body: Body) -> Self {
@@ -117,13 +116,7 @@ impl PhysicsSocket {
 
     /// Sets the look angles; yaw is wrapped to (−π, π], pitch clamped to ±89°.
     pub fn set_angle(&mut self, yaw: f64, pitch: f64) {
-        if yaw.is_finite() {
-            self.yaw = (yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
-        }
-        if pitch.is_finite() {
-            self.pitch = pitch.clamp(-MAX_PITCH, MAX_PITCH);
-        }
+        (self.yaw, self.pitch) = crate::movement::look_angles((self.yaw, self.pitch), yaw, pitch);
     }
 
     /// Unit vector the body looks along.
@@ -135,8 +128,7 @@ impl PhysicsSocket {
 
     /// Horizontal forward and right vectors of the heading.
     pub fn heading_axes(&self) -> (DVec3, DVec3) {
-        let (sy, cy) = self.yaw.sin_cos();
-        (DVec3::new(sy, 0.0, cy), DVec3::new(cy, 0.0, -sy))
+        crate::movement::heading_axes(self.yaw)
     }
 
     /// World transform: translation to `position()`, rotation by the heading.
@@ -250,9 +242,7 @@ impl PhysicsSocket {
     ) -> Option<super::physics::scene::Contact> {
         match &mut self.body {
             Body::Character { config, state } => {
-                if move_character(scene, config, state, dt, gravity, scratch).is_err() {
-                    state.velocity = DVec3::ZERO;
-                }
+                crate::movement::walk(config, state, scene, dt, gravity, scratch);
                 None
             }
             Body::Projectile {
@@ -313,8 +303,8 @@ impl PhysicsSocket {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::physics::octree::{OctreeConfig, PhysicsOctree};
-    use crate::sim::physics::scene::box_triangles;
+    use crate::physics::octree::{OctreeConfig, PhysicsOctree};
+    use crate::physics::scene::box_triangles;
 
     fn floor() -> PhysicsOctree {
         let mut p = Vec::new();

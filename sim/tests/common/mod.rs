@@ -2,16 +2,16 @@
 //! the ~100k-triangle procedural terrain) and conversions for the parry3d oracle.
 #![allow(dead_code)]
 
-use engine_server::sim::physics::octree::{OctreeConfig, PhysicsOctree};
-use engine_server::sim::physics::terrain::procedural_terrain;
+use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
+use engine_sim::physics::terrain::procedural_terrain;
 use glam::DVec3;
 
 /// The simulation's seeded RNG with the helpers the tests need.
-pub struct Rng(engine_server::sim::rng::SimRng);
+pub struct Rng(engine_sim::rng::SimRng);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(engine_server::sim::rng::SimRng::new(seed))
+        Self(engine_sim::rng::SimRng::new(seed))
     }
 
     pub fn f64(&mut self) -> f64 {

@@ -8,12 +8,13 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 
 use super::World;
-use crate::sim::events::Event;
-use crate::sim::logic::{Effect, LogicSocket};
-use crate::sim::physics::movers::{MovableBody, push_mover};
-use crate::sim::physics::scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
-use crate::sim::physics_socket::Body;
-use crate::sim::scene::EntityType;
+use crate::events::Event;
+use crate::logic::{Effect, LogicSocket};
+use crate::movement::{Crush, step_movers};
+use crate::physics::movers::MovableBody;
+use crate::physics::scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
+use crate::physics_socket::Body;
+use crate::scene::EntityType;
 
 impl World {
     fn body(&self, id: EntityId) -> Option<&Body> {
@@ -63,29 +64,23 @@ impl World {
                 _ => None,
             })
             .collect();
-        for m in 0..shapes.len() {
-            let disp = shapes[m].velocity * dt;
-            if disp == DVec3::ZERO || !disp.is_finite() {
-                continue;
-            }
-            let mut bodies: Vec<MovableBody> = character_ids
-                .iter()
-                .filter_map(|&id| match self.body(id) {
-                    Some(Body::Character { config, state }) => Some(MovableBody {
-                        id: id.index,
-                        radii: config.radii,
-                        state: *state,
-                    }),
-                    _ => None,
-                })
-                .collect();
-            let step = push_mover(
+        let mut bodies: Vec<MovableBody> = character_ids
+            .iter()
+            .filter_map(|&id| match self.body(id) {
+                Some(Body::Character { config, state }) => Some(MovableBody {
+                    id: id.index,
+                    radii: config.radii,
+                    state: *state,
+                }),
+                _ => None,
+            })
+            .collect();
+        if shapes.iter().any(|s| s.velocity != DVec3::ZERO) {
+            let crushed = step_movers(
                 &self.octree,
                 &mut shapes,
-                m,
-                disp,
                 &mut bodies,
-                1e-3,
+                dt,
                 &mut self.scratch,
             );
             // `bodies` was built from `character_ids` in order, one for one.
@@ -94,9 +89,9 @@ impl World {
                     state.position = b.state.position;
                 }
             }
-            let mover = mover_ids[m];
-            for crushed in step.crushed {
-                if let Some(&rider) = character_ids.iter().find(|c| c.index == crushed) {
+            for Crush { mover, body } in crushed {
+                let mover = mover_ids[mover];
+                if let Some(&rider) = character_ids.iter().find(|c| c.index == body) {
                     events.push(Event::Crushed { mover, rider });
                     let per_s = match self.state.scene.get(mover).and_then(|e| e.logic.as_ref()) {
                         Some(LogicSocket::Elevator(l)) => l.crush_damage_per_s,

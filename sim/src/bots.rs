@@ -4,9 +4,9 @@
 
 use engine_protocol::EntityId;
 
-use crate::sim::logic::Command;
-use crate::sim::rng::SimRng;
-use crate::sim::world::{ClientId, Input};
+use crate::logic::Command;
+use crate::rng::SimRng;
+use crate::world::{ClientId, Input};
 
 /// A bot that wanders: holds a random heading and speed for a while, looks around, sometimes
 /// jumps, fires and presses use.

@@ -1,0 +1,117 @@
+//! The player's own movement state for its client's prediction (`OwnState`, protocol 4): the
+//! character, the held intent, the weapon's gate and the movers near it, exactly as the world
+//! has them after a tick, with where the player's input queue stands.
+//!
+//! Deterministic, no I/O; the host sends one with every snapshot.
+
+use engine_protocol::EntityId;
+use engine_protocol::messages::{
+    ElevatorPhase, GroundContact, MAX_OWN_MOVERS, MoverSync, OwnState,
+};
+use engine_sim::logic::{ElevatorState, LogicSocket};
+use engine_sim::physics::scene::Obstacle;
+use engine_sim::physics_socket::Body;
+use engine_sim::world::World;
+
+/// Movers further than this from the player are left out (they cannot reach it before the
+/// next state).
+const MOVER_REACH: f64 = 48.0;
+
+/// Where the player's input queue stands (from the server's input validator).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct InputPosition {
+    pub last_applied: Option<u32>,
+    pub age: u16,
+    pub backlog: u16,
+    pub starved: u32,
+}
+
+pub fn phase_of(state: ElevatorState) -> ElevatorPhase {
+    match state {
+        ElevatorState::Open => ElevatorPhase::Open,
+        ElevatorState::Closed => ElevatorPhase::Closed,
+        ElevatorState::Closing => ElevatorPhase::Closing,
+        ElevatorState::Moving => ElevatorPhase::Moving,
+        ElevatorState::Waiting => ElevatorPhase::Waiting,
+    }
+}
+
+/// The own state of `player` after the world's last tick; `None` if it is not a player with a
+/// character body.
+pub fn own_state(world: &World, player: EntityId, input: InputPosition) -> Option<OwnState> {
+    let scene = world.scene();
+    let e = scene.get(player)?;
+    let Some(LogicSocket::Player(logic)) = &e.logic else {
+        return None;
+    };
+    let phys = e.physics.as_ref()?;
+    let Body::Character { state, .. } = &phys.body else {
+        return None;
+    };
+    let (ammo, next_fire_tick, cooldown) = logic
+        .weapon
+        .and_then(|w| scene.get(w))
+        .and_then(|w| match &w.logic {
+            Some(LogicSocket::Weapon(w)) => Some((w.ammo, w.next_fire_tick, w.cooldown_ticks)),
+            _ => None,
+        })
+        .unwrap_or((0, 0, 0));
+    let mut movers: Vec<(f64, MoverSync)> = scene
+        .iter()
+        .filter_map(|m| match (m.physics.as_ref().map(|p| &p.body), &m.logic) {
+            (Some(Body::Mover { shape }), Some(LogicSocket::Elevator(l))) => {
+                let b = shape.world_bounds();
+                let gap = (b.min - state.position)
+                    .max(state.position - b.max)
+                    .max(glam::DVec3::ZERO)
+                    .length();
+                (gap <= MOVER_REACH).then(|| {
+                    (
+                        gap,
+                        MoverSync {
+                            id: shape.id,
+                            offset: shape.offset.to_array(),
+                            velocity: shape.velocity.to_array(),
+                            phase: phase_of(l.state),
+                            floor: l.floor as u32,
+                            target: l.target.map(|t| t as u32),
+                            until: l.until.min(u32::MAX as u64) as u32,
+                        },
+                    )
+                })
+            }
+            _ => None,
+        })
+        .collect();
+    movers.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
+    movers.truncate(MAX_OWN_MOVERS);
+    let mut movers: Vec<MoverSync> = movers.into_iter().map(|(_, m)| m).collect();
+    movers.sort_by_key(|m| m.id);
+    Some(OwnState {
+        tick: world.tick() as u32,
+        entity: player,
+        last_input: input.last_applied,
+        input_age: input.age,
+        input_backlog: input.backlog,
+        input_starved: input.starved,
+        alive: logic.vitals.alive,
+        position: state.position.to_array(),
+        velocity: state.velocity.to_array(),
+        grounded: state.grounded,
+        ground_normal: state.ground_normal.to_array(),
+        ground: state.ground.map(|g| match g {
+            Obstacle::World(i) => GroundContact::World(i),
+            Obstacle::Mover(i) => GroundContact::Mover(i),
+            Obstacle::Body(i) => GroundContact::Body(i),
+        }),
+        yaw: phys.yaw,
+        pitch: phys.pitch,
+        forward: logic.intent.forward,
+        strafe: logic.intent.strafe,
+        run: logic.intent.run,
+        ammo,
+        next_fire_tick: next_fire_tick.min(u32::MAX as u64) as u32,
+        fire_cooldown: cooldown.min(u32::MAX as u64) as u32,
+        movers,
+    })
+}
