@@ -3,8 +3,8 @@
 //! a key press reaches the screen on the next command tick instead of after a round trip. When
 //! the server's exact state for the player arrives (`OwnState`), the predictor rewinds to it,
 //! drops the frames the server has applied and replays the rest. A correction (the replayed
-//! present differs from what was drawn) is hidden by a visual offset that decays over
-//! `smoothing`, or snapped when it is large (a respawn, a teleport).
+//! present differs from what was drawn) is hidden by a visual offset that decays linearly to
+//! zero over `smoothing`, or snapped when it is large (a respawn, a teleport).
 //!
 //! Movers near the player are stepped with the elevator's own kinematics from their exact
 //! replicated state, so a rider moves with its platform; other characters are obstacles at
@@ -139,8 +139,10 @@ pub struct Predictor {
     base: Option<(Option<u32>, Predicted)>,
     /// The newest state taken (its tick).
     base_tick: Option<u32>,
-    /// Drawn position = interpolated prediction + `offset`; the offset decays.
-    offset: DVec3,
+    /// Drawn position = interpolated prediction + the correction offset, which decays linearly
+    /// from `offset_start` to zero over `smoothing` (Quake III's `cg_errorDecay`).
+    offset_start: DVec3,
+    since_correction: Duration,
     previous: Option<Predicted>,
     stats: PredictStats,
 }
@@ -206,7 +208,8 @@ impl Predictor {
             history: VecDeque::new(),
             base: None,
             base_tick: None,
-            offset: DVec3::ZERO,
+            offset_start: DVec3::ZERO,
+            since_correction: Duration::ZERO,
             previous: None,
             stats: PredictStats::default(),
         })
@@ -257,22 +260,22 @@ impl Predictor {
     pub fn display_position(&self, alpha: f64) -> Option<DVec3> {
         let now = self.current()?.character.position;
         let before = self.previous.as_ref().map_or(now, |p| p.character.position);
-        Some(before.lerp(now, alpha.clamp(0.0, 1.0)) + self.offset)
+        Some(before.lerp(now, alpha.clamp(0.0, 1.0)) + self.offset())
     }
 
     /// The correction still being hidden (metres).
     pub fn offset(&self) -> DVec3 {
-        self.offset
+        let smoothing = self.config.smoothing.as_secs_f64();
+        if smoothing <= 0.0 {
+            return DVec3::ZERO;
+        }
+        let left = 1.0 - self.since_correction.as_secs_f64() / smoothing;
+        self.offset_start * left.max(0.0)
     }
 
-    /// Lets `elapsed` of the correction offset decay (exponentially: 1 % left after
-    /// `smoothing`, then it is zeroed).
+    /// Lets `elapsed` of the correction's smoothing pass.
     pub fn decay(&mut self, elapsed: Duration) {
-        let tau = self.config.smoothing.as_secs_f64().max(1e-6) / 4.6;
-        self.offset *= (-elapsed.as_secs_f64() / tau).exp();
-        if self.offset.length() < 1e-5 {
-            self.offset = DVec3::ZERO;
-        }
+        self.since_correction += elapsed;
     }
 
     /// Forgets everything (a new connection or map).
@@ -281,7 +284,7 @@ impl Predictor {
         self.history.clear();
         self.base = None;
         self.base_tick = None;
-        self.offset = DVec3::ZERO;
+        self.offset_start = DVec3::ZERO;
         self.previous = None;
     }
 
@@ -379,14 +382,16 @@ impl Predictor {
             let respawned = was_alive == Some(false) && self.alive();
             if jump.length() > 1e-4 {
                 self.stats.corrections += 1;
-                if respawned || (self.offset + jump).length() > self.config.snap_distance {
+                let offset = self.offset() + jump;
+                if respawned || offset.length() > self.config.snap_distance {
                     // A respawn or a teleport: show it at once, with no slide across the map.
-                    self.offset = DVec3::ZERO;
+                    self.offset_start = DVec3::ZERO;
                     self.previous = self.current().cloned();
                     self.stats.snaps += 1;
                 } else {
-                    self.offset += jump;
+                    self.offset_start = offset;
                 }
+                self.since_correction = Duration::ZERO;
             }
         }
     }
@@ -418,7 +423,8 @@ impl Predictor {
                 position: v(own.position),
                 velocity: v(own.velocity),
                 grounded: own.grounded,
-                ground_normal: v(own.ground_normal),
+                // Written by the controller, never read by it: not replicated.
+                ground_normal: DVec3::Y,
                 ground: own.ground.map(|g| match g {
                     GroundContact::World(i) => Obstacle::World(i),
                     GroundContact::Mover(i) => Obstacle::Mover(i),

@@ -825,7 +825,6 @@ pub struct OwnState {
     pub position: [f64; 3],
     pub velocity: [f64; 3],
     pub grounded: bool,
-    pub ground_normal: [f64; 3],
     pub ground: Option<GroundContact>,
     pub yaw: f64,
     pub pitch: f64,
@@ -851,7 +850,7 @@ impl OwnState {
     /// Whether the state is one a client may predict from: every number finite, at most
     /// `MAX_OWN_MOVERS` movers.
     pub fn verify(&self) -> Result<(), VerifyError> {
-        let vectors = [self.position, self.velocity, self.ground_normal];
+        let vectors = [self.position, self.velocity];
         let finite = vectors.iter().flatten().all(|v| v.is_finite())
             && self.yaw.is_finite()
             && self.pitch.is_finite()

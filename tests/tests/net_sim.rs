@@ -13,7 +13,8 @@ use std::time::Duration;
 use engine_client::net::{ClientEvent, SessionConfig};
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    ClientCommand, DespawnReason, DisconnectReason, EntityKind, PROTOCOL_VERSION, Phase,
+    ClientCommand, DespawnReason, DisconnectReason, EntityKind, INPUT_REDUNDANCY, PROTOCOL_VERSION,
+    Phase,
 };
 use engine_protocol::snapshot::quant::POSITION_STEP;
 use engine_server::net::host::{Host, HostConfig};
@@ -303,8 +304,10 @@ fn lossy_jittery_link_loses_no_input_and_shows_no_jumps() {
         up > 10 && down > 10,
         "the link did lose datagrams: {up} up, {down} down"
     );
-    // No input lost: every sequence number the client sent reached the world exactly once.
+    // No input lost: every sequence number the client sent (and repeated in the datagrams
+    // after it) reached the world exactly once.
     let sent = net.clients[c].session.input_seq();
+    net.run(s(17 * INPUT_REDUNDANCY as u64), |_, _| {});
     net.clients[c].sending = false;
     net.run(s(300), |_, _| {});
     let info = net
@@ -313,7 +316,11 @@ fn lossy_jittery_link_loses_no_input_and_shows_no_jumps() {
         .into_iter()
         .find(|i| i.name == "lossy")
         .unwrap();
-    assert_eq!(info.input.frames_accepted, sent as u64, "{:?}", info.input);
+    assert!(
+        info.input.frames_accepted >= sent as u64,
+        "{sent} sent: {:?}",
+        info.input
+    );
     assert_eq!(info.input.frames_missing, 0, "{:?}", info.input);
     assert_eq!(info.input.rate_limited, 0, "{:?}", info.input);
 }

@@ -103,6 +103,10 @@ pub struct HostStats {
     pub handshakes_abandoned: u64,
 }
 
+/// A tight byte budget sends the player's own state (prediction) with at least every this
+/// many snapshots; the others when the budget has room.
+const OWN_STATE_EVERY: u32 = 4;
+
 /// Most departures kept for `take_departures` (older ones are dropped).
 const MAX_DEPARTURES: usize = 1024;
 
@@ -153,6 +157,8 @@ struct Conn {
     input: InputValidator,
     view: Option<ClientView>,
     max_datagram: usize,
+    /// Snapshots since the player's own state last went out (a tight byte budget skips some).
+    own_skipped: u32,
 }
 
 /// The server without its sockets.
@@ -421,6 +427,7 @@ impl Host {
                 input: InputValidator::new(InputLimits::new(tick_rate)),
                 view: None,
                 max_datagram: self.config.default_max_datagram,
+                own_skipped: 0,
             },
         );
     }
@@ -741,8 +748,14 @@ impl Host {
             if let Some(own) = c.player.and_then(|p| own_state(&self.world, p, input))
                 && let Ok(bytes) = own.encode()
             {
-                view.charge(bytes.len());
-                c.session.send_datagram(now, bytes);
+                // Within the byte budget, or at least every `OWN_STATE_EVERY` snapshots.
+                if view.tokens() >= bytes.len() as f64 || c.own_skipped + 1 >= OWN_STATE_EVERY {
+                    view.charge(bytes.len());
+                    c.session.send_datagram(now, bytes);
+                    c.own_skipped = 0;
+                } else {
+                    c.own_skipped += 1;
+                }
             }
             self.pump(id, now);
         }

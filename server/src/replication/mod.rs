@@ -172,6 +172,11 @@ impl ClientView {
     }
 
     /// Charges reliable bytes sent outside snapshots to the budget.
+    /// Budget bytes left for this snapshot interval (negative: in debt).
+    pub fn tokens(&self) -> f64 {
+        self.tokens
+    }
+
     pub fn charge(&mut self, bytes: usize) {
         self.tokens -= bytes as f64;
         self.stats.message_bytes += bytes as u64;

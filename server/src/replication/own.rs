@@ -13,9 +13,9 @@ use engine_sim::physics::scene::Obstacle;
 use engine_sim::physics_socket::Body;
 use engine_sim::world::World;
 
-/// Movers further than this from the player are left out (they cannot reach it before the
-/// next state).
-const MOVER_REACH: f64 = 48.0;
+/// Movers further than this from the player are left out: within the second a prediction
+/// spans, a running player cannot reach them.
+const MOVER_REACH: f64 = 16.0;
 
 /// Where the player's input queue stands (from the server's input validator).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -98,7 +98,6 @@ pub fn own_state(world: &World, player: EntityId, input: InputPosition) -> Optio
         position: state.position.to_array(),
         velocity: state.velocity.to_array(),
         grounded: state.grounded,
-        ground_normal: state.ground_normal.to_array(),
         ground: state.ground.map(|g| match g {
             Obstacle::World(i) => GroundContact::World(i),
             Obstacle::Mover(i) => GroundContact::Mover(i),

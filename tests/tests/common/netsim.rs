@@ -128,6 +128,16 @@ impl Link {
     }
 }
 
+/// Runs a client's own loop every millisecond (its input pacing, prediction, ...); a client
+/// with a driver sends no inputs of its own.
+pub struct Driver(pub Box<dyn FnMut(Duration, &mut ClientSession)>);
+
+impl std::fmt::Debug for Driver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Driver")
+    }
+}
+
 /// A client in the simulation.
 #[derive(Debug)]
 pub struct SimClient {
@@ -143,6 +153,7 @@ pub struct SimClient {
     pub gone: bool,
     /// Drops everything it would send (a client that went silent).
     pub mute: bool,
+    pub driver: Option<Driver>,
 }
 
 /// Server host plus clients on a virtual clock.
@@ -190,6 +201,7 @@ impl Net {
             sending: true,
             gone: false,
             mute: false,
+            driver: None,
         });
         self.clients.len() - 1
     }
@@ -228,12 +240,17 @@ impl Net {
                     }
                 }
             }
+            for c in &mut self.clients {
+                if let (Some(d), false) = (&mut c.driver, c.gone) {
+                    (d.0)(now, &mut c.session);
+                }
+            }
             // Server tick.
             if now >= self.next_tick {
                 self.next_tick += self.tick;
                 // Clients send their input for this tick just before it.
                 for c in &mut self.clients {
-                    if c.sending && !c.gone {
+                    if c.sending && !c.gone && c.driver.is_none() {
                         c.session.send_input(now, &c.commands);
                     }
                     c.session.handle_timeout(now);
