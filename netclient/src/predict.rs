@@ -80,6 +80,8 @@ pub struct PredictStats {
     pub max_error: f64,
     /// Checked states whose error was above 1 mm.
     pub mispredictions: u64,
+    /// States for a frame the server applied on another tick than predicted (not checked).
+    pub slips: u64,
     /// States after which the replayed present moved by more than 0.1 mm (smoothed or snapped).
     pub corrections: u64,
     pub snaps: u64,
@@ -249,10 +251,11 @@ impl Predictor {
 
     /// The predicted state after frame `seq`, if it is still kept.
     pub fn predicted_at(&self, seq: u32) -> Option<DVec3> {
-        self.history
-            .iter()
-            .find(|(s, _)| *s == seq)
-            .map(|(_, p)| p.character.position)
+        self.predicted(seq).map(|p| p.character.position)
+    }
+
+    fn predicted(&self, seq: u32) -> Option<&Predicted> {
+        self.history.iter().find(|(s, _)| *s == seq).map(|(_, p)| p)
     }
 
     /// Where to draw the player: `alpha` of the way from the state before the last frame to the
@@ -341,14 +344,23 @@ impl Predictor {
         // applied it on this very tick.
         if let Some(last) = own.last_input
             && own.input_age == 0
-            && let Some(predicted) = self.predicted_at(last)
+            && let Some(predicted) = self.predicted(last)
         {
-            let error = predicted.distance(auth.character.position);
-            self.stats.checked += 1;
-            self.stats.last_error = error;
-            self.stats.max_error = self.stats.max_error.max(error);
-            if error > 1e-3 {
-                self.stats.mispredictions += 1;
+            if predicted.tick == auth.tick {
+                let error = predicted
+                    .character
+                    .position
+                    .distance(auth.character.position);
+                self.stats.checked += 1;
+                self.stats.last_error = error;
+                self.stats.max_error = self.stats.max_error.max(error);
+                if error > 1e-3 {
+                    self.stats.mispredictions += 1;
+                }
+            } else {
+                // The server applied the frame on another tick than predicted (its queue ran
+                // dry, or it caught up a backlog): the inputs' timing slipped, not the physics.
+                self.stats.slips += 1;
             }
         }
         // Drop the frames the server has applied.
@@ -630,8 +642,9 @@ impl CommandClock {
     }
 
     /// The server's word on its input queue (from each `OwnState`): over half-second windows,
-    /// any starved tick hurries the frames by 3 %; a queue never below 3 frames slows them by
-    /// 2 %; otherwise the pace returns to the tick rate.
+    /// a starved tick or a queue that ran empty hurries the frames by 3 %; a queue that never
+    /// fell below 4 frames (more latency than jitter needs) slows them by 2 %; otherwise the
+    /// pace returns to the tick rate.
     pub fn on_server_queue(&mut self, now: Duration, backlog: u16, starved: u32) {
         self.min_backlog = self.min_backlog.min(backlog);
         self.starved_now = starved;
@@ -640,9 +653,9 @@ impl CommandClock {
         if now.saturating_sub(start) < Duration::from_millis(500) {
             return;
         }
-        self.dilation = if self.starved_now.wrapping_sub(at_start) > 0 {
+        self.dilation = if self.starved_now.wrapping_sub(at_start) > 0 || self.min_backlog == 0 {
             0.97
-        } else if self.min_backlog >= 3 && self.min_backlog != u16::MAX {
+        } else if self.min_backlog >= 4 && self.min_backlog != u16::MAX {
             1.02
         } else {
             1.0

@@ -130,7 +130,10 @@ impl Link {
 
 /// Runs a client's own loop every millisecond (its input pacing, prediction, ...); a client
 /// with a driver sends no inputs of its own.
-pub struct Driver(pub Box<dyn FnMut(Duration, &mut ClientSession)>);
+pub struct Driver(pub DriverFn);
+
+/// What a driver runs: the virtual time and the client's session.
+pub type DriverFn = Box<dyn FnMut(Duration, &mut ClientSession)>;
 
 impl std::fmt::Debug for Driver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
