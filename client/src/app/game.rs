@@ -80,6 +80,9 @@ pub struct GameCounters {
     pub fire_commands: u64,
     /// Shots the prediction showed at once (muzzle flash, recoil, the fire-sound hook).
     pub predicted_shots: u64,
+    /// Authoritative states reconciled, and the wall time spent rewinding and replaying them.
+    pub reconciles: u64,
+    pub reconcile_ns: u64,
     pub map_loads: u64,
 }
 
@@ -415,7 +418,10 @@ impl GameClient {
             clock.on_server_queue(now, own.input_backlog, own.input_starved);
             if let Some(p) = &mut self.predictor {
                 let before = p.stats().replayed;
+                let started = std::time::Instant::now();
                 p.on_own_state(&own, &others);
+                self.counters.reconcile_ns += started.elapsed().as_nanos() as u64;
+                self.counters.reconciles += 1;
                 self.replayed_this_frame += (p.stats().replayed - before) as u32;
             }
         }
