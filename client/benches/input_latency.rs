@@ -244,7 +244,10 @@ fn main() -> anyhow::Result<()> {
     );
     let frame = percentile(&predicted_frames, 0.5);
     let goal = tick_ms + frame;
-    println!("tick {tick_ms:.1} ms, median frame {frame:.1} ms ({}x{})", size.0, size.1);
+    println!(
+        "tick {tick_ms:.1} ms, median frame {frame:.1} ms ({}x{})",
+        size.0, size.1
+    );
     for (name, rtt, m) in &results {
         let median = percentile(&m.latencies, 0.5);
         let verdict = if m.predicted {

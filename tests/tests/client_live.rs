@@ -244,3 +244,110 @@ fn client_headless_connect_renders_frames_in_game_and_writes_the_screenshot() {
     }
     server.shutdown();
 }
+
+/// Over real QUIC through the soak's impairment relay at 100 ms RTT: holding W moves the
+/// client's camera on the next command tick (within the first frames after the press), while
+/// the server's player only starts moving when the input has crossed the link (≥ 50 ms).
+#[test]
+fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
+    use engine_client::app::input::Binding;
+    use engine_server::soak::impair::{self, Impairment};
+    use winit::keyboard::KeyCode;
+    let dir = state_dir("client-predict-relay");
+    let server = start(&dir, HostConfig::default(), false);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let one_way = Duration::from_millis(50);
+    let relay = rt
+        .block_on(impair::start(
+            server.addr(),
+            Impairment {
+                latency: one_way,
+                jitter: Duration::ZERO,
+                loss: 0.0,
+                seed: 7,
+            },
+        ))
+        .expect("relay");
+    let mut opts = options(&server, "predicted");
+    opts.server = relay.addr;
+    let mut g = HeadlessGame::connect(opts, (160, 90)).expect("client");
+    g.until_in_game(Duration::from_secs(30)).expect("in game");
+    let id = g.game.player().expect("a player");
+    let on_server = |server: &engine_server::net::run::RunningServer| {
+        server
+            .host()
+            .world()
+            .scene()
+            .get(id)
+            .and_then(|e| e.physics.as_ref().map(|p| p.position()))
+            .expect("the player on the server")
+    };
+    // Stand until the prediction has its base and the view is still.
+    let mut rest = None;
+    let settle = Instant::now();
+    let mut still = 0;
+    while still < 20 {
+        let r = g.frame().expect("frame");
+        g.renderer.gpu.wait_idle().expect("gpu");
+        if r.eye.is_some() && r.eye == rest && g.game.predicting() {
+            still += 1;
+        } else {
+            still = 0;
+            rest = r.eye;
+        }
+        assert!(
+            settle.elapsed() < Duration::from_secs(20),
+            "never stood still"
+        );
+    }
+    let rest = rest.expect("an eye");
+    let server_rest = on_server(&server);
+    g.game.input.button(Binding::Key(KeyCode::KeyW), true);
+    let pressed = Instant::now();
+    g.game.input_changed();
+    let mut frames = 0;
+    let camera = loop {
+        let r = g.frame().expect("frame");
+        g.renderer.gpu.wait_idle().expect("gpu");
+        frames += 1;
+        if r.eye.is_some_and(|e| e.distance(rest) > 1e-4) {
+            break pressed.elapsed();
+        }
+        assert!(frames < 60, "the camera never moved");
+    };
+    let moved_on_server_before_camera = on_server(&server).distance(server_rest) > 1e-4;
+    let server_moved = loop {
+        if on_server(&server).distance(server_rest) > 1e-4 {
+            break pressed.elapsed();
+        }
+        g.frame().expect("frame");
+        assert!(
+            pressed.elapsed() < Duration::from_secs(5),
+            "the server never moved"
+        );
+    };
+    eprintln!(
+        "relay 100 ms RTT: camera moved after {:.1} ms ({frames} frames), the server's player \
+         after {:.1} ms",
+        camera.as_secs_f64() * 1e3,
+        server_moved.as_secs_f64() * 1e3
+    );
+    // One command tick (≤ 16.7 ms) plus one frame: the first or second frame after the press.
+    assert!(frames <= 2, "the camera moved only after {frames} frames");
+    assert!(
+        !moved_on_server_before_camera || camera >= one_way,
+        "the camera waited for the server"
+    );
+    assert!(
+        server_moved >= one_way,
+        "the server moved before the input could arrive"
+    );
+    g.game.input.button(Binding::Key(KeyCode::KeyW), false);
+    g.game.close();
+    drop(relay);
+    server.shutdown();
+}

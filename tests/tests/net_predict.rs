@@ -194,6 +194,8 @@ struct Route {
     yaw: f64,
     seconds: u64,
     script: fn(f64, u32, &mut SimRng) -> Vec<ClientCommand>,
+    /// The highest the ellipsoid centre must get (a climb), if any.
+    climbs_to: Option<f64>,
 }
 
 const SETTLE: f64 = 0.6;
@@ -206,6 +208,7 @@ fn routes() -> Vec<Route> {
             start: stand(0.0, 0.0, -5.0),
             yaw: 0.0,
             seconds: 6,
+            climbs_to: None,
             script: |t, frame, rng| {
                 if t < SETTLE {
                     return vec![];
@@ -225,6 +228,7 @@ fn routes() -> Vec<Route> {
             start: stand(-24.0, 0.0, -33.0),
             yaw: 0.0,
             seconds: 5,
+            climbs_to: Some(3.5),
             script: |t, _, _| {
                 if t < SETTLE {
                     return vec![];
@@ -237,6 +241,7 @@ fn routes() -> Vec<Route> {
             start: stand(11.0, 0.0, 11.75),
             yaw: FRAC_PI_2,
             seconds: 5,
+            climbs_to: Some(4.5),
             script: |t, _, _| {
                 if t < SETTLE {
                     return vec![];
@@ -249,6 +254,7 @@ fn routes() -> Vec<Route> {
             start: stand(5.6, 0.0, -9.0),
             yaw: -FRAC_PI_2,
             seconds: 5,
+            climbs_to: None,
             script: |t, _, _| {
                 if t < SETTLE {
                     return vec![];
@@ -262,6 +268,7 @@ fn routes() -> Vec<Route> {
             start: stand(-27.0, 0.0, 23.0),
             yaw: -PI * 0.75,
             seconds: 4,
+            climbs_to: None,
             script: |t, frame, _| {
                 if t < SETTLE {
                     return vec![];
@@ -277,7 +284,7 @@ fn routes() -> Vec<Route> {
 }
 
 /// Runs one route on a fresh server over `link`; returns the probe and how far the player went.
-fn run_route(route: &Route, rtt_ms: u64, seed: u64) -> (Rc<RefCell<Probe>>, f64) {
+fn run_route(route: &Route, rtt_ms: u64, seed: u64) -> (Rc<RefCell<Probe>>, f64, f64) {
     let mut net = Net::new(host(false), seed);
     let probe = Rc::new(RefCell::new(Probe::default()));
     let c = net.connect(
@@ -310,7 +317,8 @@ fn run_route(route: &Route, rtt_ms: u64, seed: u64) -> (Rc<RefCell<Probe>>, f64)
         }
     });
     let travelled = path.windows(2).map(|w| w[0].distance(w[1])).sum();
-    (probe, travelled)
+    let top = path.iter().map(|p| p.y).fold(f64::MIN, f64::max);
+    (probe, travelled, top)
 }
 
 #[test]
@@ -318,7 +326,7 @@ fn moving_alone_the_prediction_equals_the_server_at_every_acknowledged_tick() {
     let mut worst = 0.0f64;
     for (k, route) in routes().iter().enumerate() {
         for (j, &rtt) in RTTS_MS.iter().enumerate() {
-            let (probe, travelled) = run_route(route, rtt, 100 + (k * 10 + j) as u64);
+            let (probe, travelled, top) = run_route(route, rtt, 100 + (k * 10 + j) as u64);
             let p = probe.borrow();
             let st = p.stats();
             let start = p.started.expect("predicted");
@@ -341,6 +349,9 @@ fn moving_alone_the_prediction_equals_the_server_at_every_acknowledged_tick() {
                 st.server_starved
             );
             assert!(travelled > 5.0, "{}: the player barely moved", route.name);
+            if let Some(h) = route.climbs_to {
+                assert!(top >= h, "{}: got up to {top:.2} m, not {h}", route.name);
+            }
             assert!(
                 checks.len() > 40,
                 "{} @ {rtt} ms: only {} checked states",

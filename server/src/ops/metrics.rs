@@ -55,6 +55,11 @@ pub struct Metrics {
     pub connections_refused: AtomicU64,
     pub checkpoints_written: AtomicU64,
     pub checkpoint_failures: AtomicU64,
+    /// Lag compensation: hitscan shots resolved at a past tick, the ticks they rewound in all,
+    /// and those that wanted more than `max_unlag_ms`.
+    pub lagcomp_shots: AtomicU64,
+    pub lagcomp_rewind_ticks: AtomicU64,
+    pub lagcomp_capped: AtomicU64,
     ready: AtomicBool,
     shutting_down: AtomicBool,
     clients: Mutex<BTreeMap<u32, ClientTraffic>>,
@@ -83,6 +88,9 @@ impl Metrics {
             connections_refused: AtomicU64::new(0),
             checkpoints_written: AtomicU64::new(0),
             checkpoint_failures: AtomicU64::new(0),
+            lagcomp_shots: AtomicU64::new(0),
+            lagcomp_rewind_ticks: AtomicU64::new(0),
+            lagcomp_capped: AtomicU64::new(0),
             ready: AtomicBool::new(false),
             shutting_down: AtomicBool::new(false),
             clients: Mutex::new(BTreeMap::new()),
@@ -227,7 +235,7 @@ impl Metrics {
             load(&self.tick_sum_ns) as f64 * 1e-9
         );
         let _ = writeln!(out, "engine_tick_seconds_count {count}");
-        let gauges: [(&str, &str, &str, u64); 10] = [
+        let gauges: [(&str, &str, &str, u64); 13] = [
             (
                 "engine_tick_max_seconds",
                 "gauge",
@@ -288,6 +296,24 @@ impl Metrics {
                 "World checkpoints that failed to write.",
                 load(&self.checkpoint_failures),
             ),
+            (
+                "engine_lagcomp_shots_total",
+                "counter",
+                "Hitscan shots resolved at the tick their shooter saw (lag compensation).",
+                load(&self.lagcomp_shots),
+            ),
+            (
+                "engine_lagcomp_rewind_seconds_total",
+                "counter",
+                "Time the compensated shots were rewound, in all.",
+                0,
+            ),
+            (
+                "engine_lagcomp_capped_total",
+                "counter",
+                "Compensated shots that wanted more than max_unlag_ms (rewound that far only).",
+                load(&self.lagcomp_capped),
+            ),
         ];
         for (name, kind, help, value) in gauges {
             let _ = writeln!(out, "# HELP {name} {help}");
@@ -295,6 +321,10 @@ impl Metrics {
             match name {
                 "engine_tick_max_seconds" => {
                     let _ = writeln!(out, "{name} {}", load(&self.tick_max_ns) as f64 * 1e-9);
+                }
+                "engine_lagcomp_rewind_seconds_total" => {
+                    let ticks = load(&self.lagcomp_rewind_ticks) as f64;
+                    let _ = writeln!(out, "{name} {}", ticks * self.tick_budget.as_secs_f64());
                 }
                 "engine_tick_budget_seconds" => {
                     let _ = writeln!(out, "{name} {}", self.tick_budget.as_secs_f64());
@@ -432,6 +462,8 @@ mod tests {
         m.record_tick(Duration::from_micros(800), Duration::from_secs(1));
         m.record_tick(Duration::from_millis(3), Duration::from_secs(2));
         m.players.store(2, Ordering::Relaxed);
+        m.lagcomp_shots.store(3, Ordering::Relaxed);
+        m.lagcomp_rewind_ticks.store(30, Ordering::Relaxed);
         m.client_traffic(4, 100, 2000);
         m.client_left(9, "Idle timeout\"}\n");
         let text = m.render();
@@ -442,6 +474,11 @@ mod tests {
         assert!(text.contains("engine_tick_seconds_bucket{le=\"0.004\"} 2\n"));
         assert!(text.contains("engine_tick_seconds_count 2\n"));
         assert!(text.contains("engine_players 2\n"));
+        assert!(text.contains("engine_lagcomp_shots_total 3\n"), "{text}");
+        assert!(
+            text.contains("engine_lagcomp_rewind_seconds_total 0.500"),
+            "30 ticks at 60 Hz: {text}"
+        );
         assert!(text.contains("engine_client_bytes_out_total{client=\"4\"} 2000\n"));
         assert!(
             text.contains("engine_disconnects_total{reason=\"idle_timeout\"} 1\n"),

@@ -433,6 +433,11 @@ impl OpsHook {
         let m = &self.metrics;
         m.players.store(host.players() as u64, Relaxed);
         m.entities.store(host.world().scene().len() as u64, Relaxed);
+        let w = host.world().stats();
+        m.lagcomp_shots.store(w.lagcomp_shots, Relaxed);
+        m.lagcomp_rewind_ticks
+            .store(w.lagcomp_rewind_ticks, Relaxed);
+        m.lagcomp_capped.store(w.lagcomp_capped, Relaxed);
         let stats = host.stats();
         m.connections_refused
             .store(stats.refused_full + stats.refused_version, Relaxed);
