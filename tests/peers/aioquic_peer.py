@@ -74,11 +74,14 @@ def move(forward: float, strafe: float = 0.0, run: bool = False) -> bytes:
     return varint(0) + struct.pack("<ff", forward, strafe) + bytes([1 if run else 0])
 
 
-def input_datagram(seq: int, frames: list) -> bytes:
-    """ClientDatagram::Input(InputPacket { seq: u32, frames: Vec<InputFrame> }), variant 0."""
+def input_datagram(seq: int, frames: list, render_tick: int = 0) -> bytes:
+    """ClientDatagram::Input(InputPacket { seq: u32, frames: Vec<InputFrame> }), variant 0;
+    each InputFrame is { commands: Vec<ClientCommand>, render_tick: u32, render_frac: u8 }
+    (protocol 4)."""
     out = varint(0) + varint(seq & 0xFFFFFFFF) + varint(len(frames))
     for commands in frames:
         out += varint(len(commands)) + b"".join(commands)
+        out += varint(render_tick & 0xFFFFFFFF) + bytes([0])
     return out
 
 

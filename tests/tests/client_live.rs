@@ -347,6 +347,29 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
         "the server moved before the input could arrive"
     );
     g.game.input.button(Binding::Key(KeyCode::KeyW), false);
+    // A shot's cosmetic feedback is immediate too: the muzzle flash and the sound cue come
+    // with the next command tick, not after the server's `Fired` a round trip later.
+    g.game.take_cues();
+    g.game.input.action(Action::Fire, true);
+    g.game.input_changed();
+    let mut frames = 0;
+    loop {
+        g.frame().expect("frame");
+        frames += 1;
+        if g.game
+            .take_cues()
+            .contains(&engine_client::app::game::SoundCue::OwnShot)
+        {
+            break;
+        }
+        assert!(frames < 60, "no predicted shot");
+    }
+    let flashes = g.game.world().expect("the world").effect_counts().1;
+    eprintln!("relay 100 ms RTT: own shot shown after {frames} frames");
+    assert!(frames <= 2, "the shot showed only after {frames} frames");
+    assert!(flashes > 0, "the muzzle flash is lit");
+    assert_eq!(g.game.counters.predicted_shots, 1);
+    g.game.input.action(Action::Fire, false);
     g.game.close();
     drop(relay);
     server.shutdown();

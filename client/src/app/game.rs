@@ -86,6 +86,18 @@ pub struct GameCounters {
     pub map_loads: u64,
 }
 
+/// A sound the game asks for: the hook an audio layer plays from (`GameClient::take_cues`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SoundCue {
+    /// The player's own shot, at once (predicted).
+    OwnShot,
+    /// The player's own jump, at once (predicted).
+    OwnJump,
+}
+
+/// Cues kept for an audio layer that has not taken them (older ones are dropped).
+const MAX_CUES: usize = 64;
+
 /// The player's game.
 #[derive(Debug)]
 pub struct GameClient {
@@ -116,6 +128,7 @@ pub struct GameClient {
     correction_meter: (Duration, u64, f64),
     /// Ticks replayed in the last frame.
     replayed_this_frame: u32,
+    cues: std::collections::VecDeque<SoundCue>,
     last_frame: Option<Duration>,
     frame_times: std::collections::VecDeque<f64>,
     reconnect_since: Option<(u32, Duration)>,
@@ -169,6 +182,7 @@ impl GameClient {
             recoil: 0.0,
             correction_meter: (Duration::ZERO, 0, 0.0),
             replayed_this_frame: 0,
+            cues: std::collections::VecDeque::new(),
             last_frame: None,
             frame_times: std::collections::VecDeque::new(),
             reconnect_since: None,
@@ -442,6 +456,9 @@ impl GameClient {
                 if outcome.fired {
                     self.predicted_shot();
                 }
+                if outcome.jumped {
+                    self.cue(SoundCue::OwnJump);
+                }
             }
         }
     }
@@ -450,6 +467,7 @@ impl GameClient {
     /// kick of the view, and the fire-sound hook (counted). Damage and hits stay the server's.
     fn predicted_shot(&mut self) {
         self.counters.predicted_shots += 1;
+        self.cue(SoundCue::OwnShot);
         self.recoil = (self.recoil + 0.035).min(0.12);
         if let (Some(world), Some(p)) = (self.world.as_mut(), self.predictor.as_ref())
             && let Some(at) = p.position()
@@ -459,6 +477,18 @@ impl GameClient {
             let forward = Vec3::new(sy * cp, sp, cy * cp);
             world.own_shot(at.as_vec3() + Vec3::Y * EYE_HEIGHT, forward);
         }
+    }
+
+    fn cue(&mut self, cue: SoundCue) {
+        if self.cues.len() >= MAX_CUES {
+            self.cues.pop_front();
+        }
+        self.cues.push_back(cue);
+    }
+
+    /// The sounds asked for since the last call, oldest first.
+    pub fn take_cues(&mut self) -> Vec<SoundCue> {
+        self.cues.drain(..).collect()
     }
 
     /// Sends input now if a frame is due; call as soon as a key or button changes.
