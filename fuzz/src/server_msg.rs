@@ -32,6 +32,16 @@ pub fn decode_bytes(bytes: &[u8]) {
                 other => panic!("a re-encoded pong decodes as {other:?}"),
             }
         }
+        Ok(ServerDatagram::Own(own)) => {
+            // Whatever decodes either verifies or is refused; a verified one round-trips.
+            if own.verify().is_ok() {
+                let again = own.encode().expect("a decoded own state encodes");
+                match ServerDatagram::decode(&again) {
+                    Ok(ServerDatagram::Own(back)) => assert_eq!(back, own, "own state round trip"),
+                    other => panic!("a re-encoded own state decodes as {other:?}"),
+                }
+            }
+        }
         Err(_) => {}
     }
     let stream = decode_checked::<ServerMsg>(bytes, MAX_SERVER_MESSAGE);
@@ -79,14 +89,19 @@ pub fn run(data: &[u8]) {
                 now += Duration::from_millis(millis(record.bytes));
                 client.handle_timeout(now);
             }
-            _ => client.send_input(&[
-                ClientCommand::Move {
-                    forward: 1.0,
-                    strafe: 0.0,
-                    run: true,
-                },
-                ClientCommand::Jump,
-            ]),
+            _ => {
+                client.send_input(
+                    now,
+                    &[
+                        ClientCommand::Move {
+                            forward: 1.0,
+                            strafe: 0.0,
+                            run: true,
+                        },
+                        ClientCommand::Jump,
+                    ],
+                );
+            }
         }
         while let Some(event) = client.poll_event() {
             if let ClientEvent::Frame(frame) = event {

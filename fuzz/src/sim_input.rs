@@ -41,7 +41,7 @@ fn check_command(c: &Command) {
             "validator let through {c:?}"
         ),
         Command::Damage { .. } | Command::Call { .. } => panic!("validator produced {c:?}"),
-        Command::Jump | Command::Fire | Command::Use | Command::Respawn => {}
+        Command::Jump | Command::Fire | Command::Use | Command::Respawn | Command::View(_) => {}
     }
 }
 

@@ -23,7 +23,7 @@ use glam::Vec3;
 use super::input::{InputLimits, InputStats, InputValidator};
 use super::limits::NetLimits;
 use super::session::{Session, SessionConfig, SessionEvent, SessionStats};
-use crate::replication::own::{InputPosition, own_state};
+use crate::replication::own::{InputPosition, MoverTable, own_state};
 use crate::replication::{
     ClientOutput, ClientView, ReplicationConfig, ReplicationStats, Replicator,
 };
@@ -177,6 +177,8 @@ pub struct Host {
     transmits: VecDeque<Transmit>,
     inputs: Vec<Input>,
     output: ClientOutput,
+    /// The movers as the players' own states describe them (gathered per snapshot tick).
+    movers: MoverTable,
     snapshot_phase: u32,
     last_tick_at: Duration,
     stats: HostStats,
@@ -225,6 +227,7 @@ impl Host {
             transmits: VecDeque::new(),
             inputs: Vec::new(),
             output: ClientOutput::default(),
+            movers: MoverTable::default(),
             snapshot_phase: 0,
             last_tick_at: Duration::ZERO,
             stats: HostStats::default(),
@@ -703,6 +706,7 @@ impl Host {
     fn replicate(&mut self, now: Duration) {
         self.stats.snapshot_ticks += 1;
         self.replicator.gather(&self.world);
+        self.movers.gather(&self.world);
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         let events = std::mem::take(&mut self.pending_events);
         for id in ids {
@@ -745,7 +749,9 @@ impl Host {
                 backlog: c.input.backlog().min(u16::MAX as usize) as u16,
                 starved: c.input.stats().ticks_starved as u32,
             };
-            if let Some(own) = c.player.and_then(|p| own_state(&self.world, p, input))
+            if let Some(own) = c
+                .player
+                .and_then(|p| own_state(&self.world, &self.movers, p, input))
                 && let Ok(bytes) = own.encode()
             {
                 // Within the byte budget, or at least every `OWN_STATE_EVERY` snapshots.

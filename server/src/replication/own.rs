@@ -36,9 +36,62 @@ pub fn phase_of(state: ElevatorState) -> ElevatorPhase {
     }
 }
 
-/// The own state of `player` after the world's last tick; `None` if it is not a player with a
-/// character body.
-pub fn own_state(world: &World, player: EntityId, input: InputPosition) -> Option<OwnState> {
+/// The world's movers as `OwnState` describes them, with their world bounds: gathered once per
+/// snapshot tick and shared by every client's own state.
+#[derive(Debug, Default)]
+pub struct MoverTable {
+    movers: Vec<(engine_sim::physics::volumes::Aabb, MoverSync)>,
+}
+
+impl MoverTable {
+    pub fn gather(&mut self, world: &World) {
+        self.movers.clear();
+        for m in world.scene().iter() {
+            if let (Some(Body::Mover { shape }), Some(LogicSocket::Elevator(l))) =
+                (m.physics.as_ref().map(|p| &p.body), &m.logic)
+            {
+                self.movers.push((
+                    shape.world_bounds(),
+                    MoverSync {
+                        id: shape.id,
+                        offset: shape.offset.to_array(),
+                        velocity: shape.velocity.to_array(),
+                        phase: phase_of(l.state),
+                        floor: l.floor as u32,
+                        target: l.target.map(|t| t as u32),
+                        until: l.until.min(u32::MAX as u64) as u32,
+                    },
+                ));
+            }
+        }
+    }
+
+    /// The nearest movers within reach of `at` (at most `MAX_OWN_MOVERS`), by id.
+    fn near(&self, at: glam::DVec3) -> Vec<MoverSync> {
+        let mut near: Vec<(f64, MoverSync)> = self
+            .movers
+            .iter()
+            .filter_map(|(b, m)| {
+                let gap = (b.min - at).max(at - b.max).max(glam::DVec3::ZERO).length();
+                (gap <= MOVER_REACH).then_some((gap, *m))
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
+        near.truncate(MAX_OWN_MOVERS);
+        let mut near: Vec<MoverSync> = near.into_iter().map(|(_, m)| m).collect();
+        near.sort_by_key(|m| m.id);
+        near
+    }
+}
+
+/// The own state of `player` after the world's last tick (`movers` gathered from the same
+/// world); `None` if it is not a player with a character body.
+pub fn own_state(
+    world: &World,
+    movers: &MoverTable,
+    player: EntityId,
+    input: InputPosition,
+) -> Option<OwnState> {
     let scene = world.scene();
     let e = scene.get(player)?;
     let Some(LogicSocket::Player(logic)) = &e.logic else {
@@ -56,37 +109,7 @@ pub fn own_state(world: &World, player: EntityId, input: InputPosition) -> Optio
             _ => None,
         })
         .unwrap_or((0, 0, 0));
-    let mut movers: Vec<(f64, MoverSync)> = scene
-        .iter()
-        .filter_map(|m| match (m.physics.as_ref().map(|p| &p.body), &m.logic) {
-            (Some(Body::Mover { shape }), Some(LogicSocket::Elevator(l))) => {
-                let b = shape.world_bounds();
-                let gap = (b.min - state.position)
-                    .max(state.position - b.max)
-                    .max(glam::DVec3::ZERO)
-                    .length();
-                (gap <= MOVER_REACH).then(|| {
-                    (
-                        gap,
-                        MoverSync {
-                            id: shape.id,
-                            offset: shape.offset.to_array(),
-                            velocity: shape.velocity.to_array(),
-                            phase: phase_of(l.state),
-                            floor: l.floor as u32,
-                            target: l.target.map(|t| t as u32),
-                            until: l.until.min(u32::MAX as u64) as u32,
-                        },
-                    )
-                })
-            }
-            _ => None,
-        })
-        .collect();
-    movers.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
-    movers.truncate(MAX_OWN_MOVERS);
-    let mut movers: Vec<MoverSync> = movers.into_iter().map(|(_, m)| m).collect();
-    movers.sort_by_key(|m| m.id);
+    let movers = movers.near(state.position);
     Some(OwnState {
         tick: world.tick() as u32,
         entity: player,
