@@ -64,18 +64,19 @@ impl World {
                 _ => None,
             })
             .collect();
-        let mut bodies: Vec<MovableBody> = character_ids
-            .iter()
-            .filter_map(|&id| match self.body(id) {
-                Some(Body::Character { config, state }) => Some(MovableBody {
-                    id: id.index,
-                    radii: config.radii,
-                    state: *state,
-                }),
-                _ => None,
-            })
-            .collect();
+        // The characters as the movers see them, only on ticks when something moves.
         if shapes.iter().any(|s| s.velocity != DVec3::ZERO) {
+            let mut bodies: Vec<MovableBody> = character_ids
+                .iter()
+                .filter_map(|&id| match self.body(id) {
+                    Some(Body::Character { config, state }) => Some(MovableBody {
+                        id: id.index,
+                        radii: config.radii,
+                        state: *state,
+                    }),
+                    _ => None,
+                })
+                .collect();
             let crushed = step_movers(
                 &self.octree,
                 &mut shapes,

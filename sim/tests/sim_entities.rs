@@ -734,61 +734,78 @@ fn weapon_child_follows_its_holder() {
     );
 }
 
+/// A shooter at (15, -15) facing +z and a target 10 m in front of it at (15, -5), the shooter
+/// holding a rifle with no cooldown (every shot its own tick), settled for 5 ticks.
+fn duel() -> (Game, EntityId, EntityId) {
+    let mut g = Game::without_soldiers();
+    let shooter = g.world.add_player(0);
+    let target = g.world.add_player(1);
+    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
+    g.place(target, DVec3::new(15.0, 0.0, -5.0), 0.0);
+    let rifle = WeaponKind::Hitscan {
+        damage: 1.0,
+        range: 200.0,
+    };
+    g.world.set_weapon(shooter, rifle, 1000, 0.0);
+    g.run(5, |_| vec![]);
+    (g, shooter, target)
+}
+
+/// One tick in which `shooter` looks along +z and fires, seeing `view` (none: the present);
+/// the entity hit.
+fn fire_at_view(
+    g: &mut Game,
+    shooter: EntityId,
+    view: Option<engine_sim::logic::ViewTime>,
+) -> Option<EntityId> {
+    let mut inputs = vec![input(
+        0,
+        shooter,
+        Command::Look {
+            yaw: 0.0,
+            pitch: 0.0,
+        },
+    )];
+    if let Some(v) = view {
+        inputs.push(input(0, shooter, Command::View(v)));
+    }
+    inputs.push(input(0, shooter, Command::Fire));
+    let events = g.step(&inputs);
+    events
+        .iter()
+        .find_map(|e| match e {
+            Event::Hit { target, .. } => Some(*target),
+            _ => None,
+        })
+        .expect("the shot was fired")
+}
+
 /// Lag compensation: a shot names the tick its shooter was seeing, and hitscan is resolved
 /// against the characters as they were then — within `max_unlag_ms`, never against a target
 /// dead (or not yet respawned) at that tick, walls included.
 #[test]
 fn hitscan_is_resolved_at_the_shooters_view_within_the_cap() {
     use engine_sim::logic::ViewTime;
-    let mut g = Game::without_soldiers();
-    let shooter = g.world.add_player(0);
-    let target = g.world.add_player(1);
-    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
-    // The target strafes along +x at 1 m per tick, 10 m in front of the shooter.
-    g.place(target, DVec3::new(15.0, 0.0, -5.0), 0.0);
-    g.run(5, |_| vec![]);
+    let view = |tick: u64, frac: u8| {
+        Some(ViewTime {
+            tick: tick as u32,
+            frac,
+        })
+    };
+    let (mut g, shooter, target) = duel();
+    // The target strafes along +x at 1 m per tick.
     let start = g.world.tick();
     for k in 1..=10u64 {
         g.place(target, DVec3::new(15.0 + k as f64, 0.0, -5.0), 0.0);
         g.step(&[]);
     }
-    let view = |tick: u64, frac: u8| ViewTime {
-        tick: tick as u32,
-        frac,
-    };
     // Aimed straight ahead (+z): the target stood there at `start` (x = 15), and is now at 25.
-    let fire = |g: &mut Game, v: Option<ViewTime>| -> Option<EntityId> {
-        let mut inputs = vec![input(
-            0,
-            shooter,
-            Command::Look {
-                yaw: 0.0,
-                pitch: 0.0,
-            },
-        )];
-        if let Some(v) = v {
-            inputs.push(input(0, shooter, Command::View(v)));
-        }
-        inputs.push(input(0, shooter, Command::Fire));
-        let events = g.step(&inputs);
-        let hit = events.iter().find_map(|e| match e {
-            Event::Hit { target, .. } => Some(*target),
-            _ => None,
-        });
-        hit.expect("the shot was fired")
-    };
-    // No cooldown: every shot is its own tick, well within the rewind window.
-    let rifle = WeaponKind::Hitscan {
-        damage: 1.0,
-        range: 200.0,
-    };
-    g.world.set_weapon(shooter, rifle, 1000, 0.0);
     // Unlagged, the shot misses (the target has moved on).
     let target_now = g.position(target);
     assert!((target_now.x - 25.0).abs() < 1e-9, "{target_now:?}");
-    assert_eq!(fire(&mut g, None), None);
+    assert_eq!(fire_at_view(&mut g, shooter, None), None);
     // Seen at `start`, the shot hits — the target is still at x = 25 now.
-    assert_eq!(fire(&mut g, Some(view(start, 0))), Some(target));
+    assert_eq!(fire_at_view(&mut g, shooter, view(start, 0)), Some(target));
     let after = g.position(target);
     assert_eq!(
         (after.x, after.z),
@@ -797,37 +814,25 @@ fn hitscan_is_resolved_at_the_shooters_view_within_the_cap() {
     );
     // A quarter tick after `start` it was at 15.25 (interpolated): inside its 0.4 m radius;
     // three quarters after, at 15.75: out of reach of a shot along x = 15.
-    assert_eq!(fire(&mut g, Some(view(start, 64))), Some(target));
-    assert_eq!(fire(&mut g, Some(view(start, 192))), None);
+    assert_eq!(fire_at_view(&mut g, shooter, view(start, 64)), Some(target));
+    assert_eq!(fire_at_view(&mut g, shooter, view(start, 192)), None);
     let stats = g.world.stats();
     assert_eq!(stats.lagcomp_shots, 3, "{stats:?}");
     assert_eq!(stats.lagcomp_capped, 0, "{stats:?}");
 
     // Beyond the cap (250 ms = 15 ticks at 60 Hz): rewound to the cap, not further. The target
     // stood at x = 15 thirty ticks ago; the shot is resolved 15 ticks ago, when it was gone.
-    let mut g = Game::without_soldiers();
-    let shooter = g.world.add_player(0);
-    let target = g.world.add_player(1);
-    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
-    g.place(target, DVec3::new(15.0, 0.0, -5.0), 0.0);
-    g.run(5, |_| vec![]);
+    let (mut g, shooter, target) = duel();
     let seen = g.world.tick();
-    g.world.set_weapon(shooter, rifle, 1000, 0.0);
     g.place(target, DVec3::new(30.0, 0.0, -5.0), 0.0);
     g.run(30, |_| vec![]);
-    assert_eq!(fire(&mut g, Some(view(seen, 0))), None);
+    assert_eq!(fire_at_view(&mut g, shooter, view(seen, 0)), None);
     let stats = g.world.stats();
     assert_eq!((stats.lagcomp_shots, stats.lagcomp_capped), (1, 1));
     assert_eq!(stats.lagcomp_rewind_ticks, 15, "{stats:?}");
 
     // A target dead at the rewound tick is not hit, though it stands there alive now.
-    let mut g = Game::without_soldiers();
-    let shooter = g.world.add_player(0);
-    let target = g.world.add_player(1);
-    g.place(shooter, DVec3::new(15.0, 0.0, -15.0), 0.0);
-    g.place(target, DVec3::new(15.0, 0.0, -5.0), 0.0);
-    g.world.set_weapon(shooter, rifle, 1000, 0.0);
-    g.run(5, |_| vec![]);
+    let (mut g, shooter, target) = duel();
     let set_alive = |g: &mut Game, alive: bool| {
         if let Some(LogicSocket::Player(p)) = g
             .world
@@ -844,9 +849,16 @@ fn hitscan_is_resolved_at_the_shooters_view_within_the_cap() {
     let dead_at = g.world.tick();
     set_alive(&mut g, true);
     g.run(3, |_| vec![]);
-    assert_eq!(fire(&mut g, Some(view(dead_at, 0))), None, "dead then");
+    assert_eq!(
+        fire_at_view(&mut g, shooter, view(dead_at, 0)),
+        None,
+        "dead then"
+    );
     let alive_again = g.world.tick() - 1;
-    assert_eq!(fire(&mut g, Some(view(alive_again, 0))), Some(target));
+    assert_eq!(
+        fire_at_view(&mut g, shooter, view(alive_again, 0)),
+        Some(target)
+    );
     // The static world shields a rewound target as it does a present one: the thin wall at
     // x = 5 stands between.
     g.place(target, DVec3::new(2.0, 0.0, -5.0), 0.0);
@@ -867,7 +879,14 @@ fn hitscan_is_resolved_at_the_shooters_view_within_the_cap() {
             pitch: 0.0,
         },
     )];
-    inputs.push(input(0, shooter, Command::View(view(behind_wall, 0))));
+    inputs.push(input(
+        0,
+        shooter,
+        Command::View(ViewTime {
+            tick: behind_wall as u32,
+            frac: 0,
+        }),
+    ));
     inputs.push(input(0, shooter, Command::Fire));
     let events = g.step(&inputs);
     let hit = events
