@@ -19,9 +19,7 @@ use std::time::Duration;
 
 use engine_content::MapData;
 use engine_protocol::EntityId;
-use engine_protocol::messages::{
-    ClientCommand, ElevatorPhase, GroundContact, MovementParams, OwnState, Welcome,
-};
+use engine_protocol::messages::{ClientCommand, MovementParams, OwnState, Welcome};
 use engine_sim::logic::elevator::ElevatorLogic;
 use engine_sim::logic::{Command, ElevatorState, MoveTuning};
 use engine_sim::map::{MapElevator, elevators, static_world};
@@ -153,16 +151,6 @@ fn v(a: [f64; 3]) -> DVec3 {
     DVec3::from_array(a)
 }
 
-fn elevator_state(p: ElevatorPhase) -> ElevatorState {
-    match p {
-        ElevatorPhase::Open => ElevatorState::Open,
-        ElevatorPhase::Closed => ElevatorState::Closed,
-        ElevatorPhase::Closing => ElevatorState::Closing,
-        ElevatorPhase::Moving => ElevatorState::Moving,
-        ElevatorPhase::Waiting => ElevatorState::Waiting,
-    }
-}
-
 impl Predictor {
     /// A predictor for the player of `welcome` on `map` (the map the client verified by digest).
     pub fn new(
@@ -279,16 +267,6 @@ impl Predictor {
     /// Lets `elapsed` of the correction's smoothing pass.
     pub fn decay(&mut self, elapsed: Duration) {
         self.since_correction += elapsed;
-    }
-
-    /// Forgets everything (a new connection or map).
-    pub fn reset(&mut self) {
-        self.inputs.clear();
-        self.history.clear();
-        self.base = None;
-        self.base_tick = None;
-        self.offset_start = DVec3::ZERO;
-        self.previous = None;
     }
 
     /// A frame was sent as sequence number `seq`: predicts it at once against `others` (the
@@ -419,7 +397,7 @@ impl Predictor {
                 shape.offset = v(m.offset);
                 shape.velocity = v(m.velocity);
                 let mut logic = e.logic.clone();
-                logic.state = elevator_state(m.phase);
+                logic.state = ElevatorState::from_phase(m.phase);
                 logic.floor = (m.floor as usize).min(logic.floors.len().saturating_sub(1));
                 logic.target = m
                     .target
@@ -437,11 +415,7 @@ impl Predictor {
                 grounded: own.grounded,
                 // Written by the controller, never read by it: not replicated.
                 ground_normal: DVec3::Y,
-                ground: own.ground.map(|g| match g {
-                    GroundContact::World(i) => Obstacle::World(i),
-                    GroundContact::Mover(i) => Obstacle::Mover(i),
-                    GroundContact::Body(i) => Obstacle::Body(i),
-                }),
+                ground: own.ground.map(Obstacle::from_contact),
             },
             yaw: own.yaw,
             pitch: own.pitch,

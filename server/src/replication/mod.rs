@@ -347,7 +347,7 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
         } => (
             GameEvent::Elevator {
                 elevator,
-                phase: own::phase_of(state),
+                phase: state.phase(),
                 floor,
             },
             [Some(elevator), None],

@@ -5,10 +5,8 @@
 //! Deterministic, no I/O; the host sends one with every snapshot.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::{
-    ElevatorPhase, GroundContact, MAX_OWN_MOVERS, MoverSync, OwnState,
-};
-use engine_sim::logic::{ElevatorState, LogicSocket};
+use engine_protocol::messages::{MAX_OWN_MOVERS, MoverSync, OwnState};
+use engine_sim::logic::LogicSocket;
 use engine_sim::physics::scene::Obstacle;
 use engine_sim::physics_socket::Body;
 use engine_sim::world::World;
@@ -24,16 +22,6 @@ pub struct InputPosition {
     pub age: u16,
     pub backlog: u16,
     pub starved: u32,
-}
-
-pub fn phase_of(state: ElevatorState) -> ElevatorPhase {
-    match state {
-        ElevatorState::Open => ElevatorPhase::Open,
-        ElevatorState::Closed => ElevatorPhase::Closed,
-        ElevatorState::Closing => ElevatorPhase::Closing,
-        ElevatorState::Moving => ElevatorPhase::Moving,
-        ElevatorState::Waiting => ElevatorPhase::Waiting,
-    }
 }
 
 /// The world's movers as `OwnState` describes them, with their world bounds: gathered once per
@@ -56,7 +44,7 @@ impl MoverTable {
                         id: shape.id,
                         offset: shape.offset.to_array(),
                         velocity: shape.velocity.to_array(),
-                        phase: phase_of(l.state),
+                        phase: l.state.phase(),
                         floor: l.floor as u32,
                         target: l.target.map(|t| t as u32),
                         until: l.until.min(u32::MAX as u64) as u32,
@@ -121,11 +109,7 @@ pub fn own_state(
         position: state.position.to_array(),
         velocity: state.velocity.to_array(),
         grounded: state.grounded,
-        ground: state.ground.map(|g| match g {
-            Obstacle::World(i) => GroundContact::World(i),
-            Obstacle::Mover(i) => GroundContact::Mover(i),
-            Obstacle::Body(i) => GroundContact::Body(i),
-        }),
+        ground: state.ground.map(Obstacle::contact),
         yaw: phys.yaw,
         pitch: phys.pitch,
         forward: logic.intent.forward,

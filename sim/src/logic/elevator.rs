@@ -2,6 +2,7 @@
 //! command), waits there, closes its doors after a timeout, and when a rider would be squeezed the
 //! platform stops (the physics module blocks it) and the rider takes crush damage.
 
+use engine_protocol::messages::ElevatorPhase;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -170,6 +171,30 @@ impl ElevatorLogic {
             _ => {}
         }
         motion
+    }
+}
+
+impl ElevatorState {
+    /// As the wire names it (events and `OwnState` movers).
+    pub fn phase(self) -> ElevatorPhase {
+        match self {
+            ElevatorState::Open => ElevatorPhase::Open,
+            ElevatorState::Closed => ElevatorPhase::Closed,
+            ElevatorState::Closing => ElevatorPhase::Closing,
+            ElevatorState::Moving => ElevatorPhase::Moving,
+            ElevatorState::Waiting => ElevatorPhase::Waiting,
+        }
+    }
+
+    /// From the wire.
+    pub fn from_phase(p: ElevatorPhase) -> Self {
+        match p {
+            ElevatorPhase::Open => ElevatorState::Open,
+            ElevatorPhase::Closed => ElevatorState::Closed,
+            ElevatorPhase::Closing => ElevatorState::Closing,
+            ElevatorPhase::Moving => ElevatorState::Moving,
+            ElevatorPhase::Waiting => ElevatorState::Waiting,
+        }
     }
 }
 

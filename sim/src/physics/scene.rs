@@ -27,6 +27,28 @@ pub enum Obstacle {
     Body(u32),
 }
 
+impl Obstacle {
+    /// As `OwnState` names what a player stands on.
+    pub fn contact(self) -> engine_protocol::messages::GroundContact {
+        use engine_protocol::messages::GroundContact;
+        match self {
+            Obstacle::World(i) => GroundContact::World(i),
+            Obstacle::Mover(i) => GroundContact::Mover(i),
+            Obstacle::Body(i) => GroundContact::Body(i),
+        }
+    }
+
+    /// From `OwnState`.
+    pub fn from_contact(c: engine_protocol::messages::GroundContact) -> Self {
+        use engine_protocol::messages::GroundContact;
+        match c {
+            GroundContact::World(i) => Obstacle::World(i),
+            GroundContact::Mover(i) => Obstacle::Mover(i),
+            GroundContact::Body(i) => Obstacle::Body(i),
+        }
+    }
+}
+
 /// A contact from `CollisionScene::sweep`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
