@@ -21,7 +21,7 @@ use engine_protocol::messages::{DisconnectReason, PlayerStatus};
 use engine_server::net::host::HostConfig;
 use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
 use engine_server::net::tls::CertSource;
-use engine_sim::world::ClientId;
+use engine_sim::command::ClientId;
 use engine_sim::world::WorldConfig;
 
 const CLIENT: &str = env!("CARGO_BIN_EXE_client");

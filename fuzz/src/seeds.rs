@@ -11,8 +11,7 @@ use engine_protocol::messages::{
     ModelKind, PROTOCOL_VERSION, Pong, ScoreRow, ServerMsg, Welcome, encode_frame,
 };
 use engine_server::ops::config::default_config_toml;
-use engine_sim::logic::Command;
-use engine_sim::world::Input;
+use engine_sim::command::{Command, Input};
 use serde_json::json;
 
 use crate::records::push;

@@ -13,9 +13,9 @@ use std::time::Duration;
 use engine_content::{MapData, default_map};
 use engine_protocol::messages::{ClientDatagram, Phase};
 use engine_server::net::input::{InputLimits, InputValidator};
-use engine_sim::logic::Command;
+use engine_sim::command::{Command, Input};
 use engine_sim::physics_socket::MAX_PITCH;
-use engine_sim::world::{Input, World, WorldConfig};
+use engine_sim::world::{World, WorldConfig};
 
 use crate::records::{Records, millis};
 

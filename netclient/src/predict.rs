@@ -20,17 +20,19 @@ use std::time::Duration;
 use engine_content::MapData;
 use engine_protocol::EntityId;
 use engine_protocol::messages::{ClientCommand, MovementParams, OwnState, Welcome};
+use engine_sim::command::Command;
+use engine_sim::logic::MoveTuning;
 use engine_sim::logic::elevator::ElevatorLogic;
-use engine_sim::logic::{Command, ElevatorState, MoveTuning};
 use engine_sim::map::{MapElevator, elevators, static_world};
-use engine_sim::movement::{self, MoveIntent, sanitize};
+use engine_sim::movement::{self, MoveIntent};
 use engine_sim::physics::character::{CharacterConfig, CharacterState};
-use engine_sim::physics::movers::MovableBody;
-use engine_sim::physics::octree::PhysicsOctree;
-use engine_sim::physics::scene::{
+use engine_sim::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch,
 };
+use engine_sim::physics::movers::MovableBody;
+use engine_sim::physics::octree::PhysicsOctree;
 use engine_sim::world::WorldConfig;
+use engine_sim::world::input::sanitize;
 use glam::DVec3;
 use thiserror::Error;
 
@@ -397,7 +399,7 @@ impl Predictor {
                 shape.offset = v(m.offset);
                 shape.velocity = v(m.velocity);
                 let mut logic = e.logic.clone();
-                logic.state = ElevatorState::from_phase(m.phase);
+                logic.state = m.phase;
                 logic.floor = (m.floor as usize).min(logic.floors.len().saturating_sub(1));
                 logic.target = m
                     .target

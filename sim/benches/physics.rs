@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 
 use engine_sim::physics::broadphase::Broadphase;
 use engine_sim::physics::character::{CharacterConfig, CharacterState, move_character};
+use engine_sim::physics::collision_scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
-use engine_sim::physics::scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::terrain::{procedural_terrain, terrain_height};
 use engine_sim::physics::triangle::Ray as OurRay;
 use glam::DVec3;

@@ -4,9 +4,9 @@
 
 use engine_protocol::EntityId;
 
-use crate::logic::Command;
+use crate::command::Command;
+use crate::command::{ClientId, Input};
 use crate::rng::SimRng;
-use crate::world::{ClientId, Input};
 
 /// A bot that wanders: holds a random heading and speed for a while, looks around, sometimes
 /// jumps, fires and presses use.

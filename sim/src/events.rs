@@ -2,10 +2,11 @@
 //! besides its state: the network layer turns them into reliable messages stamped with the tick.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::ElevatorPhase;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::logic::{Command, ElevatorState};
+use crate::command::Command;
 
 /// Why a client's command was not applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -66,7 +67,7 @@ pub enum Event {
     },
     Elevator {
         elevator: EntityId,
-        state: ElevatorState,
+        state: ElevatorPhase,
         floor: u32,
     },
     /// A mover stopped rather than squeeze `rider` into geometry.

@@ -1,13 +1,12 @@
 //! A spatial index of the characters (players and soldiers) for the logic: who is near a point,
 //! who can a ray reach. Characters live on the ground, so it is a 2D grid of columns over x/z
-//! (counting-sorted, rebuilt from the scene before each phase that asks); gameplay queries cost
-//! what is near, not the number of entities.
+//! (counting-sorted, rebuilt from the scene's characters before each phase that asks); gameplay
+//! queries cost what is near, not the number of entities. It knows bodies, not the scene.
 
 use engine_protocol::EntityId;
 use glam::DVec3;
 
 use super::physics_socket::Body;
-use super::scene::{EntityType, Scene};
 
 /// Column width (metres).
 const CELL: f64 = 8.0;
@@ -30,22 +29,20 @@ fn key(cx: i64, cz: i64) -> u64 {
 }
 
 impl CharacterIndex {
-    /// Indexes every player and soldier by its bounding sphere (in the column of its centre).
-    pub fn rebuild(&mut self, scene: &Scene) {
+    /// Indexes every character body (`Scene::characters`) by its bounding sphere (in the
+    /// column of its centre).
+    pub fn rebuild<'a>(&mut self, characters: impl IntoIterator<Item = (EntityId, &'a Body)>) {
         self.ids.clear();
         self.spheres.clear();
         self.entries.clear();
         self.max_r = 0.0;
-        for e in scene.iter() {
-            if !matches!(e.kind, EntityType::Player | EntityType::Soldier) {
-                continue;
-            }
-            if let Some(Body::Character { config, state }) = e.physics.as_ref().map(|p| &p.body)
+        for (id, body) in characters {
+            if let Body::Character { config, state } = body
                 && state.position.is_finite()
             {
                 let (cx, cz) = column(state.position.x, state.position.z);
                 self.entries.push((key(cx, cz), self.ids.len() as u32));
-                self.ids.push(e.id);
+                self.ids.push(id);
                 let r = config.radii.max_element();
                 self.max_r = self.max_r.max(r);
                 self.spheres.push((state.position, r));

@@ -6,6 +6,7 @@
 //! `scene` the entity database; `render_socket`, `physics_socket` and `logic` the three sockets;
 //! `physics` the collision library the physics module is built on.
 pub mod bots;
+pub mod command;
 pub mod events;
 pub mod index;
 pub mod lagcomp;

@@ -7,8 +7,8 @@ use engine_content::{EntityKind, MapData};
 use glam::{DQuat, DVec3};
 
 use crate::logic::ElevatorLogic;
+use crate::physics::collision_scene::MoverShape;
 use crate::physics::octree::{OctreeConfig, PhysicsOctree};
-use crate::physics::scene::MoverShape;
 use crate::physics::triangle::Triangle;
 use crate::world::{WorldConfig, WorldError, v3};
 

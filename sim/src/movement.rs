@@ -11,19 +11,19 @@
 //! 3. the physics phase moves the movers, which carry and push characters ([`step_movers`]),
 //!    then the character by collide-and-slide ([`walk`]).
 //!
-//! Client commands are made safe for the simulation by [`sanitize`] (finite, clamped, angles
-//! wrapped), on the server before they reach the world and on the client before it predicts.
+//! Client commands are made safe for the simulation by `world::input::sanitize` (finite,
+//! clamped, angles wrapped), on the server before they reach the world and on the client before
+//! it predicts.
 
-use engine_protocol::messages::{ClientCommand, MovementParams};
+use engine_protocol::messages::MovementParams;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use crate::logic::Command;
 use crate::logic::player::{MoveTuning, accelerate};
 use crate::physics::character::{CharacterConfig, CharacterState, move_character};
+use crate::physics::collision_scene::{CollisionScene, MoverShape, QueryScratch};
 use crate::physics::movers::{MovableBody, push_mover};
 use crate::physics::octree::PhysicsOctree;
-use crate::physics::scene::{CollisionScene, MoverShape, QueryScratch};
 use crate::world::{EYE_HEIGHT, WorldConfig};
 
 /// Largest look pitch, just short of straight up/down.
@@ -202,97 +202,9 @@ pub fn params(config: &WorldConfig) -> MovementParams {
     }
 }
 
-/// Why a client command did not reach the simulation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SanitizeError {
-    /// A movement or look value was NaN or infinite.
-    NonFinite,
-}
-
-/// A client command as the simulation takes it: movement in [−1, 1], yaw wrapped to (−π, π],
-/// pitch within ±90° (the world narrows it to ±89°). Returns the command and whether a value
-/// was clamped.
-pub fn sanitize(c: ClientCommand) -> Result<(Command, bool), SanitizeError> {
-    let mut clamped = false;
-    let mut clamp = |v: f32, lo: f32, hi: f32| {
-        if v < lo || v > hi {
-            clamped = true;
-        }
-        v.clamp(lo, hi)
-    };
-    let out = match c {
-        ClientCommand::Move {
-            forward,
-            strafe,
-            run,
-        } => {
-            if !(forward.is_finite() && strafe.is_finite()) {
-                return Err(SanitizeError::NonFinite);
-            }
-            Command::Move {
-                forward: clamp(forward, -1.0, 1.0),
-                strafe: clamp(strafe, -1.0, 1.0),
-                run,
-            }
-        }
-        ClientCommand::Look { yaw, pitch } => {
-            if !(yaw.is_finite() && pitch.is_finite()) {
-                return Err(SanitizeError::NonFinite);
-            }
-            use std::f32::consts::{FRAC_PI_2, PI, TAU};
-            let wrapped = (yaw + PI).rem_euclid(TAU) - PI;
-            Command::Look {
-                yaw: wrapped,
-                pitch: clamp(pitch, -FRAC_PI_2, FRAC_PI_2),
-            }
-        }
-        ClientCommand::Jump => Command::Jump,
-        ClientCommand::Fire => Command::Fire,
-        ClientCommand::Use => Command::Use,
-        ClientCommand::Respawn => Command::Respawn,
-    };
-    Ok((out, clamped))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn sanitize_clamps_wraps_and_rejects() {
-        let (c, clamped) = sanitize(ClientCommand::Move {
-            forward: 3.0,
-            strafe: -0.5,
-            run: true,
-        })
-        .unwrap();
-        assert!(clamped);
-        assert_eq!(
-            c,
-            Command::Move {
-                forward: 1.0,
-                strafe: -0.5,
-                run: true
-            }
-        );
-        let (c, _) = sanitize(ClientCommand::Look {
-            yaw: 7.0,
-            pitch: 0.1,
-        })
-        .unwrap();
-        let Command::Look { yaw, .. } = c else {
-            panic!("{c:?}")
-        };
-        assert!((yaw - (7.0 - std::f32::consts::TAU)).abs() < 1e-5, "{yaw}");
-        assert_eq!(
-            sanitize(ClientCommand::Move {
-                forward: f32::NAN,
-                strafe: 0.0,
-                run: false
-            }),
-            Err(SanitizeError::NonFinite)
-        );
-    }
 
     #[test]
     fn steer_jumps_only_on_the_ground() {

@@ -9,7 +9,7 @@ use glam::{DMat4, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
 use super::physics::character::{CharacterConfig, CharacterState, move_character};
-use super::physics::scene::{CollisionScene, MoverShape, QueryScratch};
+use super::physics::collision_scene::{CollisionScene, MoverShape, QueryScratch};
 use super::physics::triangle::{Ray, Triangle};
 use super::physics::volumes::{BoundingVolume, Ellipsoid, Sphere};
 
@@ -239,7 +239,7 @@ impl PhysicsSocket {
         gravity: f64,
         scene: &CollisionScene<'_>,
         scratch: &mut QueryScratch,
-    ) -> Option<super::physics::scene::Contact> {
+    ) -> Option<super::physics::collision_scene::Contact> {
         match &mut self.body {
             Body::Character { config, state } => {
                 crate::movement::walk(config, state, scene, dt, gravity, scratch);
@@ -303,8 +303,8 @@ impl PhysicsSocket {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::collision_scene::box_triangles;
     use crate::physics::octree::{OctreeConfig, PhysicsOctree};
-    use crate::physics::scene::box_triangles;
 
     fn floor() -> PhysicsOctree {
         let mut p = Vec::new();

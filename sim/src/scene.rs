@@ -8,8 +8,8 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::logic::LogicSocket;
-use super::physics_socket::PhysicsSocket;
+use super::logic::{LogicSocket, SceneView};
+use super::physics_socket::{Body, PhysicsSocket};
 use super::render_socket::RenderSocket;
 
 /// What an entity is, for queries and replication.
@@ -110,6 +110,14 @@ impl Scene {
         self.slots.iter().filter_map(|s| s.entity.as_ref())
     }
 
+    /// Players and soldiers with their bodies, in slot order (what `CharacterIndex` indexes).
+    pub fn characters(&self) -> impl Iterator<Item = (EntityId, &Body)> {
+        self.iter().filter_map(|e| match (e.kind, &e.physics) {
+            (EntityType::Player | EntityType::Soldier, Some(p)) => Some((e.id, &p.body)),
+            _ => None,
+        })
+    }
+
     pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut Entity> {
         self.slots.iter_mut().filter_map(|s| s.entity.as_mut())
     }
@@ -136,6 +144,24 @@ impl Scene {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+}
+
+impl SceneView for Scene {
+    fn logic(&self, id: EntityId) -> Option<&LogicSocket> {
+        self.get(id)?.logic.as_ref()
+    }
+
+    fn physics(&self, id: EntityId) -> Option<&PhysicsSocket> {
+        self.get(id)?.physics.as_ref()
+    }
+
+    fn each_logic(&self, f: &mut dyn FnMut(EntityId, &LogicSocket)) {
+        for e in self.iter() {
+            if let Some(l) = &e.logic {
+                f(e.id, l);
+            }
+        }
     }
 }
 

@@ -89,7 +89,7 @@ fn degenerate_and_duplicate_triangles_do_not_break_queries() {
         ))
         .unwrap();
     assert_eq!(hit.triangle, 0, "ties go to the lowest index");
-    let scene = engine_sim::physics::scene::CollisionScene::world_only(&mesh.octree);
+    let scene = engine_sim::physics::collision_scene::CollisionScene::world_only(&mesh.octree);
     let mut scratch = Default::default();
     let c = scene
         .sweep(

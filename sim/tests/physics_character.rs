@@ -8,7 +8,7 @@ use common::{Mesh, Rng};
 use engine_sim::physics::character::{
     CharacterConfig, CharacterState, MoveError, MoveReport, move_character,
 };
-use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::collision_scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::triangle::Ray;
 use glam::DVec3;
 

@@ -3,11 +3,11 @@
 //! ceiling; characters collide with each other through the broadphase.
 
 use engine_sim::physics::character::{CharacterConfig, CharacterState, move_character};
-use engine_sim::physics::movers::{MovableBody, MoverStep, push_mover};
-use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
-use engine_sim::physics::scene::{
+use engine_sim::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch, box_triangles,
 };
+use engine_sim::physics::movers::{MovableBody, MoverStep, push_mover};
+use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
 use glam::DVec3;
 
 /// A floor and, optionally, a ceiling slab at `ceiling` over x, z ∈ [−3, 3].
@@ -196,9 +196,9 @@ fn a_descending_platform_pushes_a_body_below_and_is_blocked_by_the_floor() {
 
 #[test]
 fn characters_do_not_walk_through_each_other() {
-    use engine_sim::logic::Command;
+    use engine_sim::command::{Command, Input};
     use engine_sim::physics_socket::PhysicsCommand;
-    use engine_sim::world::{Input, World, WorldConfig};
+    use engine_sim::world::{World, WorldConfig};
     let mut world = World::new(
         engine_content::default_map_ref(),
         WorldConfig {

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{Mesh, Rng, oracle};
-use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::collision_scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::terrain::terrain_height;
 use engine_sim::physics::triangle::Ray;
 use glam::DVec3;

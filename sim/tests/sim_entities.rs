@@ -4,10 +4,12 @@
 //! events.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::ElevatorPhase;
+use engine_sim::command::{Command, Input};
 use engine_sim::events::Event;
-use engine_sim::logic::{Command, ElevatorState, LogicSocket, Query, Value, WeaponKind};
+use engine_sim::logic::{LogicSocket, Query, Value, WeaponKind};
 use engine_sim::physics_socket::{Body, PhysicsCommand};
-use engine_sim::world::{Input, World, WorldConfig};
+use engine_sim::world::{World, WorldConfig};
 use glam::DVec3;
 
 struct Game {
@@ -244,7 +246,9 @@ fn look_angles_are_clamped_and_malformed_commands_counted() {
     ]);
     let s = g.world.stats();
     assert_eq!(s.rejected_non_finite, 2);
-    assert_eq!(s.commands_clamped, 1);
+    // The first look's pitch and the in-range-after-clamping move: the world's one validation
+    // counts every clamped value, as the server's network layer does.
+    assert_eq!(s.commands_clamped, 2);
     assert_eq!(s.rejected_not_owner, 1);
     assert_eq!(s.rejected_unsupported, 1);
     assert_eq!(
@@ -506,7 +510,7 @@ fn soldier_patrols_its_waypoints() {
     assert!(visited.iter().all(|v| *v), "visited {visited:?}");
 }
 
-fn elevator_state(g: &Game, e: EntityId) -> ElevatorState {
+fn elevator_state(g: &Game, e: EntityId) -> ElevatorPhase {
     match g.value(e, Query::ElevatorState) {
         Value::Elevator(s) => s,
         v => panic!("{v:?}"),
@@ -522,7 +526,7 @@ fn elevator_cycle_carries_its_rider_up_and_closes_its_doors() {
     g.run(30, |_| vec![]);
     assert_eq!(g.value(lift, Query::ElevatorFloor), Value::Int(0));
     g.step(&[input(0, rider, Command::Use)]);
-    assert_eq!(elevator_state(&g, lift), ElevatorState::Closing);
+    assert_eq!(elevator_state(&g, lift), ElevatorPhase::Closing);
     g.run(4 * 60, |_| vec![]);
     assert_eq!(g.value(lift, Query::ElevatorFloor), Value::Int(1));
     let top = g
@@ -543,8 +547,8 @@ fn elevator_cycle_carries_its_rider_up_and_closes_its_doors() {
     );
     // It waits, opens, and closes the doors after the timeout.
     g.run(7 * 60, |_| vec![]);
-    assert_eq!(elevator_state(&g, lift), ElevatorState::Closed);
-    let states: Vec<ElevatorState> = g
+    assert_eq!(elevator_state(&g, lift), ElevatorPhase::Closed);
+    let states: Vec<ElevatorPhase> = g
         .events
         .iter()
         .filter_map(|e| match e {
@@ -555,11 +559,11 @@ fn elevator_cycle_carries_its_rider_up_and_closes_its_doors() {
     assert_eq!(
         states,
         vec![
-            ElevatorState::Closing,
-            ElevatorState::Moving,
-            ElevatorState::Waiting,
-            ElevatorState::Open,
-            ElevatorState::Closed
+            ElevatorPhase::Closing,
+            ElevatorPhase::Moving,
+            ElevatorPhase::Waiting,
+            ElevatorPhase::Open,
+            ElevatorPhase::Closed
         ]
     );
 }
@@ -593,7 +597,7 @@ fn trigger_volume_calls_the_elevator_and_reports_enter_and_exit() {
         )]
     });
     assert!(g.events.iter().any(|e| matches!(e, Event::TriggerEnter { trigger: t, entity } if *t == trigger && *entity == p)), "entered");
-    assert!(g.events.iter().any(|e| matches!(e, Event::Elevator { elevator, state: ElevatorState::Closing, .. } if *elevator == lift)), "called");
+    assert!(g.events.iter().any(|e| matches!(e, Event::Elevator { elevator, state: ElevatorPhase::Closing, .. } if *elevator == lift)), "called");
     g.run(60, |_| {
         vec![input(
             0,
@@ -756,7 +760,7 @@ fn duel() -> (Game, EntityId, EntityId) {
 fn fire_at_view(
     g: &mut Game,
     shooter: EntityId,
-    view: Option<engine_sim::logic::ViewTime>,
+    view: Option<engine_sim::command::ViewTime>,
 ) -> Option<EntityId> {
     let mut inputs = vec![input(
         0,
@@ -785,7 +789,7 @@ fn fire_at_view(
 /// dead (or not yet respawned) at that tick, walls included.
 #[test]
 fn hitscan_is_resolved_at_the_shooters_view_within_the_cap() {
-    use engine_sim::logic::ViewTime;
+    use engine_sim::command::ViewTime;
     let view = |tick: u64, frac: u8| {
         Some(ViewTime {
             tick: tick as u32,

@@ -3,7 +3,8 @@
 //! same state hash as the uninterrupted run. Bad saved state is an error, not a panic.
 
 use engine_sim::bots::WanderBot;
-use engine_sim::world::{Input, World, WorldConfig, WorldError};
+use engine_sim::command::Input;
+use engine_sim::world::{World, WorldConfig, WorldError};
 
 fn bots(world: &mut World, n: u32) -> Vec<WanderBot> {
     (0..n)

@@ -476,7 +476,7 @@ fn blocked_by_a_crushing_platform_the_prediction_converges() {
         }
         if let Some(engine_sim::logic::LogicSocket::Elevator(l)) = e.logic.as_mut() {
             l.floor = 1;
-            l.state = engine_sim::logic::ElevatorState::Closed;
+            l.state = engine_protocol::messages::ElevatorPhase::Closed;
         }
     }
     net.run(s(900), |_, _| {});
@@ -485,7 +485,7 @@ fn blocked_by_a_crushing_platform_the_prediction_converges() {
         let e = net.host.world_mut().scene_mut().get_mut(lift).unwrap();
         if let Some(engine_sim::logic::LogicSocket::Elevator(l)) = e.logic.as_mut() {
             l.target = Some(0);
-            l.state = engine_sim::logic::ElevatorState::Closing;
+            l.state = engine_protocol::messages::ElevatorPhase::Closing;
             l.until = call + 6;
         }
     }

@@ -17,7 +17,7 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{
     AnimationKind, ClientCommand, DisconnectReason, EntityKind, Fingerprint, GameEvent,
 };
-use engine_sim::physics::scene::BodyObstacle;
+use engine_sim::physics::collision_scene::BodyObstacle;
 use glam::Vec3;
 
 use super::hud::{self, DebugStats, HudState, PredictionLine, Screen};

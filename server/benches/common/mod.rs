@@ -2,7 +2,7 @@
 //! world's ground.
 
 use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
-use engine_sim::physics::scene::{CollisionScene, QueryScratch};
+use engine_sim::physics::collision_scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::terrain::procedural_terrain;
 use engine_sim::physics::triangle::Ray;
 use engine_sim::world::World;

@@ -28,8 +28,9 @@ use crate::replication::{
     ClientOutput, ClientView, ReplicationConfig, ReplicationStats, Replicator,
 };
 use engine_sim::bots::WanderBot;
+use engine_sim::command::{ClientId, Input};
 use engine_sim::events::Event;
-use engine_sim::world::{ClientId, Input, World, WorldConfig, WorldError};
+use engine_sim::world::{World, WorldConfig, WorldError};
 
 /// A connection, as the shell numbers them.
 pub type ConnId = u64;

@@ -17,8 +17,8 @@ use std::time::Duration;
 
 use engine_protocol::messages::{ClientCommand, InputPacket};
 
-use engine_sim::logic::{Command, ViewTime};
-use engine_sim::movement::sanitize;
+use engine_sim::command::{Command, ViewTime};
+use engine_sim::world::input::sanitize;
 
 /// Limits for one client.
 #[derive(Debug, Clone, Copy, PartialEq)]

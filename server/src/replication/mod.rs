@@ -25,12 +25,13 @@ use engine_protocol::snapshot::{
 };
 use glam::{Quat, Vec3};
 
+use engine_sim::command::ClientId;
 use engine_sim::events::{Event, RejectReason};
 use engine_sim::logic::{LogicSocket, MatchState};
 use engine_sim::physics_socket::Body;
 use engine_sim::render_socket::{Animation, ModelId};
 use engine_sim::scene::{EntityType, Scene};
-use engine_sim::world::{ClientId, World};
+use engine_sim::world::World;
 use interest::{Grid, InterestConfig, update_interest};
 use priority::{Candidate, PriorityConfig, choose};
 
@@ -347,7 +348,7 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
         } => (
             GameEvent::Elevator {
                 elevator,
-                phase: state.phase(),
+                phase: state,
                 floor,
             },
             [Some(elevator), None],

@@ -7,7 +7,7 @@
 use engine_protocol::EntityId;
 use engine_protocol::messages::{MAX_OWN_MOVERS, MoverSync, OwnState};
 use engine_sim::logic::LogicSocket;
-use engine_sim::physics::scene::Obstacle;
+use engine_sim::physics::collision_scene::Obstacle;
 use engine_sim::physics_socket::Body;
 use engine_sim::world::World;
 
@@ -44,7 +44,7 @@ impl MoverTable {
                         id: shape.id,
                         offset: shape.offset.to_array(),
                         velocity: shape.velocity.to_array(),
-                        phase: l.state.phase(),
+                        phase: l.state,
                         floor: l.floor as u32,
                         target: l.target.map(|t| t as u32),
                         until: l.until.min(u32::MAX as u64) as u32,

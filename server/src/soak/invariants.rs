@@ -11,14 +11,14 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use engine_sim::command::{Command, Input};
 use engine_sim::events::Event;
-use engine_sim::logic::Command;
-use engine_sim::physics::scene::{
+use engine_sim::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
 };
 use engine_sim::physics::triangle::Ray;
 use engine_sim::physics_socket::Body;
-use engine_sim::world::{Input, World};
+use engine_sim::world::World;
 
 /// Thresholds; the defaults are what CI's soak enforces.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -9,7 +9,8 @@ use engine_content::MapData;
 use serde::{Deserialize, Serialize};
 
 use super::invariants::{InvariantChecker, Violation};
-use engine_sim::world::{Input, World, WorldConfig, WorldError};
+use engine_sim::command::Input;
+use engine_sim::world::{World, WorldConfig, WorldError};
 
 const MAGIC: &[u8; 8] = b"ENGREPRO";
 const FORMAT: u32 = 1;

@@ -6,23 +6,10 @@ use engine_protocol::messages::ElevatorPhase;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, LogicContext, Query, Value};
+use super::{LogicContext, Query, Value};
+use crate::command::Command;
 use crate::events::Event;
 use crate::physics_socket::PhysicsCommand;
-
-/// What the elevator is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum ElevatorState {
-    /// At `floor` with its doors open.
-    Open,
-    /// At `floor`, doors closed.
-    Closed,
-    /// Doors closing before it moves.
-    Closing,
-    Moving,
-    /// Arrived and waiting with the doors open before it accepts the next call.
-    Waiting,
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ElevatorLogic {
@@ -30,7 +17,8 @@ pub struct ElevatorLogic {
     pub floors: Vec<f64>,
     pub floor: usize,
     pub target: Option<usize>,
-    pub state: ElevatorState,
+    /// What it is doing (the wire's phase: open, closed, closing, moving, waiting).
+    pub state: ElevatorPhase,
     /// Tick at which the current timed state ends.
     pub until: u64,
     pub speed: f64,
@@ -53,7 +41,7 @@ impl ElevatorLogic {
             floors,
             floor: 0,
             target: None,
-            state: ElevatorState::Open,
+            state: ElevatorPhase::Open,
             until: door_timeout_ticks,
             speed,
             wait_ticks,
@@ -93,20 +81,20 @@ impl ElevatorLogic {
             _ => return false,
         };
         if floor >= self.floors.len()
-            || matches!(self.state, ElevatorState::Moving | ElevatorState::Closing)
+            || matches!(self.state, ElevatorPhase::Moving | ElevatorPhase::Closing)
         {
             return true;
         }
         if floor == self.floor {
-            if self.state == ElevatorState::Closed {
-                self.state = ElevatorState::Open;
+            if self.state == ElevatorPhase::Closed {
+                self.state = ElevatorPhase::Open;
                 self.until = ctx.tick + self.door_timeout_ticks;
                 self.emit(ctx);
             }
             return true;
         }
         self.target = Some(floor);
-        self.state = ElevatorState::Closing;
+        self.state = ElevatorPhase::Closing;
         self.until = ctx.tick + self.close_ticks;
         self.emit(ctx);
         true
@@ -135,17 +123,17 @@ impl ElevatorLogic {
             changed: false,
         };
         match self.state {
-            ElevatorState::Open if tick >= self.until => {
-                self.state = ElevatorState::Closed;
+            ElevatorPhase::Open if tick >= self.until => {
+                self.state = ElevatorPhase::Closed;
                 motion.changed = true;
             }
-            ElevatorState::Closing if tick >= self.until => {
-                self.state = ElevatorState::Moving;
+            ElevatorPhase::Closing if tick >= self.until => {
+                self.state = ElevatorPhase::Moving;
                 motion.changed = true;
             }
-            ElevatorState::Moving => {
+            ElevatorPhase::Moving => {
                 let Some(target) = self.target else {
-                    self.state = ElevatorState::Closed;
+                    self.state = ElevatorPhase::Closed;
                     return motion;
                 };
                 let goal = self.floors[target];
@@ -154,7 +142,7 @@ impl ElevatorLogic {
                     motion.velocity = Some(DVec3::ZERO);
                     self.floor = target;
                     self.target = None;
-                    self.state = ElevatorState::Waiting;
+                    self.state = ElevatorPhase::Waiting;
                     self.until = tick + self.wait_ticks;
                     motion.changed = true;
                 } else {
@@ -163,38 +151,14 @@ impl ElevatorLogic {
                     motion.velocity = Some(DVec3::new(0.0, v, 0.0));
                 }
             }
-            ElevatorState::Waiting if tick >= self.until => {
-                self.state = ElevatorState::Open;
+            ElevatorPhase::Waiting if tick >= self.until => {
+                self.state = ElevatorPhase::Open;
                 self.until = tick + self.door_timeout_ticks;
                 motion.changed = true;
             }
             _ => {}
         }
         motion
-    }
-}
-
-impl ElevatorState {
-    /// As the wire names it (events and `OwnState` movers).
-    pub fn phase(self) -> ElevatorPhase {
-        match self {
-            ElevatorState::Open => ElevatorPhase::Open,
-            ElevatorState::Closed => ElevatorPhase::Closed,
-            ElevatorState::Closing => ElevatorPhase::Closing,
-            ElevatorState::Moving => ElevatorPhase::Moving,
-            ElevatorState::Waiting => ElevatorPhase::Waiting,
-        }
-    }
-
-    /// From the wire.
-    pub fn from_phase(p: ElevatorPhase) -> Self {
-        match p {
-            ElevatorPhase::Open => ElevatorState::Open,
-            ElevatorPhase::Closed => ElevatorState::Closed,
-            ElevatorPhase::Closing => ElevatorState::Closing,
-            ElevatorPhase::Moving => ElevatorState::Moving,
-            ElevatorPhase::Waiting => ElevatorState::Waiting,
-        }
     }
 }
 

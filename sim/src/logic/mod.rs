@@ -18,18 +18,19 @@ pub mod vitals;
 pub mod weapon;
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::ElevatorPhase;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use super::command::{Command, ViewTime};
 use super::events::Event;
 use super::index::CharacterIndex;
 use super::physics::octree::PhysicsOctree;
 use super::physics_socket::PhysicsSocket;
 use super::render_socket::RenderSocket;
 use super::rng::SimRng;
-use super::scene::Scene;
 
-pub use elevator::{ElevatorLogic, ElevatorState};
+pub use elevator::ElevatorLogic;
 pub use player::{MoveTuning, PlayerLogic};
 pub use projectile::ProjectileLogic;
 pub use rules::{GameRuleLogic, MatchState};
@@ -60,7 +61,7 @@ pub enum Value {
     Bool(bool),
     Int(i64),
     Float(f64),
-    Elevator(ElevatorState),
+    Elevator(ElevatorPhase),
     Match(MatchState),
 }
 
@@ -71,52 +72,6 @@ impl Value {
             Value::Float(f) => Some(f),
             _ => None,
         }
-    }
-}
-
-/// Commands a logic socket understands (input arrives only as these).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub enum Command {
-    /// Movement intent in [−1, 1] along the heading and to the right; `run` picks run speed.
-    Move {
-        forward: f32,
-        strafe: f32,
-        run: bool,
-    },
-    /// Absolute look angles, radians.
-    Look {
-        yaw: f32,
-        pitch: f32,
-    },
-    Jump,
-    Fire,
-    Use,
-    Respawn,
-    /// Take damage (`amount`, from `source`).
-    Damage {
-        amount: f32,
-        source: Option<EntityId>,
-    },
-    /// Ask an elevator to go to a floor.
-    Call {
-        floor: u32,
-    },
-    /// The tick the client was showing when it sampled the frame this command leads (the
-    /// server adds it from the frame's header); the frame's hitscan shots are resolved then.
-    View(ViewTime),
-}
-
-/// A client's render time: whole ticks and 1/256ths.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ViewTime {
-    pub tick: u32,
-    pub frac: u8,
-}
-
-impl ViewTime {
-    /// In ticks.
-    pub fn ticks(&self) -> f64 {
-        self.tick as f64 + self.frac as f64 / 256.0
     }
 }
 
@@ -157,6 +112,15 @@ pub enum Effect {
     RestartMatch,
 }
 
+/// What a logic update may read of the other entities: their logic and physics sockets. The
+/// scene implements it; the logic never names the scene (which holds the logic sockets).
+pub trait SceneView: std::fmt::Debug {
+    fn logic(&self, id: EntityId) -> Option<&LogicSocket>;
+    fn physics(&self, id: EntityId) -> Option<&PhysicsSocket>;
+    /// Every entity's logic socket, in update (slot) order.
+    fn each_logic(&self, f: &mut dyn FnMut(EntityId, &LogicSocket));
+}
+
 /// Everything one logic update may look at or ask for.
 #[derive(Debug)]
 pub struct LogicContext<'a> {
@@ -167,7 +131,7 @@ pub struct LogicContext<'a> {
     pub physics: Option<&'a mut PhysicsSocket>,
     pub render: Option<&'a mut RenderSocket>,
     /// The rest of the scene, read-only.
-    pub scene: &'a Scene,
+    pub scene: &'a dyn SceneView,
     pub world: &'a PhysicsOctree,
     pub rng: &'a mut SimRng,
     /// Where the characters are (as of the start of this phase).

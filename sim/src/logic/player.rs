@@ -5,7 +5,8 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, Effect, LogicContext, Query, Value, ViewTime, Vitals};
+use super::{Effect, LogicContext, Query, Value, Vitals};
+use crate::command::{Command, ViewTime};
 use crate::movement::{self, MoveIntent};
 use crate::physics_socket::Body;
 use crate::render_socket::Animation;

@@ -60,14 +60,14 @@ impl GameRuleLogic {
         match self.state {
             MatchState::Playing => {
                 // Leader: most frags, ties to the lowest id (deterministic).
-                let leader = ctx
-                    .scene
-                    .iter()
-                    .filter_map(|e| match &e.logic {
-                        Some(LogicSocket::Player(p)) => Some((p.frags, e.id)),
-                        _ => None,
-                    })
-                    .max_by(|a, b| a.0.cmp(&b.0).then(b.1.cmp(&a.1)));
+                let mut leader: Option<(u32, EntityId)> = None;
+                ctx.scene.each_logic(&mut |id, logic| {
+                    if let LogicSocket::Player(p) = logic
+                        && leader.is_none_or(|l| p.frags > l.0 || (p.frags == l.0 && id < l.1))
+                    {
+                        leader = Some((p.frags, id));
+                    }
+                });
                 let frags = leader.map_or(0, |l| l.0);
                 let by_frags = frags >= self.frag_limit;
                 let by_time = self.time_limit_ticks > 0

@@ -7,7 +7,8 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Command, Effect, LogicContext, LogicSocket, Query, Value, Vitals};
+use super::{Effect, LogicContext, LogicSocket, Query, Value, Vitals};
+use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
 use crate::render_socket::Animation;
 
@@ -105,14 +106,13 @@ impl SoldierLogic {
         > = near
             .iter()
             .filter_map(|&id| {
-                let e = ctx.scene.get(id)?;
-                let Some(LogicSocket::Player(p)) = &e.logic else {
+                let Some(LogicSocket::Player(p)) = ctx.scene.logic(id) else {
                     return None;
                 };
                 if !p.vitals.alive {
                     return None;
                 }
-                let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
+                let their_eye = ctx.scene.physics(id)?.position() + DVec3::new(0.0, 0.7, 0.0);
                 let to = their_eye - eye;
                 let dist = to.length();
                 if dist > self.sight_range || dist < 1e-6 {
@@ -142,11 +142,10 @@ impl SoldierLogic {
     /// The current target, if still alive, in range and in sight.
     fn recheck_target(&self, eye: DVec3, ctx: &LogicContext<'_>) -> Option<(EntityId, DVec3)> {
         let id = self.target?;
-        let e = ctx.scene.get(id)?;
-        let Some(LogicSocket::Player(p)) = &e.logic else {
+        let Some(LogicSocket::Player(p)) = ctx.scene.logic(id) else {
             return None;
         };
-        let their_eye = e.physics.as_ref()?.position() + DVec3::new(0.0, 0.7, 0.0);
+        let their_eye = ctx.scene.physics(id)?.position() + DVec3::new(0.0, 0.7, 0.0);
         (p.vitals.alive
             && their_eye.distance(eye) <= self.sight_range
             && ctx.line_of_sight(eye, their_eye))

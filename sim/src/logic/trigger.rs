@@ -4,7 +4,7 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::Command;
+use crate::command::Command;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TriggerLogic {

@@ -12,7 +12,7 @@ use glam::DVec3;
 use thiserror::Error;
 
 use super::collision::CollisionResult;
-use super::scene::{CollisionScene, Contact, Obstacle, QueryScratch};
+use super::collision_scene::{CollisionScene, Contact, Obstacle, QueryScratch};
 use super::sweep_sphere_triangle::Feature;
 
 /// Tunables of the character controller.

@@ -3,9 +3,9 @@
 pub mod broadphase;
 pub mod character;
 pub mod collision;
+pub mod collision_scene;
 pub mod movers;
 pub mod octree;
-pub mod scene;
 pub mod sweep_ellipsoid;
 pub mod sweep_sphere_triangle;
 pub mod terrain;

@@ -11,7 +11,7 @@ use glam::DVec3;
 
 use super::character::CharacterState;
 use super::collision::CollisionResult;
-use super::scene::{CollisionScene, MoverShape, Obstacle, QueryScratch};
+use super::collision_scene::{CollisionScene, MoverShape, Obstacle, QueryScratch};
 use super::volumes::Aabb;
 
 /// A body the mover may carry or push.

@@ -11,8 +11,8 @@ use super::World;
 use crate::events::Event;
 use crate::logic::{Effect, LogicSocket};
 use crate::movement::{Crush, step_movers};
+use crate::physics::collision_scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
 use crate::physics::movers::MovableBody;
-use crate::physics::scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
 use crate::physics_socket::Body;
 use crate::scene::EntityType;
 

@@ -1,0 +1,213 @@
+//! The one check of what a client sends before any logic sees it: the sender must control the
+//! entity, values must be finite, movement is clamped to [−1, 1], yaw wrapped to [−π, π] and
+//! pitch clamped to ±90° (the player narrows it to ±89°), and commands only the world may give
+//! (damage, elevator calls) are refused. The world takes every `Input` through [`validate`]; the
+//! server's network layer and the client's predictor take wire commands through [`sanitize`],
+//! which is the same check. Applying it twice changes nothing, so a command the network layer
+//! already checked reaches the logic exactly as the predictor replays it.
+
+use engine_protocol::messages::ClientCommand;
+
+use super::World;
+use crate::command::{Command, Input};
+use crate::events::{Event, RejectReason};
+use crate::logic::Effect;
+
+/// A command as the simulation takes it from a client, and whether a value was clamped; or why
+/// it is refused (`NonFinite`, or `Unsupported` for the world's own damage and elevator calls).
+pub fn validate(command: Command) -> Result<(Command, bool), RejectReason> {
+    use std::f32::consts::{FRAC_PI_2, PI, TAU};
+    let mut clamped = false;
+    let mut clamp = |v: f32, lo: f32, hi: f32| {
+        if v < lo || v > hi {
+            clamped = true;
+        }
+        v.clamp(lo, hi)
+    };
+    let out = match command {
+        Command::Move {
+            forward,
+            strafe,
+            run,
+        } => {
+            if !(forward.is_finite() && strafe.is_finite()) {
+                return Err(RejectReason::NonFinite);
+            }
+            Command::Move {
+                forward: clamp(forward, -1.0, 1.0),
+                strafe: clamp(strafe, -1.0, 1.0),
+                run,
+            }
+        }
+        Command::Look { yaw, pitch } => {
+            if !(yaw.is_finite() && pitch.is_finite()) {
+                return Err(RejectReason::NonFinite);
+            }
+            // Only out-of-range yaws are wrapped, so a checked command passes unchanged.
+            let yaw = if (-PI..=PI).contains(&yaw) {
+                yaw
+            } else {
+                (yaw + PI).rem_euclid(TAU) - PI
+            };
+            Command::Look {
+                yaw,
+                pitch: clamp(pitch, -FRAC_PI_2, FRAC_PI_2),
+            }
+        }
+        // Clients may not deal damage or call elevators remotely; those come from the world.
+        Command::Damage { .. } | Command::Call { .. } => return Err(RejectReason::Unsupported),
+        c
+        @ (Command::Jump | Command::Fire | Command::Use | Command::Respawn | Command::View(_)) => c,
+    };
+    Ok((out, clamped))
+}
+
+/// A wire command as the simulation takes it: [`validate`] of its `Command`.
+pub fn sanitize(c: ClientCommand) -> Result<(Command, bool), RejectReason> {
+    validate(match c {
+        ClientCommand::Move {
+            forward,
+            strafe,
+            run,
+        } => Command::Move {
+            forward,
+            strafe,
+            run,
+        },
+        ClientCommand::Look { yaw, pitch } => Command::Look { yaw, pitch },
+        ClientCommand::Jump => Command::Jump,
+        ClientCommand::Fire => Command::Fire,
+        ClientCommand::Use => Command::Use,
+        ClientCommand::Respawn => Command::Respawn,
+    })
+}
+
+impl World {
+    fn reject(&mut self, input: &Input, reason: RejectReason, events: &mut Vec<Event>) {
+        let s = &mut self.state.stats;
+        match reason {
+            RejectReason::NotOwner => s.rejected_not_owner += 1,
+            RejectReason::NoSuchEntity => s.rejected_no_entity += 1,
+            RejectReason::NonFinite => s.rejected_non_finite += 1,
+            RejectReason::Unsupported => s.rejected_unsupported += 1,
+        }
+        events.push(Event::CommandRejected {
+            entity: input.entity,
+            command: input.command,
+            reason,
+        });
+    }
+
+    /// Applies one client input: its sender must control the entity, its command must pass
+    /// [`validate`] and the entity's logic must take it.
+    pub(super) fn apply_input(
+        &mut self,
+        input: &Input,
+        effects: &mut Vec<Effect>,
+        events: &mut Vec<Event>,
+    ) {
+        if self.state.controllers.get(&input.client) != Some(&input.entity) {
+            let reason = if self.state.scene.contains(input.entity) {
+                RejectReason::NotOwner
+            } else {
+                RejectReason::NoSuchEntity
+            };
+            return self.reject(input, reason, events);
+        }
+        if !self.state.scene.contains(input.entity) {
+            return self.reject(input, RejectReason::NoSuchEntity, events);
+        }
+        let command = match validate(input.command) {
+            Ok((command, clamped)) => {
+                if clamped {
+                    self.state.stats.commands_clamped += 1;
+                }
+                command
+            }
+            Err(reason) => return self.reject(input, reason, events),
+        };
+        let mut accepted = false;
+        self.with_logic(input.entity, effects, events, |logic, ctx| {
+            accepted = logic.action(command, ctx)
+        });
+        if accepted {
+            self.state.stats.commands_applied += 1;
+        } else {
+            self.reject(input, RejectReason::Unsupported, events);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sanitize_clamps_wraps_and_rejects() {
+        let (c, clamped) = sanitize(ClientCommand::Move {
+            forward: 3.0,
+            strafe: -0.5,
+            run: true,
+        })
+        .unwrap();
+        assert!(clamped);
+        assert_eq!(
+            c,
+            Command::Move {
+                forward: 1.0,
+                strafe: -0.5,
+                run: true
+            }
+        );
+        let (c, _) = sanitize(ClientCommand::Look {
+            yaw: 7.0,
+            pitch: 0.1,
+        })
+        .unwrap();
+        let Command::Look { yaw, .. } = c else {
+            panic!("{c:?}")
+        };
+        assert!((yaw - (7.0 - std::f32::consts::TAU)).abs() < 1e-5, "{yaw}");
+        assert_eq!(
+            sanitize(ClientCommand::Move {
+                forward: f32::NAN,
+                strafe: 0.0,
+                run: false
+            }),
+            Err(RejectReason::NonFinite)
+        );
+    }
+
+    #[test]
+    fn validate_is_idempotent_and_refuses_world_commands() {
+        for yaw in [
+            -7.0f32,
+            -std::f32::consts::PI,
+            -1.0,
+            0.0,
+            3.0,
+            std::f32::consts::PI,
+            9.5,
+        ] {
+            let once = validate(Command::Look { yaw, pitch: 2.0 }).unwrap().0;
+            let Command::Look { yaw: y, pitch } = once else {
+                panic!("{once:?}")
+            };
+            assert!(y.abs() <= std::f32::consts::PI && pitch == std::f32::consts::FRAC_PI_2);
+            assert_eq!(
+                validate(once),
+                Ok((once, false)),
+                "a checked command passes unchanged"
+            );
+        }
+        for c in [
+            Command::Damage {
+                amount: 5.0,
+                source: None,
+            },
+            Command::Call { floor: 1 },
+        ] {
+            assert_eq!(validate(c), Err(RejectReason::Unsupported));
+        }
+    }
+}

@@ -1,0 +1,366 @@
+//! The core: the scene, the physics and logic modules, the tick counter and the random numbers,
+//! stepped by `World::step(tick, inputs) -> events`, plus save / load of the whole state.
+//!
+//! Order of one tick: apply the queued commands (`input`: validated once — the sender must
+//! control the entity, values must be finite, amounts are clamped) → logic update of every
+//! entity in id order → `effects` → `physics` update (movers, characters, projectiles, attached
+//! points, triggers) → effects → lag history. No clock and no I/O: the result depends only on the
+//! state and the inputs. `populate` brings a map's entity markers to life and adds characters.
+
+mod effects;
+pub mod input;
+mod physics;
+mod populate;
+
+use std::collections::BTreeMap;
+
+use engine_content::{EntityKind, MapData};
+use engine_protocol::EntityId;
+use engine_protocol::messages::PlayerStatus;
+use glam::{DQuat, DVec3};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::command::{ClientId, Input};
+use crate::events::Event;
+use crate::index::CharacterIndex;
+use crate::lagcomp::LagHistory;
+use crate::logic::{Effect, LogicContext, LogicSocket};
+use crate::physics::collision_scene::QueryScratch;
+use crate::physics::octree::{OctreeError, PhysicsOctree};
+use crate::rng::SimRng;
+use crate::scene::Scene;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldConfig {
+    pub tick_rate: u32,
+    pub gravity: f64,
+    pub frag_limit: u32,
+    /// Match length; 0 for none.
+    pub time_limit_s: f64,
+    pub restart_delay_s: f64,
+    pub respawn_delay_s: f64,
+    /// Spawn the map's soldiers.
+    pub soldiers: bool,
+    pub seed: u64,
+    /// Lag compensation: how far back (ms) a client's hitscan shot may be resolved, at the
+    /// render time its input frame names; 0 turns it off (shots resolve on the present).
+    pub max_unlag_ms: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            tick_rate: 60,
+            gravity: 9.81,
+            frag_limit: 20,
+            time_limit_s: 600.0,
+            restart_delay_s: 5.0,
+            respawn_delay_s: 2.0,
+            soldiers: true,
+            seed: 2011,
+            max_unlag_ms: 250.0,
+        }
+    }
+}
+
+impl WorldConfig {
+    pub fn dt(&self) -> f64 {
+        1.0 / self.tick_rate as f64
+    }
+
+    pub fn ticks(&self, seconds: f64) -> u64 {
+        (seconds * self.tick_rate as f64).round().max(0.0) as u64
+    }
+
+    /// Ticks of hit volumes the lag compensation keeps: at least one second, and the cap.
+    fn lag_history_ticks(&self) -> usize {
+        if self.max_unlag_ms <= 0.0 {
+            return 0;
+        }
+        let cap = (self.max_unlag_ms / 1e3 * self.tick_rate as f64).ceil() as usize + 2;
+        cap.max(self.tick_rate as usize)
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum WorldError {
+    #[error("map {map}: {source}")]
+    Octree { map: String, source: OctreeError },
+    #[error(
+        "map {map}: no player spawn (expected at least one node with extras {{\"entity\": \"player_spawn\"}})"
+    )]
+    NoSpawns { map: String },
+    #[error("map {map}: elevator '{name}' has no platform mesh")]
+    MoverWithoutMesh { map: String, name: String },
+    #[error("tick rate must be within 1..=1000, got {0}")]
+    TickRate(u32),
+    #[error("saved state is not readable: {0}")]
+    Decode(String),
+    #[error("saved state belongs to map {saved}, not {loaded}")]
+    WrongMap { saved: String, loaded: String },
+}
+
+/// Counters of what the world did with its input.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorldStats {
+    pub commands_applied: u64,
+    pub commands_clamped: u64,
+    pub rejected_not_owner: u64,
+    pub rejected_no_entity: u64,
+    pub rejected_non_finite: u64,
+    pub rejected_unsupported: u64,
+    /// Effects still queued after the bounded number of rounds in one tick (a feedback loop
+    /// between entities); they are dropped, and counted here.
+    pub effects_dropped: u64,
+    /// Hitscan shots resolved at a past tick (lag compensation), the ticks they rewound in all,
+    /// and how many wanted more than `max_unlag_ms` (rewound that far only).
+    pub lagcomp_shots: u64,
+    pub lagcomp_rewind_ticks: u64,
+    pub lagcomp_capped: u64,
+}
+
+/// Everything that changes while the world runs; saved and restored whole.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct State {
+    map_digest: String,
+    tick: u64,
+    scene: Scene,
+    rng: SimRng,
+    controllers: BTreeMap<ClientId, EntityId>,
+    next_spawn: usize,
+    rule: Option<EntityId>,
+    /// Elevators and triggers: what `use` can reach (fixed once the map is populated).
+    usables: Vec<EntityId>,
+    stats: WorldStats,
+    /// Characters' hit volumes of the recent ticks (lag compensation).
+    lag: LagHistory,
+}
+
+#[derive(Debug)]
+pub struct World {
+    pub config: WorldConfig,
+    octree: PhysicsOctree,
+    /// Player spawn points: feet position and heading.
+    spawns: Vec<(DVec3, f64)>,
+    state: State,
+    scratch: QueryScratch,
+    broadphase: crate::physics::broadphase::Broadphase,
+    characters: CharacterIndex,
+    near: Vec<EntityId>,
+}
+
+/// Height of the eyes above the ellipsoid centre.
+pub const EYE_HEIGHT: f64 = 0.7;
+
+pub(crate) fn v3(a: [f32; 3]) -> DVec3 {
+    DVec3::from(a.map(f64::from))
+}
+
+fn yaw_of(rotation: [f32; 4]) -> f64 {
+    let q = DQuat::from_array(rotation.map(f64::from));
+    let f = q * DVec3::Z;
+    f.x.atan2(f.z)
+}
+
+impl World {
+    /// Loads the map's static world into the physics octree and brings its entity markers to
+    /// life: elevators, triggers, soldiers (when enabled) and the game rule.
+    pub fn new(map: &MapData, config: WorldConfig) -> Result<Self, WorldError> {
+        if !(1..=1000).contains(&config.tick_rate) {
+            return Err(WorldError::TickRate(config.tick_rate));
+        }
+        let octree = crate::map::static_world(map)?;
+        let spawns: Vec<(DVec3, f64)> = map
+            .entities
+            .iter()
+            .filter(|e| matches!(e.kind, EntityKind::PlayerSpawn))
+            .map(|e| (v3(e.transform.translation), yaw_of(e.transform.rotation)))
+            .collect();
+        if spawns.is_empty() {
+            return Err(WorldError::NoSpawns {
+                map: map.source.clone(),
+            });
+        }
+        let mut world = Self {
+            octree,
+            spawns,
+            state: State {
+                map_digest: map.digest_hex(),
+                tick: 0,
+                scene: Scene::new(),
+                rng: SimRng::new(config.seed),
+                controllers: BTreeMap::new(),
+                next_spawn: 0,
+                rule: None,
+                usables: Vec::new(),
+                stats: WorldStats::default(),
+                lag: LagHistory::new(config.lag_history_ticks()),
+            },
+            scratch: QueryScratch::default(),
+            broadphase: Default::default(),
+            characters: CharacterIndex::default(),
+            near: Vec::new(),
+            config,
+        };
+        world.populate(map)?;
+        Ok(world)
+    }
+
+    pub fn tick(&self) -> u64 {
+        self.state.tick
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.state.scene
+    }
+
+    /// Mutable scene access for tools and tests that set up situations; gameplay goes through
+    /// `step`.
+    pub fn scene_mut(&mut self) -> &mut Scene {
+        &mut self.state.scene
+    }
+
+    pub fn octree(&self) -> &PhysicsOctree {
+        &self.octree
+    }
+
+    pub fn stats(&self) -> WorldStats {
+        self.state.stats
+    }
+
+    pub fn controlled_by(&self, client: ClientId) -> Option<EntityId> {
+        self.state.controllers.get(&client).copied()
+    }
+
+    pub fn rule(&self) -> Option<EntityId> {
+        self.state.rule
+    }
+
+    /// A player's vitals and its weapon's ammunition, as its HUD shows them; `None` when
+    /// `player` is not a player.
+    pub fn player_status(&self, player: EntityId) -> Option<PlayerStatus> {
+        let scene = &self.state.scene;
+        let Some(LogicSocket::Player(p)) = scene.get(player)?.logic.as_ref() else {
+            return None;
+        };
+        let (ammo, max_ammo) = p
+            .weapon
+            .and_then(|w| scene.get(w))
+            .and_then(|w| match &w.logic {
+                Some(LogicSocket::Weapon(w)) => Some((w.ammo, w.max_ammo)),
+                _ => None,
+            })
+            .unwrap_or((0, 0));
+        let max_health = p.vitals.max_health.max(0.0);
+        Some(PlayerStatus {
+            health: p.vitals.health.clamp(0.0, max_health),
+            max_health,
+            ammo: ammo.min(max_ammo),
+            max_ammo,
+            alive: p.vitals.alive,
+        })
+    }
+
+    /// Advances the world to `tick` (normally `self.tick() + 1`) with `inputs`.
+    pub fn step(&mut self, tick: u64, inputs: &[Input]) -> Vec<Event> {
+        self.state.tick = tick;
+        let mut events = Vec::new();
+        let mut effects = Vec::new();
+        self.characters.rebuild(self.state.scene.characters());
+        for input in inputs {
+            self.apply_input(input, &mut effects, &mut events);
+        }
+        for id in self.state.scene.ids() {
+            // Weapons and triggers have no per-tick logic: skip moving their sockets around.
+            let idle = matches!(
+                self.state.scene.get(id).and_then(|e| e.logic.as_ref()),
+                None | Some(LogicSocket::Weapon(_) | LogicSocket::Trigger(_))
+            );
+            if !idle {
+                self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
+                    logic.update(ctx)
+                });
+            }
+        }
+        self.apply_effects(&mut effects, &mut events);
+        self.physics_update(&mut effects, &mut events);
+        self.characters.rebuild(self.state.scene.characters());
+        self.apply_effects(&mut effects, &mut events);
+        self.state.lag.record(tick, &self.state.scene);
+        events
+    }
+
+    /// Runs `f` on the entity's logic socket with its own render and physics sockets taken out
+    /// of the scene (so the rest of the scene can be read), then puts them back.
+    pub(super) fn with_logic(
+        &mut self,
+        id: EntityId,
+        effects: &mut Vec<Effect>,
+        events: &mut Vec<Event>,
+        f: impl FnOnce(&mut LogicSocket, &mut LogicContext<'_>),
+    ) {
+        let Some(e) = self.state.scene.get_mut(id) else {
+            return;
+        };
+        let Some(mut logic) = e.logic.take() else {
+            return;
+        };
+        let mut physics = e.physics.take();
+        let mut render = e.render.take();
+        {
+            let mut ctx = LogicContext {
+                tick: self.state.tick,
+                dt: self.config.dt(),
+                me: id,
+                physics: physics.as_mut(),
+                render: render.as_mut(),
+                scene: &self.state.scene,
+                world: &self.octree,
+                rng: &mut self.state.rng,
+                characters: &self.characters,
+                effects,
+                events,
+            };
+            f(&mut logic, &mut ctx);
+        }
+        if let Some(e) = self.state.scene.get_mut(id) {
+            e.logic = Some(logic);
+            e.physics = physics;
+            e.render = render;
+        }
+    }
+
+    /// The whole world state as bytes (postcard); restoring it continues bit for bit.
+    pub fn save_state(&self) -> Vec<u8> {
+        postcard::to_allocvec(&self.state).expect("world state always serialises")
+    }
+
+    /// Rebuilds a world for `map` and replaces its state with `bytes` from `save_state`.
+    pub fn load_state(
+        map: &MapData,
+        config: WorldConfig,
+        bytes: &[u8],
+    ) -> Result<Self, WorldError> {
+        let state: State =
+            postcard::from_bytes(bytes).map_err(|e| WorldError::Decode(e.to_string()))?;
+        if state.map_digest != map.digest_hex() {
+            return Err(WorldError::WrongMap {
+                saved: state.map_digest,
+                loaded: map.digest_hex(),
+            });
+        }
+        let mut world = Self::new(map, config)?;
+        world.state = state;
+        Ok(world)
+    }
+
+    /// FNV-1a over the saved state: equal hashes mean equal worlds.
+    pub fn state_hash(&self) -> u64 {
+        self.save_state()
+            .iter()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+                (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+            })
+    }
+}
