@@ -9,27 +9,26 @@
 //! accumulator picks within the byte budget (`priority`), the last-sent state for the rest, then
 //! encodes it as a delta against the client's acknowledged baseline and records it in the
 //! client's history. Gameplay events become `GameEvent` messages for the clients that know the
-//! entities involved; the match state goes to everyone when it changes.
+//! entities involved; the match state goes to everyone when it changes. The sim-to-wire
+//! translation (kinds, models, entity states, events, names) is `wire.rs`.
 
 pub mod interest;
 pub mod own;
 pub mod priority;
+pub mod wire;
 
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    DespawnReason, EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, MatchInfo, ModelKind, PlayerStatus,
-    RejectCode, ScoreRow, ServerMsg,
+    DespawnReason, EntityKind, GameEvent, MatchInfo, ModelKind, PlayerStatus, ScoreRow, ServerMsg,
 };
 use engine_protocol::snapshot::{
     CodecConfig, EntityState, Frame, SnapshotEncoder, SnapshotHistory,
 };
-use glam::{Quat, Vec3};
+use glam::Vec3;
 
-use engine_sim::events::{Event, RejectReason};
+use engine_sim::events::Event;
 use engine_sim::logic::{LogicSocket, MatchState};
-use engine_sim::physics_socket::Body;
-use engine_sim::render_socket::{Animation, ModelId};
-use engine_sim::scene::{EntityType, Scene};
+use engine_sim::scene::Scene;
 use engine_sim::world::{ClientId, World};
 use interest::{Grid, InterestConfig, update_interest};
 use priority::{Candidate, PriorityConfig, choose};
@@ -217,54 +216,6 @@ pub struct Replicator {
     scratch_chosen: Vec<usize>,
 }
 
-fn kind_of(t: EntityType) -> Option<EntityKind> {
-    Some(match t {
-        EntityType::Player => EntityKind::Player,
-        EntityType::Soldier => EntityKind::Soldier,
-        EntityType::Elevator => EntityKind::Elevator,
-        EntityType::Projectile => EntityKind::Projectile,
-        EntityType::Weapon | EntityType::GameRule | EntityType::Trigger => return None,
-    })
-}
-
-fn model_of(m: ModelId) -> ModelKind {
-    match m {
-        ModelId::Player => ModelKind::Player,
-        ModelId::Soldier => ModelKind::Soldier,
-        ModelId::Projectile => ModelKind::Projectile,
-        ModelId::ElevatorPlatform => ModelKind::ElevatorPlatform,
-    }
-}
-
-/// The snapshot `animation` index of an animation (`AnimationKind` order on the wire).
-pub fn animation_index(a: Animation) -> u8 {
-    match a {
-        Animation::Idle => 0,
-        Animation::Walk => 1,
-        Animation::Run => 2,
-        Animation::Jump => 3,
-        Animation::Fire => 4,
-        Animation::Die => 5,
-    }
-}
-
-/// A name safe to send: control characters replaced, at most `MAX_ENTITY_NAME_LEN` bytes.
-fn wire_name(name: &str) -> String {
-    let mut out = String::new();
-    for c in name.chars() {
-        let c = if c.is_control() { '?' } else { c };
-        if out.len() + c.len_utf8() > MAX_ENTITY_NAME_LEN {
-            break;
-        }
-        out.push(c);
-    }
-    out
-}
-
-fn f3(v: glam::DVec3) -> [f32; 3] {
-    v.as_vec3().to_array()
-}
-
 /// Events a client must hear even when its byte budget is spent: deaths, respawns, the match,
 /// elevators, and anything done to or by its own player. The rest (other players' shots, hits
 /// and damage, explosions, crushes) is cosmetic — the snapshots show their effect — and is
@@ -286,91 +237,6 @@ pub fn essential(event: &GameEvent, own: Option<EntityId>) -> bool {
         GameEvent::Crushed { rider, .. } => mine(Some(rider)),
         GameEvent::Exploded { .. } => false,
     }
-}
-
-/// The wire form of a world event, and the entities it is about (a client hears an event when
-/// it knows one of them; `None` entities make it global).
-pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
-    Some(match *e {
-        Event::Spawned { .. } | Event::Despawned { .. } => return None,
-        Event::TriggerEnter { .. } | Event::TriggerExit { .. } => return None,
-        Event::Damaged {
-            target,
-            amount,
-            source,
-            health,
-        } => (
-            GameEvent::Damaged {
-                target,
-                amount,
-                source,
-                health,
-            },
-            [Some(target), source],
-        ),
-        Event::Died { victim, killer } => {
-            (GameEvent::Died { victim, killer }, [Some(victim), killer])
-        }
-        Event::Respawned { entity, position } => (
-            GameEvent::Respawned {
-                entity,
-                position: f3(position),
-            },
-            [Some(entity), None],
-        ),
-        Event::Fired { shooter, weapon } => {
-            (GameEvent::Fired { shooter, weapon }, [Some(shooter), None])
-        }
-        Event::Hit {
-            shooter,
-            target,
-            point,
-        } => (
-            GameEvent::Hit {
-                shooter,
-                target,
-                point: point.map(f3),
-            },
-            [Some(shooter), target],
-        ),
-        Event::Exploded { projectile, point } => (
-            GameEvent::Exploded {
-                projectile,
-                point: f3(point),
-            },
-            [Some(projectile), None],
-        ),
-        Event::Elevator {
-            elevator,
-            state,
-            floor,
-        } => (
-            GameEvent::Elevator {
-                elevator,
-                phase: state.phase(),
-                floor,
-            },
-            [Some(elevator), None],
-        ),
-        Event::Crushed { mover, rider } => (
-            GameEvent::Crushed { mover, rider },
-            [Some(mover), Some(rider)],
-        ),
-        Event::MatchOver { winner, frags } => (GameEvent::MatchOver { winner, frags }, [None; 2]),
-        Event::MatchRestarted => (GameEvent::MatchRestarted, [None; 2]),
-        Event::CommandRejected { entity, reason, .. } => (
-            GameEvent::Rejected {
-                entity,
-                reason: match reason {
-                    RejectReason::NotOwner => RejectCode::NotOwner,
-                    RejectReason::NoSuchEntity => RejectCode::NoSuchEntity,
-                    RejectReason::NonFinite => RejectCode::NonFinite,
-                    RejectReason::Unsupported => RejectCode::Unsupported,
-                },
-            },
-            [Some(entity), None],
-        ),
-    })
 }
 
 impl Replicator {
@@ -457,25 +323,11 @@ impl Replicator {
                 _ => {}
             }
             let (Some(render), Some(physics), Some(kind)) =
-                (&e.render, &e.physics, kind_of(e.kind))
+                (&e.render, &e.physics, wire::kind_of(e.kind))
             else {
                 continue;
             };
-            let rotation = match physics.body {
-                Body::Character { .. } => Quat::from_rotation_y(physics.yaw as f32),
-                Body::Projectile { velocity, .. } if velocity.length_squared() > 1e-12 => {
-                    Quat::from_rotation_arc(Vec3::Z, velocity.as_vec3().normalize())
-                }
-                _ => Quat::IDENTITY,
-            };
-            let state = EntityState {
-                id: e.id,
-                position: physics.position().as_vec3(),
-                rotation,
-                velocity: physics.velocity().as_vec3(),
-                animation: animation_index(render.animation),
-                animation_start: render.animation_start.min(tick as u64) as u32,
-            };
+            let state = wire::entity_state(e.id, render, physics, tick);
             let index = e.id.index as usize;
             if self.slots.len() <= index {
                 self.slots.resize(index + 1, None);
@@ -483,7 +335,7 @@ impl Replicator {
             let always = kind == EntityKind::Elevator;
             self.slots[index] = Some(Replicated {
                 kind,
-                model: model_of(render.model),
+                model: wire::model_of(render.model),
                 state: self.codec.quantize(&state),
                 always,
             });
@@ -563,7 +415,7 @@ impl Replicator {
 
     /// The event message for this client, if it concerns it.
     pub fn event_for(&self, view: &mut ClientView, tick: u32, event: &Event) -> Option<ServerMsg> {
-        let (event, about) = wire_event(event)?;
+        let (event, about) = wire::wire_event(event)?;
         let near = |p: [f32; 3]| {
             let viewer = view
                 .player
@@ -679,7 +531,7 @@ impl Replicator {
         };
         let name = scene
             .get(id)
-            .map(|e| wire_name(&e.name))
+            .map(|e| wire::wire_name(&e.name))
             .unwrap_or_default();
         let i = id.index as usize;
         if view.priority.len() <= i {
@@ -822,40 +674,5 @@ impl Replicator {
                 view.stats.encode_errors += 1;
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn names_are_made_safe_to_send() {
-        assert_eq!(wire_name("soldier\n1"), "soldier?1");
-        let long = "é".repeat(100);
-        let w = wire_name(&long);
-        assert!(w.len() <= MAX_ENTITY_NAME_LEN && w.chars().all(|c| c == 'é'));
-    }
-
-    #[test]
-    fn events_name_the_entities_they_concern() {
-        let a = EntityId::new(1, 0);
-        let b = EntityId::new(2, 0);
-        let (e, about) = wire_event(&Event::Died {
-            victim: a,
-            killer: Some(b),
-        })
-        .unwrap();
-        assert_eq!(
-            e,
-            GameEvent::Died {
-                victim: a,
-                killer: Some(b)
-            }
-        );
-        assert_eq!(about, [Some(a), Some(b)]);
-        assert!(wire_event(&Event::Spawned { entity: a }).is_none());
-        let (_, global) = wire_event(&Event::MatchRestarted).unwrap();
-        assert_eq!(global, [None, None]);
     }
 }

@@ -1,0 +1,210 @@
+//! Sim-to-wire translation: the protocol's names for the simulation's entity types, models,
+//! animations and events, an entity's snapshot state and a name safe to send. Pure functions;
+//! what a client hears and when is the replicator's business (`mod.rs`), not this file's.
+
+use engine_protocol::EntityId;
+use engine_protocol::messages::{
+    EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, ModelKind, RejectCode,
+};
+use engine_protocol::snapshot::EntityState;
+use glam::{Quat, Vec3};
+
+use engine_sim::events::{Event, RejectReason};
+use engine_sim::physics_socket::{Body, PhysicsSocket};
+use engine_sim::render_socket::{Animation, ModelId, RenderSocket};
+use engine_sim::scene::EntityType;
+
+/// The replicated kind of an entity type; `None` for types clients never see.
+pub fn kind_of(t: EntityType) -> Option<EntityKind> {
+    Some(match t {
+        EntityType::Player => EntityKind::Player,
+        EntityType::Soldier => EntityKind::Soldier,
+        EntityType::Elevator => EntityKind::Elevator,
+        EntityType::Projectile => EntityKind::Projectile,
+        EntityType::Weapon | EntityType::GameRule | EntityType::Trigger => return None,
+    })
+}
+
+/// The protocol's model for a render-socket model.
+pub fn model_of(m: ModelId) -> ModelKind {
+    match m {
+        ModelId::Player => ModelKind::Player,
+        ModelId::Soldier => ModelKind::Soldier,
+        ModelId::Projectile => ModelKind::Projectile,
+        ModelId::ElevatorPlatform => ModelKind::ElevatorPlatform,
+    }
+}
+
+/// The snapshot `animation` index of an animation (`AnimationKind` order on the wire).
+pub fn animation_index(a: Animation) -> u8 {
+    match a {
+        Animation::Idle => 0,
+        Animation::Walk => 1,
+        Animation::Run => 2,
+        Animation::Jump => 3,
+        Animation::Fire => 4,
+        Animation::Die => 5,
+    }
+}
+
+/// The snapshot state (before quantisation) of an entity with render and physics sockets, at
+/// `tick`.
+pub fn entity_state(
+    id: EntityId,
+    render: &RenderSocket,
+    physics: &PhysicsSocket,
+    tick: u32,
+) -> EntityState {
+    let rotation = match physics.body {
+        Body::Character { .. } => Quat::from_rotation_y(physics.yaw as f32),
+        Body::Projectile { velocity, .. } if velocity.length_squared() > 1e-12 => {
+            Quat::from_rotation_arc(Vec3::Z, velocity.as_vec3().normalize())
+        }
+        _ => Quat::IDENTITY,
+    };
+    EntityState {
+        id,
+        position: physics.position().as_vec3(),
+        rotation,
+        velocity: physics.velocity().as_vec3(),
+        animation: animation_index(render.animation),
+        animation_start: render.animation_start.min(tick as u64) as u32,
+    }
+}
+
+/// A name safe to send: control characters replaced, at most `MAX_ENTITY_NAME_LEN` bytes.
+pub fn wire_name(name: &str) -> String {
+    let mut out = String::new();
+    for c in name.chars() {
+        let c = if c.is_control() { '?' } else { c };
+        if out.len() + c.len_utf8() > MAX_ENTITY_NAME_LEN {
+            break;
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn f3(v: glam::DVec3) -> [f32; 3] {
+    v.as_vec3().to_array()
+}
+
+/// The wire form of a world event, and the entities it is about (a client hears an event when
+/// it knows one of them; `None` entities make it global).
+pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
+    Some(match *e {
+        Event::Spawned { .. } | Event::Despawned { .. } => return None,
+        Event::TriggerEnter { .. } | Event::TriggerExit { .. } => return None,
+        Event::Damaged {
+            target,
+            amount,
+            source,
+            health,
+        } => (
+            GameEvent::Damaged {
+                target,
+                amount,
+                source,
+                health,
+            },
+            [Some(target), source],
+        ),
+        Event::Died { victim, killer } => {
+            (GameEvent::Died { victim, killer }, [Some(victim), killer])
+        }
+        Event::Respawned { entity, position } => (
+            GameEvent::Respawned {
+                entity,
+                position: f3(position),
+            },
+            [Some(entity), None],
+        ),
+        Event::Fired { shooter, weapon } => {
+            (GameEvent::Fired { shooter, weapon }, [Some(shooter), None])
+        }
+        Event::Hit {
+            shooter,
+            target,
+            point,
+        } => (
+            GameEvent::Hit {
+                shooter,
+                target,
+                point: point.map(f3),
+            },
+            [Some(shooter), target],
+        ),
+        Event::Exploded { projectile, point } => (
+            GameEvent::Exploded {
+                projectile,
+                point: f3(point),
+            },
+            [Some(projectile), None],
+        ),
+        Event::Elevator {
+            elevator,
+            state,
+            floor,
+        } => (
+            GameEvent::Elevator {
+                elevator,
+                phase: state.phase(),
+                floor,
+            },
+            [Some(elevator), None],
+        ),
+        Event::Crushed { mover, rider } => (
+            GameEvent::Crushed { mover, rider },
+            [Some(mover), Some(rider)],
+        ),
+        Event::MatchOver { winner, frags } => (GameEvent::MatchOver { winner, frags }, [None; 2]),
+        Event::MatchRestarted => (GameEvent::MatchRestarted, [None; 2]),
+        Event::CommandRejected { entity, reason, .. } => (
+            GameEvent::Rejected {
+                entity,
+                reason: match reason {
+                    RejectReason::NotOwner => RejectCode::NotOwner,
+                    RejectReason::NoSuchEntity => RejectCode::NoSuchEntity,
+                    RejectReason::NonFinite => RejectCode::NonFinite,
+                    RejectReason::Unsupported => RejectCode::Unsupported,
+                },
+            },
+            [Some(entity), None],
+        ),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_made_safe_to_send() {
+        assert_eq!(wire_name("soldier\n1"), "soldier?1");
+        let long = "é".repeat(100);
+        let w = wire_name(&long);
+        assert!(w.len() <= MAX_ENTITY_NAME_LEN && w.chars().all(|c| c == 'é'));
+    }
+
+    #[test]
+    fn events_name_the_entities_they_concern() {
+        let a = EntityId::new(1, 0);
+        let b = EntityId::new(2, 0);
+        let (e, about) = wire_event(&Event::Died {
+            victim: a,
+            killer: Some(b),
+        })
+        .unwrap();
+        assert_eq!(
+            e,
+            GameEvent::Died {
+                victim: a,
+                killer: Some(b)
+            }
+        );
+        assert_eq!(about, [Some(a), Some(b)]);
+        assert!(wire_event(&Event::Spawned { entity: a }).is_none());
+        let (_, global) = wire_event(&Event::MatchRestarted).unwrap();
+        assert_eq!(global, [None, None]);
+    }
+}
