@@ -8,21 +8,9 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::logic::{LogicSocket, SceneView};
+use super::logic::{Behaviour, EntityType, LogicSocket, SceneView};
 use super::physics_socket::{Body, PhysicsSocket};
 use super::render_socket::RenderSocket;
-
-/// What an entity is, for queries and replication.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum EntityType {
-    Player,
-    Soldier,
-    Elevator,
-    Weapon,
-    Projectile,
-    GameRule,
-    Trigger,
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Entity {
@@ -34,6 +22,34 @@ pub struct Entity {
     pub render: Option<RenderSocket>,
     pub physics: Option<PhysicsSocket>,
     pub logic: Option<LogicSocket>,
+}
+
+impl Entity {
+    /// An entity of the behaviour's type, named `name`, drawn with its descriptor's model (if
+    /// any), without physics or parent.
+    pub fn new<B: Behaviour>(id: EntityId, name: impl Into<String>, logic: B) -> Self {
+        let logic: LogicSocket = logic.into();
+        Self {
+            id,
+            name: name.into(),
+            kind: logic.entity_type(),
+            parent: None,
+            render: B::DESCRIPTOR.model.map(RenderSocket::new),
+            physics: None,
+            logic: Some(logic),
+        }
+    }
+
+    pub fn with_physics(mut self, physics: PhysicsSocket) -> Self {
+        self.physics = Some(physics);
+        self
+    }
+
+    /// Moves with `parent` (a weapon in its holder's hands).
+    pub fn with_parent(mut self, parent: EntityId) -> Self {
+        self.parent = Some(parent);
+        self
+    }
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -110,10 +126,10 @@ impl Scene {
         self.slots.iter().filter_map(|s| s.entity.as_ref())
     }
 
-    /// Players and soldiers with their bodies, in slot order (what `CharacterIndex` indexes).
+    /// The characters (players, soldiers) with their bodies, in slot order (what `CharacterIndex` indexes).
     pub fn characters(&self) -> impl Iterator<Item = (EntityId, &Body)> {
-        self.iter().filter_map(|e| match (e.kind, &e.physics) {
-            (EntityType::Player | EntityType::Soldier, Some(p)) => Some((e.id, &p.body)),
+        self.iter().filter_map(|e| match &e.physics {
+            Some(p) if e.kind.descriptor().character => Some((e.id, &p.body)),
             _ => None,
         })
     }

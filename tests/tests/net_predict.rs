@@ -375,7 +375,7 @@ fn elevator(net: &mut Net) -> EntityId {
         .world()
         .scene()
         .iter()
-        .find(|e| e.kind == engine_sim::scene::EntityType::Elevator)
+        .find(|e| e.kind == engine_sim::logic::EntityType::Elevator)
         .map(|e| e.id)
         .expect("the arena has an elevator")
 }

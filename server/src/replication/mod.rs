@@ -324,7 +324,7 @@ impl Replicator {
                 _ => {}
             }
             let (Some(render), Some(physics), Some(kind)) =
-                (&e.render, &e.physics, wire::kind_of(e.kind))
+                (&e.render, &e.physics, e.kind.descriptor().replicated)
             else {
                 continue;
             };
@@ -336,7 +336,7 @@ impl Replicator {
             let always = kind == EntityKind::Elevator;
             self.slots[index] = Some(Replicated {
                 kind,
-                model: wire::model_of(render.model),
+                model: render.model,
                 state: self.codec.quantize(&state),
                 always,
             });

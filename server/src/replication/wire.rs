@@ -1,51 +1,17 @@
-//! Sim-to-wire translation: the protocol's names for the simulation's entity types, models,
-//! animations and events, an entity's snapshot state and a name safe to send. Pure functions;
+//! Sim-to-wire translation: the protocol's names for the simulation's events, an entity's
+//! snapshot state and a name safe to send. (An entity type's replicated kind and model come from
+//! its behaviour's `Descriptor`; the render socket already speaks the wire's model and animation
+//! kinds.) Pure functions;
 //! what a client hears and when is the replicator's business (`mod.rs`), not this file's.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::{
-    EntityKind, GameEvent, MAX_ENTITY_NAME_LEN, ModelKind, RejectCode,
-};
+use engine_protocol::messages::{GameEvent, MAX_ENTITY_NAME_LEN, RejectCode};
 use engine_protocol::snapshot::EntityState;
 use glam::{Quat, Vec3};
 
 use engine_sim::events::{Event, RejectReason};
 use engine_sim::physics_socket::{Body, PhysicsSocket};
-use engine_sim::render_socket::{Animation, ModelId, RenderSocket};
-use engine_sim::scene::EntityType;
-
-/// The replicated kind of an entity type; `None` for types clients never see.
-pub fn kind_of(t: EntityType) -> Option<EntityKind> {
-    Some(match t {
-        EntityType::Player => EntityKind::Player,
-        EntityType::Soldier => EntityKind::Soldier,
-        EntityType::Elevator => EntityKind::Elevator,
-        EntityType::Projectile => EntityKind::Projectile,
-        EntityType::Weapon | EntityType::GameRule | EntityType::Trigger => return None,
-    })
-}
-
-/// The protocol's model for a render-socket model.
-pub fn model_of(m: ModelId) -> ModelKind {
-    match m {
-        ModelId::Player => ModelKind::Player,
-        ModelId::Soldier => ModelKind::Soldier,
-        ModelId::Projectile => ModelKind::Projectile,
-        ModelId::ElevatorPlatform => ModelKind::ElevatorPlatform,
-    }
-}
-
-/// The snapshot `animation` index of an animation (`AnimationKind` order on the wire).
-pub fn animation_index(a: Animation) -> u8 {
-    match a {
-        Animation::Idle => 0,
-        Animation::Walk => 1,
-        Animation::Run => 2,
-        Animation::Jump => 3,
-        Animation::Fire => 4,
-        Animation::Die => 5,
-    }
-}
+use engine_sim::render_socket::RenderSocket;
 
 /// The snapshot state (before quantisation) of an entity with render and physics sockets, at
 /// `tick`.
@@ -67,7 +33,7 @@ pub fn entity_state(
         position: physics.position().as_vec3(),
         rotation,
         velocity: physics.velocity().as_vec3(),
-        animation: animation_index(render.animation),
+        animation: render.animation as u8,
         animation_start: render.animation_start.min(tick as u64) as u32,
     }
 }

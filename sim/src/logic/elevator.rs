@@ -3,10 +3,11 @@
 //! platform stops (the physics module blocks it) and the rider takes crush damage.
 
 use engine_protocol::messages::ElevatorPhase;
+use engine_protocol::messages::{EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{LogicContext, Query, Value};
+use super::{Behaviour, Descriptor, LogicContext, Query, Value};
 use crate::command::Command;
 use crate::events::Event;
 use crate::physics_socket::PhysicsCommand;
@@ -51,66 +52,12 @@ impl ElevatorLogic {
         }
     }
 
-    pub fn get_value(&self, q: Query, _index: usize) -> Value {
-        match q {
-            Query::ElevatorFloor => Value::Int(self.floor as i64),
-            Query::ElevatorState => Value::Elevator(self.state),
-            _ => Value::None,
-        }
-    }
-
     fn emit(&self, ctx: &mut LogicContext<'_>) {
         ctx.events.push(Event::Elevator {
             elevator: ctx.me,
             state: self.state,
             floor: self.floor as u32,
         });
-    }
-
-    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
-        let floor = match command {
-            Command::Call { floor } => floor as usize,
-            // Use toggles between the two ends (the platform's own button).
-            Command::Use => {
-                if self.floor + 1 < self.floors.len() {
-                    self.floor + 1
-                } else {
-                    0
-                }
-            }
-            _ => return false,
-        };
-        if floor >= self.floors.len()
-            || matches!(self.state, ElevatorPhase::Moving | ElevatorPhase::Closing)
-        {
-            return true;
-        }
-        if floor == self.floor {
-            if self.state == ElevatorPhase::Closed {
-                self.state = ElevatorPhase::Open;
-                self.until = ctx.tick + self.door_timeout_ticks;
-                self.emit(ctx);
-            }
-            return true;
-        }
-        self.target = Some(floor);
-        self.state = ElevatorPhase::Closing;
-        self.until = ctx.tick + self.close_ticks;
-        self.emit(ctx);
-        true
-    }
-
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        let Some(phys) = ctx.physics.as_deref_mut() else {
-            return;
-        };
-        let motion = self.kinematics(ctx.tick, ctx.dt, phys.position().y);
-        if let Some(v) = motion.velocity {
-            phys.action(PhysicsCommand::SetVelocity(v));
-        }
-        if motion.changed {
-            self.emit(ctx);
-        }
     }
 
     /// The platform's timed states and motion for `tick`, given its current height `y`: advances
@@ -169,4 +116,69 @@ pub struct Motion {
     pub velocity: Option<DVec3>,
     /// The state changed (the world reports it as an event).
     pub changed: bool,
+}
+
+impl Behaviour for ElevatorLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "elevator",
+        replicated: Some(EntityKind::Elevator),
+        model: Some(ModelKind::ElevatorPlatform),
+        character: false,
+        updates: true,
+        usable: true,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
+        match q {
+            Query::ElevatorFloor => Value::Int(self.floor as i64),
+            Query::ElevatorState => Value::Elevator(self.state),
+            _ => Value::None,
+        }
+    }
+
+    fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        let floor = match command {
+            Command::Call { floor } => floor as usize,
+            // Use toggles between the two ends (the platform's own button).
+            Command::Use => {
+                if self.floor + 1 < self.floors.len() {
+                    self.floor + 1
+                } else {
+                    0
+                }
+            }
+            _ => return false,
+        };
+        if floor >= self.floors.len()
+            || matches!(self.state, ElevatorPhase::Moving | ElevatorPhase::Closing)
+        {
+            return true;
+        }
+        if floor == self.floor {
+            if self.state == ElevatorPhase::Closed {
+                self.state = ElevatorPhase::Open;
+                self.until = ctx.tick + self.door_timeout_ticks;
+                self.emit(ctx);
+            }
+            return true;
+        }
+        self.target = Some(floor);
+        self.state = ElevatorPhase::Closing;
+        self.until = ctx.tick + self.close_ticks;
+        self.emit(ctx);
+        true
+    }
+
+    fn update(&mut self, ctx: &mut LogicContext<'_>) {
+        let Some(phys) = ctx.physics.as_deref_mut() else {
+            return;
+        };
+        let motion = self.kinematics(ctx.tick, ctx.dt, phys.position().y);
+        if let Some(v) = motion.velocity {
+            phys.action(PhysicsCommand::SetVelocity(v));
+        }
+        if motion.changed {
+            self.emit(ctx);
+        }
+    }
 }

@@ -1,7 +1,9 @@
 //! Logic sockets: "what an entity does". One behaviour per file (player, soldier, elevator,
-//! weapon, projectile, game rule, trigger), one `LogicSocket` enum over them with the thesis's
-//! operations: `get_value(query, index)`, `set_value(query, value, index)`, `action(command,
-//! param)` and `update()`.
+//! weapon, projectile, game rule, trigger), each implementing [`Behaviour`] with the thesis's
+//! operations — `get_value(query, index)`, `set_value(query, value, index)`, `action(command,
+//! param)`, `update()` — and its [`Descriptor`] (type name, replicated kind, model, whether it
+//! is a character, updates every tick, can be used). The one `behaviours!` list generates
+//! `EntityType`, the `LogicSocket` enum over them and its dispatch.
 //!
 //! A logic update sees its own render and physics sockets mutably and the rest of the scene
 //! read-only; whatever it does to other entities (damage, firing, calling an elevator, spawning)
@@ -18,7 +20,7 @@ pub mod vitals;
 pub mod weapon;
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::ElevatorPhase;
+use engine_protocol::messages::{ElevatorPhase, EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -153,8 +155,121 @@ impl LogicContext<'_> {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum LogicSocket {
+/// What an entity type declares about itself, once. The world, the replication and the tools
+/// read it from here instead of listing types themselves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Descriptor {
+    /// The type's name, as logs and tools show it.
+    pub name: &'static str,
+    /// What clients are told it is (spawn messages, snapshots); `None`: never replicated.
+    pub replicated: Option<EntityKind>,
+    /// The model it is drawn with (its render socket at spawn); `None`: not drawn.
+    pub model: Option<ModelKind>,
+    /// A character: indexed for sight, hitscan and explosions, and a body others collide with.
+    pub character: bool,
+    /// Its logic runs every tick; otherwise it only answers commands and queries.
+    pub updates: bool,
+    /// `use` can reach it (an elevator's platform, a trigger's volume).
+    pub usable: bool,
+}
+
+/// A behaviour: the logic socket of one entity type and the thesis's operations on it. The
+/// defaults are "no such property" and "does not take this command".
+pub trait Behaviour: Into<LogicSocket> {
+    const DESCRIPTOR: Descriptor;
+
+    fn get_value(&self, _query: Query, _index: usize) -> Value {
+        Value::None
+    }
+
+    /// Sets a logical property; false if there is no such property or the value has the wrong
+    /// type.
+    fn set_value(&mut self, _query: Query, _value: Value, _index: usize) -> bool {
+        false
+    }
+
+    /// Applies a command; false if this behaviour does not take it.
+    fn action(&mut self, _command: Command, _ctx: &mut LogicContext<'_>) -> bool {
+        false
+    }
+
+    fn update(&mut self, _ctx: &mut LogicContext<'_>) {}
+}
+
+/// Generates, from the one list of behaviours below, the entity types, the logic socket over
+/// them and its dispatch.
+macro_rules! behaviours {
+    ($($variant:ident($logic:ty),)*) => {
+        /// What an entity is: one type per behaviour (its logic socket's variant).
+        #[derive(
+            Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
+        )]
+        pub enum EntityType {
+            $($variant,)*
+        }
+
+        impl EntityType {
+            /// Every entity type, in declaration order.
+            pub const ALL: &[EntityType] = &[$(EntityType::$variant,)*];
+
+            pub fn descriptor(self) -> &'static Descriptor {
+                match self {
+                    $(EntityType::$variant => &<$logic as Behaviour>::DESCRIPTOR,)*
+                }
+            }
+        }
+
+        /// An entity's logic socket: one of the behaviours.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        pub enum LogicSocket {
+            $($variant($logic),)*
+        }
+
+        $(impl From<$logic> for LogicSocket {
+            fn from(logic: $logic) -> Self {
+                LogicSocket::$variant(logic)
+            }
+        })*
+
+        impl LogicSocket {
+            pub fn entity_type(&self) -> EntityType {
+                match self {
+                    $(LogicSocket::$variant(_) => EntityType::$variant,)*
+                }
+            }
+
+            pub fn get_value(&self, query: Query, index: usize) -> Value {
+                match self {
+                    $(LogicSocket::$variant(l) => l.get_value(query, index),)*
+                }
+            }
+
+            /// Sets a logical property; returns false if this socket has no such property or
+            /// the value has the wrong type.
+            pub fn set_value(&mut self, query: Query, value: Value, index: usize) -> bool {
+                match self {
+                    $(LogicSocket::$variant(l) => l.set_value(query, value, index),)*
+                }
+            }
+
+            /// Applies a command; returns false if this socket does not understand it.
+            pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+                match self {
+                    $(LogicSocket::$variant(l) => l.action(command, ctx),)*
+                }
+            }
+
+            pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+                match self {
+                    $(LogicSocket::$variant(l) => l.update(ctx),)*
+                }
+            }
+        }
+    };
+}
+
+// The behaviours: adding an entity type is its file above plus one line here.
+behaviours! {
     Player(PlayerLogic),
     Soldier(SoldierLogic),
     Elevator(ElevatorLogic),
@@ -164,50 +279,44 @@ pub enum LogicSocket {
     Trigger(TriggerLogic),
 }
 
-impl LogicSocket {
-    pub fn get_value(&self, query: Query, index: usize) -> Value {
-        match self {
-            LogicSocket::Player(l) => l.get_value(query),
-            LogicSocket::Soldier(l) => l.get_value(query),
-            LogicSocket::Elevator(l) => l.get_value(query, index),
-            LogicSocket::Weapon(l) => l.get_value(query),
-            LogicSocket::Projectile(l) => l.get_value(query),
-            LogicSocket::GameRule(l) => l.get_value(query, index),
-            LogicSocket::Trigger(_) => Value::None,
-        }
-    }
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-    /// Sets a logical property; returns false if this socket has no such property or the value
-    /// has the wrong type.
-    pub fn set_value(&mut self, query: Query, value: Value, index: usize) -> bool {
-        match self {
-            LogicSocket::Player(l) => l.set_value(query, value),
-            LogicSocket::Soldier(l) => l.set_value(query, value),
-            LogicSocket::Weapon(l) => l.set_value(query, value),
-            LogicSocket::GameRule(l) => l.set_value(query, value, index),
-            _ => false,
+    #[test]
+    fn every_entity_type_declares_itself_consistently() {
+        let mut names = std::collections::BTreeSet::new();
+        for &t in EntityType::ALL {
+            let d = t.descriptor();
+            assert!(names.insert(d.name), "two types are called {}", d.name);
+            assert_eq!(
+                d.replicated.is_some(),
+                d.model.is_some(),
+                "{}: a replicated type is drawn, and only those",
+                d.name
+            );
+            assert!(!(d.character && d.usable), "{}", d.name);
         }
-    }
-
-    /// Applies a command; returns false if this socket does not understand it.
-    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
-        match self {
-            LogicSocket::Player(l) => l.action(command, ctx),
-            LogicSocket::Soldier(l) => l.action(command, ctx),
-            LogicSocket::Elevator(l) => l.action(command, ctx),
-            LogicSocket::Weapon(_) | LogicSocket::Trigger(_) | LogicSocket::GameRule(_) => false,
-            LogicSocket::Projectile(_) => false,
+        assert_eq!(EntityType::ALL.len(), 7);
+        let e = EntityType::Elevator.descriptor();
+        assert_eq!(
+            (e.replicated, e.model, e.usable),
+            (
+                Some(EntityKind::Elevator),
+                Some(ModelKind::ElevatorPlatform),
+                true
+            )
+        );
+        assert!(EntityType::Soldier.descriptor().character);
+        assert!(
+            !EntityType::Weapon.descriptor().updates && !EntityType::Trigger.descriptor().updates
+        );
+        let socket: LogicSocket = TriggerLogic {
+            target: None,
+            on_enter: None,
+            inside: Vec::new(),
         }
-    }
-
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        match self {
-            LogicSocket::Player(l) => l.update(ctx),
-            LogicSocket::Soldier(l) => l.update(ctx),
-            LogicSocket::Elevator(l) => l.update(ctx),
-            LogicSocket::Weapon(_) | LogicSocket::Trigger(_) => {}
-            LogicSocket::Projectile(l) => l.update(ctx),
-            LogicSocket::GameRule(l) => l.update(ctx),
-        }
+        .into();
+        assert_eq!(socket.entity_type(), EntityType::Trigger);
     }
 }

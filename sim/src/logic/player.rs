@@ -2,14 +2,14 @@
 //! acceleration with friction, limited air control, jump impulse), look, fire and use.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Effect, LogicContext, Query, Value, Vitals};
+use super::{Behaviour, Descriptor, Effect, LogicContext, Query, Value, Vitals};
 use crate::command::{Command, ViewTime};
 use crate::movement::{self, MoveIntent};
 use crate::physics_socket::Body;
-use crate::render_socket::Animation;
 
 /// Movement tuning (metres, seconds).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -69,51 +69,6 @@ impl PlayerLogic {
         }
     }
 
-    pub fn get_value(&self, q: Query) -> Value {
-        match q {
-            Query::Frags => Value::Int(self.frags as i64),
-            Query::Deaths => Value::Int(self.deaths as i64),
-            _ => self.vitals.get_value(q),
-        }
-    }
-
-    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
-        match (q, v.as_f64()) {
-            (Query::Frags, Some(f)) if f >= 0.0 && f.is_finite() => {
-                self.frags = f as u32;
-                true
-            }
-            _ => self.vitals.set_value(q, v),
-        }
-    }
-
-    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
-        match command {
-            Command::Move {
-                forward,
-                strafe,
-                run,
-            } => self.intent.apply(forward, strafe, run),
-            Command::Look { yaw, pitch } => {
-                if let Some(p) = ctx.physics.as_deref_mut() {
-                    p.set_angle(yaw as f64, pitch as f64);
-                }
-            }
-            Command::Jump => self.jump_queued = true,
-            Command::Fire => self.fire_queued = true,
-            Command::Use => self.use_queued = true,
-            Command::Respawn => {
-                if !self.vitals.alive && self.vitals.respawn_at.is_none_or(|t| ctx.tick >= t) {
-                    ctx.effects.push(Effect::Respawn { entity: ctx.me });
-                }
-            }
-            Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
-            Command::View(v) => self.view = Some(v),
-            Command::Call { .. } => return false,
-        }
-        true
-    }
-
     /// Applies damage; a lethal hit kills and counts the death.
     pub fn take_damage(
         &mut self,
@@ -123,56 +78,6 @@ impl PlayerLogic {
     ) {
         if self.vitals.take_damage(amount, source, ctx) {
             self.deaths += 1;
-        }
-    }
-
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        let (jump, fire, use_, view) = (
-            std::mem::take(&mut self.jump_queued),
-            std::mem::take(&mut self.fire_queued),
-            std::mem::take(&mut self.use_queued),
-            self.view.take(),
-        );
-        if self.vitals.dead_update(ctx) {
-            return;
-        }
-        let Some(phys) = ctx.physics.as_deref_mut() else {
-            return;
-        };
-        let yaw = phys.yaw;
-        let Body::Character { state, .. } = &mut phys.body else {
-            return;
-        };
-        let intent = self.intent;
-        let steer = movement::steer(state, yaw, &intent, jump, &self.tuning, ctx.dt);
-        let h = steer.horizontal;
-        let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
-        let look = phys.look_direction();
-        if let Some(r) = ctx.render.as_deref_mut() {
-            let anim = if steer.jumped {
-                Animation::Jump
-            } else if fire {
-                Animation::Fire
-            } else if h.length() > self.tuning.walk_speed + 0.5 {
-                Animation::Run
-            } else if h.length() > 0.3 {
-                Animation::Walk
-            } else {
-                Animation::Idle
-            };
-            r.play(anim, ctx.tick);
-        }
-        if fire && let Some(weapon) = self.weapon {
-            ctx.effects.push(Effect::Fire {
-                weapon,
-                shooter: ctx.me,
-                origin: eye,
-                direction: look,
-                view,
-            });
-        }
-        if use_ {
-            ctx.effects.push(Effect::Use { user: ctx.me });
         }
     }
 }
@@ -208,6 +113,112 @@ pub fn accelerate(
     }
     let accel = if grounded { t.accel } else { t.air_accel };
     v + dir * (accel * target * dt).min(add)
+}
+
+impl Behaviour for PlayerLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "player",
+        replicated: Some(EntityKind::Player),
+        model: Some(ModelKind::Player),
+        character: true,
+        updates: true,
+        usable: false,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
+        match q {
+            Query::Frags => Value::Int(self.frags as i64),
+            Query::Deaths => Value::Int(self.deaths as i64),
+            _ => self.vitals.get_value(q),
+        }
+    }
+
+    fn set_value(&mut self, q: Query, v: Value, _index: usize) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Frags, Some(f)) if f >= 0.0 && f.is_finite() => {
+                self.frags = f as u32;
+                true
+            }
+            _ => self.vitals.set_value(q, v),
+        }
+    }
+
+    fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        match command {
+            Command::Move {
+                forward,
+                strafe,
+                run,
+            } => self.intent.apply(forward, strafe, run),
+            Command::Look { yaw, pitch } => {
+                if let Some(p) = ctx.physics.as_deref_mut() {
+                    p.set_angle(yaw as f64, pitch as f64);
+                }
+            }
+            Command::Jump => self.jump_queued = true,
+            Command::Fire => self.fire_queued = true,
+            Command::Use => self.use_queued = true,
+            Command::Respawn => {
+                if !self.vitals.alive && self.vitals.respawn_at.is_none_or(|t| ctx.tick >= t) {
+                    ctx.effects.push(Effect::Respawn { entity: ctx.me });
+                }
+            }
+            Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
+            Command::View(v) => self.view = Some(v),
+            Command::Call { .. } => return false,
+        }
+        true
+    }
+
+    fn update(&mut self, ctx: &mut LogicContext<'_>) {
+        let (jump, fire, use_, view) = (
+            std::mem::take(&mut self.jump_queued),
+            std::mem::take(&mut self.fire_queued),
+            std::mem::take(&mut self.use_queued),
+            self.view.take(),
+        );
+        if self.vitals.dead_update(ctx) {
+            return;
+        }
+        let Some(phys) = ctx.physics.as_deref_mut() else {
+            return;
+        };
+        let yaw = phys.yaw;
+        let Body::Character { state, .. } = &mut phys.body else {
+            return;
+        };
+        let intent = self.intent;
+        let steer = movement::steer(state, yaw, &intent, jump, &self.tuning, ctx.dt);
+        let h = steer.horizontal;
+        let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
+        let look = phys.look_direction();
+        if let Some(r) = ctx.render.as_deref_mut() {
+            let anim = if steer.jumped {
+                AnimationKind::Jump
+            } else if fire {
+                AnimationKind::Fire
+            } else if h.length() > self.tuning.walk_speed + 0.5 {
+                AnimationKind::Run
+            } else if h.length() > 0.3 {
+                AnimationKind::Walk
+            } else {
+                AnimationKind::Idle
+            };
+            r.play(anim, ctx.tick);
+        }
+        if fire && let Some(weapon) = self.weapon {
+            ctx.effects.push(Effect::Fire {
+                weapon,
+                shooter: ctx.me,
+                origin: eye,
+                direction: look,
+                view,
+            });
+        }
+        if use_ {
+            ctx.effects.push(Effect::Use { user: ctx.me });
+        }
+    }
 }
 
 #[cfg(test)]

@@ -3,9 +3,10 @@
 //! asks the world to explode it.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::{EntityKind, ModelKind};
 use serde::{Deserialize, Serialize};
 
-use super::{Effect, LogicContext, Query, Value};
+use super::{Behaviour, Descriptor, Effect, LogicContext, Query, Value};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProjectileLogic {
@@ -16,15 +17,24 @@ pub struct ProjectileLogic {
     pub expires_at: u64,
 }
 
-impl ProjectileLogic {
-    pub fn get_value(&self, q: Query) -> Value {
+impl Behaviour for ProjectileLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "projectile",
+        replicated: Some(EntityKind::Projectile),
+        model: Some(ModelKind::Projectile),
+        character: false,
+        updates: true,
+        usable: false,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
         match q {
             Query::Damage => Value::Float(self.damage as f64),
             _ => Value::None,
         }
     }
 
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+    fn update(&mut self, ctx: &mut LogicContext<'_>) {
         if ctx.tick >= self.expires_at {
             let point = ctx
                 .physics

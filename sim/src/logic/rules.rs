@@ -4,7 +4,7 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::{Effect, LogicContext, LogicSocket, Query, Value};
+use super::{Behaviour, Descriptor, Effect, LogicContext, LogicSocket, Query, Value};
 use crate::events::Event;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -37,8 +37,19 @@ impl GameRuleLogic {
             winner: None,
         }
     }
+}
 
-    pub fn get_value(&self, q: Query, _index: usize) -> Value {
+impl Behaviour for GameRuleLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "game_rule",
+        replicated: None,
+        model: None,
+        character: false,
+        updates: true,
+        usable: false,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
         match q {
             Query::MatchState => Value::Match(self.state),
             Query::Frags => Value::Int(self.frag_limit as i64),
@@ -46,7 +57,7 @@ impl GameRuleLogic {
         }
     }
 
-    pub fn set_value(&mut self, q: Query, v: Value, _index: usize) -> bool {
+    fn set_value(&mut self, q: Query, v: Value, _index: usize) -> bool {
         match (q, v.as_f64()) {
             (Query::Frags, Some(f)) if f >= 1.0 && f.is_finite() => {
                 self.frag_limit = f as u32;
@@ -56,7 +67,7 @@ impl GameRuleLogic {
         }
     }
 
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+    fn update(&mut self, ctx: &mut LogicContext<'_>) {
         match self.state {
             MatchState::Playing => {
                 // Leader: most frags, ties to the lowest id (deterministic).

@@ -4,13 +4,13 @@
 //! dies and respawns at its spawn point.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Effect, LogicContext, LogicSocket, Query, Value, Vitals};
+use super::{Behaviour, Descriptor, Effect, LogicContext, LogicSocket, Query, Value, Vitals};
 use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
-use crate::render_socket::Animation;
 
 /// Ticks between full look-arounds (10 Hz at 60 Hz).
 pub const THINK_TICKS: u64 = 6;
@@ -59,33 +59,6 @@ impl SoldierLogic {
             turn_rate: 4.0,
             aim_tolerance: 5f64.to_radians(),
             spread: 2f64.to_radians(),
-        }
-    }
-
-    pub fn get_value(&self, q: Query) -> Value {
-        self.vitals.get_value(q)
-    }
-
-    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
-        self.vitals.set_value(q, v)
-    }
-
-    pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
-        match command {
-            Command::Damage { amount, source } => {
-                if self.vitals.take_damage(amount, source, ctx) {
-                    self.target = None;
-                } else if self.vitals.alive && self.target.is_none() {
-                    // Being shot makes a soldier look for the shooter.
-                    self.target = source;
-                }
-                true
-            }
-            Command::Respawn => {
-                ctx.effects.push(Effect::Respawn { entity: ctx.me });
-                true
-            }
-            _ => false,
         }
     }
 
@@ -151,8 +124,62 @@ impl SoldierLogic {
             && ctx.line_of_sight(eye, their_eye))
         .then_some((id, their_eye))
     }
+}
 
-    pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
+/// Wraps an angle to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if t <= -std::f64::consts::PI {
+        t + std::f64::consts::TAU
+    } else {
+        t
+    }
+}
+
+fn orthonormal(n: DVec3) -> (DVec3, DVec3) {
+    let helper = if n.y.abs() < 0.9 { DVec3::Y } else { DVec3::X };
+    let u = n.cross(helper).normalize();
+    (u, n.cross(u))
+}
+
+impl Behaviour for SoldierLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "soldier",
+        replicated: Some(EntityKind::Soldier),
+        model: Some(ModelKind::Soldier),
+        character: true,
+        updates: true,
+        usable: false,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
+        self.vitals.get_value(q)
+    }
+
+    fn set_value(&mut self, q: Query, v: Value, _index: usize) -> bool {
+        self.vitals.set_value(q, v)
+    }
+
+    fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        match command {
+            Command::Damage { amount, source } => {
+                if self.vitals.take_damage(amount, source, ctx) {
+                    self.target = None;
+                } else if self.vitals.alive && self.target.is_none() {
+                    // Being shot makes a soldier look for the shooter.
+                    self.target = source;
+                }
+                true
+            }
+            Command::Respawn => {
+                ctx.effects.push(Effect::Respawn { entity: ctx.me });
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn update(&mut self, ctx: &mut LogicContext<'_>) {
         if self.vitals.dead_update(ctx) {
             return;
         }
@@ -202,7 +229,7 @@ impl SoldierLogic {
                     });
                 }
                 if let Some(r) = ctx.render.as_deref_mut() {
-                    r.play(Animation::Fire, ctx.tick);
+                    r.play(AnimationKind::Fire, ctx.tick);
                 }
             }
             None if !self.waypoints.is_empty() => {
@@ -223,7 +250,7 @@ impl SoldierLogic {
                 }
                 phys.action(PhysicsCommand::SetHorizontalVelocity(dir * self.walk_speed));
                 if let Some(r) = ctx.render.as_deref_mut() {
-                    r.play(Animation::Walk, ctx.tick);
+                    r.play(AnimationKind::Walk, ctx.tick);
                 }
             }
             None => {
@@ -233,20 +260,4 @@ impl SoldierLogic {
             }
         }
     }
-}
-
-/// Wraps an angle to (−π, π].
-pub fn wrap(a: f64) -> f64 {
-    let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if t <= -std::f64::consts::PI {
-        t + std::f64::consts::TAU
-    } else {
-        t
-    }
-}
-
-fn orthonormal(n: DVec3) -> (DVec3, DVec3) {
-    let helper = if n.y.abs() < 0.9 { DVec3::Y } else { DVec3::X };
-    let u = n.cross(helper).normalize();
-    (u, n.cross(u))
 }

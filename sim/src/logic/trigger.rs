@@ -4,6 +4,7 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
+use super::{Behaviour, Descriptor};
 use crate::command::Command;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,4 +15,15 @@ pub struct TriggerLogic {
     pub on_enter: Option<Command>,
     /// Entities inside, ascending.
     pub inside: Vec<EntityId>,
+}
+
+impl Behaviour for TriggerLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "trigger",
+        replicated: None,
+        model: None,
+        character: false,
+        updates: false,
+        usable: true,
+    };
 }

@@ -2,12 +2,12 @@
 //! soldiers).
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::AnimationKind;
 use serde::{Deserialize, Serialize};
 
 use super::{LogicContext, Query, Value};
 use crate::events::Event;
 use crate::physics_socket::PhysicsCommand;
-use crate::render_socket::Animation;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Vitals {
@@ -78,7 +78,7 @@ impl Vitals {
             killer: source,
         });
         if let Some(r) = ctx.render.as_deref_mut() {
-            r.play(Animation::Die, ctx.tick);
+            r.play(AnimationKind::Die, ctx.tick);
         }
         true
     }

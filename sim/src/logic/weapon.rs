@@ -4,7 +4,7 @@
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::{Query, Value};
+use super::{Behaviour, Descriptor, Query, Value};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum WeaponKind {
@@ -40,28 +40,6 @@ impl WeaponLogic {
         }
     }
 
-    pub fn get_value(&self, q: Query) -> Value {
-        match q {
-            Query::Ammo => Value::Int(self.ammo as i64),
-            Query::Damage => Value::Float(match self.kind {
-                WeaponKind::Hitscan { damage, .. } | WeaponKind::Launcher { damage, .. } => {
-                    damage as f64
-                }
-            }),
-            _ => Value::None,
-        }
-    }
-
-    pub fn set_value(&mut self, q: Query, v: Value) -> bool {
-        match (q, v.as_f64()) {
-            (Query::Ammo, Some(a)) if a >= 0.0 && a.is_finite() => {
-                self.ammo = (a as u32).min(self.max_ammo);
-                true
-            }
-            _ => false,
-        }
-    }
-
     /// Takes one round if the weapon can fire on `tick`.
     pub fn try_fire(&mut self, tick: u64) -> bool {
         if self.ammo == 0 || tick < self.next_fire_tick {
@@ -75,5 +53,38 @@ impl WeaponLogic {
     pub fn refill(&mut self) {
         self.ammo = self.max_ammo;
         self.next_fire_tick = 0;
+    }
+}
+
+impl Behaviour for WeaponLogic {
+    const DESCRIPTOR: Descriptor = Descriptor {
+        name: "weapon",
+        replicated: None,
+        model: None,
+        character: false,
+        updates: false,
+        usable: false,
+    };
+
+    fn get_value(&self, q: Query, _index: usize) -> Value {
+        match q {
+            Query::Ammo => Value::Int(self.ammo as i64),
+            Query::Damage => Value::Float(match self.kind {
+                WeaponKind::Hitscan { damage, .. } | WeaponKind::Launcher { damage, .. } => {
+                    damage as f64
+                }
+            }),
+            _ => Value::None,
+        }
+    }
+
+    fn set_value(&mut self, q: Query, v: Value, _index: usize) -> bool {
+        match (q, v.as_f64()) {
+            (Query::Ammo, Some(a)) if a >= 0.0 && a.is_finite() => {
+                self.ammo = (a as u32).min(self.max_ammo);
+                true
+            }
+            _ => false,
+        }
     }
 }

@@ -9,11 +9,10 @@ use super::World;
 use crate::command::{Command, ViewTime};
 use crate::events::Event;
 use crate::lagcomp::rewind_time;
-use crate::logic::{Effect, LogicSocket, ProjectileLogic, WeaponKind};
+use crate::logic::{Behaviour, Effect, LogicSocket, ProjectileLogic, WeaponKind};
 use crate::physics::triangle::Ray;
 use crate::physics_socket::{Body, PhysicsCommand, PhysicsSocket};
-use crate::render_socket::{ModelId, RenderSocket};
-use crate::scene::{Entity, EntityType};
+use crate::scene::Entity;
 
 impl World {
     fn command(
@@ -170,23 +169,20 @@ impl World {
                 radius,
             } => {
                 let expires_at = tick + self.config.ticks(5.0);
-                let id = self.state.scene.spawn(|id| Entity {
-                    id,
-                    name: "projectile".into(),
-                    kind: EntityType::Projectile,
-                    parent: None,
-                    render: Some(RenderSocket::new(ModelId::Projectile)),
-                    physics: Some(PhysicsSocket::new(Body::Projectile {
-                        radius: 0.1,
-                        position: origin,
-                        velocity: dir * speed,
-                    })),
-                    logic: Some(LogicSocket::Projectile(ProjectileLogic {
-                        owner: Some(shooter),
-                        damage,
-                        radius,
-                        expires_at,
-                    })),
+                let logic = ProjectileLogic {
+                    owner: Some(shooter),
+                    damage,
+                    radius,
+                    expires_at,
+                };
+                let id = self.state.scene.spawn(|id| {
+                    Entity::new(id, ProjectileLogic::DESCRIPTOR.name, logic).with_physics(
+                        PhysicsSocket::new(Body::Projectile {
+                            radius: 0.1,
+                            position: origin,
+                            velocity: dir * speed,
+                        }),
+                    )
                 });
                 events.push(Event::Spawned { entity: id });
             }

@@ -272,11 +272,12 @@ impl World {
             self.apply_input(input, &mut effects, &mut events);
         }
         for id in self.state.scene.ids() {
-            // Weapons and triggers have no per-tick logic: skip moving their sockets around.
-            let idle = matches!(
-                self.state.scene.get(id).and_then(|e| e.logic.as_ref()),
-                None | Some(LogicSocket::Weapon(_) | LogicSocket::Trigger(_))
-            );
+            // Types without per-tick logic (weapons, triggers): skip moving their sockets around.
+            let idle = self
+                .state
+                .scene
+                .get(id)
+                .is_none_or(|e| e.logic.is_none() || !e.kind.descriptor().updates);
             if !idle {
                 self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
                     logic.update(ctx)

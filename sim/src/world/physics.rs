@@ -14,7 +14,6 @@ use crate::movement::{Crush, step_movers};
 use crate::physics::collision_scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
 use crate::physics::movers::MovableBody;
 use crate::physics_socket::Body;
-use crate::scene::EntityType;
 
 impl World {
     fn body(&self, id: EntityId) -> Option<&Body> {
@@ -36,7 +35,6 @@ impl World {
     pub(super) fn physics_update(&mut self, effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
         let dt = self.config.dt();
         let ids = self.state.scene.ids();
-        let is_body = |t: EntityType| matches!(t, EntityType::Player | EntityType::Soldier);
 
         // Movers.
         let mover_ids: Vec<EntityId> = ids
@@ -49,7 +47,7 @@ impl World {
             .copied()
             .filter(|&id| {
                 self.state.scene.get(id).is_some_and(|e| {
-                    is_body(e.kind)
+                    e.kind.descriptor().character
                         && matches!(
                             e.physics.as_ref().map(|p| &p.body),
                             Some(Body::Character { .. })

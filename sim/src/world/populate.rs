@@ -12,14 +12,14 @@ use super::{World, WorldError, v3, yaw_of};
 use crate::command::ClientId;
 use crate::command::Command;
 use crate::logic::{
-    GameRuleLogic, LogicSocket, PlayerLogic, SoldierLogic, TriggerLogic, WeaponKind, WeaponLogic,
+    Behaviour, GameRuleLogic, LogicSocket, PlayerLogic, SoldierLogic, TriggerLogic, WeaponKind,
+    WeaponLogic,
 };
 use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics::collision_scene::CollisionScene;
 use crate::physics::triangle::Ray;
 use crate::physics_socket::{Body, PhysicsSocket};
-use crate::render_socket::{ModelId, RenderSocket};
-use crate::scene::{Entity, EntityType};
+use crate::scene::Entity;
 
 impl World {
     pub(super) fn populate(&mut self, map: &MapData) -> Result<(), WorldError> {
@@ -27,14 +27,9 @@ impl World {
         let mut elevators: BTreeMap<String, EntityId> = BTreeMap::new();
         for e in crate::map::elevators(map, &cfg)? {
             let name = e.name.clone();
-            let id = self.state.scene.spawn(|id| Entity {
-                id,
-                name: e.name,
-                kind: EntityType::Elevator,
-                parent: None,
-                render: Some(RenderSocket::new(ModelId::ElevatorPlatform)),
-                physics: Some(PhysicsSocket::new(Body::Mover { shape: e.shape })),
-                logic: Some(LogicSocket::Elevator(e.logic)),
+            let id = self.state.scene.spawn(|id| {
+                Entity::new(id, e.name, e.logic)
+                    .with_physics(PhysicsSocket::new(Body::Mover { shape: e.shape }))
             });
             elevators.insert(name, id);
         }
@@ -53,21 +48,18 @@ impl World {
                         _ => None,
                     };
                     let centre = v3(marker.transform.translation);
-                    self.state.scene.spawn(|id| Entity {
-                        id,
-                        name: marker.name.clone(),
-                        kind: EntityType::Trigger,
-                        parent: None,
-                        render: None,
-                        physics: Some(PhysicsSocket::new(Body::Trigger {
-                            centre,
-                            half_extents: v3(*half_extents),
-                        })),
-                        logic: Some(LogicSocket::Trigger(TriggerLogic {
-                            target: target_id,
-                            on_enter,
-                            inside: Vec::new(),
-                        })),
+                    let logic = TriggerLogic {
+                        target: target_id,
+                        on_enter,
+                        inside: Vec::new(),
+                    };
+                    self.state.scene.spawn(|id| {
+                        Entity::new(id, marker.name.clone(), logic).with_physics(
+                            PhysicsSocket::new(Body::Trigger {
+                                centre,
+                                half_extents: v3(*half_extents),
+                            }),
+                        )
                     });
                 }
                 EntityKind::SoldierSpawn { waypoints } if cfg.soldiers => {
@@ -88,7 +80,7 @@ impl World {
             .state
             .scene
             .iter()
-            .filter(|e| matches!(e.kind, EntityType::Elevator | EntityType::Trigger))
+            .filter(|e| e.kind.descriptor().usable)
             .map(|e| e.id)
             .collect();
         let rule = GameRuleLogic::new(
@@ -96,15 +88,11 @@ impl World {
             cfg.ticks(cfg.time_limit_s),
             cfg.ticks(cfg.restart_delay_s),
         );
-        self.state.rule = Some(self.state.scene.spawn(|id| Entity {
-            id,
-            name: "game_rule".into(),
-            kind: EntityType::GameRule,
-            parent: None,
-            render: None,
-            physics: None,
-            logic: Some(LogicSocket::GameRule(rule)),
-        }));
+        self.state.rule = Some(
+            self.state
+                .scene
+                .spawn(|id| Entity::new(id, GameRuleLogic::DESCRIPTOR.name, rule)),
+        );
         Ok(())
     }
 
@@ -169,11 +157,9 @@ impl World {
     fn spawn_character(
         &mut self,
         name: &str,
-        kind: EntityType,
-        model: ModelId,
         feet: DVec3,
         yaw: f64,
-        logic: LogicSocket,
+        logic: impl Behaviour,
     ) -> EntityId {
         let config = CharacterConfig::default();
         let centre = feet + DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
@@ -182,15 +168,9 @@ impl World {
             state: CharacterState::new(centre),
         });
         physics.set_angle(yaw, 0.0);
-        self.state.scene.spawn(|id| Entity {
-            id,
-            name: name.to_string(),
-            kind,
-            parent: None,
-            render: Some(RenderSocket::new(model)),
-            physics: Some(physics),
-            logic: Some(logic),
-        })
+        self.state
+            .scene
+            .spawn(|id| Entity::new(id, name, logic).with_physics(physics))
     }
 
     fn spawn_weapon(
@@ -208,17 +188,13 @@ impl World {
             .get(owner)
             .and_then(|e| e.physics.as_ref())
             .map_or(DVec3::ZERO, |p| p.position());
-        self.state.scene.spawn(|id| Entity {
-            id,
-            name: "weapon".into(),
-            kind: EntityType::Weapon,
-            parent: Some(owner),
-            render: None,
-            physics: Some(PhysicsSocket::new(Body::Attached {
-                offset: DVec3::new(0.25, 0.5, 0.3),
-                position: at,
-            })),
-            logic: Some(LogicSocket::Weapon(logic)),
+        self.state.scene.spawn(|id| {
+            Entity::new(id, WeaponLogic::DESCRIPTOR.name, logic)
+                .with_parent(owner)
+                .with_physics(PhysicsSocket::new(Body::Attached {
+                    offset: DVec3::new(0.25, 0.5, 0.3),
+                    position: at,
+                }))
         })
     }
 
@@ -229,14 +205,7 @@ impl World {
         }
         let (feet, yaw) = self.free_spawn(None);
         let logic = PlayerLogic::new(self.config.ticks(self.config.respawn_delay_s));
-        let id = self.spawn_character(
-            &format!("player_{client}"),
-            EntityType::Player,
-            ModelId::Player,
-            feet,
-            yaw,
-            LogicSocket::Player(logic),
-        );
+        let id = self.spawn_character(&format!("player_{client}"), feet, yaw, logic);
         let weapon = self.spawn_weapon(
             id,
             WeaponKind::Hitscan {
@@ -266,14 +235,7 @@ impl World {
             waypoints,
             self.config.ticks(self.config.respawn_delay_s * 2.0),
         );
-        let id = self.spawn_character(
-            "soldier",
-            EntityType::Soldier,
-            ModelId::Soldier,
-            feet,
-            yaw,
-            LogicSocket::Soldier(logic),
-        );
+        let id = self.spawn_character(SoldierLogic::DESCRIPTOR.name, feet, yaw, logic);
         let weapon = self.spawn_weapon(
             id,
             WeaponKind::Hitscan {
