@@ -1,6 +1,8 @@
 //! Map and model content shared by server and client: glTF maps parsed into plain data (static
 //! world triangles, named features, entity markers, lights) and the embedded default arena.
-//! No GPU, no sockets; the only file reads are in [`load_map_file`].
+//! [`gltf_reader`] is the one glTF reader (document, accessors, node walk) that the map loader
+//! and the client's render loader share. No GPU, no sockets; files are read only by
+//! [`load_map_file`], [`open_gltf_file`] and [`GltfFile::read_uri`].
 //!
 //! Conventions (see `assets/README.md`): metres, +Y up, counter-clockwise front faces; nodes
 //! whose `extras` hold `"entity"` are entity markers, not world geometry; lights come from
@@ -10,8 +12,8 @@ mod default_map;
 mod entities;
 mod error;
 mod geometry;
-mod glb;
 mod gltf_map;
+pub mod gltf_reader;
 mod map;
 
 pub use default_map::{DEFAULT_MAP_GLB, DEFAULT_MAP_NAME, default_map, default_map_ref};
@@ -19,10 +21,8 @@ pub use entities::{
     ELEVATOR_DEFAULT_DOOR_TIMEOUT_S, ELEVATOR_DEFAULT_SPEED, ELEVATOR_DEFAULT_WAIT_S,
 };
 pub use error::MapError;
-pub use gltf_map::{
-    GltfFile, accessor_bytes, light_properties, load_map_bytes, load_map_file, open_gltf_bytes,
-    open_gltf_file, triangle_list,
-};
+pub use gltf_map::{load_map_bytes, load_map_file};
+pub use gltf_reader::{GltfFile, open_gltf_bytes, open_gltf_file};
 pub use map::{
     Aabb, EntityKind, EntityMarker, Feature, Light, LightKind, MapData, Transform, TriMesh,
 };

@@ -1,19 +1,21 @@
-//! glTF → [`RenderScene`]: the document and buffers come from `engine-content` (same container,
-//! validation and URI rules as the physics loader); this module reads the render attributes
-//! (bounds-checked, finite-checked), flattens the node tree (static geometry baked into one mesh
-//! in scene space, entity meshes kept in their entity's space), turns materials and their
-//! `extras` into [`Material`]s, decodes each used image once per usage with its mip chain, and
-//! collects `KHR_lights_punctual` lights.
+//! glTF → [`RenderScene`]: the render loader's visitor over `engine-content`'s glTF reader (the
+//! same document, validation, URI rules, accessor reads and node walk as the physics loader).
+//! This module keeps what only rendering needs: the render attributes (normals, texture
+//! coordinates, tangents; finite-checked, generated where a file omits them), static geometry
+//! baked into one mesh in scene space and entity meshes kept in their entity's space, materials
+//! and their `extras`, each used image decoded once per usage with its mip chain, and
+//! `KHR_lights_punctual` lights placed in single precision.
 
 use std::collections::HashMap;
 
-use glam::{Mat3, Mat4, Quat, Vec2, Vec3};
-use gltf::accessor::{DataType, Dimensions};
+use glam::{Mat3, Mat4, Vec2, Vec3};
 use gltf::json::Value;
-use gltf::mesh::Mode;
 use gltf::texture::{MagFilter, MinFilter, WrappingMode};
 
-use engine_content::{GltfFile, Light};
+use engine_content::Light;
+use engine_content::gltf_reader::accessors::{self, TriangleProblem};
+use engine_content::gltf_reader::lights::light_properties;
+use engine_content::gltf_reader::{GltfFile, NodeProblem, Visit, Visitor, default_scene, walk};
 
 use super::error::SceneError;
 use super::material::{
@@ -23,9 +25,6 @@ use super::mesh::{Bounds, Mesh, Vertex, generate_normals, generate_tangents};
 use super::octree::{OctreeConfig, RenderOctree};
 use super::texture::{SamplerInfo, Texture, TextureUsage, decode_rgba8};
 use super::{EntityMesh, RenderScene};
-
-/// Deepest node nesting accepted.
-const MAX_NODE_DEPTH: usize = 256;
 
 /// Loads a render scene from a parsed glTF document.
 pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene, SceneError> {
@@ -47,13 +46,10 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         l.materials.push(mat);
     }
     let doc = &gltf.document;
-    let scene = doc
-        .default_scene()
-        .or_else(|| doc.scenes().next())
-        .ok_or_else(|| SceneError::NoScene {
-            file: l.file.to_owned(),
-        })?;
-    l.walk(&scene)?;
+    let scene = default_scene(doc).ok_or_else(|| SceneError::NoScene {
+        file: l.file.to_owned(),
+    })?;
+    walk(doc, &scene, (Owner::Static, Mat4::IDENTITY), &mut l)?;
     if let Some(i) = l.default_material {
         debug_assert_eq!(i as usize, l.materials.len());
         l.materials.push(Material::default_material());
@@ -154,17 +150,8 @@ struct Loader<'a> {
 #[derive(Clone, Copy)]
 enum Owner {
     Static,
-    /// Entity `index`; `rel` maps the node's space to the entity's space.
+    /// Entity `index` (the walk's context carries the transform into its space beside it).
     Entity(usize),
-}
-
-fn node_label(node: &gltf::Node<'_>) -> String {
-    node.name()
-        .map_or_else(|| format!("node_{}", node.index()), str::to_owned)
-}
-
-fn f32_at(b: &[u8], at: usize) -> f32 {
-    f32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
 }
 
 fn extras_value(raw: &gltf::json::Extras) -> Option<Value> {
@@ -172,61 +159,59 @@ fn extras_value(raw: &gltf::json::Extras) -> Option<Value> {
     gltf::json::deserialize::from_str::<Value>(raw.get()).ok()
 }
 
-impl<'a> Loader<'a> {
-    fn walk(&mut self, scene: &gltf::Scene<'a>) -> Result<(), SceneError> {
-        let mut visited = vec![false; self.gltf.document.nodes().len()];
-        // (node, parent transform in scene space, owner, transform into the owner's space, depth)
-        let mut stack: Vec<(gltf::Node<'a>, Mat4, Owner, Mat4, usize)> = scene
-            .nodes()
-            .map(|n| (n, Mat4::IDENTITY, Owner::Static, Mat4::IDENTITY, 0))
-            .collect();
-        stack.reverse();
-        while let Some((node, parent_world, owner, parent_rel, depth)) = stack.pop() {
-            let name = node_label(&node);
-            let fail = |problem: String| SceneError::Node {
-                file: self.file.to_owned(),
-                node: node.index(),
-                name: name.clone(),
-                problem,
-            };
-            if std::mem::replace(&mut visited[node.index()], true) {
-                return Err(fail(
-                    "reached twice (nodes must form a tree without cycles or shared children)"
-                        .to_owned(),
-                ));
-            }
-            if depth > MAX_NODE_DEPTH {
-                return Err(fail(format!("nested deeper than {MAX_NODE_DEPTH} levels")));
-            }
-            let local = local_matrix(&node).map_err(fail)?;
-            let world = parent_world * local;
-            if !world.is_finite() {
-                return Err(fail("world transform is not finite".to_owned()));
-            }
-            if let Some(light) = node.light() {
-                let light = make_light(&name, &light, &world).map_err(fail)?;
-                self.lights.push(light);
-            }
-            let entity_kind = extras_value(node.extras())
-                .and_then(|v| v.get("entity").and_then(Value::as_str).map(str::to_owned));
-            let (owner, rel) = match (owner, entity_kind) {
-                (Owner::Static, Some(kind)) => {
-                    self.entities
-                        .push((name.clone(), kind, world, Builder::default()));
-                    (Owner::Entity(self.entities.len() - 1), Mat4::IDENTITY)
-                }
-                (Owner::Static, None) => (Owner::Static, world),
-                (Owner::Entity(i), _) => (Owner::Entity(i), parent_rel * local),
-            };
-            if let Some(mesh) = node.mesh() {
-                self.add_mesh(&mesh, rel, owner)?;
-            }
-            let children: Vec<_> = node.children().collect();
-            for child in children.into_iter().rev() {
-                stack.push((child, world, owner, rel, depth + 1));
-            }
+impl<'a> Visitor<'a> for Loader<'a> {
+    type Matrix = Mat4;
+    /// The owner of the node's triangles and the transform into the owner's space.
+    type Context = (Owner, Mat4);
+    type Error = SceneError;
+
+    fn enter(
+        &mut self,
+        visit: &Visit<'a, Mat4, (Owner, Mat4)>,
+    ) -> Result<(Owner, Mat4), SceneError> {
+        let Visit {
+            node,
+            name,
+            local,
+            world,
+            parent: (owner, parent_rel),
+            ..
+        } = visit;
+        if let Some(light) = node.light() {
+            let light = make_light(name, &light, world)
+                .map_err(|problem| self.bad_node(node, name, problem))?;
+            self.lights.push(light);
         }
-        Ok(())
+        let entity_kind = extras_value(node.extras())
+            .and_then(|v| v.get("entity").and_then(Value::as_str).map(str::to_owned));
+        let (owner, rel) = match (*owner, entity_kind) {
+            (Owner::Static, Some(kind)) => {
+                self.entities
+                    .push((name.clone(), kind, *world, Builder::default()));
+                (Owner::Entity(self.entities.len() - 1), Mat4::IDENTITY)
+            }
+            (Owner::Static, None) => (Owner::Static, *world),
+            (Owner::Entity(i), _) => (Owner::Entity(i), *parent_rel * *local),
+        };
+        if let Some(mesh) = node.mesh() {
+            self.add_mesh(&mesh, rel, owner)?;
+        }
+        Ok((owner, rel))
+    }
+
+    fn node_error(&self, node: &gltf::Node<'a>, name: &str, problem: NodeProblem) -> SceneError {
+        self.bad_node(node, name, problem.to_string())
+    }
+}
+
+impl<'a> Loader<'a> {
+    fn bad_node(&self, node: &gltf::Node<'_>, name: &str, problem: String) -> SceneError {
+        SceneError::Node {
+            file: self.file.to_owned(),
+            node: node.index(),
+            name: name.to_owned(),
+            problem,
+        }
     }
 
     fn add_mesh(&mut self, mesh: &gltf::Mesh<'a>, m: Mat4, owner: Owner) -> Result<(), SceneError> {
@@ -319,14 +304,7 @@ impl<'a> Loader<'a> {
         mesh: &gltf::Mesh<'_>,
         prim: &gltf::Primitive<'_>,
     ) -> Result<Option<LocalPrim>, SceneError> {
-        let mode = prim.mode();
-        if !matches!(
-            mode,
-            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
-        ) {
-            return Ok(None);
-        }
-        let Some(pos) = prim.get(&gltf::Semantic::Positions) else {
+        let Some(pos) = accessors::triangle_positions(prim) else {
             return Ok(None);
         };
         let pi = prim.index();
@@ -380,25 +358,24 @@ impl<'a> Loader<'a> {
             }
             None => None,
         };
-        let verts: Vec<u32> = match prim.indices() {
-            Some(acc) => self.read_indices(&acc, &usage("indices"))?,
-            None => {
-                let count = u32::try_from(n).map_err(|_| SceneError::TooLarge {
-                    file: self.file.to_owned(),
-                    problem: format!("mesh {} has more than 2^32 vertices", mesh.index()),
-                })?;
-                (0..count).collect()
-            }
-        };
-        if let Some(&bad) = verts.iter().find(|&&v| v as usize >= n) {
-            return Err(self.prim_error(
-                mesh,
-                pi,
-                format!("vertex index {bad} is out of range ({n} vertices)"),
-            ));
-        }
-        let tris = engine_content::triangle_list(mode, &verts)
-            .map_err(|problem| self.prim_error(mesh, pi, problem))?;
+        let tris =
+            accessors::primitive_triangles(&self.gltf.buffers, prim, n).map_err(|problem| {
+                match problem {
+                    TriangleProblem::Indices { accessor, problem } => {
+                        self.accessor_error(accessor, &usage("indices"), problem)
+                    }
+                    TriangleProblem::TooManyVertices => SceneError::TooLarge {
+                        file: self.file.to_owned(),
+                        problem: format!("mesh {} has more than 2^32 vertices", mesh.index()),
+                    },
+                    TriangleProblem::IndexOutOfRange { value } => self.prim_error(
+                        mesh,
+                        pi,
+                        format!("vertex index {value} is out of range ({n} vertices)"),
+                    ),
+                    TriangleProblem::Primitive(problem) => self.prim_error(mesh, pi, problem),
+                }
+            })?;
         let mut p = LocalPrim {
             positions,
             normals: Vec::new(),
@@ -435,112 +412,32 @@ impl<'a> Loader<'a> {
         Ok(Some(p))
     }
 
-    fn accessor_error(&self, acc: &gltf::Accessor<'_>, usage: &str, problem: String) -> SceneError {
+    fn accessor_error(&self, index: usize, usage: &str, problem: String) -> SceneError {
         SceneError::Accessor {
             file: self.file.to_owned(),
-            index: acc.index(),
+            index,
             usage: usage.to_owned(),
             problem,
         }
     }
 
-    /// The accessor's bytes from element 0 and its stride, range-checked against its view and
-    /// buffer; `None` when it has no buffer view (all zeros).
-    fn elements(
-        &self,
-        acc: &gltf::Accessor<'_>,
-        usage: &str,
-    ) -> Result<Option<(&'a [u8], usize)>, SceneError> {
-        let buffers: &'a [Vec<u8>] = &self.gltf.buffers;
-        engine_content::accessor_bytes(buffers, acc).map_err(|p| self.accessor_error(acc, usage, p))
-    }
-
-    /// `N`-component float vectors; with `allow_normalized`, also normalised unsigned
-    /// byte/short components (texture coordinates). Every value must be finite.
+    /// `N`-component float vectors (see [`accessors::read_floats`]), every value finite.
     fn read_floats<const N: usize>(
         &self,
         acc: &gltf::Accessor<'_>,
         usage: &str,
         allow_normalized: bool,
     ) -> Result<Vec<[f32; N]>, SceneError> {
-        let dims_ok = matches!(
-            (N, acc.dimensions()),
-            (2, Dimensions::Vec2) | (3, Dimensions::Vec3) | (4, Dimensions::Vec4)
-        );
-        let dt = acc.data_type();
-        let type_ok = dt == DataType::F32
-            || (allow_normalized && acc.normalized() && matches!(dt, DataType::U8 | DataType::U16));
-        if !dims_ok || !type_ok {
-            let expected = if allow_normalized {
-                "FLOAT or normalized UNSIGNED_BYTE/UNSIGNED_SHORT"
-            } else {
-                "FLOAT"
-            };
+        let v = accessors::read_floats::<N, _>(&self.gltf.buffers, acc, allow_normalized)
+            .map_err(|p| self.accessor_error(acc.index(), usage, p))?;
+        if let Some((i, bad)) = accessors::first_non_finite(&v) {
             return Err(self.accessor_error(
-                acc,
+                acc.index(),
                 usage,
-                format!(
-                    "expected VEC{N} of {expected}, found {:?} of {dt:?}{}",
-                    acc.dimensions(),
-                    if acc.normalized() {
-                        " (normalized)"
-                    } else {
-                        ""
-                    }
-                ),
+                format!("element {i} {bad:?} is not finite"),
             ));
         }
-        let Some((bytes, stride)) = self.elements(acc, usage)? else {
-            return Ok(vec![[0.0; N]; acc.count()]);
-        };
-        let mut out = Vec::with_capacity(acc.count());
-        for i in 0..acc.count() {
-            let b = &bytes[i * stride..];
-            let v: [f32; N] = std::array::from_fn(|c| match dt {
-                DataType::U8 => f32::from(b[c]) / 255.0,
-                DataType::U16 => f32::from(u16::from_le_bytes([b[2 * c], b[2 * c + 1]])) / 65535.0,
-                _ => f32_at(b, 4 * c),
-            });
-            if !v.iter().all(|x| x.is_finite()) {
-                return Err(self.accessor_error(
-                    acc,
-                    usage,
-                    format!("element {i} {v:?} is not finite"),
-                ));
-            }
-            out.push(v);
-        }
-        Ok(out)
-    }
-
-    fn read_indices(&self, acc: &gltf::Accessor<'_>, usage: &str) -> Result<Vec<u32>, SceneError> {
-        let dt = acc.data_type();
-        if acc.dimensions() != Dimensions::Scalar
-            || !matches!(dt, DataType::U8 | DataType::U16 | DataType::U32)
-        {
-            return Err(self.accessor_error(
-                acc,
-                usage,
-                format!(
-                    "indices must be SCALAR of UNSIGNED_BYTE, UNSIGNED_SHORT or UNSIGNED_INT, \
-                     found {:?} of {dt:?}",
-                    acc.dimensions()
-                ),
-            ));
-        }
-        let Some((bytes, stride)) = self.elements(acc, usage)? else {
-            return Ok(vec![0; acc.count()]);
-        };
-        Ok((0..acc.count())
-            .map(|i| {
-                let b = &bytes[i * stride..];
-                match dt {
-                    DataType::U8 => u32::from(b[0]),
-                    DataType::U16 => u32::from(u16::from_le_bytes([b[0], b[1]])),
-                    _ => u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
-                }
-            })
-            .collect())
+        Ok(v)
     }
 
     fn material(&mut self, m: &gltf::Material<'a>) -> Result<Material, SceneError> {
@@ -835,43 +732,12 @@ fn sampler_info(s: &gltf::texture::Sampler<'_>) -> SamplerInfo {
     }
 }
 
-/// The node's local matrix; decomposed transforms must be finite with a unit quaternion.
-fn local_matrix(node: &gltf::Node<'_>) -> Result<Mat4, String> {
-    let m = match node.transform() {
-        gltf::scene::Transform::Matrix { matrix } => Mat4::from_cols_array_2d(&matrix),
-        gltf::scene::Transform::Decomposed {
-            translation,
-            rotation,
-            scale,
-        } => {
-            let all = translation.iter().chain(&rotation).chain(&scale);
-            if !all.clone().all(|v| v.is_finite()) {
-                return Err("transform is not finite".to_owned());
-            }
-            let q = Quat::from_array(rotation);
-            if (q.length() - 1.0).abs() > 1e-3 {
-                return Err(format!("rotation {rotation:?} is not a unit quaternion"));
-            }
-            Mat4::from_scale_rotation_translation(
-                Vec3::from(scale),
-                q.normalize(),
-                Vec3::from(translation),
-            )
-        }
-    };
-    if m.is_finite() {
-        Ok(m)
-    } else {
-        Err("matrix is not finite".to_owned())
-    }
-}
-
 fn make_light(
     name: &str,
     light: &gltf::khr_lights_punctual::Light<'_>,
     world: &Mat4,
 ) -> Result<Light, String> {
-    let (kind, color, intensity, range) = engine_content::light_properties(light)?;
+    let (kind, color, intensity, range) = light_properties(light)?;
     let direction = world
         .transform_vector3(Vec3::NEG_Z)
         .try_normalize()
