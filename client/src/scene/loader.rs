@@ -15,7 +15,9 @@ use gltf::texture::{MagFilter, MinFilter, WrappingMode};
 use engine_content::Light;
 use engine_content::gltf_reader::accessors::{self, TriangleProblem};
 use engine_content::gltf_reader::lights::light_properties;
-use engine_content::gltf_reader::{GltfFile, NodeProblem, Visit, Visitor, default_scene, walk};
+use engine_content::gltf_reader::{
+    GltfFile, NodeProblem, Visit, Visitor, default_scene, image_source, walk,
+};
 
 use super::error::SceneError;
 use super::material::{
@@ -644,7 +646,7 @@ impl<'a> Loader<'a> {
 
     /// An image's encoded bytes and MIME type.
     fn image_bytes(&self, image: &gltf::Image<'_>) -> Result<(Vec<u8>, Option<String>), String> {
-        match image.source() {
+        match image_source(&self.gltf.document, image)? {
             gltf::image::Source::View { view, mime_type } => {
                 let buffer = self
                     .gltf

@@ -63,6 +63,26 @@ pub fn default_scene(doc: &gltf::Document) -> Option<gltf::Scene<'_>> {
     doc.default_scene().or_else(|| doc.scenes().next())
 }
 
+/// Where an image's encoded bytes are: a buffer view with its MIME type, or a URI. An image
+/// without a `mimeType` beside its `bufferView`, or with neither a `bufferView` nor a `uri`, is
+/// an error (the `gltf` crate's validation lets both through and its `Image::source` panics on
+/// them).
+pub fn image_source<'d>(
+    doc: &'d gltf::Document,
+    image: &gltf::Image<'d>,
+) -> Result<gltf::image::Source<'d>, String> {
+    let json = doc
+        .as_json()
+        .images
+        .get(image.index())
+        .ok_or("it does not exist")?;
+    match (&json.buffer_view, &json.uri, &json.mime_type) {
+        (Some(_), _, None) => Err("it has a bufferView but no mimeType".to_owned()),
+        (None, None, _) => Err("it has neither a bufferView nor a uri".to_owned()),
+        _ => Ok(image.source()),
+    }
+}
+
 /// A glTF file read from disk: its name for errors, its bytes, and the directory its external
 /// buffers and images are relative to.
 pub(crate) struct GltfPath<'p> {
@@ -325,6 +345,31 @@ mod tests {
         assert!(external_path("/etc/x.bin").is_err());
         assert!(external_path("bad%2").is_err());
         assert!(external_path("").is_err());
+    }
+
+    #[test]
+    fn images_without_a_usable_source_are_errors_not_panics() {
+        let images = [
+            (
+                r#"{"bufferView":0}"#,
+                Err("it has a bufferView but no mimeType"),
+            ),
+            ("{}", Err("it has neither a bufferView nor a uri")),
+            (r#"{"bufferView":0,"mimeType":"image/png"}"#, Ok(())),
+            (r#"{"uri":"a.png"}"#, Ok(())),
+        ];
+        for (json_image, expected) in images {
+            let json = format!(
+                r#"{{"asset":{{"version":"2.0"}},"buffers":[{{"byteLength":4}}],
+                "bufferViews":[{{"buffer":0,"byteLength":4}}],"images":[{json_image}]}}"#
+            );
+            let root: gltf::json::Root = serde_json::from_str(&json).expect("json");
+            validate("i.gltf", &root).expect("the gltf crate accepts it");
+            let doc = gltf::Document::from_json_without_validation(root);
+            let image = doc.images().next().expect("image");
+            let got = image_source(&doc, &image).map(|_| ());
+            assert_eq!(got, expected.map_err(str::to_owned), "{json_image}");
+        }
     }
 
     #[test]

@@ -11,5 +11,5 @@ mod glb;
 pub mod lights;
 pub mod walk;
 
-pub use document::{GltfFile, default_scene, open_gltf_bytes, open_gltf_file};
+pub use document::{GltfFile, default_scene, image_source, open_gltf_bytes, open_gltf_file};
 pub use walk::{MAX_NODE_DEPTH, NodeMatrix, NodeProblem, Visit, Visitor, node_label, walk};
