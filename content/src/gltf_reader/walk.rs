@@ -12,10 +12,9 @@ use crate::geometry;
 pub const MAX_NODE_DEPTH: usize = 256;
 
 /// A 4×4 affine matrix type the walk composes node transforms in. The map loader walks in
-/// double precision (`[[f64; 4]; 4]`, column-major: any non-zero rotation quaternion is
-/// normalised);
-/// the client's render loader in `glam`'s single precision (the rotation must be a unit
-/// quaternion within 1e-3).
+/// double precision (`[[f64; 4]; 4]`, column-major), the client's render loader in `glam`'s
+/// single precision; both take any non-zero finite rotation quaternion and normalise it, so a
+/// file the server accepts is one every client can draw.
 pub trait NodeMatrix: Copy {
     const IDENTITY: Self;
     /// A glTF `matrix` (column-major).
@@ -55,8 +54,13 @@ impl NodeMatrix for glam::Mat4 {
     }
 
     fn from_trs(translation: [f32; 3], rotation: [f32; 4], scale: [f32; 3]) -> Option<Self> {
+        // The same rule as the map's: any non-zero finite quaternion, normalised (exporters
+        // write slightly or plainly non-unit ones; the server accepts them, so must the client).
         let q = glam::Quat::from_array(rotation);
-        ((q.length() - 1.0).abs() <= 1e-3).then(|| {
+        let length = f64::from(rotation[0])
+            .hypot(f64::from(rotation[1]))
+            .hypot(f64::from(rotation[2]).hypot(f64::from(rotation[3])));
+        (length > 1e-12 && length.is_finite()).then(|| {
             glam::Mat4::from_scale_rotation_translation(
                 glam::Vec3::from(scale),
                 q.normalize(),
@@ -373,14 +377,19 @@ mod tests {
         assert_eq!(geometry::point(&world, [0.0; 3]), [1.0, 6.0, 0.0]);
         let non_unit = doc(r#"[{"rotation":[0,0,0,2]}]"#, "[0]");
         let node = non_unit.nodes().next().expect("node");
-        // Double precision normalises any non-zero quaternion; glam's needs a unit one.
-        assert!(local_matrix::<geometry::Mat4>(&node).is_ok());
-        assert_eq!(
-            local_matrix::<glam::Mat4>(&node),
-            Err(NodeProblem::NotUnitQuaternion {
-                rotation: [0.0, 0.0, 0.0, 2.0]
-            })
+        // Both precisions normalise any non-zero quaternion, to the same rotation; a zero one
+        // is refused by both.
+        let m = local_matrix::<geometry::Mat4>(&node).expect("f64");
+        let g = local_matrix::<glam::Mat4>(&node).expect("f32");
+        assert_eq!(geometry::point(&m, [1.0, 0.0, 0.0]), [1.0, 0.0, 0.0]);
+        assert!(
+            g.transform_point3(glam::Vec3::X)
+                .abs_diff_eq(glam::Vec3::X, 1e-6)
         );
+        let zero = doc(r#"[{"rotation":[0,0,0,0]}]"#, "[0]");
+        let node = zero.nodes().next().expect("node");
+        assert!(local_matrix::<geometry::Mat4>(&node).is_err());
+        assert!(local_matrix::<glam::Mat4>(&node).is_err());
         // Nine scales of 3e38 overflow f64 although each node's own matrix is finite.
         let scaled: Vec<String> = (0..10)
             .map(|i| format!(r#"{{"scale":[3e38,1,1],"children":[{}]}}"#, i + 1))
