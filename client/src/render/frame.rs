@@ -5,10 +5,11 @@
 use glam::{Mat4, Vec3};
 
 use super::camera::{Camera, FrameEnv, FrameUniforms};
+use super::features::{DebugView, Features};
+use super::framework::{FrameCtx, MeshSource, clear_target};
 use super::gpu::{Gpu, RenderError};
-use super::gpu_scene::{DrawCmd, GpuScene, STATIC_MESH};
+use super::gpu_scene::{DrawCmd, GpuScene, ObjectTransform, STATIC_MESH};
 use super::lights::LightSet;
-use super::passes::color_attachment;
 use super::passes::debug_view::DebugViewPass;
 use super::passes::forward::ForwardPass;
 use super::passes::gbuffer::GbufferPass;
@@ -21,109 +22,8 @@ use super::post::PostEffects;
 use super::profiler::Profiler;
 use super::readback;
 use super::targets::{SharedLayouts, Targets};
+use crate::scene::particles::ParticleInstance;
 use crate::scene::{Frustum, Light, RenderOctree, visible_lights};
-
-/// A G-buffer or support buffer shown instead of the final frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum DebugView {
-    Albedo,
-    Normals,
-    Depth,
-    Velocity,
-    Light,
-    Ssao,
-    Bloom,
-}
-
-impl DebugView {
-    pub const ALL: [Self; 7] = [
-        Self::Albedo,
-        Self::Normals,
-        Self::Depth,
-        Self::Velocity,
-        Self::Light,
-        Self::Ssao,
-        Self::Bloom,
-    ];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Albedo => "albedo",
-            Self::Normals => "normals",
-            Self::Depth => "depth",
-            Self::Velocity => "velocity",
-            Self::Light => "light",
-            Self::Ssao => "ssao",
-            Self::Bloom => "bloom",
-        }
-    }
-
-    /// Parses a name as printed by [`DebugView::name`].
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|v| v.name() == s)
-    }
-}
-
-/// Model matrix of one drawn object and its previous-frame value (for velocity).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct ObjectTransform {
-    pub model: [[f32; 4]; 4],
-    pub prev_model: [[f32; 4]; 4],
-}
-
-impl ObjectTransform {
-    /// The static world: identity, not moving.
-    pub const IDENTITY: Self = Self {
-        model: [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ],
-        prev_model: [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ],
-    };
-
-    pub fn new(model: Mat4, prev_model: Mat4) -> Self {
-        Self {
-            model: model.to_cols_array_2d(),
-            prev_model: prev_model.to_cols_array_2d(),
-        }
-    }
-}
-
-/// Feature switches of a frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Features {
-    pub shadows: bool,
-    pub ssao: bool,
-    pub bloom: bool,
-    pub motion_blur: bool,
-    pub dof: bool,
-    pub skybox: bool,
-    pub particles: bool,
-    pub edge_aa: bool,
-}
-
-impl Default for Features {
-    fn default() -> Self {
-        Self {
-            shadows: true,
-            ssao: true,
-            bloom: true,
-            motion_blur: true,
-            dof: true,
-            skybox: true,
-            particles: true,
-            edge_aa: true,
-        }
-    }
-}
 
 /// Everything one frame draws.
 #[derive(Debug, Clone, Copy)]
@@ -154,27 +54,6 @@ pub struct FrameStats {
     pub light_draw_calls: u32,
     pub shadowed_spots: u32,
     pub octree_leaves: u32,
-}
-
-/// What a pass gets while encoding (see the convention in `render/mod.rs`).
-#[derive(Debug, Clone, Copy)]
-pub struct FrameCtx<'a> {
-    pub gpu: &'a Gpu,
-    pub targets: &'a Targets,
-    pub layouts: &'a SharedLayouts,
-    /// Group 0 of every pipeline.
-    pub frame_bind_group: &'a wgpu::BindGroup,
-    pub uniforms: &'a FrameUniforms,
-    /// The slot of `Targets::hdr` holding the current HDR frame.
-    pub hdr_current: usize,
-    pub profiler: Option<&'a Profiler>,
-}
-
-impl<'a> FrameCtx<'a> {
-    /// Timestamp writes for a render pass named `label`, when profiling.
-    pub fn timestamps(&self, label: &'static str) -> Option<wgpu::RenderPassTimestampWrites<'a>> {
-        self.profiler.and_then(|p| p.timestamps(label))
-    }
 }
 
 /// The deferred renderer: device, targets and every pass.
@@ -332,6 +211,12 @@ impl Renderer {
         Ok(())
     }
 
+    /// Uploads the particles the next frames draw (from
+    /// [`crate::scene::particles::ParticleSystem::instances`], back to front).
+    pub fn set_particles(&mut self, instances: &[ParticleInstance]) {
+        self.post.particles.prepare(&self.gpu, instances);
+    }
+
     /// Turns GPU timestamp profiling on or off (off when the adapter has no timestamps).
     pub fn set_profiling(&mut self, on: bool) {
         if on && self.profiler.is_none() && self.gpu.timestamps {
@@ -394,11 +279,14 @@ impl Renderer {
             p.begin_frame();
         }
         let ctx = self.frame_ctx(true);
+        let meshes = MeshSource {
+            scene: desc.scene,
+            objects: &self.objects_bind_group,
+        };
         let calls = self.forward.encode_opaque(
             &mut encoder,
             &ctx,
-            desc.scene,
-            &self.objects_bind_group,
+            &meshes,
             &self.draws,
             &self.targets.hdr[1].view,
         );
@@ -507,7 +395,7 @@ impl Renderer {
         let gpu = &self.gpu;
 
         self.post.sync_sun(gpu, desc.lights);
-        let post_on = desc.features.post();
+        let on = &desc.features;
         let mut encoder = gpu
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -517,40 +405,37 @@ impl Renderer {
             p.begin_frame();
         }
         let mut ctx = self.frame_ctx(true);
+        let meshes = MeshSource {
+            scene: desc.scene,
+            objects: &self.objects_bind_group,
+        };
         // 1. Shadow maps, 2. G-buffer.
-        self.shadow.encode(
-            &mut encoder,
-            &ctx,
-            desc.scene,
-            &self.objects_bind_group,
-            &self.shadow_draws,
-        );
-        self.gbuffer.encode(
-            &mut encoder,
-            &ctx,
-            desc.scene,
-            &self.objects_bind_group,
-            &self.draws,
-        );
+        self.shadow
+            .encode(&mut encoder, &ctx, &meshes, &self.shadow_draws);
+        self.gbuffer
+            .encode(&mut encoder, &ctx, &meshes, &self.draws);
         // 3. SSAO (white when off).
-        self.post.encode_ssao(&mut encoder, &ctx, &post_on);
+        self.post.encode_ssao(&mut encoder, &ctx, on);
         // 4. Light pass, 5. material pass.
         self.light.encode(&mut encoder, &ctx);
         self.material.encode(&mut encoder, &ctx);
-        // 6. Skybox and particles, 7. bloom, motion blur, depth of field.
-        self.post.encode_sky(&mut encoder, &ctx, &post_on);
+        // 6. Skybox, transparent surfaces and particles, 7. bloom, motion blur, depth of field.
+        if on.skybox {
+            self.post.skybox.encode(&mut encoder, &ctx);
+        }
         self.forward.encode_transparent(
             &mut encoder,
             &ctx,
-            desc.scene,
-            &self.objects_bind_group,
+            &meshes,
             &self.targets.hdr[ctx.hdr_current].view,
         );
-        self.post.encode_particles(&mut encoder, &ctx, &post_on);
-        ctx.hdr_current = self.post.encode_hdr(&mut encoder, &ctx, &post_on);
+        if on.particles {
+            self.post.particles.encode(&mut encoder, &ctx);
+        }
+        ctx.hdr_current = self.post.encode_hdr(&mut encoder, &ctx, on);
         // 8. Tonemap and 9. edge AA (one pass when edge AA is on), 10. HUD / debug view.
-        if post_on.edge_aa {
-            self.post.encode_edge_aa(&mut encoder, &ctx, &post_on);
+        if on.edge_aa {
+            self.post.edge_aa.encode(&mut encoder, &ctx);
         } else {
             self.tonemap
                 .encode(&mut encoder, &ctx, &self.targets.output.view);
@@ -626,20 +511,4 @@ impl Renderer {
         image::RgbaImage::from_raw(w, h, bytes)
             .ok_or_else(|| RenderError::Readback("frame size mismatch".into()))
     }
-}
-
-/// Clears a colour target in a pass of its own.
-pub fn clear_target(
-    encoder: &mut wgpu::CommandEncoder,
-    view: &wgpu::TextureView,
-    color: wgpu::Color,
-) {
-    let _ = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some("clear"),
-        color_attachments: &[color_attachment(view, Some(color))],
-        depth_stencil_attachment: None,
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    });
 }

@@ -1,7 +1,9 @@
 //! The scene on the GPU: meshes as vertex/index buffers, textures with their mip chains,
-//! materials as G-buffer bind groups (1×1 defaults for missing maps), and the draw commands the
-//! geometry passes consume. Built from `crate::scene` data, which stays CPU-side.
+//! materials as G-buffer bind groups (1×1 defaults for missing maps), the draw commands the
+//! geometry passes consume and the object transforms they draw with. Built from `crate::scene`
+//! data, which stays CPU-side.
 
+use glam::Mat4;
 use wgpu::util::DeviceExt as _;
 
 use crate::scene::{AlphaMode, DiffuseAlpha, Material, RenderScene, Texture, Vertex};
@@ -387,5 +389,38 @@ pub fn upload_scene(
         meshes: gpu_meshes,
         textures: gpu_textures,
         materials: gpu_materials,
+    }
+}
+
+/// Model matrix of one drawn object and its previous-frame value (for velocity).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ObjectTransform {
+    pub model: [[f32; 4]; 4],
+    pub prev_model: [[f32; 4]; 4],
+}
+
+impl ObjectTransform {
+    /// The static world: identity, not moving.
+    pub const IDENTITY: Self = Self {
+        model: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+        prev_model: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+    };
+
+    pub fn new(model: Mat4, prev_model: Mat4) -> Self {
+        Self {
+            model: model.to_cols_array_2d(),
+            prev_model: prev_model.to_cols_array_2d(),
+        }
     }
 }

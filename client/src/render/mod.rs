@@ -23,7 +23,9 @@
 //!     buffer when a debug view is selected.
 //!
 //! # Pass convention
-//! Every pass is a module in `passes/` paired with `shaders/<same name>.wgsl`, and one struct:
+//! Every pass is a module in `passes/` paired with `shaders/<same name>.wgsl`, and one struct.
+//! A pass imports its plumbing from `framework/` (and data from `targets`, `camera`,
+//! `gpu_scene`, `lights`, `features`), never from `frame.rs`, `post.rs` or this module:
 //!
 //! ```text
 //! pub struct FooPass { pipelines, samplers, bind groups that reference targets, … }
@@ -40,14 +42,17 @@
 //!   a pass's own resources start at group 1.
 //! - A pass never creates bind groups per frame for targets; it builds them in `new`/`resize`
 //!   (for ping-pong inputs, one per slot). Per-frame data goes through `queue.write_buffer`.
-//! - A render pass asks `ctx.timestamps("name")` for its `timestamp_writes` so the bench and
+//! - A render pass opens with `ctx.pass("name", …)` (or `ctx.fullscreen`), which asks the
+//!   profiler for its `timestamp_writes` under that name, so the bench and
 //!   the debug overlay get per-pass GPU times; it is `None` when profiling is off.
 //! - The WGSL of a pass is `shaders/common.wgsl` (frame uniforms and packing helpers) followed by
-//!   `shaders/<name>.wgsl`, built with [`shader_module`].
+//!   `shaders/<name>.wgsl`, built with [`framework::shader_module`].
 
 pub mod camera;
+pub mod features;
 pub mod font;
 pub mod frame;
+pub mod framework;
 pub mod gpu;
 pub mod gpu_scene;
 pub mod lights;
@@ -60,24 +65,11 @@ pub mod targets;
 
 pub use camera::FrameEnv;
 pub use camera::{Camera, FrameUniforms};
-pub use frame::{DebugView, Features, FrameCtx, FrameDesc, FrameStats, ObjectTransform, Renderer};
+pub use features::{DebugView, Features};
+pub use frame::{FrameDesc, FrameStats, Renderer};
+pub use framework::FrameCtx;
 pub use gpu::{Gpu, RenderError};
-pub use gpu_scene::{DrawCmd, GpuScene};
+pub use gpu_scene::{DrawCmd, GpuScene, ObjectTransform};
 pub use lights::LightSet;
 pub use passes::hud::HudLayer;
 pub use targets::{SharedLayouts, Targets};
-
-/// The WGSL prelude every pass shares (frame uniforms, normal and phong packing).
-pub const COMMON_WGSL: &str = include_str!("../../../shaders/common.wgsl");
-
-/// Compiles `COMMON_WGSL` followed by a pass's own source.
-pub fn shader_module(device: &wgpu::Device, label: &str, source: &str) -> wgpu::ShaderModule {
-    let mut full = String::with_capacity(COMMON_WGSL.len() + source.len() + 1);
-    full.push_str(COMMON_WGSL);
-    full.push('\n');
-    full.push_str(source);
-    device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(full.into()),
-    })
-}

@@ -3,6 +3,8 @@
 //! bind group layouts every pass shares (frame uniforms at group 0, the G-buffer for reading),
 //! and their recreation on resize.
 
+use super::framework::bind::{tex, texture_entry, unfilterable, uniform_entry};
+
 /// Albedo RGB (stored sRGB-encoded for precision in the darks) + emissive in alpha (linear).
 pub const ALBEDO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 /// Octahedral view-space shading normal (rg) and plane normal (ba).
@@ -98,79 +100,15 @@ pub struct SharedLayouts {
     pub gbuffer: wgpu::BindGroupLayout,
 }
 
-/// A texture entry read with `textureLoad`.
-pub fn texture_entry(
-    binding: u32,
-    sample_type: wgpu::TextureSampleType,
-) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-        ty: wgpu::BindingType::Texture {
-            sample_type,
-            view_dimension: wgpu::TextureViewDimension::D2,
-            multisampled: false,
-        },
-        count: None,
-    }
-}
-
-/// An unfilterable float texture entry.
-pub fn unfilterable(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    texture_entry(
-        binding,
-        wgpu::TextureSampleType::Float { filterable: false },
-    )
-}
-
-/// A filterable float texture entry.
-pub fn filterable(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    texture_entry(binding, wgpu::TextureSampleType::Float { filterable: true })
-}
-
-/// A uniform buffer entry.
-pub fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
-/// A read-only storage buffer entry.
-pub fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only: true },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
-/// A sampler entry.
-pub fn sampler_entry(binding: u32, filtering: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-        ty: wgpu::BindingType::Sampler(if filtering {
-            wgpu::SamplerBindingType::Filtering
-        } else {
-            wgpu::SamplerBindingType::NonFiltering
-        }),
-        count: None,
-    }
-}
-
 impl SharedLayouts {
+    /// The groups of a pass reading the G-buffer: the frame uniforms, the G-buffer, then `own`.
+    pub fn with_gbuffer<'a>(
+        &'a self,
+        own: &'a wgpu::BindGroupLayout,
+    ) -> [Option<&'a wgpu::BindGroupLayout>; 3] {
+        [Some(&self.frame), Some(&self.gbuffer), Some(own)]
+    }
+
     pub fn new(device: &wgpu::Device) -> Self {
         let frame = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("frame uniforms"),
@@ -264,14 +202,6 @@ impl Targets {
     /// `(width, height)` of the half-resolution targets.
     pub fn half_size(&self) -> (u32, u32) {
         (self.width.div_ceil(2), self.height.div_ceil(2))
-    }
-}
-
-/// A bind group entry for a texture view.
-pub fn tex(binding: u32, view: &wgpu::TextureView) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: wgpu::BindingResource::TextureView(view),
     }
 }
 

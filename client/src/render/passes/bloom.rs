@@ -2,11 +2,11 @@
 //! luminance, threshold, strength) into `Targets::bloom`, a 5×5 smoothing as two separable
 //! passes, and the additive composite onto the HDR frame. WGSL in `shaders/bloom.wgsl`.
 
+use super::super::framework::bind::{ParamsInput, linear_clamp_sampler};
+use super::super::framework::pipeline::blend_keeping_alpha;
+use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::{fullscreen_entry_pipeline, uniform_buffer};
-use super::super::targets::{self, HDR_FORMAT, SharedLayouts, Target, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::{color_attachment, linear_clamp_sampler};
+use super::super::targets::{HDR_FORMAT, SharedLayouts, Target, Targets};
 
 /// Bloom tunables (thesis `bloomLumaThresold`, `bloomStrength`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,10 +33,8 @@ pub struct BloomPass {
     blur_h: wgpu::RenderPipeline,
     blur_v: wgpu::RenderPipeline,
     add: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
-    sampler: wgpu::Sampler,
-    params: wgpu::Buffer,
-    settings: BloomSettings,
+    /// The parameters, one input and a linear clamp sampler.
+    input: ParamsInput<BloomSettings, 4>,
     /// Quarter-resolution partner of `Targets::bloom` for the separable blur.
     temp: Target,
     /// Bright pass input, one per HDR slot.
@@ -52,60 +50,27 @@ fn gpu_params(s: &BloomSettings) -> [f32; 4] {
 impl BloomPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("bloom inputs"),
-            entries: &[
-                targets::uniform_entry(0),
-                targets::filterable(1),
-                targets::sampler_entry(2, true),
-            ],
-        });
-        let module = shader_module(
-            device,
-            "bloom.wgsl",
-            include_str!("../../../../shaders/bloom.wgsl"),
-        );
-        let layouts = [Some(&shared.frame), Some(&layout)];
-        let pipe = |label: &str, entry: &str, blend: Option<wgpu::BlendState>| {
-            fullscreen_entry_pipeline(device, label, &module, entry, &layouts, HDR_FORMAT, blend)
-        };
-        let additive = wgpu::BlendState {
-            color: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::One,
-                dst_factor: wgpu::BlendFactor::One,
-                operation: wgpu::BlendOperation::Add,
-            },
-            alpha: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::Zero,
-                dst_factor: wgpu::BlendFactor::One,
-                operation: wgpu::BlendOperation::Add,
-            },
-        };
-        let bright = pipe("bloom bright", "fs_bright", None);
-        let blur_h = pipe("bloom blur h", "fs_blur_h", None);
-        let blur_v = pipe("bloom blur v", "fs_blur_v", None);
-        let add = pipe("bloom add", "fs_add", Some(additive));
         let settings = BloomSettings::default();
-        let params = uniform_buffer(
-            device,
-            "bloom params",
-            bytemuck::cast_slice(&gpu_params(&settings)),
-        );
-        let sampler = linear_clamp_sampler(device);
+        let sampler = Some(linear_clamp_sampler(device));
+        let input = ParamsInput::new(device, "bloom", settings, gpu_params, true, sampler);
+        let module = pass_shader!(device, "bloom");
+        let groups = [Some(&shared.frame), Some(&input.layout)];
+        let pipe = |label, entry| Fullscreen::new(label, &module, &groups).entry(entry);
+        let build = |label, entry| pipe(label, entry).build(device, HDR_FORMAT);
+        let additive = blend_keeping_alpha(wgpu::BlendFactor::One, wgpu::BlendFactor::One);
         let temp = Self::make_temp(device, targets);
-        let (from_hdr, from_bloom, from_temp) =
-            Self::bind_all(device, &layout, &params, &sampler, targets, &temp);
+        let [from_hdr0, from_hdr1, from_bloom, from_temp] =
+            Self::bind_all(device, &input, targets, &temp);
         Self {
-            bright,
-            blur_h,
-            blur_v,
-            add,
-            layout,
-            sampler,
-            params,
-            settings,
+            bright: build("bloom bright", "fs_bright"),
+            blur_h: build("bloom blur h", "fs_blur_h"),
+            blur_v: build("bloom blur v", "fs_blur_v"),
+            add: pipe("bloom add", "fs_add")
+                .blend(additive)
+                .build(device, HDR_FORMAT),
+            input,
             temp,
-            from_hdr,
+            from_hdr: [from_hdr0, from_hdr1],
             from_bloom,
             from_temp,
         }
@@ -117,62 +82,33 @@ impl BloomPass {
         Target::new(device, "bloom blur temp", size, HDR_FORMAT, usage)
     }
 
+    /// Groups reading HDR slot 0, slot 1, the bloom buffer and the blur partner.
     fn bind_all(
         device: &wgpu::Device,
-        layout: &wgpu::BindGroupLayout,
-        params: &wgpu::Buffer,
-        sampler: &wgpu::Sampler,
+        input: &ParamsInput<BloomSettings, 4>,
         t: &Targets,
         temp: &Target,
-    ) -> ([wgpu::BindGroup; 2], wgpu::BindGroup, wgpu::BindGroup) {
-        let bind = |view: &wgpu::TextureView| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("bloom inputs"),
-                layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: params.as_entire_binding(),
-                    },
-                    targets::tex(1, view),
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Sampler(sampler),
-                    },
-                ],
-            })
-        };
-        (
-            [bind(&t.hdr[0].view), bind(&t.hdr[1].view)],
-            bind(&t.bloom.view),
-            bind(&temp.view),
-        )
+    ) -> [wgpu::BindGroup; 4] {
+        let views = [&t.hdr[0].view, &t.hdr[1].view, &t.bloom.view, &temp.view];
+        input.bind_each(device, views)
     }
 
     pub fn resize(&mut self, gpu: &Gpu, targets: &Targets) {
         let device = &gpu.device;
         self.temp = Self::make_temp(device, targets);
-        (self.from_hdr, self.from_bloom, self.from_temp) = Self::bind_all(
-            device,
-            &self.layout,
-            &self.params,
-            &self.sampler,
-            targets,
-            &self.temp,
-        );
+        let [from_hdr0, from_hdr1, from_bloom, from_temp] =
+            Self::bind_all(device, &self.input, targets, &self.temp);
+        (self.from_hdr, self.from_bloom, self.from_temp) =
+            ([from_hdr0, from_hdr1], from_bloom, from_temp);
     }
 
+    /// The threshold and strength in use.
     pub fn settings(&self) -> &BloomSettings {
-        &self.settings
+        self.input.settings()
     }
 
     pub fn set_settings(&mut self, gpu: &Gpu, settings: BloomSettings) {
-        self.settings = settings;
-        gpu.queue.write_buffer(
-            &self.params,
-            0,
-            bytemuck::cast_slice(&gpu_params(&settings)),
-        );
+        self.input.set(&gpu.queue, settings);
     }
 
     /// Fills `Targets::bloom` from the current HDR frame and adds it back onto that frame.
@@ -180,12 +116,7 @@ impl BloomPass {
         let t = ctx.targets;
         let slot = ctx.hdr_current.min(1);
         // Every step overwrites its whole target (or blends onto the frame): no clears.
-        let steps: [(
-            &'static str,
-            &wgpu::RenderPipeline,
-            &wgpu::BindGroup,
-            &wgpu::TextureView,
-        ); 4] = [
+        let steps = [
             (
                 "bloom bright",
                 &self.bright,
@@ -201,28 +132,6 @@ impl BloomPass {
             ("bloom blur v", &self.blur_v, &self.from_temp, &t.bloom.view),
             ("bloom add", &self.add, &self.from_bloom, &t.hdr[slot].view),
         ];
-        for (label, pipeline, bind_group, out) in steps {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some(label),
-                color_attachments: &[color_attachment(out, None)],
-                depth_stencil_attachment: None,
-                timestamp_writes: ctx.timestamps(label),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-            pass.set_bind_group(1, bind_group, &[]);
-            pass.draw(0..3, 0..1);
-        }
-    }
-
-    /// Writes an empty bloom buffer (bloom off), so the debug view shows black.
-    pub fn clear(&self, encoder: &mut wgpu::CommandEncoder, ctx: &FrameCtx) {
-        super::super::frame::clear_target(
-            encoder,
-            &ctx.targets.bloom.view,
-            wgpu::Color::TRANSPARENT,
-        );
+        ctx.fullscreen_steps(encoder, &[], &steps);
     }
 }

@@ -4,11 +4,11 @@
 //! centre of the screen), done in place on the current HDR slot by the blend unit (in-focus
 //! pixels are not written). WGSL in `shaders/dof.wgsl`.
 
+use super::super::framework::bind::{ParamsInput, linear_clamp_sampler};
+use super::super::framework::pipeline::blend_keeping_alpha;
+use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::{fullscreen_entry_pipeline, uniform_buffer};
-use super::super::targets::{self, HDR_FORMAT, SharedLayouts, Target, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::{color_attachment, linear_clamp_sampler};
+use super::super::targets::{HDR_FORMAT, SharedLayouts, Target, Targets};
 
 /// Depth-of-field tunables.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,24 +46,6 @@ fn gpu_params(s: &DofSettings) -> [f32; 4] {
     ]
 }
 
-fn common_entries<'a>(
-    params: &'a wgpu::Buffer,
-    sampler: &'a wgpu::Sampler,
-    src: &'a wgpu::TextureView,
-) -> Vec<wgpu::BindGroupEntry<'a>> {
-    vec![
-        wgpu::BindGroupEntry {
-            binding: 0,
-            resource: params.as_entire_binding(),
-        },
-        targets::tex(1, src),
-        wgpu::BindGroupEntry {
-            binding: 2,
-            resource: wgpu::BindingResource::Sampler(sampler),
-        },
-    ]
-}
-
 /// The frame-size resources of the depth-of-field pass.
 #[derive(Debug)]
 struct DofBindings {
@@ -83,10 +65,8 @@ pub struct DofPass {
     blur_h: wgpu::RenderPipeline,
     blur_v: wgpu::RenderPipeline,
     composite: wgpu::RenderPipeline,
-    blur_layout: wgpu::BindGroupLayout,
-    sampler: wgpu::Sampler,
-    params: wgpu::Buffer,
-    settings: DofSettings,
+    /// The parameters, one input and a linear clamp sampler.
+    input: ParamsInput<DofSettings, 4>,
     /// Targets and bind groups for the current size (always `Some` after `new`).
     bind: Option<DofBindings>,
 }
@@ -94,69 +74,27 @@ pub struct DofPass {
 impl DofPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let blur_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("dof blur inputs"),
-            entries: &[
-                targets::uniform_entry(0),
-                targets::filterable(1),
-                targets::sampler_entry(2, true),
-            ],
-        });
-        let module = shader_module(
-            device,
-            "dof.wgsl",
-            include_str!("../../../../shaders/dof.wgsl"),
-        );
-        let pipe = |label: &str, entry: &str, layout: &wgpu::BindGroupLayout| {
-            let layouts = [Some(&shared.frame), Some(&shared.gbuffer), Some(layout)];
-            fullscreen_entry_pipeline(device, label, &module, entry, &layouts, HDR_FORMAT, None)
-        };
-        let down = pipe("dof downsample", "fs_down", &blur_layout);
-        let blur_h = pipe("dof blur h", "fs_blur_h", &blur_layout);
-        let blur_v = pipe("dof blur v", "fs_blur_v", &blur_layout);
-        // mix(sharp, blurred, coc) with the HDR frame's alpha kept.
-        let blend = wgpu::BlendState {
-            color: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::SrcAlpha,
-                dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
-                operation: wgpu::BlendOperation::Add,
-            },
-            alpha: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::Zero,
-                dst_factor: wgpu::BlendFactor::One,
-                operation: wgpu::BlendOperation::Add,
-            },
-        };
-        let composite = fullscreen_entry_pipeline(
-            device,
-            "dof",
-            &module,
-            "fs_main",
-            &[
-                Some(&shared.frame),
-                Some(&shared.gbuffer),
-                Some(&blur_layout),
-            ],
-            HDR_FORMAT,
-            Some(blend),
-        );
         let settings = DofSettings::default();
-        let params = uniform_buffer(
-            device,
-            "dof params",
-            bytemuck::cast_slice(&gpu_params(&settings)),
+        let sampler = Some(linear_clamp_sampler(device));
+        let input = ParamsInput::new(device, "dof", settings, gpu_params, true, sampler);
+        let module = pass_shader!(device, "dof");
+        let groups = shared.with_gbuffer(&input.layout);
+        let pipe = |label, entry| Fullscreen::new(label, &module, &groups).entry(entry);
+        let build = |label, entry| pipe(label, entry).build(device, HDR_FORMAT);
+        // mix(sharp, blurred, coc) with the HDR frame's alpha kept.
+        let blend = blend_keeping_alpha(
+            wgpu::BlendFactor::SrcAlpha,
+            wgpu::BlendFactor::OneMinusSrcAlpha,
         );
-        let sampler = linear_clamp_sampler(device);
         let mut pass = Self {
-            down,
-            blur_h,
-            blur_v,
-            composite,
+            down: build("dof downsample", "fs_down"),
+            blur_h: build("dof blur h", "fs_blur_h"),
+            blur_v: build("dof blur v", "fs_blur_v"),
+            composite: pipe("dof", "fs_main")
+                .blend(blend)
+                .build(device, HDR_FORMAT),
             bind: None,
-            blur_layout,
-            sampler,
-            params,
-            settings,
+            input,
         };
         pass.resize(gpu, targets);
         pass
@@ -169,39 +107,29 @@ impl DofPass {
         let quarter = (w.div_ceil(4), h.div_ceil(4));
         let blurred = Target::new(device, "blurred frame", quarter, HDR_FORMAT, usage);
         let temp = Target::new(device, "blurred frame temp", quarter, HDR_FORMAT, usage);
-        let params = &self.params;
-        let sampler = &self.sampler;
-        let blur_group = |src: &wgpu::TextureView| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("dof blur inputs"),
-                layout: &self.blur_layout,
-                entries: &common_entries(params, sampler, src),
-            })
-        };
-        let bind = DofBindings {
-            down_from_hdr: [
-                blur_group(&targets.hdr[0].view),
-                blur_group(&targets.hdr[1].view),
-            ],
-            from_blurred: blur_group(&blurred.view),
-            from_temp: blur_group(&temp.view),
+        let views = [
+            &targets.hdr[0].view,
+            &targets.hdr[1].view,
+            &blurred.view,
+            &temp.view,
+        ];
+        let [hdr0, hdr1, from_blurred, from_temp] = self.input.bind_each(device, views);
+        self.bind = Some(DofBindings {
+            down_from_hdr: [hdr0, hdr1],
+            from_blurred,
+            from_temp,
             blurred,
             temp,
-        };
-        self.bind = Some(bind);
+        });
     }
 
+    /// The focus and blur in use.
     pub fn settings(&self) -> &DofSettings {
-        &self.settings
+        self.input.settings()
     }
 
     pub fn set_settings(&mut self, gpu: &Gpu, settings: DofSettings) {
-        self.settings = settings;
-        gpu.queue.write_buffer(
-            &self.params,
-            0,
-            bytemuck::cast_slice(&gpu_params(&settings)),
-        );
+        self.input.set(&gpu.queue, settings);
     }
 
     /// The blurred frame of the last encoded frame (quarter resolution, HDR).
@@ -219,12 +147,7 @@ impl DofPass {
         };
         // Each step reads one texture and writes another; the composite reads the blurred
         // frame and blends into the HDR frame it was made from.
-        let steps: [(
-            &'static str,
-            &wgpu::RenderPipeline,
-            &wgpu::BindGroup,
-            &wgpu::TextureView,
-        ); 4] = [
+        let steps = [
             (
                 "dof downsample",
                 &self.down,
@@ -235,21 +158,7 @@ impl DofPass {
             ("dof blur v", &self.blur_v, &b.from_temp, &b.blurred.view),
             ("dof", &self.composite, &b.from_blurred, &t.hdr[from].view),
         ];
-        for (label, pipeline, bind_group, out) in steps {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some(label),
-                color_attachments: &[color_attachment(out, None)],
-                depth_stencil_attachment: None,
-                timestamp_writes: ctx.timestamps(label),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-            pass.set_bind_group(1, &t.gbuffer_bind_group, &[]);
-            pass.set_bind_group(2, bind_group, &[]);
-            pass.draw(0..3, 0..1);
-        }
+        ctx.fullscreen_steps(encoder, &[&t.gbuffer_bind_group], &steps);
         from
     }
 }

@@ -6,11 +6,11 @@
 //! texel it uses through the display transform, and writes `Targets::output` (so a frame with
 //! edge AA runs no separate tonemap pass). WGSL in `shaders/edge_aa.wgsl`.
 
+use super::super::framework::bind::ParamsInput;
+use super::super::framework::filter::HdrFilter;
+use super::super::framework::{FrameCtx, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::{fullscreen_entry_pipeline, uniform_buffer};
-use super::super::targets::{self, LDR_FORMAT, SharedLayouts, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
+use super::super::targets::{LDR_FORMAT, SharedLayouts, Targets};
 
 /// Edge detection tunables.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,129 +56,52 @@ fn gpu_params(s: &EdgeAaSettings) -> [f32; 4] {
     ]
 }
 
-/// The edge AA pass.
+/// The edge AA pass: its parameters, the HDR frame and a nearest clamp-to-edge sampler (for
+/// the depth gathers).
 #[derive(Debug)]
 pub struct EdgeAaPass {
-    pipeline: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
-    /// Nearest clamp-to-edge, for the depth gathers.
-    sampler: wgpu::Sampler,
-    params: wgpu::Buffer,
-    settings: EdgeAaSettings,
-    /// Reads HDR slot i.
-    bind_groups: [wgpu::BindGroup; 2],
+    filter: HdrFilter<EdgeAaSettings, 4>,
 }
 
 impl EdgeAaPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("edge aa inputs"),
-            entries: &[
-                targets::uniform_entry(0),
-                targets::unfilterable(1),
-                targets::sampler_entry(2, false),
-            ],
-        });
-        let module = shader_module(
-            device,
-            "edge_aa.wgsl",
-            include_str!("../../../../shaders/edge_aa.wgsl"),
-        );
-        let pipeline = fullscreen_entry_pipeline(
-            device,
-            "edge aa",
-            &module,
-            "fs_main",
-            &[Some(&shared.frame), Some(&shared.gbuffer), Some(&layout)],
-            LDR_FORMAT,
-            None,
-        );
-        let settings = EdgeAaSettings::default();
-        let params = uniform_buffer(
-            device,
-            "edge aa params",
-            bytemuck::cast_slice(&gpu_params(&settings)),
-        );
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        let nearest = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("edge aa nearest clamp"),
             ..Default::default()
         });
-        let bind_groups = Self::bind(device, &layout, &params, &sampler, targets);
-        Self {
-            pipeline,
-            layout,
-            sampler,
-            params,
+        let settings = EdgeAaSettings::default();
+        let input = ParamsInput::new(
+            device,
+            "edge aa",
             settings,
-            bind_groups,
-        }
-    }
-
-    fn bind(
-        device: &wgpu::Device,
-        layout: &wgpu::BindGroupLayout,
-        params: &wgpu::Buffer,
-        sampler: &wgpu::Sampler,
-        t: &Targets,
-    ) -> [wgpu::BindGroup; 2] {
-        [0, 1].map(|i| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("edge aa inputs"),
-                layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: params.as_entire_binding(),
-                    },
-                    targets::tex(1, &t.hdr[i].view),
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Sampler(sampler),
-                    },
-                ],
-            })
-        })
+            gpu_params,
+            false,
+            Some(nearest),
+        );
+        let module = pass_shader!(device, "edge_aa");
+        let filter = HdrFilter::new(
+            device, shared, "edge aa", &module, LDR_FORMAT, input, targets,
+        );
+        Self { filter }
     }
 
     pub fn resize(&mut self, gpu: &Gpu, targets: &Targets) {
-        self.bind_groups = Self::bind(
-            &gpu.device,
-            &self.layout,
-            &self.params,
-            &self.sampler,
-            targets,
-        );
+        self.filter.resize(&gpu.device, targets);
     }
 
+    /// The edge thresholds and strength in use.
     pub fn settings(&self) -> &EdgeAaSettings {
-        &self.settings
+        self.filter.input.settings()
     }
 
     pub fn set_settings(&mut self, gpu: &Gpu, settings: EdgeAaSettings) {
-        self.settings = settings;
-        gpu.queue.write_buffer(
-            &self.params,
-            0,
-            bytemuck::cast_slice(&gpu_params(&settings)),
-        );
+        self.filter.input.set(&gpu.queue, settings);
     }
 
     /// Tonemaps `Targets::hdr[ctx.hdr_current]` into `Targets::output`, smoothing its edges.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, ctx: &FrameCtx) {
-        let t = ctx.targets;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("tonemap + edge aa"),
-            color_attachments: &[color_attachment(&t.output.view, None)],
-            depth_stencil_attachment: None,
-            timestamp_writes: ctx.timestamps("tonemap + edge aa"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, &t.gbuffer_bind_group, &[]);
-        pass.set_bind_group(2, &self.bind_groups[ctx.hdr_current.min(1)], &[]);
-        pass.draw(0..3, 0..1);
+        let out = &ctx.targets.output.view;
+        self.filter.encode(encoder, ctx, "tonemap + edge aa", out);
     }
 }

@@ -9,14 +9,17 @@
 
 use glam::{Mat4, Vec3};
 
-use super::super::frame::ObjectTransform;
+use super::super::framework::bind::{self, storage_entry, texture_entry, uniform_entry};
+use super::super::framework::pipeline::{self, color_target, depth_test};
+use super::super::framework::{
+    FrameCtx, MeshSource, Pipeline, color_attachment, depth_clear, depth_read_only, draw_meshes,
+    pass_shader,
+};
 use super::super::gpu::Gpu;
-use super::super::gpu_scene::{DrawCmd, GpuScene, STATIC_MESH};
+use super::super::gpu_scene::{DrawCmd, GpuMaterial, GpuScene, ObjectTransform, STATIC_MESH};
 use super::super::lights::{GpuLight, LightSet};
-use super::super::targets::{self, DEPTH_FORMAT, HDR_FORMAT, SharedLayouts, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
-use crate::scene::{RenderOctree, Vertex};
+use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets};
+use crate::scene::RenderOctree;
 
 /// Point and spot lights a transparent surface is lit by (the nearest ones).
 pub const MAX_FORWARD_LOCAL_LIGHTS: usize = 8;
@@ -163,77 +166,38 @@ impl ForwardPass {
             .get_downlevel_capabilities()
             .flags
             .contains(wgpu::DownlevelFlags::READ_ONLY_DEPTH_STENCIL);
-        let all_lights_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("forward all lights"),
-            entries: &[targets::storage_entry(0), targets::uniform_entry(1)],
-        });
-        let near_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("forward near lights"),
-            entries: &[
-                targets::uniform_entry(2),
-                targets::texture_entry(3, wgpu::TextureSampleType::Depth),
-            ],
-        });
-        let module = shader_module(
+        let all_lights_layout = bind::layout(
             device,
-            "forward.wgsl",
-            include_str!("../../../../shaders/forward.wgsl"),
+            "forward all lights",
+            &[storage_entry(0), uniform_entry(1)],
         );
+        let near_entries = [
+            uniform_entry(2),
+            texture_entry(3, wgpu::TextureSampleType::Depth),
+        ];
+        let near_layout = bind::layout(device, "forward near lights", &near_entries);
+        let module = pass_shader!(device, "forward");
         let make = |group3: &wgpu::BindGroupLayout, transparent: bool, label: &str| {
-            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[
-                    Some(&shared.frame),
-                    Some(object_layout),
-                    Some(material_layout),
-                    Some(group3),
-                ],
-                immediate_size: 0,
-            });
-            let depth = wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(!transparent),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
+            let groups = [
+                Some(&shared.frame),
+                Some(object_layout),
+                Some(material_layout),
+                Some(group3),
+            ];
+            let layout = pipeline::layout(device, label, &groups);
+            let depth = depth_test(!transparent, wgpu::CompareFunction::Less);
+            let blend = transparent.then_some(wgpu::BlendState::ALPHA_BLENDING);
+            let targets = [color_target(HDR_FORMAT, blend)];
+            let (cull, entry) = if transparent {
+                // Glass is seen from both sides.
+                (None, "fs_transparent")
+            } else {
+                (Some(wgpu::Face::Back), "fs_opaque")
             };
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(Vertex::layout())],
-                },
-                primitive: wgpu::PrimitiveState {
-                    // Glass is seen from both sides.
-                    cull_mode: if transparent {
-                        None
-                    } else {
-                        Some(wgpu::Face::Back)
-                    },
-                    ..Default::default()
-                },
-                depth_stencil: (!transparent || read_only_depth).then_some(depth),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(if transparent {
-                        "fs_transparent"
-                    } else {
-                        "fs_opaque"
-                    }),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: HDR_FORMAT,
-                        blend: transparent.then_some(wgpu::BlendState::ALPHA_BLENDING),
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            Pipeline::mesh(label, &module, &layout, cull)
+                .depth((!transparent || read_only_depth).then_some(depth))
+                .fragment(entry, &targets)
+                .build(device)
         };
         let counts = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("forward light counts"),
@@ -272,17 +236,11 @@ impl ForwardPass {
         buffer: &wgpu::Buffer,
         targets: &Targets,
     ) -> wgpu::BindGroup {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("forward near lights"),
-            layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: buffer.as_entire_binding(),
-                },
-                targets::tex(3, &targets.gbuffer.depth.view),
-            ],
-        })
+        let entries = [
+            bind::buffer(2, buffer),
+            bind::tex(3, &targets.gbuffer.depth.view),
+        ];
+        bind::group(device, "forward near lights", layout, &entries)
     }
 
     /// Rebinds the G-buffer depth after the targets were recreated.
@@ -340,21 +298,13 @@ impl ForwardPass {
             0,
             bytemuck::cast_slice(&[set.points, set.spots, set.directionals, 0]),
         );
-        self.all_lights_bind_group =
-            Some(gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("forward all lights"),
-                layout: &self.all_lights_layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: lights.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: self.counts.as_entire_binding(),
-                    },
-                ],
-            }));
+        let entries = [bind::buffer(0, lights), bind::buffer(1, &self.counts)];
+        self.all_lights_bind_group = Some(bind::group(
+            &gpu.device,
+            "forward all lights",
+            &self.all_lights_layout,
+            &entries,
+        ));
     }
 
     /// Blends this frame's transparent draws (see [`ForwardPass::collect_transparent`]) into
@@ -363,31 +313,19 @@ impl ForwardPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         target: &wgpu::TextureView,
     ) -> u32 {
         if self.sorted.is_empty() {
             return 0;
         }
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("forward transparent"),
-            color_attachments: &[color_attachment(target, None)],
-            // Read-only: no depth ops, so the shader may read the same texture.
-            depth_stencil_attachment: self.read_only_depth.then_some(
-                wgpu::RenderPassDepthStencilAttachment {
-                    view: &ctx.targets.gbuffer.depth.view,
-                    depth_ops: None,
-                    stencil_ops: None,
-                },
-            ),
-            timestamp_writes: ctx.timestamps("forward"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        // Read-only: no depth ops, so the shader may read the same texture.
+        let depth =
+            depth_read_only(&ctx.targets.gbuffer.depth.view).filter(|_| self.read_only_depth);
+        let mut pass = ctx.pass(encoder, "forward", &[color_attachment(target, None)], depth);
         pass.set_pipeline(&self.transparent);
         pass.set_bind_group(3, &self.near_bind_group, &[]);
-        Self::draw(&mut pass, ctx, scene, objects, &self.sorted, true)
+        Self::draw(&mut pass, ctx, meshes, &self.sorted, true)
     }
 
     /// The naive forward baseline: clears `target` and the depth buffer and draws the opaque
@@ -396,72 +334,45 @@ impl ForwardPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         draws: &[DrawCmd],
         target: &wgpu::TextureView,
     ) -> u32 {
         let Some(lights) = &self.all_lights_bind_group else {
             return 0;
         };
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("forward opaque"),
-            color_attachments: &[color_attachment(target, Some(wgpu::Color::BLACK))],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &ctx.targets.gbuffer.depth.view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: ctx.timestamps("forward opaque"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let colors = [color_attachment(target, Some(wgpu::Color::BLACK))];
+        let depth = depth_clear(&ctx.targets.gbuffer.depth.view);
+        let mut pass = ctx.pass(encoder, "forward opaque", &colors, depth);
         pass.set_pipeline(&self.opaque);
         pass.set_bind_group(3, lights, &[]);
-        Self::draw(&mut pass, ctx, scene, objects, draws, false)
+        Self::draw(&mut pass, ctx, meshes, draws, false)
     }
 
+    /// The `draws` whose material is (or is not) transparent, each material's group set when
+    /// it changes.
     fn draw(
         pass: &mut wgpu::RenderPass<'_>,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         draws: &[DrawCmd],
         transparent: bool,
     ) -> u32 {
-        pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, objects, &[]);
-        let (mut mesh, mut material, mut calls) = (u32::MAX, u32::MAX, 0);
-        for d in draws {
-            let Some(m) = scene.materials.get(d.material as usize) else {
-                continue;
-            };
-            if m.transparent != transparent {
-                continue;
-            }
-            if d.mesh != mesh {
-                let Some(gm) = scene.meshes.get(d.mesh as usize) else {
-                    continue;
-                };
-                pass.set_vertex_buffer(0, gm.vertices.slice(..));
-                pass.set_index_buffer(gm.indices.slice(..), wgpu::IndexFormat::Uint32);
-                mesh = d.mesh;
-            }
-            if d.material != material {
-                pass.set_bind_group(2, &m.bind_group, &[]);
-                material = d.material;
-            }
-            pass.draw_indexed(
-                d.first_index..d.first_index + d.index_count,
-                0,
-                d.object..d.object + 1,
-            );
-            calls += 1;
-        }
-        calls
+        let mut material = u32::MAX;
+        let kind = |m: &GpuMaterial| m.transparent == transparent;
+        draw_meshes(
+            pass,
+            ctx,
+            meshes,
+            draws,
+            |m| m.filter(|m| kind(m)),
+            |pass, d, m| {
+                if d.material != material {
+                    pass.set_bind_group(2, &m.bind_group, &[]);
+                    material = d.material;
+                }
+            },
+        )
     }
 }
 

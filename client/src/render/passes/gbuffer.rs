@@ -7,11 +7,17 @@
 
 use std::cell::RefCell;
 
+use super::super::framework::bind::{
+    self, filterable, sampler_entry, storage_entry, uniform_entry,
+};
+use super::super::framework::pipeline::{self, depth_test};
+use super::super::framework::{
+    FrameCtx, MeshSource, Pipeline, color_attachment, depth_clear, depth_load, draw_meshes,
+    pass_shader,
+};
 use super::super::gpu::Gpu;
-use super::super::gpu_scene::{DrawCmd, GpuScene};
-use super::super::targets::{self, DEPTH_FORMAT, GBUFFER_FORMATS, SharedLayouts};
-use super::super::{FrameCtx, shader_module};
-use crate::scene::Vertex;
+use super::super::gpu_scene::{DrawCmd, GpuMaterial};
+use super::super::targets::{GBUFFER_FORMATS, SharedLayouts};
 
 /// The G-buffer pass.
 #[derive(Debug)]
@@ -32,67 +38,29 @@ pub struct GbufferPass {
 impl GbufferPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts) -> Self {
         let device = &gpu.device;
-        let object_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("gbuffer objects"),
-            entries: &[targets::storage_entry(0)],
-        });
-        let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("gbuffer material"),
-            entries: &[
-                targets::uniform_entry(0),
-                targets::filterable(1),
-                targets::filterable(2),
-                targets::filterable(3),
-                targets::filterable(4),
-                targets::sampler_entry(5, true),
-            ],
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("gbuffer"),
-            bind_group_layouts: &[
-                Some(&shared.frame),
-                Some(&object_layout),
-                Some(&material_layout),
-            ],
-            immediate_size: 0,
-        });
-        let module = shader_module(
-            device,
-            "gbuffer.wgsl",
-            include_str!("../../../../shaders/gbuffer.wgsl"),
-        );
-        let depth_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("gbuffer depth pre-pass"),
-            bind_group_layouts: &[Some(&shared.frame), Some(&object_layout)],
-            immediate_size: 0,
-        });
+        let object_layout = bind::layout(device, "gbuffer objects", &[storage_entry(0)]);
+        let material_entries = [
+            uniform_entry(0),
+            filterable(1),
+            filterable(2),
+            filterable(3),
+            filterable(4),
+            sampler_entry(5, true),
+        ];
+        let material_layout = bind::layout(device, "gbuffer material", &material_entries);
+        let groups = [
+            Some(&shared.frame),
+            Some(&object_layout),
+            Some(&material_layout),
+        ];
+        let layout = pipeline::layout(device, "gbuffer", &groups);
+        let module = pass_shader!(device, "gbuffer");
+        let depth_layout = pipeline::layout(device, "gbuffer depth pre-pass", &groups[..2]);
         // The same vertex entry point as the shading pass, so both compute identical depths.
         let make_depth = |cull: Option<wgpu::Face>, label: &str| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&depth_layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(Vertex::layout())],
-                },
-                primitive: wgpu::PrimitiveState {
-                    cull_mode: cull,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: None,
-                multiview_mask: None,
-                cache: None,
-            })
+            Pipeline::mesh(label, &module, &depth_layout, cull)
+                .depth(Some(depth_test(true, wgpu::CompareFunction::Less)))
+                .build(device)
         };
         let depth_pipelines = [
             make_depth(Some(wgpu::Face::Back), "gbuffer depth pre-pass"),
@@ -100,39 +68,14 @@ impl GbufferPass {
         ];
         let targets: Vec<Option<wgpu::ColorTargetState>> =
             GBUFFER_FORMATS.iter().map(|f| Some((*f).into())).collect();
+        // Equal to the pre-pass depth where it drew; alpha-tested draws (not in the pre-pass)
+        // test and write as usual.
+        let depth = depth_test(true, wgpu::CompareFunction::LessEqual);
         let make = |cull: Option<wgpu::Face>, entry: &str, label: &str| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(Vertex::layout())],
-                },
-                primitive: wgpu::PrimitiveState {
-                    cull_mode: cull,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    // Equal to the pre-pass depth where it drew; alpha-tested draws (not in
-                    // the pre-pass) test and write as usual.
-                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    targets: &targets,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            Pipeline::mesh(label, &module, &layout, cull)
+                .depth(Some(depth.clone()))
+                .fragment(entry, &targets)
+                .build(device)
         };
         Self {
             pipelines: [
@@ -157,54 +100,26 @@ impl GbufferPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         draws: &[DrawCmd],
     ) {
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("gbuffer depth"),
-            color_attachments: &[],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &ctx.targets.gbuffer.depth.view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: ctx.timestamps("gbuffer depth"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, objects, &[]);
-        let mut mesh = u32::MAX;
+        let depth = depth_clear(&ctx.targets.gbuffer.depth.view);
+        let mut pass = ctx.pass(encoder, "gbuffer depth", &[], depth);
         let mut double_sided = None;
-        for d in draws {
-            let Some(m) = scene.materials.get(d.material as usize) else {
-                continue;
-            };
-            if m.transparent || m.alpha_test {
-                continue;
-            }
-            if d.mesh != mesh {
-                let Some(gm) = scene.meshes.get(d.mesh as usize) else {
-                    continue;
-                };
-                pass.set_vertex_buffer(0, gm.vertices.slice(..));
-                pass.set_index_buffer(gm.indices.slice(..), wgpu::IndexFormat::Uint32);
-                mesh = d.mesh;
-            }
-            if double_sided != Some(m.double_sided) {
-                pass.set_pipeline(&self.depth_pipelines[usize::from(m.double_sided)]);
-                double_sided = Some(m.double_sided);
-            }
-            pass.draw_indexed(
-                d.first_index..d.first_index + d.index_count,
-                0,
-                d.object..d.object + 1,
-            );
-        }
+        let opaque = |m: &GpuMaterial| !m.transparent && !m.alpha_test;
+        draw_meshes(
+            &mut pass,
+            ctx,
+            meshes,
+            draws,
+            |m| m.filter(|m| opaque(m)),
+            |pass, _, m| {
+                if double_sided != Some(m.double_sided) {
+                    pass.set_pipeline(&self.depth_pipelines[usize::from(m.double_sided)]);
+                    double_sided = Some(m.double_sided);
+                }
+            },
+        );
     }
 
     /// Runs the depth pre-pass over `draws` (sorted by the caller front to back), then clears
@@ -215,80 +130,42 @@ impl GbufferPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         draws: &[DrawCmd],
     ) {
-        self.encode_depth(encoder, ctx, scene, objects, draws);
-        let t = ctx.targets;
-        let clear = |view| {
-            Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
-            })
-        };
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("gbuffer"),
-            color_attachments: &[
-                clear(&t.gbuffer.albedo.view),
-                clear(&t.gbuffer.normals.view),
-                clear(&t.gbuffer.velocity.view),
-                clear(&t.gbuffer.material.view),
-            ],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &t.gbuffer.depth.view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Load,
-                    store: wgpu::StoreOp::Store,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: ctx.timestamps("gbuffer"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, objects, &[]);
-        let mut mesh = u32::MAX;
+        self.encode_depth(encoder, ctx, meshes, draws);
+        let g = &ctx.targets.gbuffer;
+        let clear = Some(wgpu::Color::TRANSPARENT);
+        let colors = [
+            color_attachment(&g.albedo.view, clear),
+            color_attachment(&g.normals.view, clear),
+            color_attachment(&g.velocity.view, clear),
+            color_attachment(&g.material.view, clear),
+        ];
+        let mut pass = ctx.pass(encoder, "gbuffer", &colors, depth_load(&g.depth.view));
         let mut material = u32::MAX;
         let mut pipeline = None;
         let mut sorted = self.by_material.borrow_mut();
         group_by_material(draws, &mut sorted);
-        for d in sorted.iter() {
-            let Some(m) = scene.materials.get(d.material as usize) else {
-                continue;
-            };
-            if m.transparent {
-                continue;
-            }
-            if d.mesh != mesh {
-                let Some(gm) = scene.meshes.get(d.mesh as usize) else {
-                    continue;
-                };
-                pass.set_vertex_buffer(0, gm.vertices.slice(..));
-                pass.set_index_buffer(gm.indices.slice(..), wgpu::IndexFormat::Uint32);
-                mesh = d.mesh;
-            }
-            let key = (m.double_sided, m.alpha_test);
-            if pipeline != Some(key) {
-                pass.set_pipeline(&self.pipelines[usize::from(key.0)][usize::from(key.1)]);
-                pipeline = Some(key);
-            }
-            if d.material != material {
-                pass.set_bind_group(2, &m.bind_group, &[]);
-                material = d.material;
-            }
-            pass.draw_indexed(
-                d.first_index..d.first_index + d.index_count,
-                0,
-                d.object..d.object + 1,
-            );
-        }
+        let opaque = |m: &GpuMaterial| !m.transparent;
+        draw_meshes(
+            &mut pass,
+            ctx,
+            meshes,
+            &sorted,
+            |m| m.filter(|m| opaque(m)),
+            |pass, d, m| {
+                let key = (m.double_sided, m.alpha_test);
+                if pipeline != Some(key) {
+                    pass.set_pipeline(&self.pipelines[usize::from(key.0)][usize::from(key.1)]);
+                    pipeline = Some(key);
+                }
+                if d.material != material {
+                    pass.set_bind_group(2, &m.bind_group, &[]);
+                    material = d.material;
+                }
+            },
+        );
     }
 }
 

@@ -5,10 +5,11 @@
 use wgpu::util::DeviceExt as _;
 
 use super::super::font;
+use super::super::framework::bind::{self, filterable, sampler_entry};
+use super::super::framework::pipeline::{self, color_target};
+use super::super::framework::{FrameCtx, Pipeline, color_attachment, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::targets::{self, LDR_FORMAT, SharedLayouts};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
+use super::super::targets::{LDR_FORMAT, SharedLayouts};
 
 /// One parallelogram of the HUD (per-instance vertex data).
 #[repr(C)]
@@ -177,67 +178,33 @@ impl HudPass {
             wgpu::util::TextureDataOrder::LayerMajor,
             &font::atlas(),
         );
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("hud font"),
-            entries: &[targets::filterable(0), targets::sampler_entry(1, true)],
-        });
+        let layout = bind::layout(device, "hud font", &[filterable(0), sampler_entry(1, true)]);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("hud font"),
             ..Default::default()
         });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("hud font"),
-            layout: &layout,
-            entries: &[
-                targets::tex(0, &atlas.create_view(&Default::default())),
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::Sampler(&sampler),
-                },
+        let atlas_view = atlas.create_view(&Default::default());
+        let entries = [bind::tex(0, &atlas_view), bind::sampler(1, &sampler)];
+        let bind_group = bind::group(device, "hud font", &layout, &entries);
+        let module = pass_shader!(device, "hud");
+        let pipeline_layout =
+            pipeline::layout(device, "hud", &[Some(&shared.frame), Some(&layout)]);
+        let quads = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<HudQuad>() as u64,
+            step_mode: wgpu::VertexStepMode::Instance,
+            attributes: &wgpu::vertex_attr_array![
+                0 => Float32x2, 1 => Float32x2, 2 => Float32x2,
+                3 => Float32x2, 4 => Float32x2, 5 => Float32x4
             ],
-        });
-        let module = shader_module(
-            device,
-            "hud.wgsl",
-            include_str!("../../../../shaders/hud.wgsl"),
-        );
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("hud"),
-            bind_group_layouts: &[Some(&shared.frame), Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("hud"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<HudQuad>() as u64,
-                    step_mode: wgpu::VertexStepMode::Instance,
-                    attributes: &wgpu::vertex_attr_array![
-                        0 => Float32x2, 1 => Float32x2, 2 => Float32x2,
-                        3 => Float32x2, 4 => Float32x2, 5 => Float32x4
-                    ],
-                })],
-            },
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: LDR_FORMAT,
-                    blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        };
+        let targets = [color_target(
+            LDR_FORMAT,
+            Some(wgpu::BlendState::ALPHA_BLENDING),
+        )];
+        let pipeline = Pipeline::new("hud", &module, &pipeline_layout)
+            .vertex_buffer(quads)
+            .fragment("fs_main", &targets)
+            .build(device);
         let instances = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("hud quads"),
             size: 256 * std::mem::size_of::<HudQuad>() as u64,
@@ -274,14 +241,8 @@ impl HudPass {
         if self.count == 0 {
             return;
         }
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("hud"),
-            color_attachments: &[color_attachment(&ctx.targets.output.view, None)],
-            depth_stencil_attachment: None,
-            timestamp_writes: ctx.timestamps("hud"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let out = color_attachment(&ctx.targets.output.view, None);
+        let mut pass = ctx.pass(encoder, "hud", &[out], None);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, ctx.frame_bind_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);

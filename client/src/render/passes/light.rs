@@ -6,10 +6,12 @@
 use glam::{Mat4, Vec3};
 use wgpu::util::DeviceExt as _;
 
+use super::super::framework::bind::{self, storage_entry};
+use super::super::framework::pipeline::{self, color_target, depth_test};
+use super::super::framework::{FrameCtx, Pipeline, color_attachment, depth_read_only, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::lights::{GpuLight, LightSet};
-use super::super::targets::{self, DEPTH_FORMAT, HDR_FORMAT, SharedLayouts};
-use super::super::{FrameCtx, shader_module};
+use super::super::targets::{HDR_FORMAT, SharedLayouts};
 
 /// Segments around the cone's base circle.
 const CONE_SEGMENTS: u32 = 16;
@@ -159,101 +161,62 @@ impl LightPass {
     /// `shadow_maps` is the shadow pass's depth array view.
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, shadow_maps: &wgpu::TextureView) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("light lists"),
-            entries: &[
-                targets::storage_entry(0),
-                targets::storage_entry(1),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Depth,
-                        view_dimension: wgpu::TextureViewDimension::D2Array,
-                        multisampled: false,
-                    },
-                    count: None,
+        let entries = [
+            storage_entry(0),
+            storage_entry(1),
+            wgpu::BindGroupLayoutEntry {
+                binding: 2,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Depth,
+                    view_dimension: wgpu::TextureViewDimension::D2Array,
+                    multisampled: false,
                 },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 3,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
-                    count: None,
-                },
-            ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("light"),
-            bind_group_layouts: &[Some(&shared.frame), Some(&shared.gbuffer), Some(&layout)],
-            immediate_size: 0,
-        });
-        let module = shader_module(
-            device,
-            "light.wgsl",
-            include_str!("../../../../shaders/light.wgsl"),
-        );
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 3,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                count: None,
+            },
+        ];
+        let layout = bind::layout(device, "light lists", &entries);
+        let groups = shared.with_gbuffer(&layout);
+        let pipeline_layout = pipeline::layout(device, "light", &groups);
+        let module = pass_shader!(device, "light");
         let additive = wgpu::BlendComponent {
             src_factor: wgpu::BlendFactor::One,
             dst_factor: wgpu::BlendFactor::One,
             operation: wgpu::BlendOperation::Add,
         };
-        let target = [Some(wgpu::ColorTargetState {
-            format: HDR_FORMAT,
-            blend: Some(wgpu::BlendState {
-                color: additive,
-                alpha: additive,
-            }),
-            write_mask: wgpu::ColorWrites::ALL,
-        })];
+        let blend = wgpu::BlendState {
+            color: additive,
+            alpha: additive,
+        };
+        let target = [color_target(HDR_FORMAT, Some(blend))];
         let position_layout = wgpu::VertexBufferLayout {
             array_stride: 12,
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3],
         };
         let make = |vs: &str, fs: &str, volume: bool| {
-            let buffers = [Some(position_layout.clone())];
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(fs),
-                layout: Some(&pipeline_layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some(vs),
-                    compilation_options: Default::default(),
-                    buffers: if volume { &buffers } else { &[] },
-                },
-                primitive: wgpu::PrimitiveState {
-                    // Back faces of the volume: correct with the camera inside it too.
-                    cull_mode: if volume {
-                        Some(wgpu::Face::Front)
-                    } else {
-                        None
-                    },
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(false),
-                    // Volumes: back faces behind the scene surface. Directionals: the
-                    // fullscreen triangle sits on the far plane, so the test drops the sky
-                    // (depth still 1) before any shading.
-                    depth_compare: Some(if volume {
-                        wgpu::CompareFunction::GreaterEqual
-                    } else {
-                        wgpu::CompareFunction::Greater
-                    }),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &target,
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            let pipeline = Pipeline::new(fs, &module, &pipeline_layout).vertex_entry(vs);
+            // Volumes: back faces (correct with the camera inside too), behind the scene
+            // surface. Directionals: the fullscreen triangle sits on the far plane, so the test
+            // drops the sky (depth still 1) before any shading.
+            let (pipeline, compare) = if volume {
+                let pipeline = pipeline
+                    .vertex_buffer(position_layout.clone())
+                    .cull(Some(wgpu::Face::Front));
+                (pipeline, wgpu::CompareFunction::GreaterEqual)
+            } else {
+                (pipeline, wgpu::CompareFunction::Greater)
+            };
+            pipeline
+                .depth(Some(depth_test(false, compare)))
+                .fragment(fs, &target)
+                .build(device)
         };
         let lights = storage(device, "lights", 64 * 64);
         let shadow_mats = storage(device, "shadow matrices", 64 * 4);
@@ -297,25 +260,13 @@ impl LightPass {
         shadow_mats: &wgpu::Buffer,
         (shadow_view, shadow_sampler): (&wgpu::TextureView, &wgpu::Sampler),
     ) -> wgpu::BindGroup {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("light lists"),
-            layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: lights.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: shadow_mats.as_entire_binding(),
-                },
-                targets::tex(2, shadow_view),
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::Sampler(shadow_sampler),
-                },
-            ],
-        })
+        let entries = [
+            bind::buffer(0, lights),
+            bind::buffer(1, shadow_mats),
+            bind::tex(2, shadow_view),
+            bind::sampler(3, shadow_sampler),
+        ];
+        bind::group(device, "light lists", layout, &entries)
     }
 
     /// Uploads the frame's lights and shadow matrices (`view` is the camera's world → view).
@@ -364,27 +315,10 @@ impl LightPass {
     /// Clears the light buffer and adds every light of the last [`LightPass::prepare`].
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, ctx: &FrameCtx) {
         let t = ctx.targets;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("light"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &t.light.view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            // Read-only depth: tested against, and sampled through the G-buffer group.
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &t.gbuffer.depth.view,
-                depth_ops: None,
-                stencil_ops: None,
-            }),
-            timestamp_writes: ctx.timestamps("light"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let out = color_attachment(&t.light.view, Some(wgpu::Color::TRANSPARENT));
+        // Read-only depth: tested against, and sampled through the G-buffer group.
+        let depth = depth_read_only(&t.gbuffer.depth.view);
+        let mut pass = ctx.pass(encoder, "light", &[out], depth);
         pass.set_bind_group(0, ctx.frame_bind_group, &[]);
         pass.set_bind_group(1, &t.gbuffer_bind_group, &[]);
         pass.set_bind_group(2, &self.bind_group, &[]);

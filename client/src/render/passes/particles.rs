@@ -3,11 +3,11 @@
 //! camera-facing quads, additive or alpha blended (premultiplied), with a soft fade against
 //! the G-buffer depth. WGSL in `shaders/particles.wgsl`.
 
+use super::super::framework::bind::UniformGroup;
+use super::super::framework::pipeline::{self, blend_keeping_alpha, color_target};
+use super::super::framework::{FrameCtx, Pipeline, color_attachment, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::uniform_buffer;
-use super::super::targets::{self, HDR_FORMAT, SharedLayouts, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
+use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets};
 use crate::scene::particles::ParticleInstance;
 
 /// Most particles drawn in one frame (beyond it the farthest are dropped).
@@ -17,8 +17,7 @@ pub const MAX_PARTICLES: usize = 65_536;
 #[derive(Debug)]
 pub struct ParticlesPass {
     pipeline: wgpu::RenderPipeline,
-    params: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
+    params: UniformGroup,
     instances: wgpu::Buffer,
     count: u32,
     /// Soft fade distance in metres.
@@ -37,78 +36,23 @@ fn instance_buffer(device: &wgpu::Device, count: usize) -> wgpu::Buffer {
 impl ParticlesPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, _targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("particle params"),
-            entries: &[targets::uniform_entry(0)],
-        });
         let softness = 0.3;
-        let params = uniform_buffer(
-            device,
-            "particle params",
-            bytemuck::cast_slice(&[softness, 0.0, 0.0, 0.0]),
-        );
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("particle params"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: params.as_entire_binding(),
-            }],
-        });
-        let module = shader_module(
-            device,
-            "particles.wgsl",
-            include_str!("../../../../shaders/particles.wgsl"),
-        );
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("particles"),
-            bind_group_layouts: &[Some(&shared.frame), Some(&shared.gbuffer), Some(&layout)],
-            immediate_size: 0,
-        });
-        let premultiplied = wgpu::BlendState {
-            color: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::One,
-                dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
-                operation: wgpu::BlendOperation::Add,
-            },
-            alpha: wgpu::BlendComponent {
-                src_factor: wgpu::BlendFactor::Zero,
-                dst_factor: wgpu::BlendFactor::One,
-                operation: wgpu::BlendOperation::Add,
-            },
-        };
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("particles"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(ParticleInstance::layout())],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleStrip,
-                ..Default::default()
-            },
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: HDR_FORMAT,
-                    blend: Some(premultiplied),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let params = [softness, 0.0, 0.0, 0.0];
+        let params = UniformGroup::new(device, "particle params", bytemuck::cast_slice(&params));
+        let module = pass_shader!(device, "particles");
+        let groups = shared.with_gbuffer(&params.layout);
+        let layout = pipeline::layout(device, "particles", &groups);
+        let premultiplied =
+            blend_keeping_alpha(wgpu::BlendFactor::One, wgpu::BlendFactor::OneMinusSrcAlpha);
+        let targets = [color_target(HDR_FORMAT, Some(premultiplied))];
+        let pipeline = Pipeline::new("particles", &module, &layout)
+            .vertex_buffer(ParticleInstance::layout())
+            .topology(wgpu::PrimitiveTopology::TriangleStrip)
+            .fragment("fs_main", &targets)
+            .build(device);
         Self {
             pipeline,
             params,
-            bind_group,
             instances: instance_buffer(device, 256),
             count: 0,
             softness,
@@ -125,9 +69,8 @@ impl ParticlesPass {
         } else {
             0.3
         };
-        gpu.queue.write_buffer(
-            &self.params,
-            0,
+        self.params.write(
+            &gpu.queue,
             bytemuck::cast_slice(&[self.softness, 0.0, 0.0, 0.0]),
         );
     }
@@ -158,18 +101,12 @@ impl ParticlesPass {
             return;
         }
         let t = ctx.targets;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("particles"),
-            color_attachments: &[color_attachment(&t.hdr[ctx.hdr_current.min(1)].view, None)],
-            depth_stencil_attachment: None,
-            timestamp_writes: ctx.timestamps("particles"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let out = color_attachment(&t.hdr[ctx.hdr_current.min(1)].view, None);
+        let mut pass = ctx.pass(encoder, "particles", &[out], None);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, ctx.frame_bind_group, &[]);
         pass.set_bind_group(1, &t.gbuffer_bind_group, &[]);
-        pass.set_bind_group(2, &self.bind_group, &[]);
+        pass.set_bind_group(2, &self.params.bind_group, &[]);
         pass.set_vertex_buffer(0, self.instances.slice(..));
         pass.draw(0..4, 0..self.count);
     }

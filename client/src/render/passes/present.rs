@@ -2,10 +2,10 @@
 //! with a full-screen pass, because the swapchain's format is the platform's choice (BGRA on
 //! X11) and a texture copy needs identical formats. WGSL in `shaders/present.wgsl`.
 
+use super::super::framework::bind::{self, unfilterable};
+use super::super::framework::{Fullscreen, color_attachment, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::shader_module;
-use super::super::targets::{self, Targets};
-use super::{color_attachment, fullscreen_pipeline};
+use super::super::targets::Targets;
 
 /// The present pass, built for one swapchain view format.
 #[derive(Debug)]
@@ -20,17 +20,9 @@ impl PresentPass {
     /// `format` is the view format the swapchain image is rendered through (its sRGB variant).
     pub fn new(gpu: &Gpu, targets: &Targets, format: wgpu::TextureFormat) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("present input"),
-            entries: &[targets::unfilterable(0)],
-        });
-        let module = shader_module(
-            device,
-            "present.wgsl",
-            include_str!("../../../../shaders/present.wgsl"),
-        );
-        let pipeline =
-            fullscreen_pipeline(device, "present", &module, &[Some(&layout)], format, None);
+        let layout = bind::layout(device, "present input", &[unfilterable(0)]);
+        let module = pass_shader!(device, "present");
+        let pipeline = Fullscreen::new("present", &module, &[Some(&layout)]).build(device, format);
         let bind_group = Self::bind(device, &layout, targets);
         Self {
             pipeline,
@@ -45,11 +37,12 @@ impl PresentPass {
         layout: &wgpu::BindGroupLayout,
         targets: &Targets,
     ) -> wgpu::BindGroup {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("present input"),
+        bind::group(
+            device,
+            "present input",
             layout,
-            entries: &[targets::tex(0, &targets.output.view)],
-        })
+            &[bind::tex(0, &targets.output.view)],
+        )
     }
 
     /// The swapchain view format this pass writes.

@@ -5,12 +5,15 @@
 
 use glam::Mat4;
 
+use super::super::framework::bind;
+use super::super::framework::pipeline::{self, depth_test};
+use super::super::framework::{
+    FrameCtx, MeshSource, Pipeline, depth_clear, draw_meshes, pass_shader,
+};
 use super::super::gpu::Gpu;
-use super::super::gpu_scene::{DrawCmd, GpuScene};
+use super::super::gpu_scene::{DrawCmd, GpuMaterial};
 use super::super::lights::MAX_SHADOWED_SPOTS;
 use super::super::targets::{DEPTH_FORMAT, SharedLayouts};
-use super::super::{FrameCtx, shader_module};
-use crate::scene::Vertex;
 
 /// Shadow-map resolution per layer.
 pub const SHADOW_SIZE: u32 = 512;
@@ -33,58 +36,31 @@ pub struct ShadowPass {
 impl ShadowPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, object_layout: &wgpu::BindGroupLayout) -> Self {
         let device = &gpu.device;
-        let view_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("shadow view"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: wgpu::BufferSize::new(64),
-                },
-                count: None,
-            }],
-        });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("shadow"),
-            bind_group_layouts: &[Some(&shared.frame), Some(object_layout), Some(&view_layout)],
-            immediate_size: 0,
-        });
-        let module = shader_module(
-            device,
-            "shadow.wgsl",
-            include_str!("../../../../shaders/shadow.wgsl"),
-        );
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(Vertex::layout())],
+        let view_entry = wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::VERTEX,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: true,
+                min_binding_size: wgpu::BufferSize::new(64),
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
+            count: None,
+        };
+        let view_layout = bind::layout(device, "shadow view", &[view_entry]);
+        let groups = [Some(&shared.frame), Some(object_layout), Some(&view_layout)];
+        let layout = pipeline::layout(device, "shadow", &groups);
+        let module = pass_shader!(device, "shadow");
+        let depth = wgpu::DepthStencilState {
+            bias: wgpu::DepthBiasState {
+                constant: 2,
+                slope_scale: 2.0,
+                clamp: 0.0,
             },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: wgpu::DepthBiasState {
-                    constant: 2,
-                    slope_scale: 2.0,
-                    clamp: 0.0,
-                },
-            }),
-            multisample: Default::default(),
-            fragment: None,
-            multiview_mask: None,
-            cache: None,
-        });
+            ..depth_test(true, wgpu::CompareFunction::Less)
+        };
+        let pipeline = Pipeline::mesh("shadow", &module, &layout, None)
+            .depth(Some(depth))
+            .build(device);
         let layers = MAX_SHADOWED_SPOTS as u32;
         let maps = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("spot shadow maps"),
@@ -163,53 +139,19 @@ impl ShadowPass {
         &self,
         encoder: &mut wgpu::CommandEncoder,
         ctx: &FrameCtx,
-        scene: &GpuScene,
-        objects: &wgpu::BindGroup,
+        meshes: &MeshSource,
         draws: &[Vec<DrawCmd>],
     ) {
         for layer in 0..self.layers as usize {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.layer_views[layer],
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: ctx.timestamps("shadow"),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let depth = depth_clear(&self.layer_views[layer]);
+            let mut pass = ctx.pass(encoder, "shadow", &[], depth);
             pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-            pass.set_bind_group(1, objects, &[]);
             pass.set_bind_group(2, &self.bind_group, &[(layer as u64 * STRIDE) as u32]);
-            let mut mesh = u32::MAX;
-            for d in draws.get(layer).map(Vec::as_slice).unwrap_or(&[]) {
-                if scene
-                    .materials
-                    .get(d.material as usize)
-                    .is_some_and(|m| m.transparent)
-                {
-                    continue;
-                }
-                if d.mesh != mesh {
-                    let Some(gm) = scene.meshes.get(d.mesh as usize) else {
-                        continue;
-                    };
-                    pass.set_vertex_buffer(0, gm.vertices.slice(..));
-                    pass.set_index_buffer(gm.indices.slice(..), wgpu::IndexFormat::Uint32);
-                    mesh = d.mesh;
-                }
-                pass.draw_indexed(
-                    d.first_index..d.first_index + d.index_count,
-                    0,
-                    d.object..d.object + 1,
-                );
-            }
+            let draws = draws.get(layer).map(Vec::as_slice).unwrap_or(&[]);
+            // A draw whose material is missing still casts its shadow.
+            let opaque =
+                |m: Option<&_>| (!m.is_some_and(|m: &GpuMaterial| m.transparent)).then_some(());
+            draw_meshes(&mut pass, ctx, meshes, draws, opaque, |_, _, ()| {});
         }
     }
 

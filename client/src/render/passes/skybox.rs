@@ -6,13 +6,11 @@
 
 use glam::Vec3;
 
+use super::super::framework::bind::UniformGroup;
+use super::super::framework::pipeline::{self, color_target, depth_test};
+use super::super::framework::{FrameCtx, Pipeline, color_attachment, depth_read_only, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::uniform_buffer;
-use super::super::targets::{
-    self, DEPTH_FORMAT, HDR_FORMAT, SharedLayouts, Targets, VELOCITY_FORMAT,
-};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
+use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets, VELOCITY_FORMAT};
 
 /// The sky's look. Colours are linear HDR.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,84 +103,33 @@ impl SkySettings {
 #[derive(Debug)]
 pub struct SkyboxPass {
     pipeline: wgpu::RenderPipeline,
-    params: wgpu::Buffer,
-    bind_group: wgpu::BindGroup,
+    params: UniformGroup,
     settings: SkySettings,
 }
 
 impl SkyboxPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, _targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("sky params"),
-            entries: &[targets::uniform_entry(0)],
-        });
         let settings = SkySettings::default();
-        let params = uniform_buffer(
+        let params = settings.to_gpu();
+        let params = UniformGroup::new(device, "sky params", bytemuck::cast_slice(&params));
+        let module = pass_shader!(device, "skybox");
+        let layout = pipeline::layout(
             device,
-            "sky params",
-            bytemuck::cast_slice(&settings.to_gpu()),
+            "skybox",
+            &[Some(&shared.frame), Some(&params.layout)],
         );
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("sky params"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: params.as_entire_binding(),
-            }],
-        });
-        let module = shader_module(
-            device,
-            "skybox.wgsl",
-            include_str!("../../../../shaders/skybox.wgsl"),
-        );
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("skybox"),
-            bind_group_layouts: &[Some(&shared.frame), Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("skybox"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: Default::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[
-                    Some(wgpu::ColorTargetState {
-                        format: HDR_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    }),
-                    Some(wgpu::ColorTargetState {
-                        format: VELOCITY_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    }),
-                ],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let targets = [
+            color_target(HDR_FORMAT, None),
+            color_target(VELOCITY_FORMAT, None),
+        ];
+        let pipeline = Pipeline::new("skybox", &module, &layout)
+            .depth(Some(depth_test(false, wgpu::CompareFunction::LessEqual)))
+            .fragment("fs_main", &targets)
+            .build(device);
         Self {
             pipeline,
             params,
-            bind_group,
             settings,
         }
     }
@@ -196,32 +143,23 @@ impl SkyboxPass {
 
     pub fn set_settings(&mut self, gpu: &Gpu, settings: SkySettings) {
         self.settings = settings;
-        gpu.queue
-            .write_buffer(&self.params, 0, bytemuck::cast_slice(&settings.to_gpu()));
+        self.params
+            .write(&gpu.queue, bytemuck::cast_slice(&settings.to_gpu()));
     }
 
     /// Draws the sky into `Targets::hdr[ctx.hdr_current]` and its velocity into the G-buffer
     /// velocity target where the depth is 1.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, ctx: &FrameCtx) {
         let t = ctx.targets;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("skybox"),
-            color_attachments: &[
-                color_attachment(&t.hdr[ctx.hdr_current.min(1)].view, None),
-                color_attachment(&t.gbuffer.velocity.view, None),
-            ],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &t.gbuffer.depth.view,
-                depth_ops: None,
-                stencil_ops: None,
-            }),
-            timestamp_writes: ctx.timestamps("skybox"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let colors = [
+            color_attachment(&t.hdr[ctx.hdr_current.min(1)].view, None),
+            color_attachment(&t.gbuffer.velocity.view, None),
+        ];
+        let depth = depth_read_only(&t.gbuffer.depth.view);
+        let mut pass = ctx.pass(encoder, "skybox", &colors, depth);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.params.bind_group, &[]);
         pass.draw(0..3, 0..1);
     }
 }

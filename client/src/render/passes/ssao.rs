@@ -2,11 +2,10 @@
 //! with the thesis's occlusion formula, then a separable bilateral (depth-aware) filter into
 //! `Targets::ssao`, which the material pass reads. WGSL in `shaders/ssao.wgsl`.
 
+use super::super::framework::bind::ParamsInput;
+use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::post::{fullscreen_entry_pipeline, fullscreen_override_pipeline, uniform_buffer};
-use super::super::targets::{self, SSAO_FORMAT, SharedLayouts, Target, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::color_attachment;
+use super::super::targets::{SSAO_FORMAT, SharedLayouts, Target, Targets};
 
 /// The (ao, view z) intermediate at half resolution.
 const AO_DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg16Float;
@@ -89,17 +88,16 @@ pub struct SsaoPass {
     ao_pipeline: wgpu::RenderPipeline,
     blur_h_pipeline: wgpu::RenderPipeline,
     blur_v_pipeline: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
+    /// The parameters and the (ao, z) texture being filtered.
+    input: ParamsInput<SsaoSettings, 12>,
     /// Kept to rebuild the occlusion pipeline when the sample count changes.
     module: wgpu::ShaderModule,
     pipeline_layouts: [wgpu::BindGroupLayout; 2],
-    params: wgpu::Buffer,
-    settings: SsaoSettings,
     /// Raw (ao, z) and horizontally filtered (ao, z), half resolution.
     raw: Target,
     filtered_h: Target,
     /// Reads `raw` (for the h filter) and `filtered_h` (for the v filter); the AO step binds
-    /// the first (its input texture is unused).
+    /// the second (its input texture is unused).
     bind_raw: wgpu::BindGroup,
     bind_h: wgpu::BindGroup,
 }
@@ -107,53 +105,27 @@ pub struct SsaoPass {
 impl SsaoPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("ssao inputs"),
-            entries: &[targets::uniform_entry(0), targets::unfilterable(1)],
-        });
-        let module = shader_module(
-            device,
-            "ssao.wgsl",
-            include_str!("../../../../shaders/ssao.wgsl"),
-        );
-        let layouts = [Some(&shared.frame), Some(&shared.gbuffer), Some(&layout)];
         let settings = SsaoSettings::default();
-        let ao_pipeline = Self::ao_pipeline(device, &module, &layouts, settings.samples);
-        let blur_h_pipeline = fullscreen_entry_pipeline(
-            device,
-            "ssao blur h",
-            &module,
-            "fs_blur_h",
-            &layouts,
-            AO_DEPTH_FORMAT,
-            None,
-        );
-        let blur_v_pipeline = fullscreen_entry_pipeline(
-            device,
-            "ssao blur v",
-            &module,
-            "fs_blur_v",
-            &layouts,
-            SSAO_FORMAT,
-            None,
-        );
-        let params = uniform_buffer(
-            device,
-            "ssao params",
-            bytemuck::cast_slice(&settings.to_gpu()),
-        );
+        let input = ParamsInput::new(device, "ssao", settings, |s| s.to_gpu(), false, None);
+        let module = pass_shader!(device, "ssao");
+        let groups = shared.with_gbuffer(&input.layout);
+        let ao_pipeline = Self::ao_pipeline(device, &module, &groups, settings.samples);
+        let blur = |label, entry, format| {
+            Fullscreen::new(label, &module, &groups)
+                .entry(entry)
+                .build(device, format)
+        };
+        let blur_h_pipeline = blur("ssao blur h", "fs_blur_h", AO_DEPTH_FORMAT);
+        let blur_v_pipeline = blur("ssao blur v", "fs_blur_v", SSAO_FORMAT);
         let (raw, filtered_h) = Self::make_targets(device, targets);
-        let bind_raw = Self::bind(device, &layout, &params, &raw);
-        let bind_h = Self::bind(device, &layout, &params, &filtered_h);
+        let [bind_raw, bind_h] = input.bind_each(device, [&raw.view, &filtered_h.view]);
         Self {
             ao_pipeline,
             blur_h_pipeline,
             blur_v_pipeline,
-            layout,
+            input,
             module,
             pipeline_layouts: [shared.frame.clone(), shared.gbuffer.clone()],
-            params,
-            settings,
             raw,
             filtered_h,
             bind_raw,
@@ -165,20 +137,14 @@ impl SsaoPass {
     fn ao_pipeline(
         device: &wgpu::Device,
         module: &wgpu::ShaderModule,
-        layouts: &[Option<&wgpu::BindGroupLayout>],
+        groups: &[Option<&wgpu::BindGroupLayout>],
         samples: u32,
     ) -> wgpu::RenderPipeline {
         let constants = [("SAMPLES", f64::from(samples_supported(samples)))];
-        fullscreen_override_pipeline(
-            device,
-            "ssao",
-            module,
-            "fs_ao",
-            layouts,
-            AO_DEPTH_FORMAT,
-            None,
-            &constants,
-        )
+        Fullscreen::new("ssao", module, groups)
+            .entry("fs_ao")
+            .constants(&constants)
+            .build(device, AO_DEPTH_FORMAT)
     }
 
     fn make_targets(device: &wgpu::Device, targets: &Targets) -> (Target, Target) {
@@ -190,57 +156,32 @@ impl SsaoPass {
         )
     }
 
-    fn bind(
-        device: &wgpu::Device,
-        layout: &wgpu::BindGroupLayout,
-        params: &wgpu::Buffer,
-        input: &Target,
-    ) -> wgpu::BindGroup {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("ssao inputs"),
-            layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: params.as_entire_binding(),
-                },
-                targets::tex(1, &input.view),
-            ],
-        })
-    }
-
     pub fn resize(&mut self, gpu: &Gpu, targets: &Targets) {
         let device = &gpu.device;
         (self.raw, self.filtered_h) = Self::make_targets(device, targets);
-        self.bind_raw = Self::bind(device, &self.layout, &self.params, &self.raw);
-        self.bind_h = Self::bind(device, &self.layout, &self.params, &self.filtered_h);
+        [self.bind_raw, self.bind_h] = self
+            .input
+            .bind_each(device, [&self.raw.view, &self.filtered_h.view]);
     }
 
     pub fn settings(&self) -> &SsaoSettings {
-        &self.settings
+        self.input.settings()
     }
 
     /// Changes the tunables (uploaded now, used from the next encoded frame).
     pub fn set_settings(&mut self, gpu: &Gpu, settings: SsaoSettings) {
-        if samples_supported(settings.samples) != samples_supported(self.settings.samples) {
+        if samples_supported(settings.samples) != samples_supported(self.settings().samples) {
             let [frame, gbuffer] = &self.pipeline_layouts;
-            let layouts = [Some(frame), Some(gbuffer), Some(&self.layout)];
+            let groups = [Some(frame), Some(gbuffer), Some(&self.input.layout)];
             self.ao_pipeline =
-                Self::ao_pipeline(&gpu.device, &self.module, &layouts, settings.samples);
+                Self::ao_pipeline(&gpu.device, &self.module, &groups, settings.samples);
         }
-        self.settings = settings;
-        gpu.queue
-            .write_buffer(&self.params, 0, bytemuck::cast_slice(&settings.to_gpu()));
+        self.input.set(&gpu.queue, settings);
     }
 
     /// Computes and filters the occlusion of the current G-buffer into `Targets::ssao`.
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder, ctx: &FrameCtx) {
-        let steps: [(
-            &'static str,
-            &wgpu::RenderPipeline,
-            &wgpu::BindGroup,
-            &wgpu::TextureView,
-        ); 3] = [
+        let steps = [
             ("ssao", &self.ao_pipeline, &self.bind_h, &self.raw.view),
             (
                 "ssao blur h",
@@ -255,20 +196,6 @@ impl SsaoPass {
                 &ctx.targets.ssao.view,
             ),
         ];
-        for (label, pipeline, bind_group, out) in steps {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some(label),
-                color_attachments: &[color_attachment(out, None)],
-                depth_stencil_attachment: None,
-                timestamp_writes: ctx.timestamps(label),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-            pass.set_bind_group(1, &ctx.targets.gbuffer_bind_group, &[]);
-            pass.set_bind_group(2, bind_group, &[]);
-            pass.draw(0..3, 0..1);
-        }
+        ctx.fullscreen_steps(encoder, &[&ctx.targets.gbuffer_bind_group], &steps);
     }
 }

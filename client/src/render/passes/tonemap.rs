@@ -1,10 +1,10 @@
 //! Tonemapping: the HDR frame through exposure and a filmic curve into an sRGB target. WGSL in
 //! `shaders/tonemap.wgsl`.
 
+use super::super::framework::bind::{self, unfilterable};
+use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
-use super::super::targets::{self, LDR_FORMAT, SharedLayouts, Targets};
-use super::super::{FrameCtx, shader_module};
-use super::{color_attachment, fullscreen_pipeline};
+use super::super::targets::{LDR_FORMAT, SharedLayouts, Targets};
 
 /// The tonemap pass.
 #[derive(Debug)]
@@ -18,23 +18,10 @@ pub struct TonemapPass {
 impl TonemapPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("tonemap input"),
-            entries: &[targets::unfilterable(0)],
-        });
-        let module = shader_module(
-            device,
-            "tonemap.wgsl",
-            include_str!("../../../../shaders/tonemap.wgsl"),
-        );
-        let pipeline = fullscreen_pipeline(
-            device,
-            "tonemap",
-            &module,
-            &[Some(&shared.frame), Some(&layout)],
-            LDR_FORMAT,
-            None,
-        );
+        let layout = bind::layout(device, "tonemap input", &[unfilterable(0)]);
+        let module = pass_shader!(device, "tonemap");
+        let pipeline = Fullscreen::new("tonemap", &module, &[Some(&shared.frame), Some(&layout)])
+            .build(device, LDR_FORMAT);
         let bind_groups = Self::bind(device, &layout, targets);
         Self {
             pipeline,
@@ -49,11 +36,12 @@ impl TonemapPass {
         t: &Targets,
     ) -> [wgpu::BindGroup; 2] {
         [0, 1].map(|i| {
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("tonemap input"),
+            bind::group(
+                device,
+                "tonemap input",
                 layout,
-                entries: &[targets::tex(0, &t.hdr[i].view)],
-            })
+                &[bind::tex(0, &t.hdr[i].view)],
+            )
         })
     }
 
@@ -68,17 +56,14 @@ impl TonemapPass {
         ctx: &FrameCtx,
         out: &wgpu::TextureView,
     ) {
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("tonemap"),
-            color_attachments: &[color_attachment(out, Some(wgpu::Color::BLACK))],
-            depth_stencil_attachment: None,
-            timestamp_writes: ctx.timestamps("tonemap"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, ctx.frame_bind_group, &[]);
-        pass.set_bind_group(1, &self.bind_groups[ctx.hdr_current.min(1)], &[]);
-        pass.draw(0..3, 0..1);
+        let input = &self.bind_groups[ctx.hdr_current.min(1)];
+        ctx.fullscreen(
+            encoder,
+            "tonemap",
+            &self.pipeline,
+            &[input],
+            out,
+            Some(wgpu::Color::BLACK),
+        );
     }
 }
