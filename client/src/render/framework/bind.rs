@@ -211,6 +211,17 @@ impl<S, const N: usize> ParamsInput<S, N> {
         }
     }
 
+    /// A filterable input sampled through a linear clamp-to-edge sampler.
+    pub fn sampled(
+        device: &wgpu::Device,
+        label: &'static str,
+        settings: S,
+        to_gpu: fn(&S) -> [f32; N],
+    ) -> Self {
+        let sampler = linear_clamp_sampler(device);
+        Self::new(device, label, settings, to_gpu, true, Some(sampler))
+    }
+
     /// The group reading `view`.
     pub fn bind(&self, device: &wgpu::Device, view: &wgpu::TextureView) -> wgpu::BindGroup {
         let label = format!("{} inputs", self.label);

@@ -5,7 +5,7 @@ use super::super::camera::FrameUniforms;
 use super::super::gpu::Gpu;
 use super::super::profiler::Profiler;
 use super::super::targets::{SharedLayouts, Targets};
-use super::draw::color_attachment;
+use super::attach::color_attachment;
 
 /// What a pass gets while encoding.
 #[derive(Debug, Clone, Copy)]

@@ -2,7 +2,7 @@
 //! luminance, threshold, strength) into `Targets::bloom`, a 5×5 smoothing as two separable
 //! passes, and the additive composite onto the HDR frame. WGSL in `shaders/bloom.wgsl`.
 
-use super::super::framework::bind::{ParamsInput, linear_clamp_sampler};
+use super::super::framework::bind::ParamsInput;
 use super::super::framework::pipeline::blend_keeping_alpha;
 use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
@@ -50,9 +50,7 @@ fn gpu_params(s: &BloomSettings) -> [f32; 4] {
 impl BloomPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let settings = BloomSettings::default();
-        let sampler = Some(linear_clamp_sampler(device));
-        let input = ParamsInput::new(device, "bloom", settings, gpu_params, true, sampler);
+        let input = ParamsInput::sampled(device, "bloom", BloomSettings::default(), gpu_params);
         let module = pass_shader!(device, "bloom");
         let groups = [Some(&shared.frame), Some(&input.layout)];
         let pipe = |label, entry| Fullscreen::new(label, &module, &groups).entry(entry);

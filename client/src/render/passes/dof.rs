@@ -4,7 +4,7 @@
 //! centre of the screen), done in place on the current HDR slot by the blend unit (in-focus
 //! pixels are not written). WGSL in `shaders/dof.wgsl`.
 
-use super::super::framework::bind::{ParamsInput, linear_clamp_sampler};
+use super::super::framework::bind::ParamsInput;
 use super::super::framework::pipeline::blend_keeping_alpha;
 use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
 use super::super::gpu::Gpu;
@@ -74,9 +74,7 @@ pub struct DofPass {
 impl DofPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let settings = DofSettings::default();
-        let sampler = Some(linear_clamp_sampler(device));
-        let input = ParamsInput::new(device, "dof", settings, gpu_params, true, sampler);
+        let input = ParamsInput::sampled(device, "dof", DofSettings::default(), gpu_params);
         let module = pass_shader!(device, "dof");
         let groups = shared.with_gbuffer(&input.layout);
         let pipe = |label, entry| Fullscreen::new(label, &module, &groups).entry(entry);
