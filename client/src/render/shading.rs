@@ -147,6 +147,17 @@ pub fn blinn_phong(n: Vec3, l: Vec3, v: Vec3, specular: f32, exponent_index: u32
 /// Luminance weights of the light buffer's specular channel.
 pub const SPECULAR_LUMA: Vec3 = Vec3::new(0.2126, 0.7152, 0.0722);
 
+/// The unit vector from `s` to a point or spot light at `position` and its distance; `None`
+/// when the range-limit test rejects the pixel.
+fn toward(s: &Surface, position: Vec3, radius: f32) -> Option<(Vec3, f32)> {
+    if !in_range_limits(s.position.z, position.z, radius) {
+        return None;
+    }
+    let to = position - s.position;
+    let d = to.length();
+    Some((to / d.max(1e-6), d))
+}
+
 /// The light buffer value one light adds to a surface (shadow term `H` = 1): `rgb` is
 /// `C·max(N·L,0)`, `a` is the specular term weighted by the light's luminance
 /// (`lum(C)·S·G·max(N·H,0)^m`). Zero when the range-limit test or the falloff rejects the pixel.
@@ -159,15 +170,10 @@ pub fn light_contribution(s: &Surface, light: &ViewLight) -> [f32; 4] {
             radius,
             color,
         } => {
-            if !in_range_limits(s.position.z, position.z, radius) {
+            let Some((l, d)) = toward(s, position, radius) else {
                 return [0.0; 4];
-            }
-            let to = position - s.position;
-            let d = to.length();
-            (
-                to / d.max(1e-6),
-                color * Falloff::for_radius(radius).attenuation(d),
-            )
+            };
+            (l, color * Falloff::for_radius(radius).attenuation(d))
         }
         ViewLight::Spot {
             position,
@@ -177,12 +183,9 @@ pub fn light_contribution(s: &Surface, light: &ViewLight) -> [f32; 4] {
             cos_outer,
             color,
         } => {
-            if !in_range_limits(s.position.z, position.z, radius) {
+            let Some((l, d)) = toward(s, position, radius) else {
                 return [0.0; 4];
-            }
-            let to = position - s.position;
-            let d = to.length();
-            let l = to / d.max(1e-6);
+            };
             let spot = spot_factor((-l).dot(direction), cos_inner, cos_outer);
             (l, color * Falloff::for_radius(radius).attenuation(d) * spot)
         }
