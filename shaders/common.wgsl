@@ -1,17 +1,12 @@
-// common.wgsl — the prelude every pass's WGSL is appended to (see client/src/render/mod.rs):
+// common.wgsl — the prelude every pass's WGSL is appended to (see client/src/render/framework/shader.rs):
 // the per-frame uniform block at group 0 / binding 0, position reconstruction from depth,
 // octahedral normals, the phong-packed specular byte, the fullscreen triangle, the filmic
 // display transform, and the light
 // model shared by the deferred light pass and the forward pass (the `Light` record, the thesis
 // falloff, the spot cone and Blinn-Phong).
 //
-// Passes that read the G-buffer declare it at group 1 exactly as `SharedLayouts::gbuffer`:
-//   binding 0 albedo_emissive  texture_2d<f32>   (rgb albedo, a emissive)
-//   binding 1 normals          texture_2d<f32>   (rg oct shading normal, ba oct plane normal; view space)
-//   binding 2 velocity         texture_2d<f32>   (rg screen-uv motion since the previous frame)
-//   binding 3 material         texture_2d<f32>   (r phong packed: 6 bits specular, 2 bits exponent)
-//   binding 4 depth            texture_depth_2d
-// All are read with textureLoad (no filtering).
+// Passes that read the G-buffer get `common_gbuffer.wgsl` after this file; the scene's mesh
+// passes (gbuffer, forward) get `common_mesh.wgsl`.
 
 struct Frame {
     view: mat4x4<f32>,

@@ -2,17 +2,11 @@
 // (client/src/render/passes/debug_view.rs).
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 light buffer (unfilterable), 1 ssao (filterable), 2 bloom (filterable),
 //          3 linear clamp sampler, 4 DebugParams
 // output: the final frame (Rgba8UnormSrgb; values below are display values, decoded to linear
 //         before the sRGB store so the PNG holds them as written)
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 struct DebugParams {
     // 0 albedo, 1 normals, 2 depth, 3 velocity, 4 light, 5 ssao, 6 bloom

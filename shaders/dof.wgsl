@@ -11,7 +11,7 @@
 // Sky pixels count as infinitely far.
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 DofParams, binding 1 source (filterable: the HDR frame for fs_down, the
 //          previous blur step for the blurs, the blurred frame for fs_main), binding 2 linear
 //          clamp
@@ -20,12 +20,6 @@ struct DofParams {
     // focus distance (m, < 0 = auto focus), in-focus half band (m), transition (m), max blur
     a: vec4<f32>,
 };
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<uniform> params: DofParams;
 @group(2) @binding(1) var src: texture_2d<f32>;

@@ -10,7 +10,7 @@
 // sRGB output target encodes. The whole test reads only the depth cross, with two gathers.
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 EdgeParams, binding 1 HDR frame (unfilterable, read with textureLoad),
 //          binding 2 nearest clamp (non-filtering, for the depth gathers)
 // output: Rgba8UnormSrgb
@@ -19,12 +19,6 @@ struct EdgeParams {
     // relative depth threshold, normal dot threshold, strength, 0
     a: vec4<f32>,
 };
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<uniform> params: EdgeParams;
 @group(2) @binding(1) var hdr: texture_2d<f32>;

@@ -9,27 +9,12 @@
 // (thesis falloff, spot cone, Blinn-Phong) that light.wgsl uses; no shadow maps.
 //
 // group 0: Frame
-// group 1: binding 0 objects (as gbuffer.wgsl)
-// group 2: the material (as gbuffer.wgsl)
+// groups 1 and 2, vertex buffer 0: the objects, the material and scene::Vertex
+//          (common_mesh.wgsl)
 // group 3, fs_opaque:      binding 0 every light: array<Light> (points, spots, directionals),
 //                          binding 1 AllCounts
 // group 3, fs_transparent: binding 2 NearLights (uniform), binding 3 the G-buffer depth
-// vertex buffer 0: scene::Vertex
 // output: the HDR frame; fs_transparent's alpha is the material opacity × the soft fade
-
-struct Object {
-    model: mat4x4<f32>,
-    prev_model: mat4x4<f32>,
-};
-
-struct MaterialParams {
-    diffuse_color: vec4<f32>,
-    emissive: vec4<f32>,
-    params: vec4<f32>,
-    detail: vec4<f32>,
-    // alpha-test cutoff, 1 when the diffuse map's alpha is opacity
-    alpha: vec4<f32>,
-};
 
 struct AllCounts {
     points: u32,
@@ -49,25 +34,10 @@ struct NearLights {
     lights: array<Light, MAX_NEAR_LIGHTS>,
 };
 
-@group(1) @binding(0) var<storage, read> objects: array<Object>;
-@group(2) @binding(0) var<uniform> material: MaterialParams;
-@group(2) @binding(1) var diffuse_map: texture_2d<f32>;
-@group(2) @binding(2) var normal_map: texture_2d<f32>;
-@group(2) @binding(3) var detail_map: texture_2d<f32>;
-@group(2) @binding(4) var emissive_map: texture_2d<f32>;
-@group(2) @binding(5) var material_sampler: sampler;
 @group(3) @binding(0) var<storage, read> all_lights: array<Light>;
 @group(3) @binding(1) var<uniform> all_counts: AllCounts;
 @group(3) @binding(2) var<uniform> near: NearLights;
 @group(3) @binding(3) var g_depth: texture_depth_2d;
-
-struct VsIn {
-    @location(0) position: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) tangent: vec4<f32>,
-    @location(3) uv: vec2<f32>,
-    @builtin(instance_index) instance: u32,
-};
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,

@@ -4,51 +4,12 @@
 // cutoff); BLEND materials never come here (the forward pass draws them).
 //
 // group 0: Frame (common.wgsl)
-// group 1: binding 0 objects: array<Object> (model and previous-frame model), indexed by
-//          instance_index (the draw's first instance)
-// group 2: the material: binding 0 MaterialParams, 1 diffuse (rgb sRGB, a emissive), 2 normal
-//          (xyz, a height), 3 detail (xyz normal, a diffuse/gloss modulation), 4 emissive (rgb
-//          sRGB), 5 sampler
-// vertex buffer 0: scene::Vertex (position, normal, tangent, uv)
+// groups 1 and 2, vertex buffer 0: the objects, the material and scene::Vertex
+//          (common_mesh.wgsl)
 // entry points: fs_main (OPAQUE: no discard anywhere, so the rasteriser can depth-test before
 //               shading) and fs_masked (MASK: the alpha test's discard)
 // targets: 0 albedo+emissive (Rgba8Unorm), 1 normals (Rgba16Float: oct shading, oct plane; view
 //          space), 2 velocity (Rg16Float, screen uv), 3 phong packed (R8Unorm)
-
-struct Object {
-    model: mat4x4<f32>,
-    prev_model: mat4x4<f32>,
-};
-
-struct MaterialParams {
-    diffuse_color: vec4<f32>,
-    // rgb emissive factor, w = 1 when the diffuse alpha is emissive strength
-    emissive: vec4<f32>,
-    // specular, exponent index, height scale (m), normal scale
-    params: vec4<f32>,
-    // detail scale, detail height scale, detail normal strength (0 without a map),
-    // 1 when there is an emissive map
-    detail: vec4<f32>,
-    // alpha-test cutoff (MASK; 0: none), 1 when the diffuse map's alpha is opacity
-    alpha: vec4<f32>,
-};
-
-@group(1) @binding(0) var<storage, read> objects: array<Object>;
-
-@group(2) @binding(0) var<uniform> material: MaterialParams;
-@group(2) @binding(1) var diffuse_map: texture_2d<f32>;
-@group(2) @binding(2) var normal_map: texture_2d<f32>;
-@group(2) @binding(3) var detail_map: texture_2d<f32>;
-@group(2) @binding(4) var emissive_map: texture_2d<f32>;
-@group(2) @binding(5) var material_sampler: sampler;
-
-struct VsIn {
-    @location(0) position: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) tangent: vec4<f32>,
-    @location(3) uv: vec2<f32>,
-    @builtin(instance_index) instance: u32,
-};
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,

@@ -6,7 +6,7 @@
 // spot's shadow map (3×3 PCF, filtered by hand) and Blinn-Phong.
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 lights: array<Light> (points, then spots, then directionals; instance_index)
 //          binding 1 shadow_mats: array<mat4x4<f32>> (view space → shadow clip, per layer)
 //          binding 2 shadow_maps: texture_depth_2d_array
@@ -15,12 +15,6 @@
 // output: rgb Σ C·max(N·L,0)·H, a Σ lum(C)·S·G·max(N·H,0)^m·H
 
 // struct Light, light_falloff, spot_cone and blinn_phong_terms: common.wgsl.
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<storage, read> lights: array<Light>;
 @group(2) @binding(1) var<storage, read> shadow_mats: array<mat4x4<f32>>;

@@ -6,16 +6,10 @@
 // Sky pixels (depth = 1) are left black for the skybox pass.
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 light buffer (unfilterable), 1 ssao (half resolution, filterable),
 //          2 linear clamp sampler
 // output: the HDR frame (Rgba16Float)
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var light_buffer: texture_2d<f32>;
 @group(2) @binding(1) var ssao_map: texture_2d<f32>;

@@ -9,19 +9,13 @@
 // skybox pass writes (zero when the skybox is off).
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 MotionParams, binding 1 HDR frame (unfilterable, read with textureLoad)
 
 struct MotionParams {
     // shutter fraction, max blur length (px), 0, 0
     a: vec4<f32>,
 };
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<uniform> params: MotionParams;
 @group(2) @binding(1) var hdr: texture_2d<f32>;

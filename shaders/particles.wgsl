@@ -5,7 +5,7 @@
 // blends over (smoke): blend (One, OneMinusSrcAlpha).
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 ParticleParams
 // vertex buffer 0 (per instance): location 0 position.xyz + half size, 1 colour, 2 blend
 
@@ -13,12 +13,6 @@ struct ParticleParams {
     // soft fade distance (m), 0, 0, 0
     a: vec4<f32>,
 };
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<uniform> params: ParticleParams;
 

@@ -14,7 +14,7 @@
 // normalised depth difference, 0 past 0.5. h writes (ao, z), v writes the final AO (r).
 //
 // group 0: Frame
-// group 1: G-buffer (common.wgsl layout)
+// group 1: G-buffer (common_gbuffer.wgsl)
 // group 2: binding 0 SsaoParams; binding 1 the (ao, z) texture being filtered (unfilterable)
 
 struct SsaoParams {
@@ -25,12 +25,6 @@ struct SsaoParams {
     // sample count, filter radius (texels), filter depth sensitivity, 0
     c: vec4<f32>,
 };
-
-@group(1) @binding(0) var g_albedo: texture_2d<f32>;
-@group(1) @binding(1) var g_normals: texture_2d<f32>;
-@group(1) @binding(2) var g_velocity: texture_2d<f32>;
-@group(1) @binding(3) var g_material: texture_2d<f32>;
-@group(1) @binding(4) var g_depth: texture_depth_2d;
 
 @group(2) @binding(0) var<uniform> params: SsaoParams;
 @group(2) @binding(1) var ao_input: texture_2d<f32>;

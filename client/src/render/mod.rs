@@ -45,8 +45,10 @@
 //! - A render pass opens with `ctx.pass("name", …)` (or `ctx.fullscreen`), which asks the
 //!   profiler for its `timestamp_writes` under that name, so the bench and
 //!   the debug overlay get per-pass GPU times; it is `None` when profiling is off.
-//! - The WGSL of a pass is `shaders/common.wgsl` (frame uniforms and packing helpers) followed by
-//!   `shaders/<name>.wgsl`, built with [`framework::shader_module`].
+//! - The WGSL of a pass is `shaders/common.wgsl` (frame uniforms and packing helpers), then
+//!   `shaders/common_gbuffer.wgsl` when it reads the G-buffer or `shaders/common_mesh.wgsl`
+//!   when it draws the scene's meshes, then `shaders/<name>.wgsl`, built with
+//!   `framework::pass_shader!`.
 
 pub mod camera;
 pub mod features;

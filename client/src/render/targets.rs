@@ -96,7 +96,7 @@ pub struct GBuffer {
 pub struct SharedLayouts {
     /// Group 0: the [`crate::render::FrameUniforms`] block.
     pub frame: wgpu::BindGroupLayout,
-    /// The G-buffer for reading (see `shaders/common.wgsl`).
+    /// The G-buffer for reading (declared in `shaders/common_gbuffer.wgsl`).
     pub gbuffer: wgpu::BindGroupLayout,
 }
 

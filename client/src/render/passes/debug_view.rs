@@ -4,7 +4,7 @@
 use super::super::features::DebugView;
 use super::super::framework::bind::{self, filterable, unfilterable};
 use super::super::framework::inputs::TargetInputs;
-use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
+use super::super::framework::{FrameCtx, Fullscreen, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{LDR_FORMAT, SharedLayouts, Targets};
 
@@ -40,7 +40,7 @@ impl DebugViewPass {
             |t| vec![&t.light.view, &t.ssao.view, &t.bloom.view],
             targets,
         );
-        let module = pass_shader!(device, "debug_view");
+        let module = pass_shader!(device, "debug_view", [GBUFFER_WGSL]);
         let groups = shared.with_gbuffer(&inputs.layout);
         let pipeline = Fullscreen::new("debug view", &module, &groups).build(device, LDR_FORMAT);
         Self { pipeline, inputs }

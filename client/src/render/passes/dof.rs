@@ -6,7 +6,7 @@
 
 use super::super::framework::bind::ParamsInput;
 use super::super::framework::pipeline::blend_keeping_alpha;
-use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
+use super::super::framework::{FrameCtx, Fullscreen, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{HDR_FORMAT, SharedLayouts, Target, Targets};
 
@@ -75,7 +75,7 @@ impl DofPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
         let input = ParamsInput::sampled(device, "dof", DofSettings::default(), gpu_params);
-        let module = pass_shader!(device, "dof");
+        let module = pass_shader!(device, "dof", [GBUFFER_WGSL]);
         let groups = shared.with_gbuffer(&input.layout);
         let pipe = |label, entry| Fullscreen::new(label, &module, &groups).entry(entry);
         let build = |label, entry| pipe(label, entry).build(device, HDR_FORMAT);

@@ -8,7 +8,7 @@
 
 use super::super::framework::bind::ParamsInput;
 use super::super::framework::filter::HdrFilter;
-use super::super::framework::{FrameCtx, pass_shader};
+use super::super::framework::{FrameCtx, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{LDR_FORMAT, SharedLayouts, Targets};
 
@@ -79,7 +79,7 @@ impl EdgeAaPass {
             false,
             Some(nearest),
         );
-        let module = pass_shader!(device, "edge_aa");
+        let module = pass_shader!(device, "edge_aa", [GBUFFER_WGSL]);
         let filter = HdrFilter::new(
             device, shared, "edge aa", &module, LDR_FORMAT, input, targets,
         );

@@ -12,8 +12,8 @@ use glam::{Mat4, Vec3};
 use super::super::framework::bind::{self, storage_entry, texture_entry, uniform_entry};
 use super::super::framework::pipeline::{self, color_target, depth_test};
 use super::super::framework::{
-    FrameCtx, MeshSource, Pipeline, color_attachment, depth_clear, depth_read_only, draw_meshes,
-    pass_shader,
+    FrameCtx, MESH_WGSL, MeshSource, Pipeline, color_attachment, depth_clear, depth_read_only,
+    draw_meshes, pass_shader,
 };
 use super::super::gpu::Gpu;
 use super::super::gpu_scene::{DrawCmd, GpuMaterial, GpuScene, ObjectTransform, STATIC_MESH};
@@ -176,7 +176,7 @@ impl ForwardPass {
             texture_entry(3, wgpu::TextureSampleType::Depth),
         ];
         let near_layout = bind::layout(device, "forward near lights", &near_entries);
-        let module = pass_shader!(device, "forward");
+        let module = pass_shader!(device, "forward", [MESH_WGSL]);
         let make = |group3: &wgpu::BindGroupLayout, transparent: bool, label: &str| {
             let groups = [
                 Some(&shared.frame),

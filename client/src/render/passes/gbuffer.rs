@@ -12,8 +12,8 @@ use super::super::framework::bind::{
 };
 use super::super::framework::pipeline::{self, depth_test};
 use super::super::framework::{
-    FrameCtx, MeshSource, Pipeline, color_attachment, depth_clear, depth_load, draw_meshes,
-    pass_shader,
+    FrameCtx, MESH_WGSL, MeshSource, Pipeline, color_attachment, depth_clear, depth_load,
+    draw_meshes, pass_shader,
 };
 use super::super::gpu::Gpu;
 use super::super::gpu_scene::{DrawCmd, GpuMaterial};
@@ -54,7 +54,7 @@ impl GbufferPass {
             Some(&material_layout),
         ];
         let layout = pipeline::layout(device, "gbuffer", &groups);
-        let module = pass_shader!(device, "gbuffer");
+        let module = pass_shader!(device, "gbuffer", [MESH_WGSL]);
         let depth_layout = pipeline::layout(device, "gbuffer depth pre-pass", &groups[..2]);
         // The same vertex entry point as the shading pass, so both compute identical depths.
         let make_depth = |cull: Option<wgpu::Face>, label: &str| {

@@ -8,7 +8,9 @@ use wgpu::util::DeviceExt as _;
 
 use super::super::framework::bind::{self, storage_entry};
 use super::super::framework::pipeline::{self, color_target, depth_test};
-use super::super::framework::{FrameCtx, Pipeline, color_attachment, depth_read_only, pass_shader};
+use super::super::framework::{
+    FrameCtx, GBUFFER_WGSL, Pipeline, color_attachment, depth_read_only, pass_shader,
+};
 use super::super::gpu::Gpu;
 use super::super::lights::{GpuLight, LightSet};
 use super::super::targets::{HDR_FORMAT, SharedLayouts};
@@ -184,7 +186,7 @@ impl LightPass {
         let layout = bind::layout(device, "light lists", &entries);
         let groups = shared.with_gbuffer(&layout);
         let pipeline_layout = pipeline::layout(device, "light", &groups);
-        let module = pass_shader!(device, "light");
+        let module = pass_shader!(device, "light", [GBUFFER_WGSL]);
         let additive = wgpu::BlendComponent {
             src_factor: wgpu::BlendFactor::One,
             dst_factor: wgpu::BlendFactor::One,

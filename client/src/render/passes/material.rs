@@ -3,7 +3,7 @@
 
 use super::super::framework::bind::{filterable, unfilterable};
 use super::super::framework::inputs::TargetInputs;
-use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
+use super::super::framework::{FrameCtx, Fullscreen, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets};
 
@@ -26,7 +26,7 @@ impl MaterialPass {
             |t| vec![&t.light.view, &t.ssao.view],
             targets,
         );
-        let module = pass_shader!(device, "material");
+        let module = pass_shader!(device, "material", [GBUFFER_WGSL]);
         let groups = shared.with_gbuffer(&inputs.layout);
         let pipeline = Fullscreen::new("material", &module, &groups).build(device, HDR_FORMAT);
         Self { pipeline, inputs }

@@ -4,7 +4,7 @@
 
 use super::super::framework::bind::ParamsInput;
 use super::super::framework::filter::HdrFilter;
-use super::super::framework::{FrameCtx, pass_shader};
+use super::super::framework::{FrameCtx, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets};
 
@@ -47,7 +47,7 @@ impl MotionBlurPass {
         let device = &gpu.device;
         let settings = MotionBlurSettings::default();
         let input = ParamsInput::new(device, "motion blur", settings, gpu_params, false, None);
-        let module = pass_shader!(device, "motion_blur");
+        let module = pass_shader!(device, "motion_blur", [GBUFFER_WGSL]);
         let label = "motion blur";
         let filter = HdrFilter::new(device, shared, label, &module, HDR_FORMAT, input, targets);
         Self { filter }

@@ -5,7 +5,7 @@
 
 use super::super::framework::bind::UniformGroup;
 use super::super::framework::pipeline::{self, blend_keeping_alpha, color_target};
-use super::super::framework::{FrameCtx, Pipeline, color_attachment, pass_shader};
+use super::super::framework::{FrameCtx, GBUFFER_WGSL, Pipeline, color_attachment, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{HDR_FORMAT, SharedLayouts, Targets};
 use crate::scene::particles::ParticleInstance;
@@ -39,7 +39,7 @@ impl ParticlesPass {
         let softness = 0.3;
         let params = [softness, 0.0, 0.0, 0.0];
         let params = UniformGroup::new(device, "particle params", bytemuck::cast_slice(&params));
-        let module = pass_shader!(device, "particles");
+        let module = pass_shader!(device, "particles", [GBUFFER_WGSL]);
         let groups = shared.with_gbuffer(&params.layout);
         let layout = pipeline::layout(device, "particles", &groups);
         let premultiplied =

@@ -3,7 +3,7 @@
 //! `Targets::ssao`, which the material pass reads. WGSL in `shaders/ssao.wgsl`.
 
 use super::super::framework::bind::ParamsInput;
-use super::super::framework::{FrameCtx, Fullscreen, pass_shader};
+use super::super::framework::{FrameCtx, Fullscreen, GBUFFER_WGSL, pass_shader};
 use super::super::gpu::Gpu;
 use super::super::targets::{SSAO_FORMAT, SharedLayouts, Target, Targets};
 
@@ -107,7 +107,7 @@ impl SsaoPass {
         let device = &gpu.device;
         let settings = SsaoSettings::default();
         let input = ParamsInput::new(device, "ssao", settings, |s| s.to_gpu(), false, None);
-        let module = pass_shader!(device, "ssao");
+        let module = pass_shader!(device, "ssao", [GBUFFER_WGSL]);
         let groups = shared.with_gbuffer(&input.layout);
         let ao_pipeline = Self::ao_pipeline(device, &module, &groups, settings.samples);
         let blur = |label, entry, format| {
