@@ -59,13 +59,12 @@ impl BloomPass {
         let temp = Self::make_temp(device, targets);
         let [from_hdr0, from_hdr1, from_bloom, from_temp] =
             Self::bind_all(device, &input, targets, &temp);
+        let add = pipe("bloom add", "fs_add").blend(additive);
         Self {
             bright: build("bloom bright", "fs_bright"),
             blur_h: build("bloom blur h", "fs_blur_h"),
             blur_v: build("bloom blur v", "fs_blur_v"),
-            add: pipe("bloom add", "fs_add")
-                .blend(additive)
-                .build(device, HDR_FORMAT),
+            add: add.build(device, HDR_FORMAT),
             input,
             temp,
             from_hdr: [from_hdr0, from_hdr1],

@@ -85,13 +85,13 @@ impl DofPass {
             wgpu::BlendFactor::OneMinusSrcAlpha,
         );
         let mut pass = Self {
-            down: build("dof downsample", "fs_down"),
-            blur_h: build("dof blur h", "fs_blur_h"),
-            blur_v: build("dof blur v", "fs_blur_v"),
+            bind: None,
             composite: pipe("dof", "fs_main")
                 .blend(blend)
                 .build(device, HDR_FORMAT),
-            bind: None,
+            down: build("dof downsample", "fs_down"),
+            blur_h: build("dof blur h", "fs_blur_h"),
+            blur_v: build("dof blur v", "fs_blur_v"),
             input,
         };
         pass.resize(gpu, targets);
