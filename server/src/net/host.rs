@@ -23,7 +23,7 @@ use glam::Vec3;
 use super::input::{InputLimits, InputStats, InputValidator};
 use super::limits::NetLimits;
 use super::session::{Session, SessionConfig, SessionEvent, SessionStats};
-use crate::replication::own::{InputPosition, MoverTable, own_state};
+use crate::replication::own::InputPosition;
 use crate::replication::{
     ClientOutput, ClientView, ReplicationConfig, ReplicationStats, Replicator,
 };
@@ -103,10 +103,6 @@ pub struct HostStats {
     pub handshakes_abandoned: u64,
 }
 
-/// A tight byte budget sends the player's own state (prediction) with at least every this
-/// many snapshots; the others when the budget has room.
-const OWN_STATE_EVERY: u32 = 4;
-
 /// Most departures kept for `take_departures` (older ones are dropped).
 const MAX_DEPARTURES: usize = 1024;
 
@@ -157,8 +153,6 @@ struct Conn {
     input: InputValidator,
     view: Option<ClientView>,
     max_datagram: usize,
-    /// Snapshots since the player's own state last went out (a tight byte budget skips some).
-    own_skipped: u32,
 }
 
 /// The server without its sockets.
@@ -177,8 +171,6 @@ pub struct Host {
     transmits: VecDeque<Transmit>,
     inputs: Vec<Input>,
     output: ClientOutput,
-    /// The movers as the players' own states describe them (gathered per snapshot tick).
-    movers: MoverTable,
     snapshot_phase: u32,
     last_tick_at: Duration,
     stats: HostStats,
@@ -227,7 +219,6 @@ impl Host {
             transmits: VecDeque::new(),
             inputs: Vec::new(),
             output: ClientOutput::default(),
-            movers: MoverTable::default(),
             snapshot_phase: 0,
             last_tick_at: Duration::ZERO,
             stats: HostStats::default(),
@@ -430,7 +421,6 @@ impl Host {
                 input: InputValidator::new(InputLimits::new(tick_rate)),
                 view: None,
                 max_datagram: self.config.default_max_datagram,
-                own_skipped: 0,
             },
         );
     }
@@ -706,7 +696,6 @@ impl Host {
     fn replicate(&mut self, now: Duration) {
         self.stats.snapshot_ticks += 1;
         self.replicator.gather(&self.world);
-        self.movers.gather(&self.world);
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         let events = std::mem::take(&mut self.pending_events);
         for id in ids {
@@ -719,49 +708,19 @@ impl Host {
             if c.session.phase() != Phase::InGame {
                 continue;
             }
-            let out = &mut self.output;
-            out.clear();
-            self.replicator
-                .update_client(view, self.world.scene(), true, c.max_datagram, out);
-            // Charged one by one: cosmetic events stop once the budget is spent.
-            for m in &out.messages {
-                view.charge(c.session.send(now, m));
-            }
-            if let Some(m) = self.replicator.match_update(view) {
-                view.charge(c.session.send(now, &m));
-            }
-            let status = view.player.and_then(|p| self.world.player_status(p));
-            if let Some(m) = self.replicator.status_update(view, status) {
-                view.charge(c.session.send(now, &m));
-            }
-            for (tick, e) in &events {
-                if let Some(m) = self.replicator.event_for(view, *tick, e) {
-                    view.charge(c.session.send(now, &m));
-                }
-            }
-            for d in out.datagrams.drain(..) {
-                c.session.send_datagram(now, d);
-            }
-            // The player's exact state for its prediction, with every snapshot.
             let input = InputPosition {
                 last_applied: c.input.applied(),
                 age: c.input.age(),
                 backlog: c.input.backlog().min(u16::MAX as usize) as u16,
                 starved: c.input.stats().ticks_starved as u32,
             };
-            if let Some(own) = c
-                .player
-                .and_then(|p| own_state(&self.world, &self.movers, p, input))
-                && let Ok(bytes) = own.encode()
-            {
-                // Within the byte budget, or at least every `OWN_STATE_EVERY` snapshots.
-                if view.tokens() >= bytes.len() as f64 || c.own_skipped + 1 >= OWN_STATE_EVERY {
-                    view.charge(bytes.len());
-                    c.session.send_datagram(now, bytes);
-                    c.own_skipped = 0;
-                } else {
-                    c.own_skipped += 1;
-                }
+            let out = &mut self.output;
+            self.replicator
+                .update_client(view, &self.world, &events, input, c.max_datagram, out);
+            c.session
+                .send_frames(now, &out.stream, out.messages, out.unsendable);
+            for d in out.datagrams.drain(..) {
+                c.session.send_datagram(now, d);
             }
             self.pump(id, now);
         }

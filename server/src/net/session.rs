@@ -410,6 +410,22 @@ impl Session {
         }
     }
 
+    /// Queues `messages` stream frames encoded elsewhere (replication's `ClientOutput`) for an
+    /// in-game client; `unsendable` messages were over the limit and left out.
+    pub fn send_frames(&mut self, now: Duration, frames: &[u8], messages: u64, unsendable: u64) {
+        if self.state != State::InGame {
+            return;
+        }
+        self.stats.messages_unsendable += unsendable;
+        if messages == 0 {
+            return;
+        }
+        self.stream_out.extend_from_slice(frames);
+        self.stats.messages_out += messages;
+        self.stats.stream_bytes_out += frames.len() as u64;
+        self.last_sent = now;
+    }
+
     /// Queues a datagram (snapshot part or pong) for an in-game client.
     pub fn send_datagram(&mut self, now: Duration, bytes: Vec<u8>) {
         if self.state != State::InGame {

@@ -9,8 +9,11 @@
 //! accumulator picks within the byte budget (`priority`), the last-sent state for the rest, then
 //! encodes it as a delta against the client's acknowledged baseline and records it in the
 //! client's history. Gameplay events become `GameEvent` messages for the clients that know the
-//! entities involved; the match state goes to everyone when it changes. The sim-to-wire
-//! translation (kinds, models, entity states, events, names) is `wire.rs`.
+//! entities involved; the match state goes to everyone when it changes; the player's own state
+//! (`own`) rides with every snapshot the budget allows. `update_client` writes all of it into
+//! one `ClientOutput` (encoded stream frames, then datagrams) and charges the byte budget
+//! itself, so the host only sends what it gets. The sim-to-wire translation (kinds, models,
+//! entity states, events, names) is `wire.rs`.
 
 pub mod interest;
 pub mod own;
@@ -19,7 +22,8 @@ pub mod wire;
 
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    DespawnReason, EntityKind, GameEvent, MatchInfo, ModelKind, PlayerStatus, ScoreRow, ServerMsg,
+    DespawnReason, EntityKind, GameEvent, MAX_SERVER_MESSAGE, MatchInfo, ModelKind, PlayerStatus,
+    ScoreRow, ServerMsg, encode_frame,
 };
 use engine_protocol::snapshot::{
     CodecConfig, EntityState, Frame, SnapshotEncoder, SnapshotHistory,
@@ -31,6 +35,7 @@ use engine_sim::logic::{LogicSocket, MatchState};
 use engine_sim::scene::Scene;
 use engine_sim::world::{ClientId, World};
 use interest::{Grid, InterestConfig, update_interest};
+use own::{InputPosition, MoverTable, own_state};
 use priority::{Candidate, PriorityConfig, choose};
 
 /// Budget debt (in snapshots' worth of bytes) beyond which world messages are not charged.
@@ -42,6 +47,9 @@ const FLOOR_SHARE: f64 = 0.125;
 const MESSAGE_SHARE: f64 = 0.25;
 /// Scoreboard rows sent (the leaders; the protocol allows up to `MAX_SCORE_ROWS`).
 const SCORE_ROWS: usize = 64;
+/// A tight byte budget sends the player's own state (prediction) with at least every this
+/// many snapshots; the others when the budget has room.
+const OWN_STATE_EVERY: u32 = 4;
 
 /// Replication settings (per server; every client gets the same).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,6 +134,8 @@ pub struct ClientView {
     last_match: Option<MatchInfo>,
     last_match_tick: u32,
     last_status: Option<PlayerStatus>,
+    /// Snapshots since the player's own state last went out (a tight byte budget skips some).
+    own_skipped: u32,
     stats: ReplicationStats,
 }
 
@@ -142,6 +152,7 @@ impl ClientView {
             last_match: None,
             last_match_tick: 0,
             last_status: None,
+            own_skipped: 0,
             stats: ReplicationStats::default(),
         }
     }
@@ -170,29 +181,63 @@ impl ClientView {
         }
     }
 
-    /// Charges reliable bytes sent outside snapshots to the budget.
     /// Budget bytes left for this snapshot interval (negative: in debt).
     pub fn tokens(&self) -> f64 {
         self.tokens
     }
 
-    pub fn charge(&mut self, bytes: usize) {
+    /// Charges bytes sent outside snapshots (world messages, own states) to the budget.
+    fn charge(&mut self, bytes: usize) {
         self.tokens -= bytes as f64;
         self.stats.message_bytes += bytes as u64;
     }
 }
 
-/// What one `update_client` produced, in send order: messages first, then datagrams.
+/// Everything one `update_client` sends a client, already charged to its byte budget: the
+/// control-stream frames (spawns and despawns, the match state, the status, the events, in that
+/// order), then the datagrams (the snapshot's parts, then the player's own state).
 #[derive(Debug, Default)]
 pub struct ClientOutput {
-    pub messages: Vec<ServerMsg>,
+    /// Length-prefixed frames for the control stream, in send order.
+    pub stream: Vec<u8>,
+    /// Messages in `stream`.
+    pub messages: u64,
+    /// Messages over the stream's size limit, not sent (a server bug, counted).
+    pub unsendable: u64,
     pub datagrams: Vec<Vec<u8>>,
+    /// Frame lengths of this update's spawns and despawns: charged after the snapshot, which
+    /// plans with the budget as it stood before them.
+    view_frames: Vec<usize>,
 }
 
 impl ClientOutput {
     pub fn clear(&mut self) {
-        self.messages.clear();
+        self.stream.clear();
+        self.messages = 0;
+        self.unsendable = 0;
         self.datagrams.clear();
+        self.view_frames.clear();
+    }
+
+    /// Appends `msg` as one stream frame; its bytes (0 when it is over the limit).
+    fn frame(&mut self, msg: &ServerMsg) -> usize {
+        let before = self.stream.len();
+        match encode_frame(msg, MAX_SERVER_MESSAGE, &mut self.stream) {
+            Ok(()) => {
+                self.messages += 1;
+                self.stream.len() - before
+            }
+            Err(_) => {
+                self.unsendable += 1;
+                0
+            }
+        }
+    }
+
+    /// Appends `msg` and charges it to `view`'s budget.
+    fn send(&mut self, view: &mut ClientView, msg: &ServerMsg) {
+        let bytes = self.frame(msg);
+        view.charge(bytes);
     }
 }
 
@@ -208,6 +253,8 @@ pub struct Replicator {
     grid: Grid,
     match_info: MatchInfo,
     encoder: SnapshotEncoder,
+    /// The movers as the players' own states describe them.
+    movers: MoverTable,
     scratch_interest: Vec<(f32, u32)>,
     scratch_always: Vec<u32>,
     scratch_plan: Vec<Option<EntityState>>,
@@ -256,6 +303,7 @@ impl Replicator {
                 scores: Vec::new(),
             },
             encoder: SnapshotEncoder::new(),
+            movers: MoverTable::default(),
             scratch_interest: Vec::new(),
             scratch_always: Vec::new(),
             scratch_plan: Vec::new(),
@@ -293,8 +341,9 @@ impl Replicator {
         &self.match_info
     }
 
-    /// Reads the world's replicated entities and match state.
+    /// Reads the world's replicated entities, match state and movers.
     pub fn gather(&mut self, world: &World) {
+        self.movers.gather(world);
         self.tick = world.tick() as u32;
         let tick = self.tick;
         for &i in &self.present {
@@ -375,7 +424,7 @@ impl Replicator {
     /// The match-state message for this client if it changed since the last one it got: at
     /// once when the match ends, restarts or the frag limit changes, at most once a second
     /// for score changes alone.
-    pub fn match_update(&self, view: &mut ClientView) -> Option<ServerMsg> {
+    fn match_update(&self, view: &mut ClientView) -> Option<ServerMsg> {
         let m = &self.match_info;
         let phase_changed = view.last_match.as_ref().is_none_or(|l| {
             (l.restart_at, l.winner, l.frag_limit) != (m.restart_at, m.winner, m.frag_limit)
@@ -397,7 +446,7 @@ impl Replicator {
     }
 
     /// The player's own status message if it changed since the last one this client got.
-    pub fn status_update(
+    fn status_update(
         &self,
         view: &mut ClientView,
         status: Option<PlayerStatus>,
@@ -414,7 +463,7 @@ impl Replicator {
     }
 
     /// The event message for this client, if it concerns it.
-    pub fn event_for(&self, view: &mut ClientView, tick: u32, event: &Event) -> Option<ServerMsg> {
+    fn event_for(&self, view: &mut ClientView, tick: u32, event: &Event) -> Option<ServerMsg> {
         let (event, about) = wire::wire_event(event)?;
         let near = |p: [f32; 3]| {
             let viewer = view
@@ -453,16 +502,72 @@ impl Replicator {
         self.entity(i).map(|r| r.state.position)
     }
 
-    /// Interest, spawns and despawns, then (when `snapshot`) the client's snapshot, into `out`.
-    /// `max_payload` is the largest datagram the connection carries now.
+    /// One client's update on a snapshot tick, everything it is sent written to `out` (cleared
+    /// first) and charged to its byte budget, in this order: interest, spawns and despawns, the
+    /// snapshot (planned with the budget as it stood before them), the match state, the
+    /// player's status, the `events` (world events since the last snapshot tick, with their
+    /// ticks; cosmetic ones stop once the budget is spent), then the player's own state.
+    /// `max_payload` is the largest datagram the connection carries now; `input` is where the
+    /// player's input queue stands.
     pub fn update_client(
         &mut self,
         view: &mut ClientView,
-        scene: &Scene,
-        snapshot: bool,
+        world: &World,
+        events: &[(u32, Event)],
+        input: InputPosition,
         max_payload: usize,
         out: &mut ClientOutput,
     ) {
+        out.clear();
+        self.update_view(view, world.scene(), out);
+        self.snapshot(view, max_payload, out);
+        for &bytes in &out.view_frames {
+            view.charge(bytes);
+        }
+        if let Some(m) = self.match_update(view) {
+            out.send(view, &m);
+        }
+        let status = view.player.and_then(|p| world.player_status(p));
+        if let Some(m) = self.status_update(view, status) {
+            out.send(view, &m);
+        }
+        for (tick, e) in events {
+            if let Some(m) = self.event_for(view, *tick, e) {
+                out.send(view, &m);
+            }
+        }
+        self.own_state(view, world, input, out);
+    }
+
+    /// The player's exact state for its prediction, with every snapshot: within the byte
+    /// budget, or at least every `OWN_STATE_EVERY` snapshots.
+    fn own_state(
+        &self,
+        view: &mut ClientView,
+        world: &World,
+        input: InputPosition,
+        out: &mut ClientOutput,
+    ) {
+        let Some(own) = view
+            .player
+            .and_then(|p| own_state(world, &self.movers, p, input))
+        else {
+            return;
+        };
+        let Ok(bytes) = own.encode() else {
+            return;
+        };
+        if view.tokens >= bytes.len() as f64 || view.own_skipped + 1 >= OWN_STATE_EVERY {
+            view.charge(bytes.len());
+            out.datagrams.push(bytes);
+            view.own_skipped = 0;
+        } else {
+            view.own_skipped += 1;
+        }
+    }
+
+    /// Interest, then spawns and despawns for what entered and left it.
+    fn update_view(&mut self, view: &mut ClientView, scene: &Scene, out: &mut ClientOutput) {
         // Interest.
         let player = view
             .player
@@ -520,9 +625,6 @@ impl Replicator {
         }
         view.known = known;
         view.in_view = in_view;
-        if snapshot {
-            self.snapshot(view, max_payload, out);
-        }
     }
 
     fn spawn(&self, view: &mut ClientView, scene: &Scene, id: EntityId, out: &mut ClientOutput) {
@@ -539,13 +641,14 @@ impl Replicator {
         }
         view.priority[i] = 0.0;
         view.stats.spawns += 1;
-        out.messages.push(ServerMsg::Spawn {
+        let bytes = out.frame(&ServerMsg::Spawn {
             tick: self.tick,
             entity: id,
             kind: r.kind,
             model: r.model,
             name,
         });
+        out.view_frames.push(bytes);
     }
 
     fn despawn(&self, view: &mut ClientView, id: EntityId, out: &mut ClientOutput) {
@@ -557,11 +660,12 @@ impl Replicator {
             view.stats.despawns_removed += 1;
             DespawnReason::Removed
         };
-        out.messages.push(ServerMsg::Despawn {
+        let bytes = out.frame(&ServerMsg::Despawn {
             tick: self.tick,
             entity: id,
             reason,
         });
+        out.view_frames.push(bytes);
     }
 
     fn snapshot(&mut self, view: &mut ClientView, max_payload: usize, out: &mut ClientOutput) {
