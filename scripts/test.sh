@@ -45,7 +45,7 @@ echo "== tests";  cargo nextest run --workspace --locked --no-fail-fast
 echo "== soak"
 SOAK_DIR="${SOAK_DIR:-$(mktemp -d)}"
 soak() {
-  MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-server --bin server -- soak \
+  MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-soak --bin soak -- run \
     --bots 32 --duration 2m --churn 0.1 --seed 2011 --report "$SOAK_DIR/soak-$1.json" \
     --out-dir "$SOAK_DIR/run-$1"
 }

@@ -1,7 +1,7 @@
 //! The `server` binary as an operator runs it: the ready line, /metrics /healthz /readyz, the
 //! stdin console, SIGTERM → countdown → clients told → final checkpoint → exit 0, `kill -9` and
 //! `--resume`, a corrupt newest checkpoint falling back to the previous one, configuration
-//! errors naming the key, Agones against a fake SDK server, and the soak / replay subcommands.
+//! errors naming the key, Agones against a fake SDK server.
 #![allow(
     clippy::disallowed_methods,
     reason = "process tests wait on real time for a real server"
@@ -562,78 +562,4 @@ fn agones_sees_ready_health_and_shutdown() {
         seen.lock().unwrap().last().map(String::as_str),
         Some("/shutdown")
     );
-}
-
-#[test]
-fn short_soak_passes_and_a_planted_fault_replays() {
-    let dir = temp_dir("soak");
-    let report = dir.join("report.json");
-    let out = Command::new(BIN)
-        .current_dir(&dir)
-        .args([
-            "soak",
-            "--bots",
-            "4",
-            "--duration",
-            "8s",
-            "--churn",
-            "3",
-            "--seed",
-            "7",
-            "--report",
-        ])
-        .arg(&report)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(stdout.contains("soak PASSED: 4 bots"), "{stdout}");
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    assert!(json["ticks"].as_u64().unwrap() > 300, "{json}");
-    assert!(json["tick_p99_ms"].as_f64().unwrap() > 0.0);
-    assert!(json["client_out_bytes_per_s_p50"].as_f64().unwrap() > 100.0);
-    assert!(json["snapshots_received"].as_u64().unwrap() > 100);
-    assert!(json["invariant_checks"].as_u64().unwrap() > 1000);
-    assert_eq!(json["violations"].as_array().unwrap().len(), 0);
-    assert!(json["memory_samples"].as_array().unwrap().len() >= 5);
-
-    let out = Command::new(BIN)
-        .current_dir(&dir)
-        .args([
-            "soak",
-            "--bots",
-            "2",
-            "--duration",
-            "9s",
-            "--plant-fault",
-            "120",
-            "--out-dir",
-            "faults",
-        ])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(1), "{stdout}");
-    assert!(stdout.contains("FAILED"), "{stdout}");
-    assert!(stdout.contains("fell below the map"), "{stdout}");
-    let repro = std::fs::read_dir(dir.join("faults"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|e| e == "repro"))
-        .expect("a reproduction file");
-    let out = Command::new(BIN)
-        .arg("replay")
-        .arg(&repro)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}");
-    assert!(text.contains("reproduced"), "{text}");
-    assert!(text.contains("fell below the map"), "{text}");
 }

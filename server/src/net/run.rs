@@ -51,7 +51,7 @@ impl Default for LoopConfig {
 }
 
 /// Code the tick loop calls on its own thread with the host locked: operations (metrics,
-/// console, checkpoints, the shutdown countdown) and soak instrumentation (invariant checks).
+/// console, checkpoints, the shutdown countdown) and soak instrumentation (the `engine-soak` invariant checks).
 /// `now` is the loop's time since it started.
 pub trait LoopHook: Send {
     /// After every tick: the world's events and how long the tick took.

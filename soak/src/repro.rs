@@ -1,5 +1,5 @@
 //! Reproduction files: when a soak run breaks an invariant, it writes the world (and checker)
-//! state from its last in-memory checkpoint plus every input since, so `server replay <file>`
+//! state from its last in-memory checkpoint plus every input since, so `soak replay <file>`
 //! steps the same ticks and flags the same violation on the same tick. The file is postcard
 //! with a magic and version in front.
 
@@ -8,7 +8,7 @@ use std::path::Path;
 use engine_content::MapData;
 use serde::{Deserialize, Serialize};
 
-use super::invariants::{InvariantChecker, Violation};
+use crate::invariants::{InvariantChecker, Violation};
 use engine_sim::world::{Input, World, WorldConfig, WorldError};
 
 const MAGIC: &[u8; 8] = b"ENGREPRO";
@@ -209,7 +209,7 @@ impl Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::soak::invariants::InvariantConfig;
+    use crate::invariants::InvariantConfig;
     use engine_sim::bots::WanderBot;
     use engine_sim::physics_socket::Body;
     use glam::DVec3;

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::invariants::Violation;
+use crate::invariants::Violation;
 
 /// Pass/fail limits. Defaults are CI's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -328,7 +328,7 @@ impl SoakReport {
             let _ = writeln!(s, "    {v}");
         }
         if let Some(file) = &self.repro_file {
-            let _ = writeln!(s, "  reproduce with: server replay {file}");
+            let _ = writeln!(s, "  reproduce with: soak replay {file}");
         }
         for f in &self.failures {
             let _ = writeln!(s, "  FAIL: {f}");

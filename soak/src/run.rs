@@ -21,16 +21,16 @@ use engine_protocol::messages::DisconnectReason;
 use glam::DVec3;
 use tracing::{info, warn};
 
-use super::impair::{self, Impairment};
-use super::invariants::{InvariantChecker, InvariantConfig, Violation};
-use super::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
-use super::repro::{Recorder, Repro, replay};
-use super::script::{self, Observed, Script, ScriptRunner};
-use crate::net::host::{ConnId, Host, HostConfig};
-use crate::net::limits::NetLimits;
-use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
-use crate::net::tls::CertSource;
-use crate::replication::ReplicationConfig;
+use crate::impair::{self, Impairment};
+use crate::invariants::{InvariantChecker, InvariantConfig, Violation};
+use crate::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
+use crate::repro::{Recorder, Repro, replay};
+use crate::script::{self, Observed, Script, ScriptRunner};
+use engine_server::net::host::{ConnId, Host, HostConfig};
+use engine_server::net::limits::NetLimits;
+use engine_server::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
+use engine_server::net::tls::CertSource;
+use engine_server::replication::ReplicationConfig;
 use engine_sim::events::Event;
 use engine_sim::physics_socket::Body;
 use engine_sim::rng::SimRng;
@@ -481,7 +481,7 @@ fn progress_line(elapsed: f64, total: f64, live: &Live, bots: u32, width: usize)
 pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     args.validate()?;
     count_panics();
-    let map = crate::ops::serve::load_map(args.map.as_deref())?;
+    let map = engine_server::ops::serve::load_map(args.map.as_deref())?;
     let scripts = scripts(args)?;
     std::fs::create_dir_all(&args.out_dir)
         .with_context(|| format!("creating {}", args.out_dir.display()))?;
@@ -631,7 +631,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         if let Some(rss) = resident_bytes() {
             memory.push((elapsed.as_secs_f64(), rss));
         }
-        if let Some(live) = crate::heap::live_bytes() {
+        if let Some(live) = engine_server::heap::live_bytes() {
             heap.push((elapsed.as_secs_f64(), live));
         }
         for s in &mut slots {
@@ -791,7 +791,7 @@ pub struct ReplayArgs {
 pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
     use std::fmt::Write;
     let repro = Repro::read(&args.file)?;
-    let map = crate::ops::serve::load_map(args.map.as_deref())?;
+    let map = engine_server::ops::serve::load_map(args.map.as_deref())?;
     let outcome = replay(&map, &repro)?;
     let mut s = String::new();
     let _ = writeln!(

@@ -93,28 +93,25 @@ pub struct ScriptError {
 pub const SHIPPED: &[(&str, &str)] = &[
     (
         "random_walk.txt",
-        include_str!("../../../assets/soak/random_walk.txt"),
+        include_str!("../../assets/soak/random_walk.txt"),
     ),
     (
         "waypoints.txt",
-        include_str!("../../../assets/soak/waypoints.txt"),
+        include_str!("../../assets/soak/waypoints.txt"),
     ),
     (
         "jump_fire.txt",
-        include_str!("../../../assets/soak/jump_fire.txt"),
+        include_str!("../../assets/soak/jump_fire.txt"),
     ),
     (
         "elevator.txt",
-        include_str!("../../../assets/soak/elevator.txt"),
+        include_str!("../../assets/soak/elevator.txt"),
     ),
-    (
-        "corners.txt",
-        include_str!("../../../assets/soak/corners.txt"),
-    ),
-    ("churn.txt", include_str!("../../../assets/soak/churn.txt")),
+    ("corners.txt", include_str!("../../assets/soak/corners.txt")),
+    ("churn.txt", include_str!("../../assets/soak/churn.txt")),
     (
         "ramps_slab.txt",
-        include_str!("../../../assets/soak/ramps_slab.txt"),
+        include_str!("../../assets/soak/ramps_slab.txt"),
     ),
 ];
 
