@@ -251,7 +251,7 @@ fn client_headless_connect_renders_frames_in_game_and_writes_the_screenshot() {
 #[test]
 fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
     use engine_client::app::input::Binding;
-    use engine_server::soak::impair::{self, Impairment};
+    use engine_soak::impair::{self, Impairment};
     use winit::keyboard::KeyCode;
     let dir = state_dir("client-predict-relay");
     let server = start(&dir, HostConfig::default(), false);
