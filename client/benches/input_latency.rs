@@ -29,8 +29,8 @@ use engine_protocol::messages::Fingerprint;
 use engine_server::net::host::HostConfig;
 use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
 use engine_server::net::tls::CertSource;
-use engine_server::soak::impair::{self, Impairment};
 use engine_sim::world::WorldConfig;
+use engine_soak::impair::{self, Impairment};
 use winit::keyboard::KeyCode;
 
 fn arg(name: &str) -> Option<String> {
