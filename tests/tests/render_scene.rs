@@ -747,11 +747,21 @@ fn hand_written_gltf_errors_and_generated_attributes() {
     let e = scene::load_scene_bytes("t.gltf", doc(nan, [0, 1, 2], r#"{"mesh":0}"#).as_bytes())
         .expect_err("nan");
     assert!(e.to_string().contains("not finite"), "{e}");
-    let e = scene::load_scene_bytes(
+    // A non-unit rotation is normalised, as the map loader does (the server accepts such a
+    // map, so every client must draw it); a zero one is an error on both sides.
+    let scaled = scene::load_scene_bytes(
         "t.gltf",
         doc(tri, [0, 1, 2], r#"{"mesh":0,"rotation":[0,0,0,2]}"#).as_bytes(),
     )
-    .expect_err("quat");
+    .expect("non-unit quaternion");
+    let plain = scene::load_scene_bytes("t.gltf", doc(tri, [0, 1, 2], r#"{"mesh":0}"#).as_bytes())
+        .expect("plain");
+    assert_eq!(scaled.static_mesh.vertices, plain.static_mesh.vertices);
+    let e = scene::load_scene_bytes(
+        "t.gltf",
+        doc(tri, [0, 1, 2], r#"{"mesh":0,"rotation":[0,0,0,0]}"#).as_bytes(),
+    )
+    .expect_err("zero quat");
     assert!(matches!(e, SceneError::Node { .. }), "{e}");
     let cyclic = doc(tri, [0, 1, 2], r#"{"mesh":0,"children":[0]}"#);
     assert!(scene::load_scene_bytes("t.gltf", cyclic.as_bytes()).is_err());
