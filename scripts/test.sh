@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh machine: installs what the tests need when it is missing,
-# then checks formatting, lints, the committed assets and runs every test.
+# then checks formatting, lints, the committed assets, runs every test, the CI soak and the fuzz
+# smoke, and checks the supply chain.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -2,7 +2,7 @@
 // array layer per shadowed spot light.
 //
 // group 0: Frame (unused here, bound by convention)
-// group 1: binding 0 objects: array<Object> (as gbuffer.wgsl)
+// group 1: binding 0 objects: array<Object> (as in common_mesh.wgsl)
 // group 2: binding 0 ShadowView (the light's world → clip), dynamic offset per layer
 // vertex buffer 0: scene::Vertex (only the position is read)
 

@@ -11,7 +11,7 @@ pub mod render;
 pub mod scene;
 
 /// The network layer and headless bots live in `engine-netclient` (no rendering there, so the
-/// server's soak runner can use them); re-exported so `engine_client::net` keeps working.
+/// soak harness, `engine-soak`, can use them); re-exported so `engine_client::net` keeps working.
 pub use engine_netclient::{bot, net};
 
 use std::fmt::Write as _;

@@ -30,7 +30,7 @@ pub struct Drive {
     pub leave_for: Option<Duration>,
 }
 
-/// An external source of a bot's inputs (the server's soak runner feeds it its script
+/// An external source of a bot's inputs (the soak harness, `engine-soak`, feeds it its script
 /// language's output). Called once per input frame while the bot is in game.
 pub trait BotDriver: Send {
     /// `own` is the bot's own player position in its interpolated view (what it would draw),

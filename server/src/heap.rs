@@ -1,7 +1,7 @@
 //! The live heap: bytes allocated and not yet freed, when the binary installs a counting
-//! allocator (`server` does) and registers it with [`set_probe`]. Resident memory (RSS) also
-//! counts what the allocator keeps after frees (fragmentation, arenas, high-water marks), so it
-//! rises in steps under connection churn without anything leaking; the live heap only grows
+//! allocator (`server` and `soak` do) and registers it with [`set_probe`]. Resident memory (RSS)
+//! also counts what the allocator keeps after frees (fragmentation, arenas, high-water marks), so
+//! it rises in steps under connection churn without anything leaking; the live heap only grows
 //! when something is kept. The soak judges memory growth on it, and `/metrics` exports it.
 
 use std::sync::OnceLock;

@@ -2,7 +2,7 @@
 //! broadphase, on the default arena and a ~100k-triangle terrain, with parry3d-f64 doing the same
 //! work in the same run as the baseline. Prints `RESULT <name> <value>` lines.
 //!
-//! Run: `cargo bench -p engine-server --bench physics`. Single-threaded; each figure is the best
+//! Run: `cargo bench -p engine-sim --bench physics`. Single-threaded; each figure is the best
 //! of several timed batches.
 #![allow(
     clippy::print_stdout,

@@ -2,9 +2,11 @@
 //! client (which predicts its own player with the same code): no clock, no sockets, no hash-map
 //! iteration order in results.
 //!
-//! `world::World` is the core (scene + physics and logic modules + tick + random numbers);
-//! `scene` the entity database; `render_socket`, `physics_socket` and `logic` the three sockets;
-//! `physics` the collision library the physics module is built on.
+//! `world::World` is the core (scene + physics and logic modules + tick + random numbers, one
+//! file per phase under `world/`); `command` what enters it; `scene` the entity database;
+//! `render_socket`, `physics_socket` and `logic` the three sockets (`logic`'s `behaviours!` list
+//! declares the entity types); `physics` the collision library the physics module
+//! (`world/physics.rs`) is built on.
 pub mod bots;
 pub mod command;
 pub mod events;

@@ -3,7 +3,7 @@
 //! the thesis's socket operations.
 //!
 //! Owns `PhysicsSocket` and `Body`. The per-tick update over all sockets is the physics module's
-//! (`physics_module.rs`); the socket methods here act on one entity.
+//! (`world/physics.rs`); the socket methods here act on one entity.
 
 use glam::{DMat4, DQuat, DVec3};
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! The soak runner behind `server soak` and `server replay`: an in-process server on
+//! The soak runner behind `soak run` and `soak replay`: an in-process server on
 //! `127.0.0.1:0` (optionally behind the impairment relay), N headless bots over real loopback
 //! QUIC driven by bot scripts (with churn), the invariant checker on every tick inside the
 //! server's tick loop ([`SoakHook`]), the reproduction recorder, a live progress line, and the
@@ -43,7 +43,7 @@ fn duration_arg(s: &str) -> Result<Duration, String> {
     script::parse_duration(s).map(Duration::from_secs_f64)
 }
 
-/// `server soak` flags.
+/// `soak run` flags.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SoakArgs {
     /// Headless bots (real QUIC clients).
@@ -97,7 +97,8 @@ pub struct SoakArgs {
     /// Threshold: longest tick as a share of the budget.
     #[arg(long, default_value_t = Thresholds::default().tick_max_share)]
     pub max_tick: f64,
-    /// Threshold: resident memory growth after warm-up (0.05 = 5 %).
+    /// Threshold: memory growth after warm-up (0.05 = 5 %), of the live heap when the binary
+    /// counts allocations (`soak` does), else of resident memory.
     #[arg(long, default_value_t = Thresholds::default().memory_growth)]
     pub max_memory_growth: f64,
     /// Threshold: per-client outbound p99 as a share of the cap.
@@ -776,10 +777,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     Ok(report)
 }
 
-/// `server replay` flags.
+/// `soak replay` flags.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ReplayArgs {
-    /// A reproduction file written by `server soak` (violation-<tick>.repro).
+    /// A reproduction file written by `soak run` (violation-<tick>.repro).
     pub file: PathBuf,
     /// The map the soak ran on, when it was not the default arena.
     #[arg(long)]

@@ -29,7 +29,7 @@ pub struct GpuMaterial {
     pub alpha_test: bool,
 }
 
-/// The `MaterialParams` uniform of `gbuffer.wgsl`.
+/// The `MaterialParams` uniform of `common_mesh.wgsl` (read by `gbuffer.wgsl` and `forward.wgsl`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct MaterialParams {

@@ -21,7 +21,8 @@ pub enum EntityKind {
     Projectile,
 }
 
-/// Models a client knows how to draw (the server's render-socket `ModelId`).
+/// Models a client knows how to draw (what the sim's render socket names; an entity type's
+/// model comes from its behaviour's `Descriptor`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum ModelKind {
     Player,
