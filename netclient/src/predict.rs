@@ -21,10 +21,9 @@ use engine_content::MapData;
 use engine_protocol::EntityId;
 use engine_protocol::messages::{ClientCommand, MovementParams, OwnState, Welcome};
 use engine_sim::command::Command;
-use engine_sim::logic::MoveTuning;
 use engine_sim::logic::elevator::ElevatorLogic;
 use engine_sim::map::{MapElevator, elevators, static_world};
-use engine_sim::movement::{self, MoveIntent};
+use engine_sim::movement::{self, MoveIntent, MoveTuning};
 use engine_sim::physics::character::{CharacterConfig, CharacterState};
 use engine_sim::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, Obstacle, QueryScratch,

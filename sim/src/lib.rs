@@ -9,6 +9,8 @@
 //! (`world/physics.rs`) is built on.
 pub mod bots;
 pub mod command;
+pub mod config;
+pub mod error;
 pub mod events;
 pub mod index;
 pub mod lagcomp;

@@ -6,11 +6,12 @@
 use engine_content::{EntityKind, MapData};
 use glam::{DQuat, DVec3};
 
+use crate::config::WorldConfig;
+use crate::error::WorldError;
 use crate::logic::ElevatorLogic;
 use crate::physics::collision_scene::MoverShape;
 use crate::physics::octree::{OctreeConfig, PhysicsOctree};
 use crate::physics::triangle::Triangle;
-use crate::world::{WorldConfig, WorldError, v3};
 
 /// The map's static triangles in a physics octree.
 pub fn static_world(map: &MapData) -> Result<PhysicsOctree, WorldError> {
@@ -79,4 +80,9 @@ pub fn elevators(map: &MapData, config: &WorldConfig) -> Result<Vec<MapElevator>
         });
     }
     Ok(out)
+}
+
+/// A map's `f32` vector in the simulation's `f64`.
+pub(crate) fn v3(a: [f32; 3]) -> DVec3 {
+    DVec3::from(a.map(f64::from))
 }

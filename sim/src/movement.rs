@@ -19,12 +19,40 @@ use engine_protocol::messages::MovementParams;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use crate::logic::player::{MoveTuning, accelerate};
+use crate::config::WorldConfig;
 use crate::physics::character::{CharacterConfig, CharacterState, move_character};
 use crate::physics::collision_scene::{CollisionScene, MoverShape, QueryScratch};
 use crate::physics::movers::{MovableBody, push_mover};
 use crate::physics::octree::PhysicsOctree;
-use crate::world::{EYE_HEIGHT, WorldConfig};
+
+/// Height of the eyes above the ellipsoid centre.
+pub const EYE_HEIGHT: f64 = 0.7;
+
+/// Movement tuning (metres, seconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MoveTuning {
+    pub walk_speed: f64,
+    pub run_speed: f64,
+    /// Ground acceleration, in multiples of the wish speed per second.
+    pub accel: f64,
+    pub air_accel: f64,
+    /// Ground friction (speed lost per second, proportional).
+    pub friction: f64,
+    pub jump_speed: f64,
+}
+
+impl Default for MoveTuning {
+    fn default() -> Self {
+        Self {
+            walk_speed: 5.0,
+            run_speed: 8.0,
+            accel: 10.0,
+            air_accel: 1.5,
+            friction: 6.0,
+            jump_speed: 5.0,
+        }
+    }
+}
 
 /// Largest look pitch, just short of straight up/down.
 pub const MAX_PITCH: f64 = 89.0 * std::f64::consts::PI / 180.0;
@@ -202,9 +230,64 @@ pub fn params(config: &WorldConfig) -> MovementParams {
     }
 }
 
+/// Quake-style acceleration: friction on the ground, then accelerate toward `wish · speed`
+/// without exceeding it along the wish direction; weak control in the air.
+pub fn accelerate(
+    v: DVec3,
+    wish: DVec3,
+    speed: f64,
+    grounded: bool,
+    t: &MoveTuning,
+    dt: f64,
+) -> DVec3 {
+    let mut v = v;
+    if grounded {
+        let s = v.length();
+        if s > 0.0 {
+            let drop = s.max(1.0) * t.friction * dt;
+            v *= ((s - drop).max(0.0)) / s;
+        }
+    }
+    let wish_len = wish.length();
+    if wish_len < 1e-9 {
+        return v;
+    }
+    let dir = wish / wish_len;
+    let target = speed * wish_len;
+    let current = v.dot(dir);
+    let add = target - current;
+    if add <= 0.0 {
+        return v;
+    }
+    let accel = if grounded { t.accel } else { t.air_accel };
+    v + dir * (accel * target * dt).min(add)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ground_acceleration_reaches_and_holds_walk_speed() {
+        let t = MoveTuning::default();
+        let mut v = DVec3::ZERO;
+        for _ in 0..60 {
+            v = accelerate(v, DVec3::Z, t.walk_speed, true, &t, 1.0 / 60.0);
+        }
+        assert!((v.z - t.walk_speed).abs() < 0.6, "{v:?}");
+        for _ in 0..60 {
+            v = accelerate(v, DVec3::ZERO, t.walk_speed, true, &t, 1.0 / 60.0);
+        }
+        assert!(v.length() < 1e-9, "friction stops: {v:?}");
+    }
+
+    #[test]
+    fn air_control_is_weak() {
+        let t = MoveTuning::default();
+        let v = accelerate(DVec3::ZERO, DVec3::X, t.walk_speed, false, &t, 1.0 / 60.0);
+        let g = accelerate(DVec3::ZERO, DVec3::X, t.walk_speed, true, &t, 1.0 / 60.0);
+        assert!(v.x > 0.0 && v.x < g.x / 4.0);
+    }
 
     #[test]
     fn steer_jumps_only_on_the_ground() {

@@ -19,8 +19,8 @@ use crate::render::{DrawCmd, GpuScene, ObjectTransform, Renderer};
 use crate::scene::particles::{ParticleDesc, ParticleInstance, ParticleSystem};
 use crate::scene::{BuiltinModel, Light, LightKind, RenderScene, SceneError};
 
-/// Height of the eyes above the player's ellipsoid centre (the server's `EYE_HEIGHT`).
-pub const EYE_HEIGHT: f32 = 0.7;
+/// Height of the eyes above the player's ellipsoid centre (the simulation's).
+pub const EYE_HEIGHT: f32 = engine_sim::movement::EYE_HEIGHT as f32;
 /// Player ellipsoid half-height: the model's feet are this far below the entity position.
 pub const PLAYER_HALF_HEIGHT: f32 = 0.9;
 /// Most particles alive at once.

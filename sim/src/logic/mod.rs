@@ -33,7 +33,7 @@ use super::render_socket::RenderSocket;
 use super::rng::SimRng;
 
 pub use elevator::ElevatorLogic;
-pub use player::{MoveTuning, PlayerLogic};
+pub use player::PlayerLogic;
 pub use projectile::ProjectileLogic;
 pub use rules::{GameRuleLogic, MatchState};
 pub use soldier::SoldierLogic;

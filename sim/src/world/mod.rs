@@ -19,87 +19,20 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::PlayerStatus;
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
+
+pub use crate::config::WorldConfig;
+pub use crate::error::WorldError;
 
 use crate::command::{ClientId, Input};
 use crate::events::Event;
 use crate::index::CharacterIndex;
 use crate::lagcomp::LagHistory;
 use crate::logic::{Effect, LogicContext, LogicSocket};
+use crate::map::v3;
 use crate::physics::collision_scene::QueryScratch;
-use crate::physics::octree::{OctreeError, PhysicsOctree};
+use crate::physics::octree::PhysicsOctree;
 use crate::rng::SimRng;
 use crate::scene::Scene;
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct WorldConfig {
-    pub tick_rate: u32,
-    pub gravity: f64,
-    pub frag_limit: u32,
-    /// Match length; 0 for none.
-    pub time_limit_s: f64,
-    pub restart_delay_s: f64,
-    pub respawn_delay_s: f64,
-    /// Spawn the map's soldiers.
-    pub soldiers: bool,
-    pub seed: u64,
-    /// Lag compensation: how far back (ms) a client's hitscan shot may be resolved, at the
-    /// render time its input frame names; 0 turns it off (shots resolve on the present).
-    pub max_unlag_ms: f64,
-}
-
-impl Default for WorldConfig {
-    fn default() -> Self {
-        Self {
-            tick_rate: 60,
-            gravity: 9.81,
-            frag_limit: 20,
-            time_limit_s: 600.0,
-            restart_delay_s: 5.0,
-            respawn_delay_s: 2.0,
-            soldiers: true,
-            seed: 2011,
-            max_unlag_ms: 250.0,
-        }
-    }
-}
-
-impl WorldConfig {
-    pub fn dt(&self) -> f64 {
-        1.0 / self.tick_rate as f64
-    }
-
-    pub fn ticks(&self, seconds: f64) -> u64 {
-        (seconds * self.tick_rate as f64).round().max(0.0) as u64
-    }
-
-    /// Ticks of hit volumes the lag compensation keeps: at least one second, and the cap.
-    fn lag_history_ticks(&self) -> usize {
-        if self.max_unlag_ms <= 0.0 {
-            return 0;
-        }
-        let cap = (self.max_unlag_ms / 1e3 * self.tick_rate as f64).ceil() as usize + 2;
-        cap.max(self.tick_rate as usize)
-    }
-}
-
-#[derive(Debug, Error)]
-pub enum WorldError {
-    #[error("map {map}: {source}")]
-    Octree { map: String, source: OctreeError },
-    #[error(
-        "map {map}: no player spawn (expected at least one node with extras {{\"entity\": \"player_spawn\"}})"
-    )]
-    NoSpawns { map: String },
-    #[error("map {map}: elevator '{name}' has no platform mesh")]
-    MoverWithoutMesh { map: String, name: String },
-    #[error("tick rate must be within 1..=1000, got {0}")]
-    TickRate(u32),
-    #[error("saved state is not readable: {0}")]
-    Decode(String),
-    #[error("saved state belongs to map {saved}, not {loaded}")]
-    WrongMap { saved: String, loaded: String },
-}
 
 /// Counters of what the world did with its input.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -148,13 +81,6 @@ pub struct World {
     broadphase: crate::physics::broadphase::Broadphase,
     characters: CharacterIndex,
     near: Vec<EntityId>,
-}
-
-/// Height of the eyes above the ellipsoid centre.
-pub const EYE_HEIGHT: f64 = 0.7;
-
-pub(crate) fn v3(a: [f32; 3]) -> DVec3 {
-    DVec3::from(a.map(f64::from))
 }
 
 fn yaw_of(rotation: [f32; 4]) -> f64 {

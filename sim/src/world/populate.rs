@@ -8,13 +8,14 @@ use engine_content::{EntityKind, MapData};
 use engine_protocol::EntityId;
 use glam::DVec3;
 
-use super::{World, WorldError, v3, yaw_of};
+use super::{World, WorldError, yaw_of};
 use crate::command::ClientId;
 use crate::command::Command;
 use crate::logic::{
     Behaviour, GameRuleLogic, LogicSocket, PlayerLogic, SoldierLogic, TriggerLogic, WeaponKind,
     WeaponLogic,
 };
+use crate::map::v3;
 use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics::collision_scene::CollisionScene;
 use crate::physics::triangle::Ray;
