@@ -78,22 +78,32 @@ fn flat_floor_height_is_constant_over_ten_seconds_of_walking() {
     let mesh = common::arena();
     let mut sim = Sim::new(&mesh);
     let centre = DVec3::new(22.0, 0.0, -8.0);
-    let mut s = sim.spawn(centre + DVec3::new(6.0, 0.0, 0.0));
+    let start = centre + DVec3::new(6.0, 0.0, 0.0);
+    let mut s = sim.spawn(start);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut travelled, mut farthest) = (0.0f64, 0.0f64);
     for tick in 0..600 {
         let a = tick as f64 / 60.0 * 5.0 / 6.0; // 5 m/s around a 6 m circle
         let wish = DVec3::new(-a.sin(), 0.0, a.cos()) * 5.0;
+        let before = s.position;
         sim.step(&mut s, wish, 1.0 / 60.0);
         assert!(s.grounded, "lost the ground at tick {tick}");
         lo = lo.min(s.position.y);
         hi = hi.max(s.position.y);
+        travelled += (s.position - before).with_y(0.0).length();
+        farthest = farthest.max((s.position - start).with_y(0.0).length());
     }
     assert!(
         hi - lo <= 1e-4 * sim.cfg.radii.y,
         "height varied by {}",
         hi - lo
     );
-    assert!((s.position - centre).length() > 1.0, "it walked");
+    // Ten seconds at 5 m/s is 50 m of path; around the circle it gets a diameter (12 m) away.
+    assert!(travelled > 45.0, "it walked only {travelled:.2} m");
+    assert!(
+        farthest > 10.0,
+        "it stayed within {farthest:.2} m of the start"
+    );
 }
 
 #[test]
@@ -307,6 +317,12 @@ fn the_corridor_narrower_than_a_player_cannot_be_entered() {
     assert!(
         s.position.z < 30.0,
         "entered the 0.6 m corridor: {:?}",
+        s.position
+    );
+    // It walked up to the mouth and rests against it (standing still would stay at 28).
+    assert!(
+        s.position.z > 30.0 - sim.cfg.radii.z - 0.05,
+        "never reached the corridor's mouth: {:?}",
         s.position
     );
 }
