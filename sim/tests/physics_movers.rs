@@ -228,6 +228,7 @@ fn characters_do_not_walk_through_each_other() {
         strafe: 0.0,
         run: false,
     };
+    let mut gap = f64::INFINITY;
     for tick in 1..=240 {
         world.step(
             tick,
@@ -264,7 +265,10 @@ fn characters_do_not_walk_through_each_other() {
             pb.x - pa.x > 0.8 - 0.01,
             "overlap at tick {tick}: {pa:?} {pb:?}"
         );
+        gap = pb.x - pa.x;
     }
+    // They started 10 m apart and walked toward each other for 4 s: they must end touching.
+    assert!(gap < 0.8 + 0.1, "they never met: {gap:.2} m apart");
 }
 
 #[test]
