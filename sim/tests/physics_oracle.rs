@@ -69,6 +69,15 @@ fn check_sweeps(
                         c.hit.t,
                         t_parry
                     );
+                    // A late hit is a tunnel: passing through the first surface and touching one
+                    // behind it would still show the contact distance of 1 checked below.
+                    assert!(
+                        c.hit.t <= t_parry + 1e-4,
+                        "{}: our toi {} is later than parry's {} (centre {centre:?}, disp {disp:?}, radii {radii:?})",
+                        mesh.name,
+                        c.hit.t,
+                        t_parry
+                    );
                     let at = centre + disp * c.hit.t;
                     let d = scene.clearance(at, radii, &mut scratch);
                     tally.worst_distance_error = tally.worst_distance_error.max((d - 1.0).abs());
