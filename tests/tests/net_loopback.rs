@@ -50,26 +50,30 @@ async fn connect_and_see_the_maps_entities() {
         "spawns and frames arrive: {:?}",
         b.record().spawns
     );
-    // The frames hold the entities the server has, at the server's positions (quantised).
-    let r = b.record().clone();
-    let (_, last) = r.frames.last().unwrap();
-    let elevator = r
+    // The frames hold the entities the server has, at the server's positions: the latest frame
+    // shows the elevator where the server has it, to within the quantisation (about 2 mm; the
+    // wait covers a frame still in flight or a ride in progress).
+    let elevator = b
+        .record()
         .spawns
         .iter()
         .find(|s| s.2 == EntityKind::Elevator)
         .unwrap()
         .1;
-    let state = last.get(elevator.index).expect("elevator in the frame");
-    let p = {
+    let offset = || {
+        let r = b.record();
+        let (_, last) = r.frames.last().unwrap();
+        let state = last.get(elevator.index).expect("elevator in the frame");
         let host = server.host();
         let on_server = host.world().scene().get(elevator).unwrap();
-        on_server.physics.as_ref().unwrap().position().as_vec3()
+        state
+            .position
+            .distance(on_server.physics.as_ref().unwrap().position().as_vec3())
     };
     assert!(
-        state.position.distance(p) < 3.0,
-        "elevator at {} vs {}",
-        state.position,
-        p
+        eventually(Duration::from_secs(10), || offset() < 0.01).await,
+        "the elevator is still {} m from the server's",
+        offset()
     );
     b.stop().await;
     server.shutdown();
