@@ -313,15 +313,22 @@ mod tests {
     }
 
     #[test]
-    fn the_strafe_sign_moves_towards_screen_right() {
-        // The server moves along heading_axes' right = (cos yaw, 0, -sin yaw) times strafe; the
-        // camera's screen-right is forward × up.
+    fn holding_right_moves_the_player_towards_screen_right() {
+        // The whole chain in production code: the key's command, the simulation's heading axes
+        // (what the server and the predictor move along) and the camera the frame is drawn with.
         for yaw in [0.0f32, 0.7, -2.0, 3.0] {
-            let forward = Vec3::new(yaw.sin(), 0.0, yaw.cos());
-            let screen_right = forward.cross(Vec3::Y);
-            let server_right = Vec3::new(yaw.cos(), 0.0, -yaw.sin());
-            let strafe = -1.0; // what `right` sends
-            assert!((server_right * strafe - screen_right).length() < 1e-5);
+            let mut s = state();
+            s.set_look(yaw, 0.0);
+            s.button(Binding::Key(KeyCode::KeyD), true);
+            let (forward, strafe, _) = movement(&s.commands());
+            let (ahead, right) = engine_sim::movement::heading_axes(f64::from(yaw));
+            let moves = (ahead * f64::from(forward) + right * f64::from(strafe)).as_vec3();
+            let camera = crate::render::camera::Camera::new(Vec3::ZERO, yaw, 0.0);
+            let screen_right = camera.view().inverse().transform_vector3(Vec3::X);
+            assert!(
+                (moves.normalize_or_zero() - screen_right).length() < 1e-5,
+                "yaw {yaw}: D moves along {moves}, the screen's right is {screen_right}"
+            );
         }
     }
 
