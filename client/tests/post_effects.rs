@@ -212,6 +212,14 @@ fn post_effects_render_the_arena() {
         changed > 20 && darker == 0 && brighter >= changed / 2,
         "bloom changed {changed}"
     );
+    // Off again after it was on: the buffer is cleared, not left with the last bloom.
+    rig.still(north_camera(), all_off());
+    let (bloom_after, _) = rig.channel(&rig.renderer.targets.bloom.texture);
+    assert!(
+        bloom_after.iter().all(|&v| v == 0.0),
+        "bloom off kept {} lit values of the frame before",
+        bloom_after.iter().filter(|&&v| v != 0.0).count()
+    );
 
     // Motion blur: a still camera changes nothing; turning the camera smears the frame.
     rig.still(
