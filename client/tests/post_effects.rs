@@ -401,6 +401,34 @@ fn debug_views_show_ssao_and_bloom() {
         let img = rig.output(&format!("debug_{view}"));
         let distinct: std::collections::BTreeSet<u8> = img.pixels().map(|p| p[0]).collect();
         assert!(distinct.len() > 4, "{view} debug view is flat");
+        let (w, h) = img.dimensions();
+        match view {
+            // The occlusion as grey: open floor near the camera (the bottom rows) is white.
+            "ssao" => {
+                let grey = img
+                    .pixels()
+                    .all(|p| p[0].abs_diff(p[1]) <= 1 && p[1].abs_diff(p[2]) <= 1);
+                assert!(grey, "the ssao view is not grey");
+                let bottom: Vec<u8> = (0..w).map(|x| img.get_pixel(x, h - 2)[0]).collect();
+                let mean = bottom.iter().map(|&v| f64::from(v)).sum::<f64>() / f64::from(w);
+                assert!(
+                    mean > 230.0,
+                    "open floor in the ssao view: {mean:.0} of 255"
+                );
+            }
+            // Bloom is dark except around the emissive panels.
+            _ => {
+                let black = img
+                    .pixels()
+                    .filter(|p| p[0].max(p[1]).max(p[2]) <= 2)
+                    .count();
+                assert!(
+                    black > (w * h * 3 / 4) as usize,
+                    "the bloom view is dark on {black} of {} pixels",
+                    w * h
+                );
+            }
+        }
     }
 }
 
