@@ -98,7 +98,9 @@ fn naive_postcard_bytes(frame: &Frame) -> usize {
                 e.animation,
                 e.animation_start,
             );
-            postcard::to_allocvec(&full)
+            // Into a stack buffer, no allocation, as our encoder writes into its reused output.
+            let mut buf = [0u8; 128];
+            postcard::to_slice(&full, &mut buf)
                 .expect("postcard encodes plain data")
                 .len()
         })

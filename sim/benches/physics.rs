@@ -60,6 +60,11 @@ fn result(name: &str, value: f64) {
     println!("RESULT {name} {value:.4}");
 }
 
+/// Timed batches per throughput figure, the same for ours and parry's (best of them counts).
+const BATCHES: usize = 5;
+/// Timed builds per build-time figure, the same for ours and parry's.
+const BUILD_BATCHES: usize = 3;
+
 /// Best throughput (items per second) over `batches` runs of `f`, which processes `items` items.
 fn throughput(items: usize, batches: usize, mut f: impl FnMut()) -> f64 {
     f(); // warm caches
@@ -137,7 +142,7 @@ fn sweeps(case: &Case) {
         .collect();
     let scene = CollisionScene::world_only(&case.octree);
     let mut scratch = QueryScratch::default();
-    let ours = throughput(case.starts.len(), 5, || {
+    let ours = throughput(case.starts.len(), BATCHES, || {
         for (s, d) in case.starts.iter().zip(&disps) {
             black_box(scene.sweep(*s, RADII, *d, &mut scratch));
         }
@@ -149,7 +154,7 @@ fn sweeps(case: &Case) {
         stop_at_penetration: true,
         ..Default::default()
     };
-    let theirs = throughput(case.starts.len(), 3, || {
+    let theirs = throughput(case.starts.len(), BATCHES, || {
         for (s, d) in case.starts.iter().zip(&disps) {
             black_box(
                 cast_shapes(
@@ -189,13 +194,13 @@ fn rays(case: &Case, long: bool) {
             OurRay::new(o, d, len)
         })
         .collect();
-    let ours = throughput(n, 5, || {
+    let ours = throughput(n, BATCHES, || {
         for r in &rays {
             black_box(case.octree.cast_ray(r));
         }
     });
     let mesh = parry_mesh(&case.pos, &case.idx, DVec3::ONE);
-    let theirs = throughput(n, 3, || {
+    let theirs = throughput(n, BATCHES, || {
         for r in &rays {
             black_box(mesh.cast_ray(
                 &Pose::IDENTITY,
@@ -239,7 +244,7 @@ fn character_moves(case: &Case) {
         }
     }
     let ticks = 60;
-    let ours = throughput(walkers * ticks, 5, || {
+    let ours = throughput(walkers * ticks, BATCHES, || {
         for t in 0..ticks {
             for (i, s) in states.iter_mut().enumerate() {
                 let d = if (t / 20 + i) % 2 == 0 {
@@ -260,13 +265,19 @@ fn build_and_memory() {
     let (pos, idx) = procedural_terrain(708, 0.5, [0.0, 0.0], SEED);
     let tris = idx.len();
     let mut stats = None;
-    let ours = best_time(3, || {
+    let ours = best_time(BUILD_BATCHES, || {
         let t = PhysicsOctree::build(&pos, &idx, OctreeConfig::default()).expect("valid");
         stats = Some(t.stats());
         black_box(t);
     });
-    let theirs = best_time(2, || {
-        black_box(parry_mesh(&pos, &idx, DVec3::ONE));
+    // Parry gets its native f64 vertices ready-made: the timed part is its build (plus the copy
+    // of its input it takes by value, as our build copies its input into its own storage).
+    let points: Vec<_> = pos
+        .iter()
+        .map(|p| v(DVec3::from(p.map(f64::from))))
+        .collect();
+    let theirs = best_time(BUILD_BATCHES, || {
+        black_box(TriMesh::new(points.clone(), idx.to_vec()).expect("valid mesh"));
     });
     let per_million = 1e6 / tris as f64;
     let stats = stats.expect("built");
@@ -312,7 +323,7 @@ fn broadphase() {
     let mut pairs = Vec::new();
     let steps = 50;
     let mut found = 0;
-    let per_step = best_time(3, || {
+    let per_step = best_time(BUILD_BATCHES, || {
         for _ in 0..steps {
             for (s, v) in spheres.iter_mut().zip(&vel) {
                 s.0 += *v / 60.0;
@@ -323,7 +334,7 @@ fn broadphase() {
             found = pairs.len();
         }
     }) / steps as u32;
-    let brute = best_time(1, || {
+    let brute = best_time(BUILD_BATCHES, || {
         let mut c = 0usize;
         for i in 0..n {
             for j in i + 1..n {
