@@ -168,10 +168,19 @@ fn frame_times(
     (frame, wall)
 }
 
+/// The summed GPU time of passes `labels` in one frame's timings. A label the frame did not
+/// time (a pass renamed or not run) stops the bench: counted as 0 ms it would "meet" any goal.
 fn get(times: &BTreeMap<&'static str, f64>, labels: &[&str]) -> f64 {
     labels
         .iter()
-        .map(|l| times.get(l).copied().unwrap_or(0.0))
+        .map(|l| {
+            times.get(l).copied().unwrap_or_else(|| {
+                panic!(
+                    "no GPU time for pass '{l}' in this frame (timed: {:?})",
+                    times.keys().collect::<Vec<_>>()
+                )
+            })
+        })
         .sum()
 }
 
