@@ -1,7 +1,7 @@
 //! Physics invariants a soak run checks after every tick, on the authoritative world: every
 //! character's state is finite, no character is inside geometry beyond the skin, none has
 //! fallen below the map, none is stuck for more than two seconds on walkable ground while it
-//! asks to move and nothing blocks it, and no character's centre crossed static geometry
+//! is alive, asks to move and nothing blocks it, and no character's centre crossed static geometry
 //! between two ticks (tunnelling, e.g. through the 1 cm slab). Deterministic: the checker's own
 //! state is saved in reproduction files so a replay flags the same violation on the same tick.
 
@@ -294,8 +294,10 @@ impl InvariantChecker {
             }
             t.position = p;
             // Stuck: asks to move, stands on walkable ground, the way ahead is free, and has not
-            // made progress for `stuck_seconds`.
-            let wants = t.intent.0.abs() > 0.1 || t.intent.1.abs() > 0.1;
+            // made progress for `stuck_seconds`. A dead player keeps its last intent, but its
+            // logic does not move it until it respawns: it asks for nothing.
+            let can_move = world.player_status(id).is_none_or(|s| s.alive);
+            let wants = can_move && (t.intent.0.abs() > 0.1 || t.intent.1.abs() > 0.1);
             if !wants || (p - t.anchor).length() > self.config.stuck_distance {
                 t.anchor = p;
                 t.anchor_tick = tick;
@@ -348,6 +350,7 @@ impl InvariantChecker {
 mod tests {
     use super::*;
     use engine_sim::bots::WanderBot;
+    use engine_sim::logic::LogicSocket;
     use engine_sim::world::WorldConfig;
 
     fn run(
@@ -489,5 +492,51 @@ mod tests {
         }
         assert_eq!(stuck.len(), 1, "{stuck:?}");
         assert!(matches!(stuck[0], Violation::Stuck { seconds, .. } if seconds >= 2.0));
+    }
+
+    /// A dead player keeps its last movement intent but its logic does not move it: lying
+    /// where it fell until it respawns is not stuck. (The CI soak's bots fire at each other;
+    /// one killed while walking was reported stuck on open floor.)
+    #[test]
+    fn a_dead_player_holding_its_intent_is_not_stuck() {
+        let map = engine_content::default_map();
+        let mut world = World::new(&map, WorldConfig::default()).unwrap();
+        let id = world.add_player(0);
+        let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
+        let walk = [Input {
+            client: 0,
+            entity: id,
+            command: Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: false,
+            },
+        }];
+        let mut found = Vec::new();
+        for _ in 0..60 {
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &walk);
+            found.extend(checker.check(&world, tick, &walk, &events));
+        }
+        let Some(LogicSocket::Player(p)) = world.scene_mut().get_mut(id).unwrap().logic.as_mut()
+        else {
+            panic!("not a player");
+        };
+        p.vitals.health = 0.0;
+        p.vitals.alive = false;
+        p.vitals.respawn_at = Some(u64::MAX);
+        let before = position_of(&world, id);
+        // Three seconds dead, the intent held (no new input is needed for that).
+        for _ in 0..180 {
+            let tick = world.tick() + 1;
+            let events = world.step(tick, &[]);
+            found.extend(checker.check(&world, tick, &[], &events));
+        }
+        let after = position_of(&world, id);
+        assert!(
+            (after - before).length() < 0.5,
+            "the dead body should stay put, moved {before} -> {after}"
+        );
+        assert!(found.is_empty(), "{found:?}");
     }
 }
