@@ -3,7 +3,9 @@
 //!   and 16 connected clients that send inputs every tick and acknowledge every snapshot,
 //!   against the same world with the 16 players but no clients, in the same run: the
 //!   networking share of the tick (sessions, input validation, interest, priority, snapshot
-//!   encoding; goal ≤ 25 %);
+//!   encoding; goal ≤ 25 %), judged as the tick's growth over that baseline,
+//!   `(tick − baseline) / tick`, with the share timed inside the tick printed beside it; the
+//!   entities that moved and those any client was sent are counted, not assumed;
 //! - bytes per second per client with 256 visible moving entities at 30 Hz (default budget
 //!   64 KiB/s), counting snapshot bytes, world messages and 48 bytes of UDP/QUIC framing per
 //!   datagram.
@@ -25,6 +27,7 @@ use common::{clear_spots, result, terrain_map};
 use std::time::{Duration, Instant};
 
 use engine_content::MapData;
+use engine_protocol::EntityId;
 use engine_protocol::messages::{
     ClientCommand, ClientDatagram, ClientMsg, InputFrame, InputPacket, MAX_CLIENT_MESSAGE,
     PROTOCOL_VERSION, encode_frame,
@@ -32,7 +35,7 @@ use engine_protocol::messages::{
 use engine_protocol::snapshot::{SNAPSHOT_TAG, peek_header};
 use engine_server::net::host::{ConnId, FIRST_NET_CLIENT, Host, HostConfig, Transmit};
 use engine_server::replication::ReplicationStats;
-use engine_sim::physics_socket::PhysicsCommand;
+use engine_sim::physics_socket::{Body, PhysicsCommand};
 use engine_sim::world::{World, WorldConfig};
 use glam::{DVec3, Vec3};
 
@@ -150,9 +153,27 @@ fn client_traffic(host: &mut Host, clients: &mut [Emulated], now: Duration, k: u
     }
 }
 
-/// Mean time per tick over `ticks` ticks: (whole tick, networking part). The networking part
-/// is the clients' datagrams handled, replication, and the output drained; the rest is the
-/// simulation (`Host::simulate`: inputs and `World::step`).
+/// One tick of `host` at `now` with the clients' traffic: (whole tick, networking part). The
+/// networking part is the clients' datagrams handled, replication, and the output drained; the
+/// rest is the simulation (`Host::simulate`: inputs and `World::step`).
+fn tick_once(
+    host: &mut Host,
+    clients: &mut [Emulated],
+    now: Duration,
+    k: usize,
+) -> (Duration, Duration) {
+    let t0 = Instant::now();
+    client_traffic(host, clients, now, k);
+    let t1 = Instant::now();
+    host.simulate(now);
+    let t2 = Instant::now();
+    host.replicate_if_due(now);
+    drain(host, clients);
+    let t3 = Instant::now();
+    (t3 - t0, (t1 - t0) + (t3 - t2))
+}
+
+/// Mean time per tick over `ticks` ticks after `warm`: (whole tick, networking part).
 fn run(
     host: &mut Host,
     clients: &mut [Emulated],
@@ -163,26 +184,52 @@ fn run(
     let (mut total, mut net) = (Duration::ZERO, Duration::ZERO);
     let start = host.tick() as u32;
     for k in 0..(warm + ticks) {
-        let now = dt * (start + k as u32 + 1);
-        let t0 = Instant::now();
-        client_traffic(host, clients, now, k);
-        let t1 = Instant::now();
-        host.simulate(now);
-        let t2 = Instant::now();
-        host.replicate_if_due(now);
-        drain(host, clients);
-        let t3 = Instant::now();
+        let (t, n) = tick_once(host, clients, dt * (start + k as u32 + 1), k);
         if k >= warm {
-            total += t3 - t0;
-            net += (t1 - t0) + (t3 - t2);
+            total += t;
+            net += n;
         }
     }
     let n = ticks.max(1) as u32;
     (total / n, net / n)
 }
 
-/// One 10 000-entity run with 16 clients under `bytes_per_second`: (tick, networking) means and
-/// the summed replication counters.
+/// Tick means of a host with clients and of its baseline without them, ticked alternately so
+/// both see the same machine (a shared VM's load changes over seconds): (baseline tick, tick,
+/// networking part).
+fn run_against(
+    baseline: &mut Host,
+    host: &mut Host,
+    clients: &mut [Emulated],
+    warm: usize,
+    ticks: usize,
+) -> (Duration, Duration, Duration) {
+    let dt = Duration::from_secs_f64(1.0 / 60.0);
+    let (mut base, mut total, mut net) = (Duration::ZERO, Duration::ZERO, Duration::ZERO);
+    let start = host.tick() as u32;
+    for k in 0..(warm + ticks) {
+        let now = dt * (start + k as u32 + 1);
+        // Which of the two goes first alternates, so neither always runs on a warm cache.
+        let ((b, _), (t, n)) = if k % 2 == 0 {
+            let b = tick_once(baseline, &mut [], now, k);
+            (b, tick_once(host, clients, now, k))
+        } else {
+            let t = tick_once(host, clients, now, k);
+            (tick_once(baseline, &mut [], now, k), t)
+        };
+        if k >= warm {
+            base += b;
+            total += t;
+            net += n;
+        }
+    }
+    let n = ticks.max(1) as u32;
+    (base / n, total / n, net / n)
+}
+
+/// One 10 000-entity run with 16 clients under `bytes_per_second`, against the same world
+/// with the same 16 players and no clients: (baseline tick, tick, networking) means, the counts
+/// and the summed replication counters.
 fn tick_run(
     map: &MapData,
     spots: &[DVec3],
@@ -190,21 +237,39 @@ fn tick_run(
     bytes_per_second: u32,
     warm: usize,
     ticks: usize,
-) -> (Duration, Duration, f64, ReplicationStats) {
+) -> (Duration, Duration, Duration, Counts, ReplicationStats) {
     let mut config = HostConfig {
         bots: spots.len() as u32,
         max_clients: 16,
         ..HostConfig::default()
     };
     config.replication.bytes_per_second = bytes_per_second;
+    let mut baseline = field(map, spots, config.clone());
+    for (i, &s) in client_spots.iter().enumerate() {
+        let client = FIRST_NET_CLIENT + i as u32;
+        baseline.world_mut().add_player(client);
+        teleport(&mut baseline, client, s);
+    }
     let mut host = field(map, spots, config);
     let mut clients = connect(&mut host, client_spots.len(), Duration::ZERO);
     for (i, &s) in client_spots.iter().enumerate() {
         teleport(&mut host, FIRST_NET_CLIENT + i as u32, s);
     }
     assert_eq!(host.players(), client_spots.len());
-    let (tick, net) = run(&mut host, &mut clients, warm, ticks);
+    let before = character_positions(&host);
+    let (base, tick, net) = run_against(&mut baseline, &mut host, &mut clients, warm, ticks);
+    drop(baseline);
+    let after = character_positions(&host);
+    let moved = after
+        .iter()
+        .filter(|(id, p)| before.get(id).is_some_and(|b| b.distance(**p) > 0.01))
+        .count();
     let infos = host.clients();
+    let sent: std::collections::BTreeSet<EntityId> = infos
+        .iter()
+        .filter_map(|c| host.view(c.conn))
+        .flat_map(|v| v.known().iter().copied())
+        .collect();
     let visible = infos
         .iter()
         .map(|c| host.view(c.conn).map_or(0, |v| v.known().len()) as f64)
@@ -222,7 +287,33 @@ fn tick_run(
         sum.spawns += r.spawns;
         sum.encode_errors += r.encode_errors;
     }
-    (tick, net, visible, sum)
+    let counts = Counts {
+        moved,
+        sent_to_any: sent.len(),
+        visible,
+    };
+    (base, tick, net, counts, sum)
+}
+
+/// What a run replicated, counted at its end.
+struct Counts {
+    /// Characters that moved more than 1 cm over the run.
+    moved: usize,
+    /// Entities at least one client was sent.
+    sent_to_any: usize,
+    /// Entities each client knows, on average.
+    visible: f64,
+}
+
+fn character_positions(host: &Host) -> std::collections::BTreeMap<EntityId, DVec3> {
+    host.world()
+        .scene()
+        .iter()
+        .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+            Some(Body::Character { state, .. }) => Some((e.id, state.position)),
+            _ => None,
+        })
+        .collect()
 }
 
 fn tick_share() {
@@ -236,38 +327,43 @@ fn tick_share() {
     let client_spots: Vec<DVec3> = (0..16).map(|i| spots[(i * 619 + 97) % n]).collect();
     let (warm, ticks) = (30, 120);
 
-    // Baseline: the same world and the same 16 players, no clients.
-    let config = HostConfig {
-        bots: n as u32,
-        ..HostConfig::default()
-    };
-    let mut baseline = field(&map, spots, config);
-    for (i, &s) in client_spots.iter().enumerate() {
-        let client = FIRST_NET_CLIENT + i as u32;
-        baseline.world_mut().add_player(client);
-        teleport(&mut baseline, client, s);
-    }
-    let (t_base, _) = run(&mut baseline, &mut [], warm, ticks);
-    drop(baseline);
-    result("tick10k_no_clients_tick_ms", t_base.as_secs_f64() * 1e3);
-
     // The default 64 KiB/s budget, then no budget at all (every snapshot sent with every
     // change: the most networking work the tick can see).
     for (name, budget) in [("budget64k", 64 * 1024), ("unlimited", u32::MAX)] {
-        let (tick, net, visible, sum) = tick_run(&map, spots, &client_spots, budget, warm, ticks);
-        let share = net.as_secs_f64() / tick.as_secs_f64();
+        let (t_base, tick, net, counts, sum) =
+            tick_run(&map, spots, &client_spots, budget, warm, ticks);
+        // The clients' cost is what the tick grew by over the same world without them; the
+        // share timed inside the tick (datagrams in, replication, output drained) is printed
+        // beside it as a cross-check.
+        let share = (tick.as_secs_f64() - t_base.as_secs_f64()) / tick.as_secs_f64();
+        let timed_share = net.as_secs_f64() / tick.as_secs_f64();
         let per = |v: u64| v as f64 / 16.0;
         result(
-            &format!("tick10k_{name}_replicated_entities"),
-            n as f64 + 16.0,
+            &format!("tick10k_{name}_no_clients_tick_ms"),
+            t_base.as_secs_f64() * 1e3,
         );
-        result(&format!("tick10k_{name}_visible_per_client"), visible);
+        result(
+            &format!("tick10k_{name}_moving_entities"),
+            counts.moved as f64,
+        );
+        result(
+            &format!("tick10k_{name}_entities_sent_to_any_client"),
+            counts.sent_to_any as f64,
+        );
+        result(
+            &format!("tick10k_{name}_visible_per_client"),
+            counts.visible,
+        );
         result(&format!("tick10k_{name}_tick_ms"), tick.as_secs_f64() * 1e3);
         result(
             &format!("tick10k_{name}_networking_ms"),
             net.as_secs_f64() * 1e3,
         );
         result(&format!("tick10k_{name}_net_share_pct"), share * 100.0);
+        result(
+            &format!("tick10k_{name}_net_share_timed_pct"),
+            timed_share * 100.0,
+        );
         result(
             &format!("tick10k_{name}_net_share_goal_ratio"),
             share / 0.25,
