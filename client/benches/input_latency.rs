@@ -9,8 +9,11 @@
 //!
 //! Goals (the prediction issue): predicted latency ≤ one server tick + one frame at every RTT
 //! (independent of the RTT); the unpredicted latency near RTT + interpolation delay + tick +
-//! frame; reconciliation (rewind and replay) ≤ 0.5 ms per frame at 200 ms RTT. Frame time and
-//! delay are measured in the same run. Prints `RESULT` lines.
+//! frame; reconciliation (rewind and replay) ≤ 0.5 ms per frame at 200 ms RTT. The frame time
+//! of the goal is measured in the same run but not on the frames under test: on the frames
+//! each trial renders while the player stands still before its key press (so a slow frame
+//! under test cannot loosen its own goal); the interpolation delay is the session's own.
+//! Prints `RESULT` lines.
 //!
 //! `cargo bench -p engine-client --bench input_latency [-- --trials N --size WxH]`
 #![allow(
@@ -56,7 +59,10 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
 /// One configuration's measurements.
 struct Measured {
     latencies: Vec<f64>,
+    /// Frames between the key press and the frame that showed it.
     frame_ms: Vec<f64>,
+    /// Frames of the player standing still before each press.
+    still_ms: Vec<f64>,
     delays: Vec<f64>,
     rtt_ms: Option<f64>,
     replay_ms_per_frame: f64,
@@ -86,6 +92,7 @@ fn measure(
     anyhow::ensure!(first.in_game, "not in game: {:?}", g.game.screen());
     let mut latencies = Vec::new();
     let mut frame_ms = Vec::new();
+    let mut still_ms = Vec::new();
     let mut delays = Vec::new();
     let keys = [KeyCode::KeyW, KeyCode::KeyS];
     let (mut replay_ns, mut replay_frames) = (0u64, 0u64);
@@ -95,8 +102,12 @@ fn measure(
         let mut eye = None;
         let settle = Instant::now();
         loop {
+            let t = Instant::now();
             let r = g.frame()?;
             g.renderer.gpu.wait_idle()?;
+            if trial >= 2 {
+                still_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
             if r.eye != eye {
                 eye = r.eye;
                 still_since = Instant::now();
@@ -156,6 +167,7 @@ fn measure(
     Ok(Measured {
         latencies: sorted(latencies),
         frame_ms: sorted(frame_ms),
+        still_ms: sorted(still_ms),
         delays: sorted(delays),
         rtt_ms,
         replay_ms_per_frame: replay_ns as f64 / 1e6 / replay_frames.max(1) as f64,
@@ -242,12 +254,24 @@ fn main() -> anyhow::Result<()> {
             .flat_map(|r| r.2.frame_ms.iter().copied())
             .collect(),
     );
-    let frame = percentile(&predicted_frames, 0.5);
+    let still: Vec<f64> = sorted(
+        results
+            .iter()
+            .filter(|r| r.2.predicted)
+            .flat_map(|r| r.2.still_ms.iter().copied())
+            .collect(),
+    );
+    let frame = percentile(&still, 0.5);
     let goal = tick_ms + frame;
     println!(
-        "tick {tick_ms:.1} ms, median frame {frame:.1} ms ({}x{})",
-        size.0, size.1
+        "tick {tick_ms:.1} ms, median frame {frame:.1} ms standing still ({} frames; {:.1} ms \
+         in the predicted trials), {}x{}",
+        still.len(),
+        percentile(&predicted_frames, 0.5),
+        size.0,
+        size.1
     );
+    println!("RESULT frame_ms_standing_still {frame:.2}");
     for (name, rtt, m) in &results {
         let median = percentile(&m.latencies, 0.5);
         let verdict = if m.predicted {
@@ -256,8 +280,7 @@ fn main() -> anyhow::Result<()> {
                 if median <= goal { "met" } else { "missed" }
             )
         } else {
-            let expected =
-                *rtt as f64 + percentile(&m.delays, 0.5) + tick_ms + percentile(&m.frame_ms, 0.5);
+            let expected = *rtt as f64 + percentile(&m.delays, 0.5) + tick_ms + frame;
             format!("RTT + delay + tick + frame = {expected:.1}")
         };
         println!(
