@@ -13,13 +13,30 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use engine_netclient::bot::{Bot, BotConfig, BotScript};
 use engine_netclient::net::ConnectConfig;
 use engine_protocol::messages::{DisconnectReason, Fingerprint};
 
 const BIN: &str = env!("CARGO_BIN_EXE_server");
+/// The deadline of every wait for a state: generous, because these tests share a small
+/// machine with others; a wait returns as soon as its state is reached.
+const T: Duration = Duration::from_secs(30);
+
+/// Polls `f` every 20 ms until it gives a value or `T` passes.
+fn wait_for<V>(mut f: impl FnMut() -> Option<V>) -> Option<V> {
+    let deadline = Instant::now() + T;
+    loop {
+        if let Some(v) = f() {
+            return Some(v);
+        }
+        if Instant::now() >= deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
 
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("engine-ops-{name}-{}", std::process::id()));
@@ -85,7 +102,7 @@ fn start(dir: &Path, extra: &[&str]) -> Proc {
 impl Proc {
     fn line(&self, pred: impl Fn(&str) -> bool, what: &str) -> String {
         loop {
-            match self.out.recv_timeout(Duration::from_secs(30)) {
+            match self.out.recv_timeout(T) {
                 Ok(l) if pred(&l) => return l,
                 Ok(_) => {}
                 Err(_) => {
@@ -127,13 +144,13 @@ impl Proc {
     }
 
     fn wait(&mut self, timeout: Duration) -> i32 {
-        let deadline = std::time::Instant::now() + timeout;
+        let deadline = Instant::now() + timeout;
         loop {
             if let Some(s) = self.child.try_wait().unwrap() {
                 return s.code().unwrap_or(-1);
             }
             assert!(
-                std::time::Instant::now() < deadline,
+                Instant::now() < deadline,
                 "server did not exit; stderr:\n{}",
                 self.err.lock().unwrap()
             );
@@ -142,8 +159,8 @@ impl Proc {
     }
 
     fn stderr_has(&self, needle: &str, timeout: Duration) -> bool {
-        let deadline = std::time::Instant::now() + timeout;
-        while std::time::Instant::now() < deadline {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
             if self.err.lock().unwrap().contains(needle) {
                 return true;
             }
@@ -168,21 +185,18 @@ struct Ready {
 }
 
 fn get(addr: &str, path: &str) -> (u16, String) {
-    let mut s = TcpStream::connect(addr).unwrap();
-    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
-    let mut text = String::new();
-    s.read_to_string(&mut text).unwrap();
-    let status = text.split(' ').nth(1).unwrap().parse().unwrap();
-    let body = text.split_once("\r\n\r\n").unwrap().1.to_string();
-    (status, body)
+    try_get(addr, path).unwrap_or_else(|| panic!("GET {path} from {addr} failed"))
 }
 
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+/// `GET path`: status and body, or None if nothing answers.
+fn try_get(addr: &str, path: &str) -> Option<(u16, String)> {
+    let mut s = TcpStream::connect(addr).ok()?;
+    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").ok()?;
+    let mut text = String::new();
+    s.read_to_string(&mut text).ok()?;
+    let status = text.split(' ').nth(1)?.parse().ok()?;
+    let body = text.split_once("\r\n\r\n")?.1.to_string();
+    Some((status, body))
 }
 
 fn checkpoints(dir: &Path) -> Vec<PathBuf> {
@@ -202,15 +216,16 @@ fn tick_of(p: &Path) -> u64 {
 #[test]
 fn ready_line_metrics_console_and_sigterm_countdown() {
     let dir = temp_dir("serve");
-    let port = free_port();
-    let metrics = format!("127.0.0.1:{port}");
+    // Port 0: the server binds a free port itself and names it in the ready line (on another
+    // loopback address: the configuration refuses a `metrics_addr` equal to `bind`, which is
+    // 127.0.0.1:0).
     let mut p = start(
         &dir,
         &[
             "--metrics-addr",
-            &metrics,
+            "127.0.0.2:0",
             "--shutdown-countdown-s",
-            "2",
+            "5",
             "--bots",
             "2",
         ],
@@ -218,7 +233,16 @@ fn ready_line_metrics_console_and_sigterm_countdown() {
     let ready = p.ready();
     assert!(ready.line.contains("map=arena.glb"), "{}", ready.line);
     assert!(ready.line.contains("tick_rate=60"), "{}", ready.line);
-    assert_eq!(ready.metrics, format!("http://{metrics}"));
+    let metrics = ready
+        .metrics
+        .strip_prefix("http://")
+        .unwrap_or_else(|| panic!("an http address in {}", ready.line));
+    let bound: SocketAddr = metrics.parse().unwrap();
+    assert!(
+        bound.ip() == std::net::Ipv4Addr::new(127, 0, 0, 2) && bound.port() != 0,
+        "{}",
+        ready.line
+    );
 
     // A real client joins, to hear the countdown.
     let rt = tokio::runtime::Runtime::new().unwrap();
@@ -227,25 +251,42 @@ fn ready_line_metrics_console_and_sigterm_countdown() {
         c.fingerprint = Some(ready.fingerprint);
         c.reconnect = false;
         let bot = Bot::start(BotConfig::new(c, BotScript::Idle)).unwrap();
-        bot.wait_joined(Duration::from_secs(10)).await.unwrap();
+        bot.wait_joined(T).await.unwrap();
         bot
     });
-    std::thread::sleep(Duration::from_millis(1500));
 
-    let (status, body) = get(&metrics, "/metrics");
-    assert_eq!(status, 200);
-    let count: u64 = body
-        .lines()
-        .find_map(|l| l.strip_prefix("engine_tick_seconds_count "))
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(count > 30, "{count} ticks counted");
-    assert!(body.contains("engine_players 1"), "{body}");
+    // The metrics catch up with the joined player and the ticks run (the exporter is
+    // refreshed periodically: wait for the state, not for a time).
+    let ticks = |body: &str| -> u64 {
+        body.lines()
+            .find_map(|l| l.strip_prefix("engine_tick_seconds_count "))
+            .expect("the tick count is exported")
+            .parse()
+            .unwrap()
+    };
+    let mut last = String::new();
+    let body = wait_for(|| {
+        let (status, body) = get(metrics, "/metrics");
+        assert_eq!(status, 200);
+        let caught_up = ticks(&body) > 30 && body.contains("engine_players 1");
+        last.clone_from(&body);
+        caught_up.then_some(body)
+    })
+    .unwrap_or_else(|| panic!("the metrics never showed 30 ticks and 1 player:\n{last}"));
     assert!(body.contains("engine_entities"), "{body}");
-    assert_eq!(get(&metrics, "/healthz"), (200, "ok\n".into()));
-    assert_eq!(get(&metrics, "/readyz"), (200, "ready\n".into()));
-    assert_eq!(get(&metrics, "/nope").0, 404);
+    // Health judges recent tick times (a busy machine can make it fail for a moment): the
+    // state to reach is healthy.
+    let mut health = (0, String::new());
+    assert!(
+        wait_for(|| {
+            health = get(metrics, "/healthz");
+            (health == (200, "ok\n".into())).then_some(())
+        })
+        .is_some(),
+        "never healthy: {health:?}"
+    );
+    assert_eq!(get(metrics, "/readyz"), (200, "ready\n".into()));
+    assert_eq!(get(metrics, "/nope").0, 404);
 
     p.send("status");
     let s = p.line(|l| l.starts_with("tick "), "status reply");
@@ -257,17 +298,31 @@ fn ready_line_metrics_console_and_sigterm_countdown() {
     p.line(|l| l.contains("said to 1 players"), "say reply");
 
     p.term();
-    // Not ready while counting down; the process still runs.
-    std::thread::sleep(Duration::from_millis(500));
-    assert_eq!(get(&metrics, "/readyz").0, 503);
-    assert_eq!(p.wait(Duration::from_secs(15)), 0);
+    // Not ready while counting down, and the process still runs (it answers): the countdown
+    // lasts 5 s (long enough that a stalled test thread still sees it), then the final
+    // checkpoint is written; polled from the moment of the signal.
+    let deadline = Instant::now() + T;
+    loop {
+        match try_get(metrics, "/readyz") {
+            Some((503, _)) => break,
+            Some(other) if Instant::now() < deadline => {
+                assert_eq!(other.0, 200, "{other:?}");
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            other => panic!(
+                "/readyz never said 503 while shutting down: {other:?}; stderr:\n{}",
+                p.err.lock().unwrap()
+            ),
+        }
+    }
+    assert_eq!(p.wait(T), 0);
     let record = rt.block_on(bot.stop());
     let notices: Vec<&str> = record.notices.iter().map(|(_, t)| t.as_str()).collect();
     assert!(notices.contains(&"hello players"), "{notices:?}");
     assert!(
         notices
             .iter()
-            .any(|t| t.starts_with("server shutting down in 2 s") && t.contains("SIGTERM")),
+            .any(|t| t.starts_with("server shutting down in 5 s") && t.contains("SIGTERM")),
         "{notices:?}"
     );
     assert!(
@@ -309,7 +364,7 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
         let mut c = ConnectConfig::new(ready.addr);
         c.fingerprint = Some(ready.fingerprint);
         let bot = Bot::start(BotConfig::new(c, BotScript::Idle)).unwrap();
-        bot.wait_joined(Duration::from_secs(10)).await.unwrap();
+        bot.wait_joined(T).await.unwrap();
         bot
     });
     // Files that cannot be played are refused and the world stays.
@@ -336,7 +391,7 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
         "switch reply",
     );
     // The player is told why, reconnects by itself and is welcomed on the new map.
-    let deadline = std::time::Instant::now() + Duration::from_secs(15);
+    let deadline = Instant::now() + T;
     loop {
         let r = bot.record();
         if r.welcomes.len() >= 2 {
@@ -355,7 +410,7 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
         }
         drop(r);
         assert!(
-            std::time::Instant::now() < deadline,
+            Instant::now() < deadline,
             "the player did not rejoin on the new map"
         );
         std::thread::sleep(Duration::from_millis(50));
@@ -375,14 +430,11 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
         |l| l.contains(&format!("kicked client {id}: camping")),
         "kick reply",
     );
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + T;
     while !bot.record().closes.iter().any(|(r, by_peer)| {
         matches!(r, DisconnectReason::Kicked { detail } if detail.contains("camping")) && *by_peer
     }) {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the kick never arrived"
-        );
+        assert!(Instant::now() < deadline, "the kick never arrived");
         std::thread::sleep(Duration::from_millis(50));
     }
     p.send("kick 999999");
@@ -395,9 +447,9 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
         |l| l.contains("checkpoint of tick") && l.contains("queued"),
         "checkpoint reply",
     );
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    let deadline = Instant::now() + T;
     while checkpoints(&dir).last().cloned() == before {
-        assert!(std::time::Instant::now() < deadline, "no checkpoint file");
+        assert!(Instant::now() < deadline, "no checkpoint file");
         std::thread::sleep(Duration::from_millis(50));
     }
 
@@ -412,7 +464,7 @@ fn console_map_switch_kick_checkpoint_and_shutdown_cancel_as_an_operator_uses_th
     p.send("shutdown cancel");
     p.line(|l| l.contains("no shutdown pending"), "nothing to cancel");
     p.send("shutdown 1 done testing");
-    assert_eq!(p.wait(Duration::from_secs(20)), 0);
+    assert_eq!(p.wait(T), 0);
     rt.block_on(bot.stop());
 }
 
@@ -421,9 +473,9 @@ fn kill_9_then_resume_and_a_corrupt_checkpoint_falls_back() {
     let dir = temp_dir("resume");
     let mut p = start(&dir, &["--checkpoint-interval-s", "1", "--bots", "2"]);
     p.ready();
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let deadline = Instant::now() + T;
     while checkpoints(&dir).len() < 3 {
-        assert!(std::time::Instant::now() < deadline, "no checkpoints");
+        assert!(Instant::now() < deadline, "no checkpoints");
         std::thread::sleep(Duration::from_millis(100));
     }
     p.child.kill().unwrap(); // SIGKILL: no goodbye, no final checkpoint.
@@ -434,10 +486,7 @@ fn kill_9_then_resume_and_a_corrupt_checkpoint_falls_back() {
     let mut q = start(&dir, &["--resume", "--checkpoint-interval-s", "0"]);
     q.ready();
     assert!(
-        q.stderr_has(
-            &format!("resumed from checkpoint tick {newest}"),
-            Duration::from_secs(5)
-        ),
+        q.stderr_has(&format!("resumed from checkpoint tick {newest}"), T),
         "{}",
         q.err.lock().unwrap()
     );
@@ -456,17 +505,10 @@ fn kill_9_then_resume_and_a_corrupt_checkpoint_falls_back() {
     let previous = tick_of(&files[files.len() - 2]);
     let r = start(&dir, &["--resume", "--checkpoint-interval-s", "0"]);
     r.ready();
-    assert!(
-        r.stderr_has("rejected", Duration::from_secs(5)),
-        "{}",
-        r.err.lock().unwrap()
-    );
+    assert!(r.stderr_has("rejected", T), "{}", r.err.lock().unwrap());
     assert!(r.err.lock().unwrap().contains("truncated"));
     assert!(
-        r.stderr_has(
-            &format!("resumed from checkpoint tick {previous}"),
-            Duration::from_secs(5)
-        ),
+        r.stderr_has(&format!("resumed from checkpoint tick {previous}"), T),
         "{}",
         r.err.lock().unwrap()
     );
@@ -544,11 +586,10 @@ fn agones_sees_ready_health_and_shutdown() {
         .spawn()
         .unwrap();
     let out = lines(child.stdout.take().unwrap());
-    out.recv_timeout(Duration::from_secs(30))
-        .expect("ready line");
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    out.recv_timeout(T).expect("ready line");
+    let deadline = Instant::now() + T;
     while !seen.lock().unwrap().iter().any(|p| p == "/health") {
-        assert!(std::time::Instant::now() < deadline, "{:?}", seen.lock());
+        assert!(Instant::now() < deadline, "{:?}", seen.lock());
         std::thread::sleep(Duration::from_millis(50));
     }
     assert_eq!(seen.lock().unwrap()[0], "/ready");

@@ -16,12 +16,13 @@ mod hostile;
 #[path = "common/loopback.rs"]
 mod loopback;
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use engine_client::bot::{Bot, BotScript};
+use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    ClientCommand, ClientDatagram, DisconnectReason, Fingerprint, MAX_CLIENT_DATAGRAM,
-    PROTOCOL_VERSION, ServerMsg,
+    ClientCommand, ClientDatagram, DisconnectReason, Fingerprint, FrameReader, MAX_CLIENT_DATAGRAM,
+    MAX_SERVER_MESSAGE, PROTOCOL_VERSION, ServerMsg, Welcome,
 };
 use engine_server::net::limits::NetLimits;
 use engine_server::net::run::RunningServer;
@@ -30,7 +31,40 @@ use loopback::{bot, eventually, start, state_dir};
 
 const LOCAL: [u8; 4] = [127, 0, 0, 1];
 const OTHER: [u8; 4] = [127, 0, 0, 2];
-const T: Duration = Duration::from_secs(5);
+/// The deadline of every condition wait: generous, because these tests share a small machine
+/// with others; a wait that succeeds returns as soon as its condition holds.
+const T: Duration = Duration::from_secs(30);
+
+/// Connects from `ip` and joins as `name` (waiting up to `T` for the `Welcome`).
+async fn join(server: &RunningServer, ip: [u8; 4], name: &str) -> (Peer, Welcome) {
+    join_with(server, ip, name, hostile::transport()).await
+}
+
+async fn join_with(
+    server: &RunningServer,
+    ip: [u8; 4],
+    name: &str,
+    t: quinn::TransportConfig,
+) -> (Peer, Welcome) {
+    let mut p = Peer::open(server, ip, t, &hello(PROTOCOL_VERSION, name)).await;
+    match p.next_msg(T).await {
+        Some(ServerMsg::Welcome(w)) => (p, w),
+        other => panic!("expected a Welcome for {name}, got {other:?}"),
+    }
+}
+
+/// The server's tick and the entity's position, read under one lock (the same instant).
+fn tick_and_position(server: &RunningServer, entity: EntityId) -> (u64, glam::Vec3) {
+    let h = server.host();
+    let e = h.world().scene().get(entity).expect("the entity exists");
+    let at = e
+        .physics
+        .as_ref()
+        .expect("it has a body")
+        .position()
+        .as_vec3();
+    (h.tick(), at)
+}
 
 fn walk() -> BotScript {
     BotScript::Constant(vec![ClientCommand::Move {
@@ -45,9 +79,7 @@ async fn with_legit(test: &str, limits: NetLimits) -> (loopback::StateDir, Runni
     let dir = state_dir(&format!("hostile-{test}"));
     let server = start(&dir, host(limits), false);
     let b = bot(&server, "legit", walk());
-    b.wait_joined(Duration::from_secs(10))
-        .await
-        .expect("the legitimate client joins");
+    b.wait_joined(T).await.expect("the legitimate client joins");
     (dir, server, b)
 }
 
@@ -66,6 +98,18 @@ async fn legit_still_served(server: &RunningServer, b: &Bot) {
     assert!(!server.is_finished(), "the server is still running");
 }
 
+/// Initials the handshake gate answered with something other than a handshake: retried,
+/// ignored for a rate, refused for a cap.
+fn turned_away(stats: &engine_server::net::endpoint::EndpointStats) -> [u64; 5] {
+    [
+        load(&stats.handshakes_retried),
+        load(&stats.handshakes_ignored_ip_rate),
+        load(&stats.handshakes_ignored_rate),
+        load(&stats.handshakes_refused),
+        load(&stats.handshakes_refused_per_ip),
+    ]
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn random_bytes_on_the_udp_port_are_ignored() {
     let (_dir, server, b) = with_legit("random", NetLimits::default()).await;
@@ -74,8 +118,12 @@ async fn random_bytes_on_the_udp_port_are_ignored() {
         load(&stats.udp_datagrams_in),
         server.host().stats().connections,
     );
+    let turned_away0 = turned_away(stats);
+    let failed0 = load(&stats.handshakes_failed);
+    let ghost = hostile::initials(1).await.remove(0);
     let sock = std::net::UdpSocket::bind("127.0.0.2:0").unwrap();
     let mut rng = engine_sim::rng::SimRng::new(8);
+    let mut sent = 0;
     for i in 0..400 {
         let len = 1 + (rng.f64() * 1400.0) as usize;
         let mut d: Vec<u8> = (0..len).map(|_| (rng.f64() * 256.0) as u8).collect();
@@ -84,11 +132,48 @@ async fn random_bytes_on_the_udp_port_are_ignored() {
             d[0] = 0xc0 | (d[0] & 0x0f);
         }
         sock.send_to(&d, server.addr()).unwrap();
+        sent += 1;
+        // In bursts of 25, each once the endpoint has read as many datagrams as were sent (the
+        // legitimate traffic counts too: this only paces), so that a busy server's socket
+        // buffer does not overflow and drop what comes last.
+        if sent % 25 == 0 {
+            assert!(
+                eventually(T, || load(&stats.udp_datagrams_in) >= udp0 + sent).await,
+                "the garbage reaches the endpoint: {} of {sent} datagrams",
+                load(&stats.udp_datagrams_in) - udp0
+            );
+        }
     }
-    assert!(
-        eventually(T, || load(&stats.udp_datagrams_in) >= udp0 + 400).await,
-        "the garbage reached the endpoint: {} datagrams",
-        load(&stats.udp_datagrams_in) - udp0
+    // The marker: a genuine Initial after the garbage, from the same socket, never answered.
+    // The endpoint handles datagrams in order and the accept loop new connections in order, so
+    // once its handshake has failed, whatever the garbage started has been started, and once
+    // no handshake is open any more it has ended too. Sent again every 2 s until then, in
+    // case it was lost: a copy that arrives while its handshake runs or its connection drains
+    // belongs to that connection and starts nothing.
+    let deadline = Instant::now() + T;
+    let mut resend = Instant::now();
+    while !(load(&stats.handshakes_failed) > failed0 && load(&stats.connections_open) == 1) {
+        assert!(
+            Instant::now() < deadline,
+            "the marker handshake fails: {} failed, {} open",
+            load(&stats.handshakes_failed) - failed0,
+            load(&stats.connections_open)
+        );
+        if Instant::now() >= resend {
+            sock.send_to(&ghost, server.addr()).unwrap();
+            resend += Duration::from_secs(2);
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(
+        load(&stats.handshakes_failed),
+        failed0 + 1,
+        "no handshake from garbage"
+    );
+    assert_eq!(
+        turned_away(stats),
+        turned_away0,
+        "no garbage reached the handshake gate"
     );
     assert_eq!(
         server.host().stats().connections,
@@ -108,6 +193,7 @@ async fn truncated_corrupted_and_abandoned_initials() {
         load(&stats.handshakes_failed),
     );
     let conns0 = server.host().stats().connections;
+    let turned_away0 = turned_away(stats);
     let initials = hostile::initials(3).await;
     let sock = std::net::UdpSocket::bind("127.0.0.2:0").unwrap();
     let full = &initials[0];
@@ -130,21 +216,27 @@ async fn truncated_corrupted_and_abandoned_initials() {
     // A genuine Initial whose sender never answers: the handshake starts and times out.
     let ghost = std::net::UdpSocket::bind("127.0.0.2:0").unwrap();
     ghost.send_to(full, server.addr()).unwrap();
+    // The three full-size Initials came after the five short ones: the endpoint reads in order
+    // and the accept loop takes new connections in order, so once those three have failed and
+    // nothing but the legitimate connection is open, anything a short one started has ended
+    // (a failed handshake is counted before it stops being open).
     assert!(
-        eventually(T, || load(&stats.handshakes_failed) >= failed0 + 3).await,
-        "the broken and the abandoned handshakes are counted as failed: {}",
-        load(&stats.handshakes_failed) - failed0
+        eventually(T, || load(&stats.handshakes_failed) >= failed0 + 3
+            && load(&stats.connections_open) == 1)
+        .await,
+        "the broken and the abandoned handshakes are counted as failed: {} ({} open)",
+        load(&stats.handshakes_failed) - failed0,
+        load(&stats.connections_open)
     );
-    tokio::time::sleep(Duration::from_millis(300)).await;
     assert_eq!(
         load(&stats.handshakes_failed),
         failed0 + 3,
         "the five short datagrams started nothing"
     );
     assert_eq!(
-        load(&stats.connections_open),
-        1,
-        "only the legitimate connection is open"
+        turned_away(stats),
+        turned_away0,
+        "the short datagrams never reached the handshake gate"
     );
     assert!(load(&stats.udp_datagrams_in) >= udp0 + 8);
     assert_eq!(server.host().stats().connections, conns0);
@@ -154,18 +246,24 @@ async fn truncated_corrupted_and_abandoned_initials() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_handshake_flood_from_many_ports_is_rate_limited_and_a_real_client_still_joins() {
+    // Rates low enough that the bounds below hold even if the flood is spread over several
+    // seconds by a busy machine (each bucket starts full and holds one second's worth).
+    let (ip_rate, global_rate) = (2.0, 6.0);
     let limits = NetLimits {
         max_connections_per_ip: 64,
-        handshakes_per_s: 12,
-        handshakes_per_ip_per_s: 10,
+        handshakes_per_s: global_rate as u32,
+        handshakes_per_ip_per_s: ip_rate as u32,
         ..NetLimits::default()
     };
     let (_dir, server, b) = with_legit("flood", limits).await;
     let stats = server.endpoint_stats();
     // 100 quinn clients, each on its own port: 60 on one address, then 40 from 20 other
-    // addresses. The per-address bucket stops the first crowd, the global one the second (both
-    // refill while the accept loop works and the clients retransmit, so the bounds below leave
-    // room for that). They give up after two seconds.
+    // addresses. The per-address bucket stops the first crowd, the global one the second. They
+    // give up after two seconds (retransmitting their Initial meanwhile). Over a flood lasting
+    // D seconds the first address gets at most 2 + 2·D handshakes and all of them 6 + 6·D: at
+    // least 40 ignored for the address while D < 9 s, and at least 5 for the global rate while
+    // D < 4 s (without counting the retransmissions, which add many more).
+    let flood_start = Instant::now();
     let mut attempts = Vec::new();
     for i in 0..100 {
         let ip = if i < 60 {
@@ -178,8 +276,9 @@ async fn a_handshake_flood_from_many_ports_is_rate_limited_and_a_real_client_sti
         let to = server.addr();
         attempts.push(tokio::spawn(async move {
             let c = tokio::time::timeout(Duration::from_secs(2), connect(&ep, to, cfg)).await;
+            let connected = matches!(c, Ok(Ok(_)));
             drop(c);
-            ep
+            (ep, i < 60, connected, Instant::now())
         }));
     }
     assert!(
@@ -210,13 +309,30 @@ async fn a_handshake_flood_from_many_ports_is_rate_limited_and_a_real_client_sti
     // A new legitimate client right after the flood joins (its Initial may be ignored once;
     // it retransmits).
     let late = bot(&server, "late", BotScript::Idle);
-    late.wait_joined(Duration::from_secs(10))
+    late.wait_joined(T)
         .await
         .expect("a legitimate client joins during the flood");
     legit_still_served(&server, &b).await;
+    // Whatever the flood's duration, no more of it got through than the rates allow over it.
+    let (mut from_one, mut all, mut end) = (0u32, 0u32, flood_start);
+    let mut endpoints = Vec::new();
     for a in attempts {
-        let _ = a.await;
+        let (ep, first_crowd, connected, finished) = a.await.expect("the attempt ran");
+        from_one += u32::from(first_crowd && connected);
+        all += u32::from(connected);
+        end = end.max(finished);
+        endpoints.push(ep);
     }
+    let d = end.duration_since(flood_start).as_secs_f64();
+    assert!(
+        f64::from(from_one) <= ip_rate * (1.0 + d),
+        "{from_one} connections from one address over {d:.1} s"
+    );
+    assert!(
+        f64::from(all) <= global_rate * (1.0 + d),
+        "{all} connections of the flood over {d:.1} s"
+    );
+    drop(endpoints);
     late.stop().await;
     b.stop().await;
 }
@@ -231,7 +347,7 @@ async fn connections_per_ip_are_capped() {
     let stats = server.endpoint_stats();
     let mut peers = Vec::new();
     for i in 0..3 {
-        peers.push(Peer::join(&server, [127, 0, 0, 3], &format!("hoarder{i}")).await);
+        peers.push(join(&server, [127, 0, 0, 3], &format!("hoarder{i}")).await);
     }
     let ep = endpoint([127, 0, 0, 3]);
     let err = connect(
@@ -247,13 +363,43 @@ async fn connections_per_ip_are_capped() {
     );
     assert_eq!(load(&stats.handshakes_refused_per_ip), 1);
     // Another address is not affected, and a freed slot can be used again.
-    let (other, _) = Peer::join(&server, OTHER, "neighbour").await;
+    let (other, _) = join(&server, OTHER, "neighbour").await;
+    let open = load(&stats.connections_open);
     drop(peers.pop());
     assert!(
-        eventually(T, || info(&server, "hoarder2").is_none()).await,
+        eventually(T, || info(&server, "hoarder2").is_none()
+            && load(&stats.connections_open) == open - 1)
+        .await,
         "the closed connection is gone"
     );
-    let again = Peer::join(&server, [127, 0, 0, 3], "again").await;
+    // The address's slot is given back just after the connection stops counting as open: a
+    // refusal in between is retried (until T; a slot never freed fails the test).
+    let deadline = Instant::now() + T;
+    let conn = loop {
+        let cfg = hostile::pinned(&server, hostile::transport());
+        match connect(&ep, server.addr(), cfg).await {
+            Ok(c) => break c,
+            Err(quinn::ConnectionError::ConnectionClosed(_)) if Instant::now() < deadline => {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            Err(e) => panic!("the freed slot cannot be used: {e}"),
+        }
+    };
+    let (mut send, recv) = conn.open_bi().await.expect("control stream");
+    send.write_all(&hello(PROTOCOL_VERSION, "again"))
+        .await
+        .expect("hello");
+    let mut again = Peer {
+        endpoint: ep,
+        conn,
+        send,
+        recv,
+        reader: FrameReader::new(MAX_SERVER_MESSAGE),
+    };
+    assert!(
+        matches!(again.next_msg(T).await, Some(ServerMsg::Welcome(_))),
+        "the freed slot is used again"
+    );
     legit_still_served(&server, &b).await;
     drop((other, again, peers));
     b.stop().await;
@@ -293,7 +439,7 @@ async fn wrong_alpn_and_a_client_refusing_our_certificate_fail_the_handshake() {
 async fn oversized_datagrams_are_dropped_and_counted() {
     let (_dir, server, b) = with_legit("big-dgram", NetLimits::default()).await;
     let stats = server.endpoint_stats();
-    let (p, _) = Peer::join(&server, LOCAL, "bloater").await;
+    let (p, _) = join(&server, LOCAL, "bloater").await;
     let max = p.conn.max_datagram_size().expect("datagrams enabled");
     assert!(
         max > MAX_CLIENT_DATAGRAM,
@@ -307,11 +453,23 @@ async fn oversized_datagrams_are_dropped_and_counted() {
     }
     assert_eq!(sent, 30);
     assert!(
-        eventually(T, || load(&stats.datagrams_oversized) == 30).await,
+        eventually(T, || load(&stats.datagrams_oversized) >= 30).await,
         "oversized: {}",
         load(&stats.datagrams_oversized)
     );
+    // A legitimate input after them, on the same connection: once it is counted, anything of
+    // the oversized ones that went on to the session would have been counted first.
+    p.datagram(&input(1, vec![run()]));
+    assert!(
+        eventually(T, || info(&server, "bloater").unwrap().input.datagrams == 1).await,
+        "the input after the oversized datagrams arrives"
+    );
+    assert_eq!(load(&stats.datagrams_oversized), 30);
     let c = info(&server, "bloater").unwrap();
+    assert_eq!(
+        c.session.datagrams_in, 1,
+        "only the input reached the session"
+    );
     assert_eq!(c.session.datagrams_malformed, 0, "never decoded");
     assert!(
         c.player.is_some(),
@@ -361,9 +519,14 @@ async fn oversized_lying_and_unknown_stream_frames_close_the_connection() {
             }
         })
     ));
+    assert!(
+        eventually(T, || server.host().stats().handshakes_abandoned >= 5).await,
+        "{:?}",
+        server.host().stats()
+    );
+    legit_still_served(&server, &b).await;
     assert_eq!(server.host().stats().refused_version, 1);
     assert_eq!(server.host().stats().handshakes_abandoned, 5);
-    legit_still_served(&server, &b).await;
     b.stop().await;
 }
 
@@ -374,8 +537,8 @@ fn hello(version: u32, name: &str) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unknown_datagrams_and_commands_for_another_player_are_ignored() {
     let (_dir, server, b) = with_legit("unknown", NetLimits::default()).await;
-    let (p, _) = Peer::join(&server, LOCAL, "forger").await;
-    let (victim, vw) = Peer::join(&server, LOCAL, "victim").await;
+    let (p, _) = join(&server, LOCAL, "forger").await;
+    let (victim, vw) = join(&server, LOCAL, "victim").await;
     // Unknown datagram kinds, a truncated input, an input with a trailing "entity id".
     for bytes in [vec![9, 1, 2, 3], vec![0, 5], {
         let mut d = input(1, vec![run()]).encode().unwrap();
@@ -394,14 +557,37 @@ async fn unknown_datagrams_and_commands_for_another_player_are_ignored() {
     );
     // The protocol has no way to name another entity: the forger's inputs move the forger.
     let victim_at = position(&server, vw.player).unwrap();
+    let forger_entity = info(&server, "forger").unwrap().player.unwrap();
+    let forger_at = position(&server, forger_entity).unwrap();
     for seq in 1..=60 {
         p.datagram(&input(seq, vec![run()]));
         tokio::time::sleep(Duration::from_millis(16)).await;
     }
-    let forger = info(&server, "forger").unwrap();
-    assert!(forger.input.frames_accepted >= 50);
-    let moved = position(&server, forger.player.unwrap()).unwrap();
-    assert!(moved.is_finite());
+    assert!(
+        eventually(T, || info(&server, "forger").unwrap().input.datagrams == 60).await,
+        "all 60 inputs arrive: {:?}",
+        info(&server, "forger").unwrap().input
+    );
+    // However bunched they arrived, each frame was accepted or rate limited, and the burst
+    // allowance (a quarter second at twice the tick rate) takes at least 30.
+    let s = info(&server, "forger").unwrap().input;
+    assert_eq!(
+        s.frames_accepted + s.rate_limited + s.frames_rate_limited,
+        60,
+        "{s:?}"
+    );
+    assert!(s.frames_accepted >= 30, "{s:?}");
+    // The marker that they were applied: the forger runs (1 m is an eighth of a second).
+    assert!(
+        eventually(T, || {
+            let at = position(&server, forger_entity).unwrap();
+            at.is_finite() && (at - forger_at).with_y(0.0).length() > 1.0
+        })
+        .await,
+        "the forger's inputs move the forger: {} → {}",
+        forger_at,
+        position(&server, forger_entity).unwrap()
+    );
     assert!(
         position(&server, vw.player).unwrap().distance(victim_at) < 0.05,
         "the victim did not move"
@@ -415,7 +601,7 @@ async fn unknown_datagrams_and_commands_for_another_player_are_ignored() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn duplicated_replayed_far_future_and_gap_jumping_sequences_apply_at_most_once() {
     let (_dir, server, b) = with_legit("seq", NetLimits::default()).await;
-    let (p, _) = Peer::join(&server, LOCAL, "replayer").await;
+    let (p, _) = join(&server, LOCAL, "replayer").await;
     let step = |f: f32| {
         vec![ClientCommand::Move {
             forward: f,
@@ -468,9 +654,16 @@ async fn duplicated_replayed_far_future_and_gap_jumping_sequences_apply_at_most_
     b.stop().await;
 }
 
-/// Sends `per_tick` input datagrams per 1/60 s for `ticks` ticks, each with 8 new frames.
-async fn flood_inputs(p: &Peer, commands: Vec<ClientCommand>, per_tick: u32, ticks: u32) {
-    let mut seq = 8u32;
+/// Sends `per_tick` input datagrams per 1/60 s for `ticks` ticks, each with 8 new frames
+/// (a missed beat is made up at once, so all `per_tick × ticks` go out); the next sequence
+/// number to use.
+async fn flood_inputs(
+    p: &Peer,
+    commands: Vec<ClientCommand>,
+    mut seq: u32,
+    per_tick: u32,
+    ticks: u32,
+) -> u32 {
     let mut interval = tokio::time::interval(Duration::from_micros(16_667));
     for _ in 0..ticks {
         interval.tick().await;
@@ -479,33 +672,45 @@ async fn flood_inputs(p: &Peer, commands: Vec<ClientCommand>, per_tick: u32, tic
             seq += 8;
         }
     }
+    seq
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn inputs_at_ten_times_the_tick_rate_do_not_move_faster_than_running() {
     let (_dir, server, b) = with_legit("speed", NetLimits::default()).await;
-    let (p, w) = Peer::join(&server, LOCAL, "speeder").await;
-    // Get moving first, then measure over the flood.
-    flood_inputs(&p, run(), 1, 30).await;
-    let t0 = server.host().tick();
-    let x0 = position(&server, w.player).unwrap();
-    flood_inputs(&p, run(), 10, 120).await;
-    let t1 = server.host().tick();
-    let x1 = position(&server, w.player).unwrap();
+    let (p, w) = join(&server, LOCAL, "speeder").await;
+    let stats = server.endpoint_stats();
+    let frames_dropped = |server: &RunningServer| {
+        // Datagrams dropped whole (8 frames each) at the endpoint or the input pipeline, and
+        // frames dropped singly.
+        let c = info(server, "speeder").unwrap().input;
+        let whole = load(&stats.datagrams_rate_limited)
+            + load(&stats.datagrams_byte_limited)
+            + c.rate_limited;
+        8 * whole + c.frames_rate_limited
+    };
+    // Get moving first, then measure over the flood (speed in simulated time: distance over
+    // the ticks run, both read at one instant).
+    let seq = flood_inputs(&p, run(), 8, 1, 30).await;
+    let (t0, x0) = tick_and_position(&server, w.player);
+    let dropped0 = frames_dropped(&server);
+    flood_inputs(&p, run(), seq, 10, 120).await;
+    let (t1, x1) = tick_and_position(&server, w.player);
     let seconds = (t1 - t0) as f32 / 60.0;
     let speed = (x1 - x0).with_y(0.0).length() / seconds;
     let run_speed = 8.0;
     assert!(speed <= run_speed * 1.05, "{speed} m/s over {seconds} s");
     assert!(speed > 1.0, "the player does run ({speed} m/s)");
-    let c = info(&server, "speeder").unwrap();
-    let stats = server.endpoint_stats();
-    let dropped =
-        load(&stats.datagrams_rate_limited) + c.input.rate_limited + c.input.frames_rate_limited;
+    // 9600 frames sent; the pipeline takes 120 a second plus a burst of 94, so whatever the
+    // flood's duration (up to half a minute), at least half of them are dropped.
+    let sent_frames = 8 * 10 * 120;
     assert!(
-        dropped > 500,
-        "excess inputs dropped: {dropped} ({:?})",
-        c.input
+        eventually(T, || frames_dropped(&server) - dropped0 >= sent_frames / 2).await,
+        "excess inputs dropped: {} of {sent_frames} frames ({:?})",
+        frames_dropped(&server) - dropped0,
+        info(&server, "speeder").unwrap().input
     );
+    let c = info(&server, "speeder").unwrap();
     assert!(
         c.player.is_some(),
         "a short flood drops, it does not disconnect"
@@ -517,7 +722,7 @@ async fn inputs_at_ten_times_the_tick_rate_do_not_move_faster_than_running() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nan_infinite_and_huge_values_are_dropped_or_clamped() {
     let (_dir, server, b) = with_legit("nan", NetLimits::default()).await;
-    let (p, w) = Peer::join(&server, LOCAL, "nan").await;
+    let (p, w) = join(&server, LOCAL, "nan").await;
     let bad = vec![
         ClientCommand::Move {
             forward: f32::NAN,
@@ -538,18 +743,31 @@ async fn nan_infinite_and_huge_values_are_dropped_or_clamped() {
             pitch: 1e30,
         },
     ];
-    let x0 = position(&server, w.player).unwrap();
-    let t0 = server.host().tick();
+    let (t0, x0) = tick_and_position(&server, w.player);
     for seq in 1..=90 {
         p.datagram(&input(seq, vec![bad.clone()]));
         tokio::time::sleep(Duration::from_millis(16)).await;
     }
-    let c = info(&server, "nan").unwrap();
-    assert!(c.input.commands_non_finite >= 150, "{:?}", c.input);
-    assert!(c.input.commands_clamped >= 150, "{:?}", c.input);
-    let x1 = position(&server, w.player).unwrap();
+    assert!(
+        eventually(T, || info(&server, "nan").unwrap().input.datagrams == 90).await,
+        "all 90 inputs arrive: {:?}",
+        info(&server, "nan").unwrap().input
+    );
+    // Each frame accepted (at least the burst allowance of 30, however bunched they arrived)
+    // had two non-finite commands, dropped, and two huge ones, clamped.
+    let s = info(&server, "nan").unwrap().input;
+    assert_eq!(
+        s.frames_accepted + s.rate_limited + s.frames_rate_limited,
+        90,
+        "{s:?}"
+    );
+    assert!(s.frames_accepted >= 30, "{s:?}");
+    assert_eq!(s.commands, 4 * s.frames_accepted, "{s:?}");
+    assert_eq!(s.commands_non_finite, 2 * s.frames_accepted, "{s:?}");
+    assert_eq!(s.commands_clamped, 2 * s.frames_accepted, "{s:?}");
+    let (t1, x1) = tick_and_position(&server, w.player);
     assert!(x1.is_finite());
-    let seconds = (server.host().tick() - t0) as f32 / 60.0;
+    let seconds = (t1 - t0) as f32 / 60.0;
     assert!((x1 - x0).with_y(0.0).length() / seconds <= 8.0 * 1.05);
     legit_still_served(&server, &b).await;
     b.stop().await;
@@ -558,15 +776,25 @@ async fn nan_infinite_and_huge_values_are_dropped_or_clamped() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn more_streams_than_allowed_cannot_be_opened() {
     let (_dir, server, b) = with_legit("streams", NetLimits::default()).await;
-    let (p, _) = Peer::join(&server, LOCAL, "streamer").await;
+    let (p, _) = join(&server, LOCAL, "streamer").await;
     // The server grants one bidirectional stream (taken) and no unidirectional ones: quinn
     // cannot even open another (the hostile aioquic peer tries anyway, see hostile_aioquic).
-    let bi = tokio::time::timeout(Duration::from_millis(500), p.conn.open_bi()).await;
+    // Stream credit comes in the handshake's transport parameters and in MAX_STREAMS frames,
+    // and opening takes it synchronously when there is some; so, after the client has
+    // processed server packets for a while (snapshot datagrams keep arriving), an open that is
+    // not ready at its first poll was refused, with no timeout to guess.
+    legit_still_served(&server, &b).await;
+    for _ in 0..10 {
+        tokio::time::timeout(T, p.conn.read_datagram())
+            .await
+            .expect("snapshots reach the streamer")
+            .expect("the connection is up");
+    }
+    let bi = tokio::time::timeout(Duration::ZERO, p.conn.open_bi()).await;
     assert!(bi.is_err(), "a second bidirectional stream was granted");
-    let uni = tokio::time::timeout(Duration::from_millis(500), p.conn.open_uni()).await;
+    let uni = tokio::time::timeout(Duration::ZERO, p.conn.open_uni()).await;
     assert!(uni.is_err(), "a unidirectional stream was granted");
     assert!(info(&server, "streamer").unwrap().player.is_some());
-    legit_still_served(&server, &b).await;
     b.stop().await;
 }
 
@@ -577,13 +805,13 @@ async fn a_client_that_never_reads_its_stream_is_kicked_and_its_connection_close
     config.session.max_stream_backlog = 64 * 1024;
     let server = start(&dir, config, false);
     let b = bot(&server, "legit", walk());
-    b.wait_joined(Duration::from_secs(10)).await.unwrap();
+    b.wait_joined(T).await.unwrap();
     let stats = server.endpoint_stats();
     let open0 = load(&stats.connections_open);
     // A tiny receive window it never drains: the server's writes back up.
     let mut t = hostile::transport();
     t.stream_receive_window(quinn::VarInt::from_u32(2048));
-    let (p, _) = Peer::join_with(&server, LOCAL, "sloth", t).await;
+    let (p, _) = join_with(&server, LOCAL, "sloth", t).await;
     assert_eq!(load(&stats.connections_open), open0 + 1);
     // Notices go to every player; paced, so the reading bot's backlog drains between batches
     // while the sloth's only grows.
@@ -620,7 +848,7 @@ async fn a_client_that_vanishes_is_freed_by_the_idle_timeout() {
     config.session.idle_timeout = Duration::from_secs(1);
     let server = start(&dir, config, false);
     let b = bot(&server, "legit", walk());
-    b.wait_joined(Duration::from_secs(10)).await.unwrap();
+    b.wait_joined(T).await.unwrap();
     let relay = Relay::start(server.addr()).await;
     let mut p = Peer::open_via(
         &server,
@@ -660,12 +888,18 @@ async fn a_sustained_ping_flood_is_dropped_then_disconnected() {
     };
     let (_dir, server, b) = with_legit("pings", limits).await;
     let stats = server.endpoint_stats();
-    let (p, _) = Peer::join(&server, LOCAL, "pinger").await;
+    let (p, _) = join(&server, LOCAL, "pinger").await;
     let pings0 = server.host().stats().pings;
+    let dropped0 = load(&stats.datagrams_rate_limited);
+    let flood_start = Instant::now();
+    // 1000 pings a second (a missed beat is made up at once) until the server hangs up.
     let flood = async {
         let mut interval = tokio::time::interval(Duration::from_millis(10));
-        for n in 0..300u32 {
+        for n in 0..3000u32 {
             interval.tick().await;
+            if p.conn.close_reason().is_some() {
+                break;
+            }
             for k in 0..10 {
                 p.datagram(&ClientDatagram::Ping {
                     nonce: n * 10 + k,
@@ -674,15 +908,29 @@ async fn a_sustained_ping_flood_is_dropped_then_disconnected() {
             }
         }
     };
-    let (_, closed) = tokio::join!(flood, p.closed(Duration::from_secs(8)));
+    let (_, closed) = tokio::join!(flood, p.closed(T));
+    let flood_s = flood_start.elapsed().as_secs_f64();
     let (code, reason) = closed.expect("disconnected");
     assert_eq!(code, 6, "{reason}");
     assert!(reason.contains("rate limit"), "{reason}");
-    assert!(load(&stats.datagrams_rate_limited) > 500);
     assert_eq!(load(&stats.rate_limit_disconnects), 1);
-    // Pongs never went out faster than the limit allows (one second of burst included).
+    // The disconnect comes after a second of drops (so there were some). Once the host has
+    // seen the connection end (after all its datagrams), the pings that got through, answered
+    // by the host, never came faster than the limit: a full bucket of 200, then 200 a second
+    // over the flood's duration, whatever it was (plus the legitimate bot's two a second).
+    let dropped = load(&stats.datagrams_rate_limited) - dropped0;
+    assert!(dropped > 0, "no ping was dropped before the disconnect");
+    assert!(
+        eventually(T, || info(&server, "pinger").is_none()).await,
+        "the host lets the pinger go"
+    );
     let answered = server.host().stats().pings - pings0;
-    assert!(answered <= 200 * 4, "{answered} pongs");
+    let total_s = flood_start.elapsed().as_secs_f64();
+    let allowed = 200.0 + 200.0 * flood_s + 2.0 * total_s + 2.0;
+    assert!(
+        answered >= 200 && answered as f64 <= allowed,
+        "{answered} pongs over {flood_s:.1} s (200 to {allowed:.0}); {dropped} pings dropped"
+    );
     legit_still_served(&server, &b).await;
     b.stop().await;
 }
@@ -694,34 +942,61 @@ async fn ack_spam_forcing_keyframes_stays_within_the_bandwidth_cap() {
     config.replication.bytes_per_second = 8 * 1024;
     let server = start(&dir, config, true);
     let b = bot(&server, "legit", walk());
-    b.wait_joined(Duration::from_secs(10)).await.unwrap();
-    let (p, _) = Peer::join(&server, LOCAL, "keyframer").await;
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    b.wait_joined(T).await.unwrap();
+    let (p, _) = join(&server, LOCAL, "keyframer").await;
+    // Bytes out, replication stats and the tick, read at one instant.
     let out = |server: &RunningServer| {
-        let c = info(server, "keyframer").unwrap();
+        let h = server.host();
+        let c = h
+            .clients()
+            .into_iter()
+            .find(|c| c.name == "keyframer")
+            .unwrap();
         (
             c.session.datagram_bytes_out + c.session.stream_bytes_out,
             c.replication.unwrap(),
+            h.tick(),
         )
     };
-    let (bytes0, r0) = out(&server);
-    let t0 = server.host().tick();
+    // Past the join (its Welcome and first keyframe): half a second of simulated time.
+    let joined = server.host().tick();
+    assert!(
+        eventually(T, || {
+            let (_, r, tick) = out(&server);
+            r.keyframes > 0 && tick >= joined + 30
+        })
+        .await,
+        "the keyframer is being replicated"
+    );
+    let (bytes0, r0, t0) = out(&server);
     // Acks for ticks never sent (and ancient ones): no baseline is ever confirmed, so every
-    // snapshot must be a keyframe; 300 a second.
+    // snapshot must be a keyframe; 300 a second (a missed beat is made up at once).
     let mut rng = engine_sim::rng::SimRng::new(3);
     let mut interval = tokio::time::interval(Duration::from_millis(10));
+    let mut sent = 0u64;
     for _ in 0..200 {
         interval.tick().await;
         for _ in 0..3 {
             p.datagram(&ClientDatagram::Ack {
                 tick: (rng.f64() * f64::from(u32::MAX)) as u32,
             });
+            sent += 1;
         }
     }
-    let (bytes1, r1) = out(&server);
-    let seconds = (server.host().tick() - t0) as f64 / 60.0;
+    // The rate is judged over at least two seconds of simulated time, however long the spam
+    // took, and once (nearly) all of it has been processed.
+    assert!(
+        eventually(T, || {
+            let (_, r, tick) = out(&server);
+            r.acks_ignored - r0.acks_ignored >= sent * 5 / 6 && tick >= t0 + 120
+        })
+        .await,
+        "acks ignored: {} of {sent}",
+        out(&server).1.acks_ignored - r0.acks_ignored
+    );
+    let (bytes1, r1, t1) = out(&server);
+    let seconds = (t1 - t0) as f64 / 60.0;
     let rate = (bytes1 - bytes0) as f64 / seconds;
-    assert!(r1.acks_ignored - r0.acks_ignored >= 500, "{r1:?}");
     assert!(r1.keyframes > r0.keyframes, "keyframes were forced");
     assert!(
         rate <= 8.0 * 1024.0 * 1.1,

@@ -170,7 +170,7 @@ impl Peer {
         t: quinn::TransportConfig,
     ) -> (Self, Welcome) {
         let mut p = Self::open(server, ip, t, &hello(PROTOCOL_VERSION, name)).await;
-        match p.next_msg(Duration::from_secs(5)).await {
+        match p.next_msg(Duration::from_secs(30)).await {
             Some(ServerMsg::Welcome(w)) => (p, w),
             other => panic!("expected a Welcome, got {other:?}"),
         }
@@ -276,7 +276,7 @@ pub async fn initials(n: usize) -> Vec<Vec<u8>> {
                 .unwrap(),
         );
         loop {
-            let (len, _) = tokio::time::timeout(Duration::from_secs(2), sink.recv_from(&mut buf))
+            let (len, _) = tokio::time::timeout(Duration::from_secs(30), sink.recv_from(&mut buf))
                 .await
                 .expect("the client sends its Initial")
                 .unwrap();
