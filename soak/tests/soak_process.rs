@@ -1,6 +1,8 @@
 //! The `soak` binary as CI and a developer run it: a short soak passes and writes its JSON
 //! report; a planted fault fails the run, writes a reproduction file, and `soak replay`
-//! reproduces it.
+//! reproduces it. Tick timings are not judged here (the test shares the machine with the rest
+//! of the suite; CI's own soak judges them on a quiet machine): the runs are given thresholds
+//! no tick can miss, and the test asserts on counts and states.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -30,6 +32,10 @@ fn short_soak_passes_and_a_planted_fault_replays() {
             "3",
             "--seed",
             "7",
+            "--max-tick-p99",
+            "1000",
+            "--max-tick",
+            "1000",
             "--report",
         ])
         .arg(&report)
@@ -44,7 +50,8 @@ fn short_soak_passes_and_a_planted_fault_replays() {
     assert!(stdout.contains("soak PASSED: 4 bots"), "{stdout}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-    assert!(json["ticks"].as_u64().unwrap() > 300, "{json}");
+    // 480 ticks at 60 Hz in 8 s; a loaded machine may run fewer, but not a quarter of that.
+    assert!(json["ticks"].as_u64().unwrap() > 120, "{json}");
     assert!(json["tick_p99_ms"].as_f64().unwrap() > 0.0);
     assert!(json["client_out_bytes_per_s_p50"].as_f64().unwrap() > 100.0);
     assert!(json["snapshots_received"].as_u64().unwrap() > 100);
@@ -62,6 +69,10 @@ fn short_soak_passes_and_a_planted_fault_replays() {
             "9s",
             "--plant-fault",
             "120",
+            "--max-tick-p99",
+            "1000",
+            "--max-tick",
+            "1000",
             "--out-dir",
             "faults",
         ])

@@ -23,7 +23,10 @@ use engine_server::net::host::HostConfig;
 use glam::Vec3;
 use loopback::{bot, connect_config, eventually, start, start_on, state_dir};
 
-const JOIN: Duration = Duration::from_secs(10);
+const JOIN: Duration = Duration::from_secs(30);
+/// Deadline of a condition wait: generous, as the tests run in parallel on a shared machine;
+/// a wait that passes returns as soon as its condition holds.
+const WAIT: Duration = Duration::from_secs(30);
 
 fn walk() -> BotScript {
     BotScript::Constant(vec![ClientCommand::Move {
@@ -41,7 +44,7 @@ async fn connect_and_see_the_maps_entities() {
     let welcome = b.wait_joined(JOIN).await.expect("joins");
     assert_eq!(welcome.version, PROTOCOL_VERSION);
     assert!(
-        eventually(Duration::from_secs(5), || {
+        eventually(WAIT, || {
             let r = b.record();
             let has = |k| r.spawns.iter().any(|s| s.2 == k);
             has(EntityKind::Elevator) && has(EntityKind::Soldier) && r.frames.len() > 10
@@ -71,7 +74,7 @@ async fn connect_and_see_the_maps_entities() {
             .distance(on_server.physics.as_ref().unwrap().position().as_vec3())
     };
     assert!(
-        eventually(Duration::from_secs(10), || offset() < 0.01).await,
+        eventually(WAIT, || offset() < 0.01).await,
         "the elevator is still {} m from the server's",
         offset()
     );
@@ -205,7 +208,7 @@ async fn a_leaving_player_is_despawned_for_the_others() {
     let w = leaver.wait_joined(JOIN).await.unwrap();
     stayer.wait_joined(JOIN).await.unwrap();
     assert!(
-        eventually(Duration::from_secs(5), || stayer
+        eventually(WAIT, || stayer
             .record()
             .spawns
             .iter()
@@ -219,7 +222,7 @@ async fn a_leaving_player_is_despawned_for_the_others() {
             .any(|(reason, _)| *reason == DisconnectReason::ClientQuit)
     );
     assert!(
-        eventually(Duration::from_secs(5), || stayer
+        eventually(WAIT, || stayer
             .record()
             .despawns
             .iter()
@@ -333,7 +336,7 @@ async fn shutdown_then_restart_and_the_client_reconnects() {
     b.wait_joined(JOIN).await.unwrap();
     server.shutdown();
     assert!(
-        eventually(Duration::from_secs(5), || b
+        eventually(WAIT, || b
             .client()
             .drops()
             .contains(&DisconnectReason::ServerShutdown))
@@ -356,9 +359,7 @@ async fn shutdown_then_restart_and_the_client_reconnects() {
         .expect("reconnects");
     let frames_before = b.record().frames.len();
     assert!(
-        eventually(Duration::from_secs(5), || b.record().frames.len()
-            > frames_before + 10)
-        .await,
+        eventually(WAIT, || b.record().frames.len() > frames_before + 10).await,
         "snapshots flow again"
     );
     assert_eq!(b.record().welcomes.len(), 2);

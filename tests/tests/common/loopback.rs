@@ -10,7 +10,7 @@ use std::time::Duration;
 use engine_client::bot::{Bot, BotConfig, BotScript};
 use engine_client::net::{ConnectConfig, SessionConfig};
 use engine_server::net::host::HostConfig;
-use engine_server::net::run::{LoopConfig, RunningServer, ServerOptions};
+use engine_server::net::run::{LoopConfig, RunningServer, ServerError, ServerOptions};
 use engine_server::net::tls::CertSource;
 use engine_sim::world::WorldConfig;
 
@@ -53,6 +53,10 @@ pub fn start(dir: &std::path::Path, host: HostConfig, soldiers: bool) -> Running
     start_on(dir, SocketAddr::from(([127, 0, 0, 1], 0)), host, soldiers)
 }
 
+/// A server on `bind`. A restart on the address of a server that just shut down (the
+/// reconnect tests) waits while the port is still taken, for up to 30 s, instead of failing on
+/// the first try: the address is the point of those tests, and another process on the machine
+/// may hold the ephemeral port for a moment.
 pub fn start_on(
     dir: &std::path::Path,
     bind: SocketAddr,
@@ -64,7 +68,19 @@ pub fn start_on(
         soldiers,
         ..WorldConfig::default()
     };
-    RunningServer::start(&map, world, options(dir, bind, host)).expect("server starts")
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        match RunningServer::start(&map, world.clone(), options(dir, bind, host.clone())) {
+            Ok(server) => return server,
+            Err(ServerError::Bind { source, .. })
+                if source.kind() == std::io::ErrorKind::AddrInUse
+                    && std::time::Instant::now() < deadline =>
+            {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            Err(e) => panic!("server on {bind} does not start: {e}"),
+        }
+    }
 }
 
 pub fn connect_config(server: &RunningServer, name: &str) -> ConnectConfig {
