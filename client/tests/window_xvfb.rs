@@ -166,11 +166,13 @@ fn goldens_dir() -> PathBuf {
         .join("../tests/goldens")
 }
 
-fn flip_mean(reference: &image::RgbImage, test: &image::RgbImage) -> f32 {
+/// FLIP mean and 99th percentile of `test` against `reference`.
+fn flip(reference: &image::RgbImage, test: &image::RgbImage) -> (f32, f32) {
     let r = nv_flip::FlipImageRgb8::with_data(reference.width(), reference.height(), reference);
     let t = nv_flip::FlipImageRgb8::with_data(test.width(), test.height(), test);
     let error = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-    nv_flip::FlipPool::from_image(&error).mean()
+    let mut pool = nv_flip::FlipPool::from_image(&error);
+    (pool.mean(), pool.get_percentile(0.99, false))
 }
 
 fn screenshots(dir: &Path) -> Vec<PathBuf> {
@@ -261,11 +263,14 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
         let reference = image::open(&golden)
             .unwrap_or_else(|e| panic!("{}: {e} (UPDATE_GOLDENS=1 creates it)", golden.display()))
             .to_rgb8();
-        let mean = flip_mean(&reference, &shot);
-        eprintln!("F12 screenshot vs golden: FLIP mean {mean:.4}");
+        let (mean, p99) = flip(&reference, &shot);
+        eprintln!("F12 screenshot vs golden: FLIP mean {mean:.4}, p99 {p99:.4}");
+        // The render goldens' limits: the spawn view is deterministic (no soldiers, nothing
+        // else moves in view), so the live window is held as tightly as an offscreen frame.
         assert!(
-            mean <= 0.06,
-            "F12 screenshot differs from the golden: FLIP mean {mean:.4} (> 0.06), {}",
+            mean <= 0.002 && p99 <= 0.05,
+            "F12 screenshot differs from the golden: FLIP mean {mean:.4} (limit 0.002), p99 \
+             {p99:.4} (limit 0.05), {}",
             first.display()
         );
     }
