@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Fuzzing (fuzz/README.md). `scripts/fuzz.sh smoke` builds every target (ASan, libFuzzer),
-# replays each committed corpus under fuzz/corpus/<target>/ and fuzzes each target briefly
+# Fuzzing (fuzz/README.md). `scripts/fuzz.sh smoke` runs the fuzz workspace's unit tests,
+# builds every target (ASan, libFuzzer), replays each committed corpus under fuzz/corpus/<target>/ and fuzzes each target briefly
 # (FUZZ_SMOKE_SECONDS, default 15); `scripts/fuzz.sh long [SECONDS]` fuzzes each target SECONDS
 # (default 600) and keeps what it learns in $FUZZ_TARGET_DIR/corpus/<target>. Fails on the
 # first crash, leak or hang; the input is saved under fuzz/artifacts/<target>/.
@@ -21,11 +21,15 @@ export PATH="$tools/bin:$PATH"
 command -v cargo-fuzz >/dev/null 2>&1 || cargo install --locked cargo-fuzz --root "$tools"
 export RUSTC_BOOTSTRAP=1
 target_dir=${FUZZ_TARGET_DIR:-/var/tmp/engine-fuzz-target}
+# The fuzz workspace's own unit tests (the seed generators, the record formats) build without
+# sanitizers, next to the main workspace's test builds.
+test_target_dir=${CARGO_TARGET_DIR:-/var/tmp/engine-target}
 # The main workspace's target dir and flags must not leak into the sanitizer build.
 unset CARGO_TARGET_DIR RUSTFLAGS
 
 started=$(date +%s)
 cargo fmt --manifest-path fuzz/Cargo.toml -- --check
+(unset RUSTC_BOOTSTRAP; cargo test -q --locked --manifest-path fuzz/Cargo.toml --lib --target-dir "$test_target_dir")
 cargo fuzz build --fuzz-dir fuzz --target-dir "$target_dir"
 bin_dir="$target_dir/x86_64-unknown-linux-gnu/release"
 echo "fuzz build: $(( $(date +%s) - started )) s"
