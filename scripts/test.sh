@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, from a fresh machine: installs what the tests need when it is missing,
-# then checks formatting, lints, the committed assets, runs every test, the CI soak and the fuzz
-# smoke, and checks the supply chain.
+# then checks formatting, lints, the committed assets, runs every test, the bench goals, the CI
+# soak and the fuzz smoke, and checks the supply chain.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,6 +31,11 @@ if ! "$ENGINE_VENV/bin/python3" -c "import aioquic" >/dev/null 2>&1; then
 fi
 # --- end hostile-peer suite ---
 echo "== tests";  cargo nextest run --workspace --locked --no-fail-fast
+
+# The bench goals (README "Benchmarks"; xtask/src/bench_goals.rs): the codec, physics, tick and
+# net benches once, on the quiet machine the tests leave; fails when a goal is missed by more
+# than its documented noise.
+echo "== bench goals"; BENCH_DIR="${BENCH_DIR:-$(mktemp -d)}" ./scripts/bench-check.sh
 
 # The CI soak (issue 7; README "Soak tests"): 32 bots for 2 minutes with 10 % churn per minute
 # over loopback QUIC must pass the default thresholds (0 panics and invariant violations, tick

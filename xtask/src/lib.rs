@@ -1,7 +1,8 @@
-//! Project automation library behind `cargo xtask`: asset generation (`assets`) and the
-//! lock-file policy (`lock_policy`).
+//! Project automation library behind `cargo xtask`: asset generation (`assets`), the
+//! lock-file policy (`lock_policy`) and the benchmark goals CI holds (`bench_goals`).
 
 pub mod assets;
+pub mod bench_goals;
 pub mod lock_policy;
 
 use std::path::PathBuf;

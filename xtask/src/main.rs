@@ -11,6 +11,8 @@ subcommands:
   gen-assets            regenerate assets/ (maps, models, textures, README.md)
   gen-assets --check    fail if the committed assets differ from the generator
   lock-policy           fail if a committed Cargo.lock breaks the dependency policy
+  bench-goals DIR       judge the bench outputs DIR/<bench>.txt against their goals
+                        (scripts/bench-check.sh runs the benches)
   help                  show this message";
 
 fn gen_assets(args: &[String]) -> Result<()> {
@@ -78,10 +80,48 @@ fn lock_policy() -> Result<()> {
     Ok(())
 }
 
+fn bench_goals(dir: &str) -> Result<()> {
+    use xtask::bench_goals;
+    let mut outputs = std::collections::BTreeMap::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| anyhow::anyhow!("{dir}: {e}"))? {
+        let path = entry?.path();
+        if path.extension().is_some_and(|e| e == "txt")
+            && let Some(bench) = path.file_stem().and_then(|s| s.to_str())
+        {
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            outputs.insert(bench.to_string(), bench_goals::parse(&text));
+        }
+    }
+    if outputs.is_empty() {
+        bail!("bench-goals: no bench output (<bench>.txt) in {dir}");
+    }
+    let verdicts = bench_goals::judge(&outputs);
+    write!(
+        std::io::stdout().lock(),
+        "{}",
+        bench_goals::report(&verdicts)
+    )?;
+    let judged = verdicts
+        .iter()
+        .filter(|v| v.outcome != bench_goals::Outcome::Reported)
+        .count();
+    if !bench_goals::passed(&verdicts) {
+        bail!("bench-goals: a goal was missed beyond its noise, or its result is missing");
+    }
+    writeln!(
+        std::io::stdout().lock(),
+        "bench-goals: {judged} goals of {} benches held",
+        outputs.len()
+    )?;
+    Ok(())
+}
+
 fn run(args: &[String]) -> Result<()> {
     match args.first().map(String::as_str) {
         Some("gen-assets") => gen_assets(&args[1..]),
         Some("lock-policy") if args.len() == 1 => lock_policy(),
+        Some("bench-goals") if args.len() == 2 => bench_goals(&args[1]),
         Some("help" | "-h" | "--help") => {
             writeln!(std::io::stdout().lock(), "{USAGE}")?;
             Ok(())

@@ -1,0 +1,557 @@
+//! The benchmark goals CI holds (`scripts/bench-check.sh`, `cargo xtask bench-goals DIR`):
+//! each goal names one `RESULT <name> <value>` line of one bench, the limit the issue that set
+//! it gave, and how far past the limit a run may land before it fails: the run-to-run noise of
+//! that figure on the project's shared 2-core machine (measured spreads are in the README's
+//! "Benchmarks" section). Byte counts and draw calls come from seeded, deterministic runs and
+//! get no noise. A goal the build does not meet yet is reported with the reason, not judged;
+//! where its issue gave a floor, the floor is judged instead.
+//!
+//! A goal whose bench ran but printed no such result fails: a renamed figure must not pass.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// What a result must stay within.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Limit {
+    AtMost(f64),
+    AtLeast(f64),
+    /// At most another result of the same bench (a goal the bench measures in the same run).
+    AtMostResult(&'static str),
+}
+
+/// Whether a goal is judged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Kind {
+    /// Judged: fails beyond the limit by more than `noise` (a fraction of the limit).
+    Checked { noise: f64 },
+    /// Printed with the reason it is not judged.
+    Reported { why: &'static str },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    /// The bench's name as `scripts/bench-check.sh` saves its output (`<bench>.txt`).
+    pub bench: &'static str,
+    pub result: &'static str,
+    pub limit: Limit,
+    pub kind: Kind,
+    /// Where the goal comes from.
+    pub source: &'static str,
+}
+
+const fn checked(
+    bench: &'static str,
+    result: &'static str,
+    limit: Limit,
+    noise: f64,
+    source: &'static str,
+) -> Goal {
+    Goal {
+        bench,
+        result,
+        limit,
+        kind: Kind::Checked { noise },
+        source,
+    }
+}
+
+const fn reported(
+    bench: &'static str,
+    result: &'static str,
+    limit: Limit,
+    why: &'static str,
+    source: &'static str,
+) -> Goal {
+    Goal {
+        bench,
+        result,
+        limit,
+        kind: Kind::Reported { why },
+        source,
+    }
+}
+
+use Limit::{AtLeast, AtMost, AtMostResult};
+
+/// Every goal, bench by bench.
+pub const GOALS: &[Goal] = &[
+    // Snapshot codec (issue 4). Seeded walkers: the byte counts are exact.
+    checked(
+        "codec",
+        "snapshot_keyframe_bytes_per_moving_entity",
+        AtMost(12.0),
+        0.0,
+        "issue 4",
+    ),
+    checked(
+        "codec",
+        "snapshot_delta_bytes_per_moving_entity",
+        AtMost(8.0),
+        0.0,
+        "issue 4",
+    ),
+    checked(
+        "codec",
+        "snapshot_unchanged_bytes_per_entity",
+        AtMost(0.0),
+        0.0,
+        "issue 4",
+    ),
+    reported(
+        "codec",
+        "encode_delta_ns_per_entity_per_client",
+        AtMost(50.0),
+        "not met on this machine (60-61 ns); the regression bound below is held",
+        "issue 4",
+    ),
+    checked(
+        "codec",
+        "encode_delta_ns_per_entity_per_client",
+        AtMost(70.0),
+        0.3,
+        "regression bound: 60-61 ns measured",
+    ),
+    // Physics (issue 2): the floors where the goal is not reached, the goals where it is.
+    checked(
+        "physics",
+        "terrain_sweep_queries_per_s",
+        AtLeast(600_000.0),
+        0.3,
+        "issue 2 floor",
+    ),
+    reported(
+        "physics",
+        "terrain_sweep_queries_per_s",
+        AtLeast(1_500_000.0),
+        "goal not reached (about 1.1 M/s); its floor of 0.6 M/s is held",
+        "issue 2",
+    ),
+    checked(
+        "physics",
+        "terrain_sweep_ratio_vs_parry",
+        AtLeast(4.0),
+        0.15,
+        "README: 4-5x parry3d",
+    ),
+    checked(
+        "physics",
+        "arena_character_moves_per_s",
+        AtLeast(100_000.0),
+        0.3,
+        "issue 2",
+    ),
+    checked(
+        "physics",
+        "terrain_long_rays_per_s",
+        AtLeast(1_500_000.0),
+        0.3,
+        "issue 2 floor",
+    ),
+    reported(
+        "physics",
+        "terrain_short_rays_per_s",
+        AtLeast(5_000_000.0),
+        "goal not reached (about 2.6 M/s) and no floor was set",
+        "issue 2",
+    ),
+    checked(
+        "physics",
+        "octree_build_ms_per_million_tris",
+        AtMost(500.0),
+        0.3,
+        "issue 2 floor",
+    ),
+    checked(
+        "physics",
+        "octree_bytes_per_triangle",
+        AtMost(48.0),
+        0.0,
+        "issue 2",
+    ),
+    // The simulation tick (issue 3).
+    reported(
+        "tick",
+        "arena_tick_ms_mean",
+        AtMost(2.0),
+        "not met (3.1-3.7 ms a tick); the regression bound below is held",
+        "issue 3",
+    ),
+    checked(
+        "tick",
+        "arena_tick_ms_mean",
+        AtMost(4.0),
+        0.3,
+        "regression bound: 3.1-3.7 ms measured",
+    ),
+    checked(
+        "tick",
+        "per_entity_cost_ratio_10000_vs_1000",
+        AtMost(1.5),
+        0.15,
+        "issue 3",
+    ),
+    // Networking (issue 4).
+    checked(
+        "net",
+        "tick10k_budget64k_net_share_pct",
+        AtMost(25.0),
+        0.2,
+        "issue 4",
+    ),
+    checked(
+        "net",
+        "bytes256_budget_ratio",
+        AtMost(1.0),
+        0.0,
+        "issue 4: the 64 KiB/s budget",
+    ),
+    // The renderer on lavapipe (issue 5; `--all`).
+    checked(
+        "render",
+        "light_vs_forward_64",
+        AtMost(0.20),
+        0.2,
+        "issue 5",
+    ),
+    checked("render", "ssao_vs_composite", AtMost(1.5), 0.2, "issue 5"),
+    checked("render", "bloom_vs_composite", AtMost(1.2), 0.2, "issue 5"),
+    checked(
+        "render",
+        "motion_blur_vs_composite",
+        AtMost(1.5),
+        0.2,
+        "issue 5",
+    ),
+    reported(
+        "render",
+        "frame_vs_composite_16_lights",
+        AtMost(10.0),
+        "not met on lavapipe (21.9-24.2 composites; 12.6-13.5 when issue 5 closed)",
+        "issue 5",
+    ),
+    checked(
+        "render",
+        "frame_vs_composite_16_lights",
+        AtMost(25.0),
+        0.2,
+        "regression bound: 21.9-24.2 measured",
+    ),
+    reported(
+        "render",
+        "frame_wall_ms_16_lights",
+        AtMost(60.0),
+        "not met on this machine (74-83 ms; 50-55 ms when issue 5 closed)",
+        "issue 5",
+    ),
+    checked(
+        "render",
+        "frame_wall_ms_16_lights",
+        AtMost(85.0),
+        0.25,
+        "regression bound: 74-83 ms measured",
+    ),
+    checked(
+        "render",
+        "light_draw_calls",
+        AtMost(5.0),
+        0.0,
+        "issue 5: 3 + 2 shadowed spots",
+    ),
+    checked(
+        "render",
+        "encode_cpu_ms_1000_objects_256_lights",
+        AtMost(1.0),
+        0.3,
+        "issue 5",
+    ),
+    // Input to screen (issue 13; `--all`).
+    checked(
+        "input_latency",
+        "input_to_screen_predicted_ms_rtt0",
+        AtMostResult("input_to_screen_goal_ms"),
+        0.15,
+        "issue 13",
+    ),
+    checked(
+        "input_latency",
+        "input_to_screen_predicted_ms_rtt100",
+        AtMostResult("input_to_screen_goal_ms"),
+        0.15,
+        "issue 13",
+    ),
+    checked(
+        "input_latency",
+        "input_to_screen_predicted_ms_rtt200",
+        AtMostResult("input_to_screen_goal_ms"),
+        0.15,
+        "issue 13",
+    ),
+    checked(
+        "input_latency",
+        "prediction_replay_ms_per_frame_rtt200",
+        AtMost(0.5),
+        0.3,
+        "issue 13",
+    ),
+];
+
+/// The `RESULT <name> <value> ...` lines of one bench's output; anything after the value is
+/// commentary. A value that does not parse is left out (and then reads as missing).
+pub fn parse(output: &str) -> BTreeMap<String, f64> {
+    output
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            (w.next()? == "RESULT").then_some(())?;
+            let name = w.next()?;
+            let value: f64 = w.next()?.parse().ok()?;
+            value.is_finite().then(|| (name.to_string(), value))
+        })
+        .collect()
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    Met,
+    /// Past the limit but within the noise allowed.
+    WithinNoise,
+    Missed,
+    /// The bench ran and printed no such result (or not the result the limit names).
+    Missing,
+    Reported,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub goal: Goal,
+    pub value: Option<f64>,
+    pub limit: Option<f64>,
+    pub outcome: Outcome,
+}
+
+/// Judges every goal of the benches in `outputs` (bench name → its results); goals of benches
+/// that did not run are skipped.
+pub fn judge(outputs: &BTreeMap<String, BTreeMap<String, f64>>) -> Vec<Verdict> {
+    GOALS
+        .iter()
+        .filter_map(|g| Some(verdict(g, outputs.get(g.bench)?)))
+        .collect()
+}
+
+fn verdict(goal: &Goal, results: &BTreeMap<String, f64>) -> Verdict {
+    let value = results.get(goal.result).copied();
+    let limit = match goal.limit {
+        AtMost(l) | AtLeast(l) => Some(l),
+        AtMostResult(name) => results.get(name).copied(),
+    };
+    let outcome = match (goal.kind, value, limit) {
+        (_, None, _) | (_, _, None) => Outcome::Missing,
+        (Kind::Reported { .. }, _, _) => Outcome::Reported,
+        (Kind::Checked { noise }, Some(v), Some(l)) => {
+            let at_most = !matches!(goal.limit, AtLeast(_));
+            let (within, within_noise) = if at_most {
+                (v <= l, v <= l + l.abs() * noise)
+            } else {
+                (v >= l, v >= l - l.abs() * noise)
+            };
+            match (within, within_noise) {
+                (true, _) => Outcome::Met,
+                (false, true) => Outcome::WithinNoise,
+                (false, false) => Outcome::Missed,
+            }
+        }
+    };
+    Verdict {
+        goal: *goal,
+        value,
+        limit,
+        outcome,
+    }
+}
+
+/// Whether every judged goal passed (met, or missed by no more than its noise).
+pub fn passed(verdicts: &[Verdict]) -> bool {
+    verdicts
+        .iter()
+        .all(|v| !matches!(v.outcome, Outcome::Missed | Outcome::Missing))
+}
+
+/// One line per verdict.
+pub fn report(verdicts: &[Verdict]) -> String {
+    let mut s = String::new();
+    for v in verdicts {
+        let op = if matches!(v.goal.limit, AtLeast(_)) {
+            ">="
+        } else {
+            "<="
+        };
+        let value = v.value.map_or("-".to_string(), |x| format!("{x:.4}"));
+        let limit = v.limit.map_or("-".to_string(), |x| format!("{x:.4}"));
+        let outcome = match (&v.outcome, v.goal.kind) {
+            (Outcome::Met, _) => "met".to_string(),
+            (Outcome::WithinNoise, Kind::Checked { noise }) => {
+                format!("missed within the {:.0} % noise allowed", noise * 100.0)
+            }
+            (Outcome::Missed, Kind::Checked { noise }) => {
+                format!("MISSED (beyond the {:.0} % noise allowed)", noise * 100.0)
+            }
+            (Outcome::Missing, _) => "MISSING: the bench printed no such result".to_string(),
+            (Outcome::Reported, Kind::Reported { why }) => format!("reported only: {why}"),
+            (o, _) => format!("{o:?}"),
+        };
+        let _ = writeln!(
+            s,
+            "{:<14} {:<46} {value:>14} {op} {limit:<12} {outcome} ({})",
+            v.goal.bench, v.goal.result, v.goal.source
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outputs(bench: &str, text: &str) -> BTreeMap<String, BTreeMap<String, f64>> {
+        BTreeMap::from([(bench.to_string(), parse(text))])
+    }
+
+    fn outcome_of(v: &[Verdict], result: &str) -> Outcome {
+        v.iter()
+            .find(|v| v.goal.result == result && matches!(v.goal.kind, Kind::Checked { .. }))
+            .unwrap()
+            .outcome
+            .clone()
+    }
+
+    #[test]
+    fn result_lines_parse_with_commentary_and_junk_is_left_out() {
+        let r = parse(
+            "noise\nRESULT a 1.5 (goal <= 2: met)\nRESULT b 3 [p25 1]\nRESULT c nan\nRESULT d\n",
+        );
+        assert_eq!(r, BTreeMap::from([("a".into(), 1.5), ("b".into(), 3.0)]));
+    }
+
+    #[test]
+    fn limits_noise_and_missing_results_are_judged() {
+        // The net bench: within, past the limit but inside 20 %, and past the noise.
+        let judge_net = |share: f64| {
+            judge(&outputs(
+                "net",
+                &format!(
+                    "RESULT tick10k_budget64k_net_share_pct {share}\nRESULT bytes256_budget_ratio 0.7\n"
+                ),
+            ))
+        };
+        assert_eq!(
+            outcome_of(&judge_net(6.5), "tick10k_budget64k_net_share_pct"),
+            Outcome::Met
+        );
+        let v = judge_net(28.0);
+        assert_eq!(
+            outcome_of(&v, "tick10k_budget64k_net_share_pct"),
+            Outcome::WithinNoise
+        );
+        assert!(passed(&v));
+        let v = judge_net(31.0);
+        assert_eq!(
+            outcome_of(&v, "tick10k_budget64k_net_share_pct"),
+            Outcome::Missed
+        );
+        assert!(!passed(&v));
+        assert!(report(&v).contains("MISSED"), "{}", report(&v));
+        // A renamed figure: the goal's result is missing, which fails.
+        let v = judge(&outputs(
+            "net",
+            "RESULT tick10k_budget64k_share 6.5\nRESULT bytes256_budget_ratio 0.7\n",
+        ));
+        assert_eq!(
+            outcome_of(&v, "tick10k_budget64k_net_share_pct"),
+            Outcome::Missing
+        );
+        assert!(!passed(&v));
+        // A bench that did not run is not judged.
+        assert!(judge(&BTreeMap::new()).is_empty());
+    }
+
+    #[test]
+    fn floors_and_limits_from_other_results_and_exact_byte_counts() {
+        let v = judge(&outputs(
+            "input_latency",
+            "RESULT input_to_screen_goal_ms 40\nRESULT input_to_screen_predicted_ms_rtt0 24\n\
+             RESULT input_to_screen_predicted_ms_rtt100 45\nRESULT input_to_screen_predicted_ms_rtt200 47\n\
+             RESULT prediction_replay_ms_per_frame_rtt200 0.06\n",
+        ));
+        assert_eq!(
+            outcome_of(&v, "input_to_screen_predicted_ms_rtt0"),
+            Outcome::Met
+        );
+        assert_eq!(
+            outcome_of(&v, "input_to_screen_predicted_ms_rtt100"),
+            Outcome::WithinNoise
+        );
+        assert_eq!(
+            outcome_of(&v, "input_to_screen_predicted_ms_rtt200"),
+            Outcome::Missed
+        );
+        // An at-least floor with 30 % noise: 0.6 M/s fails below 0.42 M/s.
+        let physics = |sweeps: f64| {
+            judge(&outputs(
+                "physics",
+                &format!("RESULT terrain_sweep_queries_per_s {sweeps}\n"),
+            ))
+        };
+        assert_eq!(
+            outcome_of(&physics(500_000.0), "terrain_sweep_queries_per_s"),
+            Outcome::WithinNoise
+        );
+        assert_eq!(
+            outcome_of(&physics(400_000.0), "terrain_sweep_queries_per_s"),
+            Outcome::Missed
+        );
+        // Exact figures get no noise: 12.01 B per keyframe entity misses 12 B.
+        let v = judge(&outputs(
+            "codec",
+            "RESULT snapshot_keyframe_bytes_per_moving_entity 12.01\n",
+        ));
+        assert_eq!(
+            outcome_of(&v, "snapshot_keyframe_bytes_per_moving_entity"),
+            Outcome::Missed
+        );
+        // The reported-only goal is printed with its reason and never fails a run.
+        let v = judge(&outputs(
+            "codec",
+            "RESULT encode_delta_ns_per_entity_per_client 61\n",
+        ));
+        let r = v
+            .iter()
+            .find(|v| {
+                v.goal.result == "encode_delta_ns_per_entity_per_client"
+                    && matches!(v.goal.kind, Kind::Reported { .. })
+            })
+            .unwrap();
+        assert_eq!(r.outcome, Outcome::Reported);
+        // Its regression bound is judged: 61 ns is within 70 ns.
+        assert_eq!(
+            outcome_of(&v, "encode_delta_ns_per_entity_per_client"),
+            Outcome::Met
+        );
+    }
+
+    #[test]
+    fn every_goal_names_a_bench_the_script_runs() {
+        let script = include_str!("../../scripts/bench-check.sh");
+        for g in GOALS {
+            assert!(
+                script.contains(&format!("run {} ", g.bench)),
+                "scripts/bench-check.sh does not run the `{}` bench of {}",
+                g.bench,
+                g.result
+            );
+            if let Kind::Checked { noise } = g.kind {
+                assert!((0.0..=0.5).contains(&noise), "{}: noise {noise}", g.result);
+            }
+        }
+    }
+}
