@@ -124,7 +124,7 @@ pub const GOALS: &[Goal] = &[
         "physics",
         "terrain_sweep_queries_per_s",
         AtLeast(1_500_000.0),
-        "goal not reached (about 1.1 M/s); its floor of 0.6 M/s is held",
+        "goal not reached (0.85-1.1 M/s); its floor of 0.6 M/s is held",
         "issue 2",
     ),
     checked(
@@ -152,7 +152,7 @@ pub const GOALS: &[Goal] = &[
         "physics",
         "terrain_short_rays_per_s",
         AtLeast(5_000_000.0),
-        "goal not reached (about 2.6 M/s) and no floor was set",
+        "goal not reached (2.1-2.6 M/s) and no floor was set",
         "issue 2",
     ),
     checked(
