@@ -75,6 +75,13 @@ pub enum MapError {
         name: String,
         problem: String,
     },
+    /// The scene's `extras` hold a map setting of the wrong type or range.
+    #[error("{file}: scene '{scene}': bad extras: {problem}")]
+    SceneExtras {
+        file: String,
+        scene: String,
+        problem: String,
+    },
     /// A light node cannot be turned into a light.
     #[error("{file}: node {node} '{name}': bad light: {problem}")]
     Light {
@@ -116,6 +123,7 @@ impl MapError {
             | Self::Primitive { file, .. }
             | Self::NonFinite { file, .. }
             | Self::Extras { file, .. }
+            | Self::SceneExtras { file, .. }
             | Self::Light { file, .. }
             | Self::Hierarchy { file, .. }
             | Self::NoScene { file }

@@ -37,6 +37,7 @@ fn load(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<MapData, MapErr
     let scene = document::default_scene(&doc).ok_or_else(|| MapError::NoScene {
         file: file.to_owned(),
     })?;
+    let kill_height = scene_kill_height(file, &scene)?;
     let mut loader = MapLoader {
         file,
         buffers: &buffers,
@@ -78,7 +79,30 @@ fn load(file: &str, bytes: &[u8], base: Option<&Path>) -> Result<MapData, MapErr
         entities,
         lights,
         bounds,
+        kill_height,
     })
+}
+
+/// The scene's `extras.kill_height` (world metres): a finite number, or absent.
+fn scene_kill_height(file: &str, scene: &gltf::Scene<'_>) -> Result<Option<f32>, MapError> {
+    let problem = |problem: String| MapError::SceneExtras {
+        file: file.to_owned(),
+        scene: scene.name().unwrap_or("").to_owned(),
+        problem,
+    };
+    let raw = scene.extras().as_ref().map(|r| r.get());
+    let Some(extras) = entities::extras_object(raw).map_err(problem)? else {
+        return Ok(None);
+    };
+    match extras.get("kill_height") {
+        None => Ok(None),
+        Some(v) => match v.as_f64() {
+            Some(h) if h.is_finite() && (h as f32).is_finite() => Ok(Some(h as f32)),
+            _ => Err(problem(format!(
+                "`kill_height` must be a finite number of metres, got {v}"
+            ))),
+        },
+    }
 }
 
 /// Who receives a node's triangles.

@@ -24,5 +24,6 @@ pub use error::MapError;
 pub use gltf_map::{load_map_bytes, load_map_file};
 pub use gltf_reader::{GltfFile, open_gltf_bytes, open_gltf_file};
 pub use map::{
-    Aabb, EntityKind, EntityMarker, Feature, Light, LightKind, MapData, Transform, TriMesh,
+    Aabb, EntityKind, EntityMarker, Feature, KILL_MARGIN, Light, LightKind, MapData, Transform,
+    TriMesh,
 };

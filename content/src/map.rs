@@ -300,9 +300,25 @@ pub struct MapData {
     pub lights: Vec<Light>,
     /// Bounds of the world triangles, the entity positions and the placed entity meshes.
     pub bounds: Aabb,
+    /// The scene's `extras.kill_height`: below it a body has fallen out of the world. `None`:
+    /// [`MapData::kill_height`]'s default.
+    pub kill_height: Option<f32>,
 }
 
+/// How far below the lowest static triangle the default kill height lies (metres): a body
+/// that falls past the bottom of the map dies about a second and a half after it leaves the
+/// lowest floor.
+pub const KILL_MARGIN: f32 = 10.0;
+
 impl MapData {
+    /// The height (world Y, metres) below which a body has fallen out of the world and dies:
+    /// the map's own `kill_height`, else the bottom of the static geometry minus
+    /// [`KILL_MARGIN`].
+    pub fn kill_height(&self) -> f64 {
+        let bottom = self.world.bounds().map_or(self.bounds.min[1], |b| b.min[1]);
+        f64::from(self.kill_height.unwrap_or(bottom - KILL_MARGIN))
+    }
+
     /// The first feature called `name`.
     pub fn feature(&self, name: &str) -> Option<&Feature> {
         self.features.iter().find(|f| f.name == name)

@@ -547,3 +547,15 @@ fn map_data_round_trips_through_serde() {
     let back: MapData = serde_json::from_str(&text).expect("deserialise");
     assert_eq!(&back, m);
 }
+
+#[test]
+fn the_arenas_kill_height_is_ten_metres_under_its_floor_slab() {
+    let m = map();
+    assert_eq!(
+        m.kill_height, None,
+        "the arena sets none: the default applies"
+    );
+    // The floor slab's underside.
+    assert_eq!(m.world.bounds().expect("geometry").min[1], -0.5);
+    assert_eq!(m.kill_height(), -10.5);
+}

@@ -5,7 +5,9 @@
 mod common;
 
 use common::{Doc, TRIANGLES, prim, temp_dir};
-use engine_content::{EntityKind, LightKind, MapData, MapError, load_map_bytes, load_map_file};
+use engine_content::{
+    EntityKind, KILL_MARGIN, LightKind, MapData, MapError, load_map_bytes, load_map_file,
+};
 use serde_json::json;
 
 const H: f32 = std::f32::consts::FRAC_1_SQRT_2;
@@ -601,4 +603,25 @@ fn random_corruption_is_an_error_or_a_map_never_a_panic() {
         failures > 100,
         "corruption should usually be caught ({failures})"
     );
+}
+
+#[test]
+fn the_kill_height_is_the_scenes_setting_or_a_margin_under_the_geometry() {
+    let d = one_triangle_doc();
+    let m = load_map_bytes("plain.glb", &d.glb()).expect("loads");
+    assert_eq!(m.kill_height, None);
+    let bottom = m.world.bounds().expect("geometry").min[1];
+    assert_eq!(m.kill_height(), f64::from(bottom - KILL_MARGIN));
+    let mut d = one_triangle_doc();
+    d.json["scenes"][0]["extras"] = json!({"kill_height": -25.5, "other": "kept apart"});
+    let m = load_map_bytes("set.glb", &d.glb()).expect("loads");
+    assert_eq!(m.kill_height, Some(-25.5));
+    assert_eq!(m.kill_height(), -25.5);
+    for bad in [json!("low"), json!(null), json!(1e39), json!([1])] {
+        let mut d = one_triangle_doc();
+        d.json["scenes"][0]["extras"] = json!({ "kill_height": bad });
+        let e = err_of("bad.glb", &d.glb());
+        assert!(matches!(e, MapError::SceneExtras { .. }), "{e}");
+        assert!(e.to_string().contains("kill_height"), "{e}");
+    }
 }

@@ -40,7 +40,9 @@ fn check_command(c: &Command) {
                 && (-std::f32::consts::FRAC_PI_2..=std::f32::consts::FRAC_PI_2).contains(&pitch),
             "validator let through {c:?}"
         ),
-        Command::Damage { .. } | Command::Call { .. } => panic!("validator produced {c:?}"),
+        Command::Damage { .. } | Command::Kill { .. } | Command::Call { .. } => {
+            panic!("validator produced {c:?}")
+        }
         Command::Jump | Command::Fire | Command::Use | Command::Respawn | Command::View(_) => {}
     }
 }

@@ -4,6 +4,7 @@
 //! once, by `world::input::validate`, before any logic sees it.
 
 use engine_protocol::EntityId;
+use engine_protocol::messages::DeathCause;
 use serde::{Deserialize, Serialize};
 
 /// A connected client (or a local bot) that may control one entity.
@@ -39,6 +40,10 @@ pub enum Command {
     Damage {
         amount: f32,
         source: Option<EntityId>,
+    },
+    /// Die at once, whatever the health, for `cause` (the world's rules: out of the world).
+    Kill {
+        cause: DeathCause,
     },
     /// Ask an elevator to go to a floor.
     Call {

@@ -2,7 +2,7 @@
 //! besides its state: the network layer turns them into reliable messages stamped with the tick.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::ElevatorPhase;
+use engine_protocol::messages::{DeathCause, ElevatorPhase};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +38,7 @@ pub enum Event {
     Died {
         victim: EntityId,
         killer: Option<EntityId>,
+        cause: DeathCause,
     },
     Respawned {
         entity: EntityId,

@@ -1,6 +1,7 @@
 //! Physics invariants a soak run checks after every tick, on the authoritative world: every
-//! character's state is finite, no character is inside geometry beyond the skin, none has
-//! fallen below the map, none is stuck for more than two seconds on walkable ground while it
+//! character's state is finite, no character is inside geometry beyond the skin, none stays
+//! alive below the map's kill height (a fall out of the world must end in a death within a few
+//! ticks; such falls are counted, not violations), none is stuck for more than two seconds on walkable ground while it
 //! is alive, asks to move and nothing blocks it, and no character's centre crossed static geometry
 //! between two ticks (tunnelling, e.g. through the 1 cm slab). Deterministic: the checker's own
 //! state is saved in reproduction files so a replay flags the same violation on the same tick.
@@ -11,8 +12,10 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use engine_protocol::messages::DeathCause;
 use engine_sim::command::{Command, Input};
 use engine_sim::events::Event;
+use engine_sim::logic::{Query, Value};
 use engine_sim::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
 };
@@ -26,8 +29,9 @@ pub struct InvariantConfig {
     /// Smallest allowed e-space clearance (1 = touching); below it a body is inside geometry
     /// beyond the controller's skin.
     pub min_clearance: f64,
-    /// Metres below the map's lowest point that count as fallen out.
-    pub below_map_margin: f64,
+    /// How long a living body may stay below the map's kill height before it is a violation
+    /// (the world kills it on the tick it crosses; this allows for the death to arrive).
+    pub kill_grace_seconds: f64,
     /// Seconds without progress that count as stuck.
     pub stuck_seconds: f64,
     /// Progress below this many metres over `stuck_seconds` is none.
@@ -38,7 +42,7 @@ impl Default for InvariantConfig {
     fn default() -> Self {
         Self {
             min_clearance: 0.99,
-            below_map_margin: 1.0,
+            kill_grace_seconds: 0.1,
             stuck_seconds: 2.0,
             stuck_distance: 0.01,
         }
@@ -115,9 +119,10 @@ impl std::fmt::Display for Violation {
                 f,
                 "tick {tick}: {entity} at {position:.3} is inside geometry (e-space clearance {clearance:.4})"
             ),
-            Violation::BelowMap { tick, entity, y } => {
-                write!(f, "tick {tick}: {entity} fell below the map (y = {y:.2})")
-            }
+            Violation::BelowMap { tick, entity, y } => write!(
+                f,
+                "tick {tick}: {entity} fell below the map (y = {y:.2}, under the kill height) and did not die"
+            ),
             Violation::Stuck {
                 tick,
                 entity,
@@ -152,26 +157,56 @@ struct Track {
     reported_stuck: bool,
     /// Checked at least once (inputs alone create a track too).
     seen: bool,
+    /// The first tick of the current stretch alive below the kill height, and whether that
+    /// stretch was reported.
+    below_since: Option<u64>,
+    reported_below: bool,
 }
+
+/// The fault `soak run --plant-fault` and the tests plant to check the violation pipeline:
+/// `victim` is lifted 50 m up outside the arena and the world stops killing at the bottom of
+/// the map (a world bug), so the body falls forever, alive, which [`InvariantChecker`] (holding
+/// the map's kill height) must report seconds later. False when `victim` is not a character.
+pub fn plant_fall_fault(world: &mut World, victim: EntityId) -> bool {
+    let Some(Body::Character { state, .. }) = world
+        .scene_mut()
+        .get_mut(victim)
+        .and_then(|e| e.physics.as_mut())
+        .map(|p| &mut p.body)
+    else {
+        return false;
+    };
+    state.position = PLANTED_AT;
+    state.velocity = DVec3::ZERO;
+    world.set_kill_height(f64::NEG_INFINITY);
+    true
+}
+
+/// Where [`plant_fall_fault`] puts its victim.
+pub const PLANTED_AT: DVec3 = DVec3::new(60.0, 50.0, 60.0);
 
 /// Checks the invariants tick after tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InvariantChecker {
     pub config: InvariantConfig,
-    /// Lowest point of the map's geometry.
-    map_floor: f64,
+    /// The map's kill height (`MapData::kill_height`, not the world's: a world that stopped
+    /// killing is what this catches).
+    kill_height: f64,
     tracks: BTreeMap<EntityId, Track>,
     /// Character states checked so far.
     pub checks: u64,
+    /// Deaths by falling out of the world (legitimate: counted, not violations).
+    pub falls: u64,
 }
 
 impl InvariantChecker {
     pub fn new(config: InvariantConfig, map: &engine_content::MapData) -> Self {
         Self {
             config,
-            map_floor: f64::from(map.bounds.min[1]),
+            kill_height: map.kill_height(),
             tracks: BTreeMap::new(),
             checks: 0,
+            falls: 0,
         }
     }
 
@@ -194,6 +229,18 @@ impl InvariantChecker {
                 _ => {}
             }
         }
+        self.falls += events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    Event::Died {
+                        cause: DeathCause::FellOutOfWorld,
+                        ..
+                    }
+                )
+            })
+            .count() as u64;
         // Teleports are not motion: respawned entities start a fresh track.
         let teleported: Vec<EntityId> = events
             .iter()
@@ -233,10 +280,10 @@ impl InvariantChecker {
             })
             .collect();
         let mut scratch = QueryScratch::default();
-        let floor = self.map_floor - self.config.below_map_margin;
+        let kill_grace = world.config.ticks(self.config.kill_grace_seconds);
         let dt = world.config.dt();
         let stuck_ticks = world.config.ticks(self.config.stuck_seconds);
-        let mut alive = Vec::new();
+        let mut present = Vec::new();
         for e in world.scene().iter() {
             let Some(physics) = e.physics.as_ref() else {
                 continue;
@@ -245,7 +292,7 @@ impl InvariantChecker {
                 continue;
             };
             let id = e.id;
-            alive.push(id);
+            present.push(id);
             self.checks += 1;
             let p = state.position;
             if !p.is_finite() || !state.velocity.is_finite() {
@@ -261,15 +308,24 @@ impl InvariantChecker {
                     position: p,
                 });
             }
-            if p.y < floor {
-                out.push(Violation::BelowMap {
-                    tick,
-                    entity: id,
-                    y: p.y,
-                });
-            }
+            let living =
+                e.logic.as_ref().map(|l| l.get_value(Query::Alive, 0)) == Some(Value::Bool(true));
             let known = self.tracks.get(&id).is_some_and(|t| t.seen);
             let t = self.tracks.entry(id).or_default();
+            if living && p.y < self.kill_height {
+                let since = *t.below_since.get_or_insert(tick);
+                if tick - since >= kill_grace && !t.reported_below {
+                    t.reported_below = true;
+                    out.push(Violation::BelowMap {
+                        tick,
+                        entity: id,
+                        y: p.y,
+                    });
+                }
+            } else {
+                t.below_since = None;
+                t.reported_below = false;
+            }
             if !known || teleported.contains(&id) {
                 t.seen = true;
                 t.position = p;
@@ -296,8 +352,7 @@ impl InvariantChecker {
             // Stuck: asks to move, stands on walkable ground, the way ahead is free, and has not
             // made progress for `stuck_seconds`. A dead player keeps its last intent, but its
             // logic does not move it until it respawns: it asks for nothing.
-            let can_move = world.player_status(id).is_none_or(|s| s.alive);
-            let wants = can_move && (t.intent.0.abs() > 0.1 || t.intent.1.abs() > 0.1);
+            let wants = living && (t.intent.0.abs() > 0.1 || t.intent.1.abs() > 0.1);
             if !wants || (p - t.anchor).length() > self.config.stuck_distance {
                 t.anchor = p;
                 t.anchor_tick = tick;
@@ -341,7 +396,7 @@ impl InvariantChecker {
                 });
             }
         }
-        self.tracks.retain(|id, _| alive.contains(id));
+        self.tracks.retain(|id, _| present.contains(id));
         out
     }
 }
@@ -437,15 +492,35 @@ mod tests {
             "{found:?}"
         );
 
-        // Below the map.
-        place(&mut world, other, DVec3::new(0.0, -30.0, 0.0));
-        let found = run(&mut world, &mut checker, &mut [], 1);
+        // Below the kill height: the world kills it on the tick, a legitimate fall.
+        let kill = world.kill_height();
+        let deep = DVec3::new(0.0, kill - 20.0, 0.0);
+        // Told to the checker as the teleport it is (not motion through the floor).
+        let moved = |entity| {
+            [Event::Respawned {
+                entity,
+                position: deep,
+            }]
+        };
+        place(&mut world, other, deep);
+        checker.check(&world, world.tick(), &[], &moved(other));
+        let found = run(&mut world, &mut checker, &mut [], 30);
+        assert!(found.is_empty(), "{found:?}");
+        assert_eq!(checker.falls, 1);
+        assert_eq!(world.player_status(other).map(|s| s.alive), Some(false));
+        // A world that no longer kills there: the body stays alive below the kill height.
+        world.set_kill_height(f64::NEG_INFINITY);
+        let victim2 = world.controlled_by(2).unwrap();
+        place(&mut world, victim2, deep);
+        checker.check(&world, world.tick(), &[], &moved(victim2));
+        let found = run(&mut world, &mut checker, &mut [], 10);
         assert!(
             found
                 .iter()
-                .any(|v| matches!(v, Violation::BelowMap { .. })),
+                .any(|v| matches!(v, Violation::BelowMap { entity, .. } if *entity == victim2)),
             "{found:?}"
         );
+        world.set_kill_height(kill);
 
         // Non-finite.
         place(&mut world, other, DVec3::new(f64::NAN, 1.0, 0.0));

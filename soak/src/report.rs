@@ -146,6 +146,9 @@ pub struct SoakReport {
     pub inputs_dropped_by_server: u64,
     pub snapshots_received: u64,
     pub invariant_checks: u64,
+    /// Deaths by falling out of the world: legitimate, counted (a body that stays alive below
+    /// the kill height is a violation instead).
+    pub falls_out_of_world: u64,
     pub violations: Vec<Violation>,
     /// Where the reproduction of the first violation was written.
     pub repro_file: Option<String>,
@@ -320,9 +323,10 @@ impl SoakReport {
         );
         let _ = writeln!(
             s,
-            "  physics   {} character checks, {} violations",
+            "  physics   {} character checks, {} violations, {} falls out of the world",
             self.invariant_checks,
-            self.violations.len()
+            self.violations.len(),
+            self.falls_out_of_world
         );
         for v in self.violations.iter().take(5) {
             let _ = writeln!(s, "    {v}");

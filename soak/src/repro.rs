@@ -210,10 +210,8 @@ impl Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::invariants::InvariantConfig;
+    use crate::invariants::{InvariantConfig, plant_fall_fault};
     use engine_sim::bots::WanderBot;
-    use engine_sim::physics_socket::Body;
-    use glam::DVec3;
 
     #[test]
     fn a_recorded_violation_replays_on_the_same_tick() {
@@ -235,17 +233,11 @@ mod tests {
             let tick = world.tick() + 1;
             let events = world.step(tick, &inputs);
             // Plant a fault that plays out deterministically later: at tick 100 one character
-            // is moved outside the arena, 50 m up, and falls past the map's floor seconds
-            // later, after the recorder's checkpoints.
-            if tick == 100
-                && let Some(Body::Character { state, .. }) = world
-                    .scene_mut()
-                    .get_mut(victim)
-                    .and_then(|e| e.physics.as_mut())
-                    .map(|p| &mut p.body)
-            {
-                state.position = DVec3::new(60.0, 50.0, 60.0);
-                state.velocity = DVec3::ZERO;
+            // is moved outside the arena, 50 m up, with the world's kill height disabled, and
+            // falls past the map's kill height alive seconds later, after the recorder's
+            // checkpoints.
+            if tick == 100 {
+                assert!(plant_fall_fault(&mut world, victim));
             }
             let found = checker.check(&world, tick, &inputs, &events);
             recorder.record(tick, &inputs, &world, &checker);

@@ -18,11 +18,12 @@ use engine_netclient::bot::{Bot, BotConfig, BotDriver, BotScript, Drive, SharedD
 use engine_netclient::net::ConnectConfig;
 use engine_protocol::EntityId;
 use engine_protocol::messages::DisconnectReason;
-use glam::DVec3;
 use tracing::{info, warn};
 
 use crate::impair::{self, Impairment};
-use crate::invariants::{InvariantChecker, InvariantConfig, Violation};
+use crate::invariants::{
+    InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
+};
 use crate::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
 use crate::repro::{Recorder, Repro, replay};
 use crate::script::{self, Observed, Script, ScriptRunner};
@@ -32,7 +33,6 @@ use engine_server::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions
 use engine_server::net::tls::CertSource;
 use engine_server::replication::ReplicationConfig;
 use engine_sim::events::Event;
-use engine_sim::physics_socket::Body;
 use engine_sim::rng::SimRng;
 use engine_sim::world::WorldConfig;
 
@@ -108,7 +108,8 @@ pub struct SoakArgs {
     #[arg(long, default_value_t = Thresholds::default().violations)]
     pub max_violations: usize,
     /// Self-test of the violation pipeline: at this tick, lift one bot's character 50 m up
-    /// outside the arena so it falls below the map, which must be caught and reproduced.
+    /// outside the arena and disable the world's kill height, so it falls below the map alive,
+    /// which must be caught and reproduced.
     #[arg(long, value_name = "TICK")]
     pub plant_fault: Option<u64>,
 }
@@ -175,6 +176,7 @@ struct Live {
     violation_count: u64,
     repro_file: Option<PathBuf>,
     checks: u64,
+    falls: u64,
     inputs_dropped: u64,
     ticks: u64,
 }
@@ -236,16 +238,8 @@ impl SoakHook {
             warn!("--plant-fault: no player in game yet; nothing planted");
             return None;
         };
-        if let Some(Body::Character { state, .. }) = host
-            .world_mut()
-            .scene_mut()
-            .get_mut(victim)
-            .and_then(|e| e.physics.as_mut())
-            .map(|p| &mut p.body)
-        {
-            state.position = DVec3::new(60.0, 50.0, 60.0);
-            state.velocity = DVec3::ZERO;
-            info!(%victim, "planted fault: character lifted outside the arena");
+        if plant_fall_fault(host.world_mut(), victim) {
+            info!(%victim, "planted fault: character lifted outside the arena, kill height disabled");
             return Some(victim);
         }
         None
@@ -258,6 +252,7 @@ impl SoakHook {
         let w: Vec<f64> = self.window.iter().map(|&v| f64::from(v)).collect();
         live.tick_p99_window_ms = percentile(&w, 99.0);
         live.checks = self.checker.checks;
+        live.falls = self.checker.falls;
         live.violation_count = self.violation_count;
         live.repro_file.clone_from(&self.repro_file);
         live.ticks = self.ticks;
@@ -312,7 +307,7 @@ impl LoopHook for SoakHook {
             planted.extend_from_slice(events);
             planted.push(Event::Respawned {
                 entity: victim,
-                position: DVec3::new(60.0, 50.0, 60.0),
+                position: PLANTED_AT,
             });
         }
         let events = if planted.is_empty() { events } else { &planted };
@@ -763,6 +758,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         inputs_dropped_by_server: live.inputs_dropped,
         snapshots_received: snapshots,
         invariant_checks: live.checks,
+        falls_out_of_world: live.falls,
         violations: live.violations.clone(),
         repro_file: live.repro_file.as_ref().map(|p| p.display().to_string()),
         panics: PANICS.load(Ordering::SeqCst),

@@ -15,7 +15,7 @@ use std::time::Duration;
 use engine_netclient::predict::{self, CommandClock, PredictConfig, PredictStats, Predictor};
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
-    AnimationKind, ClientCommand, DisconnectReason, EntityKind, Fingerprint, GameEvent,
+    AnimationKind, ClientCommand, DeathCause, DisconnectReason, EntityKind, Fingerprint, GameEvent,
 };
 use engine_sim::physics::collision_scene::BodyObstacle;
 use glam::Vec3;
@@ -353,17 +353,17 @@ impl GameClient {
                 let max = self.hud.health.map_or(100.0, |(_, m)| m);
                 self.hud.health = Some((*health, max));
             }
-            GameEvent::Died { victim, killer } => {
+            GameEvent::Died {
+                victim,
+                killer,
+                cause,
+            } => {
                 if Some(*victim) == me {
                     self.hud.alive = false;
                     self.hud.health = Some((0.0, self.hud.health.map_or(100.0, |(_, m)| m)));
                 }
-                let text = match killer {
-                    Some(k) if k != victim => {
-                        format!("{} fragged {}", self.name_of(*k), self.name_of(*victim))
-                    }
-                    _ => format!("{} died", self.name_of(*victim)),
-                };
+                let killer = (*killer).filter(|k| k != victim).map(|k| self.name_of(k));
+                let text = death_line(&self.name_of(*victim), killer.as_deref(), *cause);
                 self.hud.push_message(now_s, text);
             }
             GameEvent::Respawned { entity, .. } if Some(*entity) == me => {
@@ -731,5 +731,31 @@ pub fn describe_reason(reason: &DisconnectReason) -> String {
     match reason {
         DisconnectReason::ClientQuit => "you left the game".into(),
         other => other.to_string(),
+    }
+}
+
+/// The kill feed's line for a death: a frag names its killer, anything else its cause.
+fn death_line(victim: &str, killer: Option<&str>, cause: DeathCause) -> String {
+    match (killer, cause) {
+        (Some(k), DeathCause::Damage) => format!("{k} fragged {victim}"),
+        _ => format!("{victim} {}", cause.phrase()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kill_feed_names_the_killer_or_the_cause() {
+        assert_eq!(
+            death_line("alice", Some("bob"), DeathCause::Damage),
+            "bob fragged alice"
+        );
+        assert_eq!(death_line("alice", None, DeathCause::Damage), "alice died");
+        assert_eq!(
+            death_line("alice", None, DeathCause::FellOutOfWorld),
+            "alice fell out of the world"
+        );
     }
 }

@@ -86,6 +86,25 @@ pub enum RejectCode {
     Unsupported,
 }
 
+/// Why something died.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum DeathCause {
+    /// Its health ran out (the killer, if any, dealt the last hit).
+    Damage,
+    /// It fell below the map's kill height (out of the world).
+    FellOutOfWorld,
+}
+
+impl DeathCause {
+    /// How a kill feed says it: "<victim> <phrase>".
+    pub fn phrase(self) -> &'static str {
+        match self {
+            DeathCause::Damage => "died",
+            DeathCause::FellOutOfWorld => "fell out of the world",
+        }
+    }
+}
+
 /// Gameplay events, as the client hears them. Positions are world metres.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum GameEvent {
@@ -98,6 +117,7 @@ pub enum GameEvent {
     Died {
         victim: EntityId,
         killer: Option<EntityId>,
+        cause: DeathCause,
     },
     Respawned {
         entity: EntityId,

@@ -33,6 +33,7 @@ pub fn terrain_map(size_cells: usize) -> MapData {
         }],
         lights: Vec::new(),
         bounds,
+        kill_height: None,
     }
 }
 

@@ -60,6 +60,8 @@ pub struct Metrics {
     pub lagcomp_shots: AtomicU64,
     pub lagcomp_rewind_ticks: AtomicU64,
     pub lagcomp_capped: AtomicU64,
+    /// Characters that fell out of the world (below the map's kill height) and died of it.
+    pub fell_out_of_world: AtomicU64,
     ready: AtomicBool,
     shutting_down: AtomicBool,
     clients: Mutex<BTreeMap<u32, ClientTraffic>>,
@@ -91,6 +93,7 @@ impl Metrics {
             lagcomp_shots: AtomicU64::new(0),
             lagcomp_rewind_ticks: AtomicU64::new(0),
             lagcomp_capped: AtomicU64::new(0),
+            fell_out_of_world: AtomicU64::new(0),
             ready: AtomicBool::new(false),
             shutting_down: AtomicBool::new(false),
             clients: Mutex::new(BTreeMap::new()),
@@ -235,7 +238,7 @@ impl Metrics {
             load(&self.tick_sum_ns) as f64 * 1e-9
         );
         let _ = writeln!(out, "engine_tick_seconds_count {count}");
-        let gauges: [(&str, &str, &str, u64); 13] = [
+        let gauges: [(&str, &str, &str, u64); 14] = [
             (
                 "engine_tick_max_seconds",
                 "gauge",
@@ -313,6 +316,12 @@ impl Metrics {
                 "counter",
                 "Compensated shots that wanted more than max_unlag_ms (rewound that far only).",
                 load(&self.lagcomp_capped),
+            ),
+            (
+                "engine_fell_out_of_world_total",
+                "counter",
+                "Characters that fell below the map's kill height and died of it.",
+                load(&self.fell_out_of_world),
             ),
         ];
         for (name, kind, help, value) in gauges {

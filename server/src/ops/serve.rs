@@ -438,6 +438,7 @@ impl OpsHook {
         m.lagcomp_rewind_ticks
             .store(w.lagcomp_rewind_ticks, Relaxed);
         m.lagcomp_capped.store(w.lagcomp_capped, Relaxed);
+        m.fell_out_of_world.store(w.fell_out_of_world, Relaxed);
         let stats = host.stats();
         m.connections_refused
             .store(stats.refused_full + stats.refused_version, Relaxed);

@@ -75,9 +75,18 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
             },
             [Some(target), source],
         ),
-        Event::Died { victim, killer } => {
-            (GameEvent::Died { victim, killer }, [Some(victim), killer])
-        }
+        Event::Died {
+            victim,
+            killer,
+            cause,
+        } => (
+            GameEvent::Died {
+                victim,
+                killer,
+                cause,
+            },
+            [Some(victim), killer],
+        ),
         Event::Respawned { entity, position } => (
             GameEvent::Respawned {
                 entity,
@@ -143,6 +152,7 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use engine_protocol::messages::DeathCause;
 
     #[test]
     fn names_are_made_safe_to_send() {
@@ -159,13 +169,15 @@ mod tests {
         let (e, about) = wire_event(&Event::Died {
             victim: a,
             killer: Some(b),
+            cause: DeathCause::Damage,
         })
         .unwrap();
         assert_eq!(
             e,
             GameEvent::Died {
                 victim: a,
-                killer: Some(b)
+                killer: Some(b),
+                cause: DeathCause::Damage,
             }
         );
         assert_eq!(about, [Some(a), Some(b)]);

@@ -105,6 +105,11 @@ impl Behaviour for PlayerLogic {
                 }
             }
             Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
+            Command::Kill { cause } => {
+                if self.vitals.kill(cause, ctx) {
+                    self.deaths += 1;
+                }
+            }
             Command::View(v) => self.view = Some(v),
             Command::Call { .. } => return false,
         }

@@ -171,6 +171,12 @@ impl Behaviour for SoldierLogic {
                 }
                 true
             }
+            Command::Kill { cause } => {
+                if self.vitals.kill(cause, ctx) {
+                    self.target = None;
+                }
+                true
+            }
             Command::Respawn => {
                 ctx.effects.push(Effect::Respawn { entity: ctx.me });
                 true

@@ -2,7 +2,7 @@
 //! soldiers).
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::AnimationKind;
+use engine_protocol::messages::{AnimationKind, DeathCause};
 use serde::{Deserialize, Serialize};
 
 use super::{LogicContext, Query, Value};
@@ -71,16 +71,33 @@ impl Vitals {
         if self.health > 0.0 {
             return false;
         }
+        self.die(source, DeathCause::Damage, ctx);
+        true
+    }
+
+    /// Dies at once for `cause`, whatever the health (ignored when already dead). Returns
+    /// whether it killed.
+    pub fn kill(&mut self, cause: DeathCause, ctx: &mut LogicContext<'_>) -> bool {
+        if !self.alive {
+            return false;
+        }
+        self.health = 0.0;
+        self.die(None, cause, ctx);
+        true
+    }
+
+    /// The death itself: schedules the respawn, reports it and plays the death animation.
+    fn die(&mut self, killer: Option<EntityId>, cause: DeathCause, ctx: &mut LogicContext<'_>) {
         self.alive = false;
         self.respawn_at = Some(ctx.tick + self.respawn_delay_ticks);
         ctx.events.push(Event::Died {
             victim: ctx.me,
-            killer: source,
+            killer,
+            cause,
         });
         if let Some(r) = ctx.render.as_deref_mut() {
             r.play(AnimationKind::Die, ctx.tick);
         }
-        true
     }
 
     /// The tick of a dead body: it stops walking and asks to respawn once the delay has passed.

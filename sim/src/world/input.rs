@@ -54,8 +54,10 @@ pub fn validate(command: Command) -> Result<(Command, bool), RejectReason> {
                 pitch: clamp(pitch, -FRAC_PI_2, FRAC_PI_2),
             }
         }
-        // Clients may not deal damage or call elevators remotely; those come from the world.
-        Command::Damage { .. } | Command::Call { .. } => return Err(RejectReason::Unsupported),
+        // Clients may not deal damage, kill or call elevators remotely; those come from the world.
+        Command::Damage { .. } | Command::Kill { .. } | Command::Call { .. } => {
+            return Err(RejectReason::Unsupported);
+        }
         c
         @ (Command::Jump | Command::Fire | Command::Use | Command::Respawn | Command::View(_)) => c,
     };
@@ -206,6 +208,9 @@ mod tests {
                 source: None,
             },
             Command::Call { floor: 1 },
+            Command::Kill {
+                cause: engine_protocol::messages::DeathCause::FellOutOfWorld,
+            },
         ] {
             assert_eq!(validate(c), Err(RejectReason::Unsupported));
         }

@@ -4,9 +4,10 @@
 //! Order of one tick: apply the queued commands (`input`: validated once — the sender must
 //! control the entity, values must be finite, amounts are clamped) → logic update of every
 //! entity in id order → `effects` → `physics` update (movers, characters, projectiles, attached
-//! points, triggers) → effects → lag history. No clock and no I/O: the result depends only on the
+//! points, triggers) → the kill height (`bounds`) → effects → lag history. No clock and no I/O: the result depends only on the
 //! state and the inputs. `populate` brings a map's entity markers to life and adds characters.
 
+mod bounds;
 mod effects;
 pub mod input;
 mod physics;
@@ -51,6 +52,10 @@ pub struct WorldStats {
     pub lagcomp_shots: u64,
     pub lagcomp_rewind_ticks: u64,
     pub lagcomp_capped: u64,
+    /// Living characters that fell below the kill height (and died of it), and projectiles
+    /// removed there.
+    pub fell_out_of_world: u64,
+    pub projectiles_lost: u64,
 }
 
 /// Everything that changes while the world runs; saved and restored whole.
@@ -68,6 +73,8 @@ struct State {
     stats: WorldStats,
     /// Characters' hit volumes of the recent ticks (lag compensation).
     lag: LagHistory,
+    /// Below this height (world Y) a body has fallen out of the world (`MapData::kill_height`).
+    kill_height: f64,
 }
 
 #[derive(Debug)]
@@ -122,6 +129,7 @@ impl World {
                 usables: Vec::new(),
                 stats: WorldStats::default(),
                 lag: LagHistory::new(config.lag_history_ticks()),
+                kill_height: map.kill_height(),
             },
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
@@ -157,6 +165,18 @@ impl World {
 
     pub fn controlled_by(&self, client: ClientId) -> Option<EntityId> {
         self.state.controllers.get(&client).copied()
+    }
+
+    /// Below this height (world Y, metres) a body has fallen out of the world: a character
+    /// dies of it, a projectile is removed.
+    pub fn kill_height(&self) -> f64 {
+        self.state.kill_height
+    }
+
+    /// Moves the kill height (saved with the state). The map sets it; the soak's fault
+    /// injection lowers it out of reach to check that a body falling forever is caught.
+    pub fn set_kill_height(&mut self, height: f64) {
+        self.state.kill_height = height;
     }
 
     pub fn rule(&self) -> Option<EntityId> {
@@ -212,6 +232,7 @@ impl World {
         }
         self.apply_effects(&mut effects, &mut events);
         self.physics_update(&mut effects, &mut events);
+        self.enforce_kill_height(&mut effects, &mut events);
         self.characters.rebuild(self.state.scene.characters());
         self.apply_effects(&mut effects, &mut events);
         self.state.lag.record(tick, &self.state.scene);

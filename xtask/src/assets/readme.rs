@@ -56,6 +56,17 @@ Every node of the default scene is one of:
   world geometry.
 - **Light**: a `light_*` node with a `KHR_lights_punctual` light.
 
+### Map settings (the scene's `extras`)
+
+- `kill_height` (number, metres of world Y, optional): below it a body has fallen out of the
+  world. A living character that crosses it dies (cause "fell out of the world") and respawns
+  as after any death; its body rests on that height meanwhile; a projectile there is removed.
+  Default: the bottom of the static geometry minus 10 m (`engine_content::KILL_MARGIN`); for
+  the arena, whose lowest triangles are the floor slab's underside at y = -0.5, that is
+  y = -10.5. A map of platforms over a void sets it just under its lowest platform, e.g.
+  `"scenes": [{"nodes": [0, 1, 2], "extras": {"kill_height": -4.0}}]`. A value that is not a
+  finite number refuses the map with an error naming the scene.
+
 ### Contract geometry
 
 - `floor`: box x∈[-40,40], z∈[-40,40], y∈[-0.5,0]; top split into 4 m cells.
