@@ -14,6 +14,8 @@ pub enum WorldError {
         "map {map}: no player spawn (expected at least one node with extras {{\"entity\": \"player_spawn\"}})"
     )]
     NoSpawns { map: String },
+    #[error("map {map}: no usable player spawn: {}", problems.join("; "))]
+    NoUsableSpawns { map: String, problems: Vec<String> },
     #[error("map {map}: elevator '{name}' has no platform mesh")]
     MoverWithoutMesh { map: String, name: String },
     #[error("tick rate must be within 1..=1000, got {0}")]

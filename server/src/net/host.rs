@@ -178,6 +178,14 @@ pub struct Host {
     departures: VecDeque<Departure>,
 }
 
+/// Tells the operator about the map's spawn points the world left out (a foreign map's spawn
+/// inside a wall or in the air): the map still plays with the others.
+fn report_spawn_problems(world: &World) {
+    for p in world.spawn_problems() {
+        tracing::warn!("{p}");
+    }
+}
+
 impl Host {
     pub fn new(
         map: &MapData,
@@ -190,6 +198,7 @@ impl Host {
 
     /// A host around an existing world (tests and benchmarks build worlds their own way).
     pub fn with_world(mut world: World, map: &MapData, config: HostConfig) -> Self {
+        report_spawn_problems(&world);
         let bounds = (
             Vec3::from_array(map.bounds.min),
             Vec3::from_array(map.bounds.max),
@@ -317,6 +326,7 @@ impl Host {
     /// (they do on their own: the reason is retryable) and join the new map with its `Welcome`.
     pub fn switch_map(&mut self, map: &MapData, now: Duration) -> Result<(), WorldError> {
         let world = World::new(map, self.world.config.clone())?;
+        report_spawn_problems(&world);
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         for id in ids {
             if let Some(c) = self.conns.get_mut(&id) {

@@ -12,10 +12,11 @@ mod effects;
 pub mod input;
 mod physics;
 mod populate;
+pub mod spawns;
 
 use std::collections::BTreeMap;
 
-use engine_content::{EntityKind, MapData};
+use engine_content::MapData;
 use engine_protocol::EntityId;
 use engine_protocol::messages::PlayerStatus;
 use glam::{DQuat, DVec3};
@@ -29,7 +30,6 @@ use crate::events::Event;
 use crate::index::CharacterIndex;
 use crate::lagcomp::LagHistory;
 use crate::logic::{Effect, LogicContext, LogicSocket};
-use crate::map::v3;
 use crate::physics::collision_scene::QueryScratch;
 use crate::physics::octree::PhysicsOctree;
 use crate::rng::SimRng;
@@ -81,8 +81,10 @@ struct State {
 pub struct World {
     pub config: WorldConfig,
     octree: PhysicsOctree,
-    /// Player spawn points: feet position and heading.
+    /// Player spawn points: feet position (on their ground) and heading.
     spawns: Vec<(DVec3, f64)>,
+    /// The map's spawn points that cannot hold a player, left out of `spawns`.
+    spawn_problems: Vec<spawns::SpawnProblem>,
     state: State,
     scratch: QueryScratch,
     broadphase: crate::physics::broadphase::Broadphase,
@@ -104,20 +106,22 @@ impl World {
             return Err(WorldError::TickRate(config.tick_rate));
         }
         let octree = crate::map::static_world(map)?;
-        let spawns: Vec<(DVec3, f64)> = map
-            .entities
-            .iter()
-            .filter(|e| matches!(e.kind, EntityKind::PlayerSpawn))
-            .map(|e| (v3(e.transform.translation), yaw_of(e.transform.rotation)))
-            .collect();
+        let (spawns, spawn_problems) = spawns::validate(map, &octree);
         if spawns.is_empty() {
-            return Err(WorldError::NoSpawns {
+            if spawn_problems.is_empty() {
+                return Err(WorldError::NoSpawns {
+                    map: map.source.clone(),
+                });
+            }
+            return Err(WorldError::NoUsableSpawns {
                 map: map.source.clone(),
+                problems: spawn_problems.iter().map(ToString::to_string).collect(),
             });
         }
         let mut world = Self {
             octree,
             spawns,
+            spawn_problems,
             state: State {
                 map_digest: map.digest_hex(),
                 tick: 0,
@@ -177,6 +181,11 @@ impl World {
     /// injection lowers it out of reach to check that a body falling forever is caught.
     pub fn set_kill_height(&mut self, height: f64) {
         self.state.kill_height = height;
+    }
+
+    /// The map's spawn points left out at load, and why (operators should hear of them).
+    pub fn spawn_problems(&self) -> &[spawns::SpawnProblem] {
+        &self.spawn_problems
     }
 
     pub fn rule(&self) -> Option<EntityId> {
