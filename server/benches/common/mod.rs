@@ -17,6 +17,12 @@ pub fn result(name: &str, value: f64) {
 pub fn terrain_map(size_cells: usize) -> MapData {
     let (positions, indices) = procedural_terrain(size_cells, 1.0, [0.0, 0.0], 5);
     let bounds = Aabb::from_points(positions.iter().copied()).expect("non-empty terrain");
+    // The spawn stands on the terrain at the centre (a floating spawn is refused at load).
+    let ground = positions
+        .iter()
+        .filter(|p| p[0].abs() <= 1.0 && p[2].abs() <= 1.0)
+        .map(|p| p[1])
+        .fold(f32::NEG_INFINITY, f32::max);
     MapData {
         source: format!("terrain-{size_cells}"),
         digest: [0; 32],
@@ -26,7 +32,7 @@ pub fn terrain_map(size_cells: usize) -> MapData {
             name: "spawn".into(),
             kind: EntityKind::PlayerSpawn,
             transform: Transform {
-                translation: [0.0, 20.0, 0.0],
+                translation: [0.0, ground, 0.0],
                 ..Transform::IDENTITY
             },
             mesh: None,
