@@ -759,7 +759,8 @@ enum Kind {
 }
 
 fn check_velocity(v: i32) -> Result<i32, DecodeError> {
-    if v.abs() > MAX_VELOCITY_UNITS {
+    // `unsigned_abs`: a hostile stream can carry i32::MIN, whose `abs` overflows.
+    if v.unsigned_abs() > MAX_VELOCITY_UNITS.unsigned_abs() {
         Err(DecodeError::Malformed("velocity beyond the codec's range"))
     } else {
         Ok(v)
@@ -770,7 +771,7 @@ fn read_rotation(r: &mut BitReader<'_>, base: Option<QRot>) -> Result<QRot, Deco
     if r.read_bool()? {
         if let Some(QRot::Yaw(from)) = base {
             let d = r.read_signed()?;
-            if d.abs() > YAW_STEPS / 2 {
+            if d.unsigned_abs() > (YAW_STEPS / 2).unsigned_abs() {
                 return Err(DecodeError::Malformed("heading delta beyond half a turn"));
             }
             Ok(QRot::Yaw((i32::from(from) + d).rem_euclid(YAW_STEPS) as u16))
@@ -794,4 +795,28 @@ fn read_animation(r: &mut BitReader<'_>, tick: u32) -> Result<(u8, u32), DecodeE
         .checked_sub(age)
         .ok_or(DecodeError::Malformed("animation started before tick 0"))?;
     Ok((animation, start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hostile stream can carry any i32 a signed code holds, i32::MIN included, whose `abs`
+    /// overflows (found by the snapshot fuzz target; its input is in the committed corpus as
+    /// `regression-velocity-i32-min`).
+    #[test]
+    fn extreme_velocities_and_heading_deltas_are_errors_not_overflows() {
+        for v in [
+            i32::MIN,
+            i32::MIN + 1,
+            -MAX_VELOCITY_UNITS - 1,
+            MAX_VELOCITY_UNITS + 1,
+            i32::MAX,
+        ] {
+            assert!(check_velocity(v).is_err(), "{v}");
+        }
+        for v in [-MAX_VELOCITY_UNITS, 0, MAX_VELOCITY_UNITS] {
+            assert_eq!(check_velocity(v).ok(), Some(v));
+        }
+    }
 }
