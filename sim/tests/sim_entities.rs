@@ -79,14 +79,7 @@ impl Game {
     }
 
     fn position(&self, id: EntityId) -> DVec3 {
-        self.world
-            .scene()
-            .get(id)
-            .unwrap()
-            .physics
-            .as_ref()
-            .unwrap()
-            .position()
+        self.world.position(id).expect("a body")
     }
 
     fn velocity(&self, id: EntityId) -> DVec3 {

@@ -127,14 +127,7 @@ fn bad_spawns_are_reported_and_left_out_and_the_map_loads_with_the_rest() {
 }
 
 fn position(world: &World, id: engine_protocol::EntityId) -> DVec3 {
-    world
-        .scene()
-        .get(id)
-        .unwrap()
-        .physics
-        .as_ref()
-        .unwrap()
-        .position()
+    world.position(id).expect("a body")
 }
 
 #[test]

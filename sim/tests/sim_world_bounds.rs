@@ -25,13 +25,7 @@ fn world() -> World {
 }
 
 fn position(w: &World, id: EntityId) -> DVec3 {
-    w.scene()
-        .get(id)
-        .unwrap()
-        .physics
-        .as_ref()
-        .unwrap()
-        .position()
+    w.position(id).expect("a body")
 }
 
 fn teleport(w: &mut World, id: EntityId, to: DVec3) {

@@ -429,18 +429,7 @@ mod tests {
     }
 
     fn position_of(world: &World, id: EntityId) -> DVec3 {
-        match &world
-            .scene()
-            .get(id)
-            .unwrap()
-            .physics
-            .as_ref()
-            .unwrap()
-            .body
-        {
-            Body::Character { state, .. } => state.position,
-            _ => panic!("not a character"),
-        }
+        world.position(id).expect("a body")
     }
 
     fn place(world: &mut World, id: EntityId, to: DVec3) {

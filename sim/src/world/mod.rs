@@ -171,6 +171,11 @@ impl World {
         self.state.controllers.get(&client).copied()
     }
 
+    /// Where an entity's physics body is (a character's centre); `None` without one.
+    pub fn position(&self, id: EntityId) -> Option<DVec3> {
+        Some(self.state.scene.get(id)?.physics.as_ref()?.position())
+    }
+
     /// Below this height (world Y, metres) a body has fallen out of the world: a character
     /// dies of it, a projectile is removed.
     pub fn kill_height(&self) -> f64 {
