@@ -432,6 +432,19 @@ mod tests {
         world.position(id).expect("a body")
     }
 
+    /// Client 0's input walking `id` forward.
+    fn walk_forward(id: EntityId) -> [Input; 1] {
+        [Input {
+            client: 0,
+            entity: id,
+            command: Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: false,
+            },
+        }]
+    }
+
     fn place(world: &mut World, id: EntityId, to: DVec3) {
         if let Some(Body::Character { state, .. }) = world
             .scene_mut()
@@ -536,15 +549,7 @@ mod tests {
         }
         let spot = DVec3::new(-2.0, 0.9, -8.0);
         place(&mut world, id, spot);
-        let walk = [Input {
-            client: 0,
-            entity: id,
-            command: Command::Move {
-                forward: 1.0,
-                strafe: 0.0,
-                run: false,
-            },
-        }];
+        let walk = walk_forward(id);
         let mut stuck = Vec::new();
         for _ in 0..200 {
             let tick = world.tick() + 1;
@@ -567,15 +572,7 @@ mod tests {
         let mut world = World::new(&map, WorldConfig::default()).unwrap();
         let id = world.add_player(0);
         let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
-        let walk = [Input {
-            client: 0,
-            entity: id,
-            command: Command::Move {
-                forward: 1.0,
-                strafe: 0.0,
-                run: false,
-            },
-        }];
+        let walk = walk_forward(id);
         let mut found = Vec::new();
         for _ in 0..60 {
             let tick = world.tick() + 1;

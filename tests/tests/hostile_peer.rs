@@ -22,7 +22,7 @@ use engine_client::bot::{Bot, BotScript};
 use engine_protocol::EntityId;
 use engine_protocol::messages::{
     ClientCommand, ClientDatagram, DisconnectReason, Fingerprint, FrameReader, MAX_CLIENT_DATAGRAM,
-    MAX_SERVER_MESSAGE, PROTOCOL_VERSION, ServerMsg, Welcome,
+    MAX_SERVER_MESSAGE, PROTOCOL_VERSION, ServerMsg,
 };
 use engine_server::net::limits::NetLimits;
 use engine_server::net::run::RunningServer;
@@ -35,35 +35,11 @@ const OTHER: [u8; 4] = [127, 0, 0, 2];
 /// with others; a wait that succeeds returns as soon as its condition holds.
 const T: Duration = Duration::from_secs(30);
 
-/// Connects from `ip` and joins as `name` (waiting up to `T` for the `Welcome`).
-async fn join(server: &RunningServer, ip: [u8; 4], name: &str) -> (Peer, Welcome) {
-    join_with(server, ip, name, hostile::transport()).await
-}
-
-async fn join_with(
-    server: &RunningServer,
-    ip: [u8; 4],
-    name: &str,
-    t: quinn::TransportConfig,
-) -> (Peer, Welcome) {
-    let mut p = Peer::open(server, ip, t, &hello(PROTOCOL_VERSION, name)).await;
-    match p.next_msg(T).await {
-        Some(ServerMsg::Welcome(w)) => (p, w),
-        other => panic!("expected a Welcome for {name}, got {other:?}"),
-    }
-}
-
 /// The server's tick and the entity's position, read under one lock (the same instant).
 fn tick_and_position(server: &RunningServer, entity: EntityId) -> (u64, glam::Vec3) {
     let h = server.host();
-    let e = h.world().scene().get(entity).expect("the entity exists");
-    let at = e
-        .physics
-        .as_ref()
-        .expect("it has a body")
-        .position()
-        .as_vec3();
-    (h.tick(), at)
+    let at = h.world().position(entity).expect("the entity has a body");
+    (h.tick(), at.as_vec3())
 }
 
 fn walk() -> BotScript {
@@ -347,7 +323,7 @@ async fn connections_per_ip_are_capped() {
     let stats = server.endpoint_stats();
     let mut peers = Vec::new();
     for i in 0..3 {
-        peers.push(join(&server, [127, 0, 0, 3], &format!("hoarder{i}")).await);
+        peers.push(Peer::join(&server, [127, 0, 0, 3], &format!("hoarder{i}")).await);
     }
     let ep = endpoint([127, 0, 0, 3]);
     let err = connect(
@@ -363,7 +339,7 @@ async fn connections_per_ip_are_capped() {
     );
     assert_eq!(load(&stats.handshakes_refused_per_ip), 1);
     // Another address is not affected, and a freed slot can be used again.
-    let (other, _) = join(&server, OTHER, "neighbour").await;
+    let (other, _) = Peer::join(&server, OTHER, "neighbour").await;
     let open = load(&stats.connections_open);
     drop(peers.pop());
     assert!(
@@ -439,7 +415,7 @@ async fn wrong_alpn_and_a_client_refusing_our_certificate_fail_the_handshake() {
 async fn oversized_datagrams_are_dropped_and_counted() {
     let (_dir, server, b) = with_legit("big-dgram", NetLimits::default()).await;
     let stats = server.endpoint_stats();
-    let (p, _) = join(&server, LOCAL, "bloater").await;
+    let (p, _) = Peer::join(&server, LOCAL, "bloater").await;
     let max = p.conn.max_datagram_size().expect("datagrams enabled");
     assert!(
         max > MAX_CLIENT_DATAGRAM,
@@ -537,8 +513,8 @@ fn hello(version: u32, name: &str) -> Vec<u8> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unknown_datagrams_and_commands_for_another_player_are_ignored() {
     let (_dir, server, b) = with_legit("unknown", NetLimits::default()).await;
-    let (p, _) = join(&server, LOCAL, "forger").await;
-    let (victim, vw) = join(&server, LOCAL, "victim").await;
+    let (p, _) = Peer::join(&server, LOCAL, "forger").await;
+    let (victim, vw) = Peer::join(&server, LOCAL, "victim").await;
     // Unknown datagram kinds, a truncated input, an input with a trailing "entity id".
     for bytes in [vec![9, 1, 2, 3], vec![0, 5], {
         let mut d = input(1, vec![run()]).encode().unwrap();
@@ -601,7 +577,7 @@ async fn unknown_datagrams_and_commands_for_another_player_are_ignored() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn duplicated_replayed_far_future_and_gap_jumping_sequences_apply_at_most_once() {
     let (_dir, server, b) = with_legit("seq", NetLimits::default()).await;
-    let (p, _) = join(&server, LOCAL, "replayer").await;
+    let (p, _) = Peer::join(&server, LOCAL, "replayer").await;
     let step = |f: f32| {
         vec![ClientCommand::Move {
             forward: f,
@@ -678,7 +654,7 @@ async fn flood_inputs(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn inputs_at_ten_times_the_tick_rate_do_not_move_faster_than_running() {
     let (_dir, server, b) = with_legit("speed", NetLimits::default()).await;
-    let (p, w) = join(&server, LOCAL, "speeder").await;
+    let (p, w) = Peer::join(&server, LOCAL, "speeder").await;
     let stats = server.endpoint_stats();
     let frames_dropped = |server: &RunningServer| {
         // Datagrams dropped whole (8 frames each) at the endpoint or the input pipeline, and
@@ -722,7 +698,7 @@ async fn inputs_at_ten_times_the_tick_rate_do_not_move_faster_than_running() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn nan_infinite_and_huge_values_are_dropped_or_clamped() {
     let (_dir, server, b) = with_legit("nan", NetLimits::default()).await;
-    let (p, w) = join(&server, LOCAL, "nan").await;
+    let (p, w) = Peer::join(&server, LOCAL, "nan").await;
     let bad = vec![
         ClientCommand::Move {
             forward: f32::NAN,
@@ -776,7 +752,7 @@ async fn nan_infinite_and_huge_values_are_dropped_or_clamped() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn more_streams_than_allowed_cannot_be_opened() {
     let (_dir, server, b) = with_legit("streams", NetLimits::default()).await;
-    let (p, _) = join(&server, LOCAL, "streamer").await;
+    let (p, _) = Peer::join(&server, LOCAL, "streamer").await;
     // The server grants one bidirectional stream (taken) and no unidirectional ones: quinn
     // cannot even open another (the hostile aioquic peer tries anyway, see hostile_aioquic).
     // Stream credit comes in the handshake's transport parameters and in MAX_STREAMS frames,
@@ -811,7 +787,7 @@ async fn a_client_that_never_reads_its_stream_is_kicked_and_its_connection_close
     // A tiny receive window it never drains: the server's writes back up.
     let mut t = hostile::transport();
     t.stream_receive_window(quinn::VarInt::from_u32(2048));
-    let (p, _) = join_with(&server, LOCAL, "sloth", t).await;
+    let (p, _) = Peer::join_with(&server, LOCAL, "sloth", t).await;
     assert_eq!(load(&stats.connections_open), open0 + 1);
     // Notices go to every player; paced, so the reading bot's backlog drains between batches
     // while the sloth's only grows.
@@ -888,7 +864,7 @@ async fn a_sustained_ping_flood_is_dropped_then_disconnected() {
     };
     let (_dir, server, b) = with_legit("pings", limits).await;
     let stats = server.endpoint_stats();
-    let (p, _) = join(&server, LOCAL, "pinger").await;
+    let (p, _) = Peer::join(&server, LOCAL, "pinger").await;
     let pings0 = server.host().stats().pings;
     let dropped0 = load(&stats.datagrams_rate_limited);
     let flood_start = Instant::now();
@@ -943,7 +919,7 @@ async fn ack_spam_forcing_keyframes_stays_within_the_bandwidth_cap() {
     let server = start(&dir, config, true);
     let b = bot(&server, "legit", walk());
     b.wait_joined(T).await.unwrap();
-    let (p, _) = join(&server, LOCAL, "keyframer").await;
+    let (p, _) = Peer::join(&server, LOCAL, "keyframer").await;
     // Bytes out, replication stats and the tick, read at one instant.
     let out = |server: &RunningServer| {
         let h = server.host();
