@@ -3,12 +3,23 @@
 
 use serde_json::{Map, Value};
 
-use crate::map::EntityKind;
+use crate::map::{EntityKind, PickupItem};
 
 /// Defaults for optional elevator keys.
 pub const ELEVATOR_DEFAULT_WAIT_S: f32 = 2.0;
 pub const ELEVATOR_DEFAULT_SPEED: f32 = 2.0;
 pub const ELEVATOR_DEFAULT_DOOR_TIMEOUT_S: f32 = 3.0;
+/// A jump pad's apex above the higher of its launch point and its target, when the map does
+/// not say.
+pub const JUMP_PAD_DEFAULT_APEX: f32 = 1.0;
+/// A pickup's time to come back, and its touch box, when the map does not say.
+pub const PICKUP_DEFAULT_RESPAWN_S: f32 = 30.0;
+pub const PICKUP_DEFAULT_HALF_EXTENTS: [f32; 3] = [0.5, 0.5, 0.5];
+
+/// Longest a map may make a pickup wait, and the tallest jump-pad apex (a day, a kilometre: a
+/// bigger number is a broken file).
+const MAX_RESPAWN_S: f32 = 86_400.0;
+const MAX_APEX: f32 = 1_000.0;
 
 /// The node's extras as a JSON object, if it is one.
 pub(crate) fn extras_object(raw: Option<&str>) -> Result<Option<Map<String, Value>>, String> {
@@ -84,15 +95,7 @@ pub(crate) fn entity_kind(extras: &Map<String, Value>) -> Result<Option<EntityKi
             }
         }
         "trigger" => {
-            let half_extents = match extras.get("half_extents") {
-                Some(v) => vec3(v, "half_extents")?,
-                None => return Err("trigger needs 'half_extents'".to_owned()),
-            };
-            if half_extents.iter().any(|h| *h <= 0.0) {
-                return Err(format!(
-                    "'half_extents' must be positive, found {half_extents:?}"
-                ));
-            }
+            let half_extents = half_extents(extras, "trigger")?;
             let floor =
                 match extras.get("floor") {
                     None => None,
@@ -107,11 +110,116 @@ pub(crate) fn entity_kind(extras: &Map<String, Value>) -> Result<Option<EntityKi
                 floor,
             }
         }
+        "hurt" => {
+            let half_extents = half_extents(extras, "hurt")?;
+            let kill = optional_bool(extras, "kill")?.unwrap_or(false);
+            let damage_per_s = optional_number(extras, "damage")?.unwrap_or(0.0);
+            if damage_per_s < 0.0 {
+                return Err(format!(
+                    "'damage' must not be negative, found {damage_per_s}"
+                ));
+            }
+            if !kill && damage_per_s == 0.0 {
+                return Err("hurt needs 'damage' (per second) or 'kill': true".to_owned());
+            }
+            EntityKind::Hurt {
+                half_extents,
+                damage_per_s,
+                kill,
+            }
+        }
+        "jump_pad" => {
+            let half_extents = half_extents(extras, "jump_pad")?;
+            let target = required_string(extras, "target", "jump_pad")?;
+            let apex = optional_number(extras, "apex")?.unwrap_or(JUMP_PAD_DEFAULT_APEX);
+            if !(0.0..=MAX_APEX).contains(&apex) {
+                return Err(format!("'apex' must be in 0..={MAX_APEX} m, found {apex}"));
+            }
+            EntityKind::JumpPad {
+                half_extents,
+                target,
+                apex,
+            }
+        }
+        "teleporter" => EntityKind::Teleporter {
+            half_extents: half_extents(extras, "teleporter")?,
+            target: required_string(extras, "target", "teleporter")?,
+            keep_speed: optional_bool(extras, "keep_speed")?.unwrap_or(false),
+        },
+        "pickup" => {
+            let item = match required_string(extras, "item", "pickup")?.as_str() {
+                "health" => PickupItem::Health,
+                "ammo" => PickupItem::Ammo,
+                "armour" | "armor" => PickupItem::Armour,
+                other => {
+                    return Err(format!(
+                        "'item' must be \"health\", \"ammo\" or \"armour\", found \"{other}\""
+                    ));
+                }
+            };
+            let amount = match extras.get("amount") {
+                Some(v) => number(v, "amount")?,
+                None => return Err("pickup needs 'amount'".to_owned()),
+            };
+            if amount <= 0.0 {
+                return Err(format!("'amount' must be positive, found {amount}"));
+            }
+            let respawn_s = optional_number(extras, "respawn")?.unwrap_or(PICKUP_DEFAULT_RESPAWN_S);
+            if !(0.0..=MAX_RESPAWN_S).contains(&respawn_s) {
+                return Err(format!(
+                    "'respawn' must be in 0..={MAX_RESPAWN_S} s, found {respawn_s}"
+                ));
+            }
+            let half_extents = if extras.contains_key("half_extents") {
+                half_extents(extras, "pickup")?
+            } else {
+                PICKUP_DEFAULT_HALF_EXTENTS
+            };
+            EntityKind::Pickup {
+                item,
+                amount,
+                respawn_s,
+                half_extents,
+            }
+        }
+        "target" => EntityKind::Target,
         other => EntityKind::Other {
             kind: other.to_owned(),
         },
     };
     Ok(Some(kind))
+}
+
+/// A volume's positive `half_extents` (required).
+fn half_extents(extras: &Map<String, Value>, what: &str) -> Result<[f32; 3], String> {
+    let half_extents = match extras.get("half_extents") {
+        Some(v) => vec3(v, "half_extents")?,
+        None => return Err(format!("{what} needs 'half_extents'")),
+    };
+    if half_extents.iter().any(|h| *h <= 0.0) {
+        return Err(format!(
+            "'half_extents' must be positive, found {half_extents:?}"
+        ));
+    }
+    Ok(half_extents)
+}
+
+fn required_string(extras: &Map<String, Value>, key: &str, what: &str) -> Result<String, String> {
+    match optional_string(extras, key)? {
+        Some(s) if !s.is_empty() => Ok(s),
+        _ => Err(format!("{what} needs '{key}'")),
+    }
+}
+
+fn optional_bool(extras: &Map<String, Value>, key: &str) -> Result<Option<bool>, String> {
+    match extras.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::Bool(b)) => Ok(Some(*b)),
+        Some(other) => Err(format!(
+            "'{key}' must be a boolean, found {}",
+            type_name(other)
+        )),
+    }
 }
 
 fn type_name(v: &Value) -> &'static str {
@@ -212,6 +320,54 @@ mod tests {
             }))
         );
         assert_eq!(
+            kind(json!({"entity": "hurt", "half_extents": [4, 1, 4], "kill": true})),
+            Ok(Some(EntityKind::Hurt {
+                half_extents: [4.0, 1.0, 4.0],
+                damage_per_s: 0.0,
+                kill: true
+            }))
+        );
+        assert_eq!(
+            kind(json!({"entity": "hurt", "half_extents": [1, 1, 1], "damage": 20})),
+            Ok(Some(EntityKind::Hurt {
+                half_extents: [1.0, 1.0, 1.0],
+                damage_per_s: 20.0,
+                kill: false
+            }))
+        );
+        assert_eq!(
+            kind(json!({"entity": "jump_pad", "half_extents": [1, 0.5, 1], "target": "ledge"})),
+            Ok(Some(EntityKind::JumpPad {
+                half_extents: [1.0, 0.5, 1.0],
+                target: "ledge".into(),
+                apex: JUMP_PAD_DEFAULT_APEX
+            }))
+        );
+        assert_eq!(
+            kind(
+                json!({"entity": "teleporter", "half_extents": [1, 1, 1], "target": "out",
+                        "keep_speed": true})
+            ),
+            Ok(Some(EntityKind::Teleporter {
+                half_extents: [1.0, 1.0, 1.0],
+                target: "out".into(),
+                keep_speed: true
+            }))
+        );
+        assert_eq!(
+            kind(json!({"entity": "pickup", "item": "armor", "amount": 50, "respawn": 25})),
+            Ok(Some(EntityKind::Pickup {
+                item: PickupItem::Armour,
+                amount: 50.0,
+                respawn_s: 25.0,
+                half_extents: PICKUP_DEFAULT_HALF_EXTENTS
+            }))
+        );
+        assert_eq!(
+            kind(json!({"entity": "target"})),
+            Ok(Some(EntityKind::Target))
+        );
+        assert_eq!(
             kind(json!({"entity": "lamp"})),
             Ok(Some(EntityKind::Other {
                 kind: "lamp".into()
@@ -269,6 +425,49 @@ mod tests {
             (
                 json!({"entity": "trigger", "half_extents": [1, 1, 1e300]}),
                 "half_extents[2]",
+            ),
+            (
+                json!({"entity": "hurt", "half_extents": [1, 1, 1]}),
+                "'damage'",
+            ),
+            (
+                json!({"entity": "hurt", "half_extents": [1, 1, 1], "damage": -5}),
+                "'damage'",
+            ),
+            (
+                json!({"entity": "hurt", "half_extents": [1, 1, 1], "kill": 1}),
+                "'kill'",
+            ),
+            (
+                json!({"entity": "jump_pad", "half_extents": [1, 1, 1]}),
+                "'target'",
+            ),
+            (
+                json!({"entity": "jump_pad", "half_extents": [1, 1, 1], "target": "t",
+                        "apex": -1}),
+                "'apex'",
+            ),
+            (
+                json!({"entity": "teleporter", "target": "t"}),
+                "'half_extents'",
+            ),
+            (
+                json!({"entity": "teleporter", "half_extents": [1, 1, 1], "target": ""}),
+                "'target'",
+            ),
+            (json!({"entity": "pickup", "amount": 5}), "'item'"),
+            (
+                json!({"entity": "pickup", "item": "rocket", "amount": 5}),
+                "'item'",
+            ),
+            (json!({"entity": "pickup", "item": "health"}), "'amount'"),
+            (
+                json!({"entity": "pickup", "item": "health", "amount": 0}),
+                "'amount'",
+            ),
+            (
+                json!({"entity": "pickup", "item": "ammo", "amount": 5, "respawn": 1e9}),
+                "'respawn'",
             ),
         ];
         for (v, needle) in cases {

@@ -19,11 +19,12 @@ mod map;
 pub use default_map::{DEFAULT_MAP_GLB, DEFAULT_MAP_NAME, default_map, default_map_ref};
 pub use entities::{
     ELEVATOR_DEFAULT_DOOR_TIMEOUT_S, ELEVATOR_DEFAULT_SPEED, ELEVATOR_DEFAULT_WAIT_S,
+    JUMP_PAD_DEFAULT_APEX, PICKUP_DEFAULT_HALF_EXTENTS, PICKUP_DEFAULT_RESPAWN_S,
 };
 pub use error::MapError;
 pub use gltf_map::{load_map_bytes, load_map_file};
 pub use gltf_reader::{GltfFile, open_gltf_bytes, open_gltf_file};
 pub use map::{
-    Aabb, EntityKind, EntityMarker, Feature, KILL_MARGIN, Light, LightKind, MapData, Transform,
-    TriMesh,
+    Aabb, EntityKind, EntityMarker, Feature, KILL_MARGIN, Light, LightKind, MapData, PickupItem,
+    Transform, TriMesh,
 };

@@ -224,8 +224,61 @@ pub enum EntityKind {
         action: Option<String>,
         floor: Option<u32>,
     },
+    /// `"hurt"`: a box volume of `half_extents` that hurts every living body inside it:
+    /// `damage_per_s` while it stays (`trigger_hurt`), or kills at once when `kill` is set (a
+    /// pit, lava).
+    Hurt {
+        half_extents: [f32; 3],
+        damage_per_s: f32,
+        kill: bool,
+    },
+    /// `"jump_pad"`: a box volume that launches a body so that it lands on the `target` marker
+    /// (its feet there), its apex `apex` metres above the higher of the launch point and the
+    /// target (`trigger_push` → `target_position`).
+    JumpPad {
+        half_extents: [f32; 3],
+        target: String,
+        apex: f32,
+    },
+    /// `"teleporter"`: a box volume that moves a body to the `target` marker (its feet there,
+    /// facing the target's forward); `keep_speed` keeps the body's speed, turned as the
+    /// teleporter's facing turns into the target's, else the body arrives standing still.
+    Teleporter {
+        half_extents: [f32; 3],
+        target: String,
+        keep_speed: bool,
+    },
+    /// `"pickup"`: `amount` of `item` for the first living body that touches the box of
+    /// `half_extents` and can use it; it comes back `respawn_s` seconds after it was taken.
+    Pickup {
+        item: PickupItem,
+        amount: f32,
+        respawn_s: f32,
+        half_extents: [f32; 3],
+    },
+    /// `"target"`: a named point with a facing, for jump pads and teleporters to aim at.
+    Target,
     /// Any other `"entity"` value, kept for game code to interpret.
     Other { kind: String },
+}
+
+/// What a pickup gives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PickupItem {
+    Health,
+    Ammo,
+    Armour,
+}
+
+impl PickupItem {
+    /// The `"item"` string this item is written as.
+    pub fn tag(self) -> &'static str {
+        match self {
+            Self::Health => "health",
+            Self::Ammo => "ammo",
+            Self::Armour => "armour",
+        }
+    }
 }
 
 impl EntityKind {
@@ -236,6 +289,11 @@ impl EntityKind {
             Self::SoldierSpawn { .. } => "soldier_spawn",
             Self::Elevator { .. } => "elevator",
             Self::Trigger { .. } => "trigger",
+            Self::Hurt { .. } => "hurt",
+            Self::JumpPad { .. } => "jump_pad",
+            Self::Teleporter { .. } => "teleporter",
+            Self::Pickup { .. } => "pickup",
+            Self::Target => "target",
             Self::Other { kind } => kind,
         }
     }

@@ -290,7 +290,13 @@ fn features_are_closed_outward_solids_of_the_right_volume() {
     let wedge = |a: f64| 0.5 * 3.0 * ramp_len(a) * 3.0;
     let pillar = 3.0 * 0.5 * 0.5 * 6.0;
     let mut expected: Vec<(String, f64)> = vec![
-        ("floor".into(), 80.0 * 80.0 * 0.5),
+        // Open over the 8 × 8 m pit.
+        ("floor".into(), (80.0 * 80.0 - 64.0) * 0.5),
+        (
+            "pit_walls".into(),
+            2.0 * 0.3 * 8.0 * 8.0 + 2.0 * 7.4 * 0.3 * 8.0,
+        ),
+        ("balcony".into(), 8.0 * 0.2 * 8.0),
         ("wall_north".into(), 80.0 * 6.0),
         (
             "stairs".into(),
@@ -549,13 +555,13 @@ fn map_data_round_trips_through_serde() {
 }
 
 #[test]
-fn the_arenas_kill_height_is_ten_metres_under_its_floor_slab() {
+fn the_arenas_kill_height_is_ten_metres_under_its_lowest_geometry() {
     let m = map();
     assert_eq!(
         m.kill_height, None,
         "the arena sets none: the default applies"
     );
-    // The floor slab's underside.
-    assert_eq!(m.world.bounds().expect("geometry").min[1], -0.5);
-    assert_eq!(m.kill_height(), -10.5);
+    // The bottom of the pit's walls, 8 m under the floor; the pit is open below.
+    assert_eq!(m.world.bounds().expect("geometry").min[1], -8.0);
+    assert_eq!(m.kill_height(), -18.0);
 }

@@ -7,6 +7,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::command::Command;
+use engine_content::PickupItem;
 
 /// Why a client's command was not applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -81,6 +82,26 @@ pub enum Event {
         frags: u32,
     },
     MatchRestarted,
+    /// A jump pad threw `entity` (when it stepped on).
+    Launched {
+        pad: EntityId,
+        entity: EntityId,
+    },
+    /// A teleporter moved `entity`'s centre from `from` to `to`, facing `yaw`.
+    Teleported {
+        teleporter: EntityId,
+        entity: EntityId,
+        from: DVec3,
+        to: DVec3,
+        yaw: f64,
+    },
+    /// `entity` took `amount` of `item` from `pickup`.
+    PickedUp {
+        pickup: EntityId,
+        entity: EntityId,
+        item: PickupItem,
+        amount: f32,
+    },
     CommandRejected {
         entity: EntityId,
         command: Command,

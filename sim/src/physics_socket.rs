@@ -5,6 +5,7 @@
 //! Owns `PhysicsSocket` and `Body`. The per-tick update over all sockets is the physics module's
 //! (`world/physics.rs`); the socket methods here act on one entity.
 
+use engine_protocol::EntityId;
 use glam::{DMat4, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -29,8 +30,13 @@ pub enum Body {
         position: DVec3,
         velocity: DVec3,
     },
-    /// An axis-aligned volume that only reports who is inside.
-    Trigger { centre: DVec3, half_extents: DVec3 },
+    /// An axis-aligned volume that only reports who is inside: the living characters whose
+    /// ellipsoid's box overlaps it, ascending (kept by the physics module).
+    Trigger {
+        centre: DVec3,
+        half_extents: DVec3,
+        inside: Vec<EntityId>,
+    },
     /// A point that follows the parent entity at a fixed offset in the parent's frame.
     Attached { offset: DVec3, position: DVec3 },
 }
@@ -365,6 +371,7 @@ mod tests {
         let mut t = PhysicsSocket::new(Body::Trigger {
             centre: DVec3::ZERO,
             half_extents: DVec3::ONE,
+            inside: Vec::new(),
         });
         t.move_by(Movement::StrafeRight, 3.0, &scene, &mut scratch);
         assert_eq!(t.position(), DVec3::new(3.0, 0.0, 0.0));

@@ -327,6 +327,9 @@ fn the_corridor_narrower_than_a_player_cannot_be_entered() {
     );
 }
 
+/// The default arena's pit (x0, z0, x1, z1), grown by a body's radius: open to the void.
+const ARENA_PIT: [f64; 4] = [15.6, -28.4, 24.4, -19.6];
+
 /// Random walkers with random speeds (up to 100 m/s), jumps and direction changes.
 fn random_walk(sim: &mut Sim, starts: &[DVec3], steps: usize, seed: u64, centre: DVec3) -> u64 {
     let mut rng = Rng::new(seed);
@@ -337,7 +340,7 @@ fn random_walk(sim: &mut Sim, starts: &[DVec3], steps: usize, seed: u64, centre:
     let mut hash = 0xcbf2_9ce4_8422_2325u64;
     let mut done = 0;
     while done < steps {
-        for (s, wish) in walkers.iter_mut() {
+        for (k, (s, wish)) in walkers.iter_mut().enumerate() {
             if rng.f64() < 0.02 {
                 let d = rng.unit_vector();
                 let speed = if rng.f64() < 0.1 {
@@ -361,7 +364,18 @@ fn random_walk(sim: &mut Sim, starts: &[DVec3], steps: usize, seed: u64, centre:
                 vout <= vin * (1.0 + 1e-6) + 1e-12,
                 "slide sped up: {vin} → {vout}"
             );
-            assert!(local.y > -1.0, "fell out of the map at {:?}", s.position);
+            // The arena's pit is open below: only there may a walker go under the floor, and
+            // one that fell past the pit's walls starts again where it began.
+            let [x0, z0, x1, z1] = ARENA_PIT;
+            let over_pit = local.x > x0 && local.x < x1 && local.z > z0 && local.z < z1;
+            assert!(
+                local.y > -1.0 || over_pit,
+                "fell out of the map at {:?}",
+                s.position
+            );
+            if local.y < -9.0 {
+                *s = sim.spawn(starts[k]);
+            }
             for v in [s.position, s.velocity] {
                 for c in v.to_array() {
                     hash = (hash ^ c.to_bits()).wrapping_mul(0x100_0000_01b3);
@@ -415,7 +429,9 @@ fn state_hash_over_10k_ticks_is_golden() {
     assert_eq!(hash, GOLDEN_HASH, "state hash changed: got {hash:#018x}");
 }
 
-const GOLDEN_HASH: u64 = 0xb1af_b9aa_043c_00f0;
+// Re-recorded when the arena gained its pit and balcony (issue 15); the old map still gives the
+// previous value, 0xb1af_b9aa_043c_00f0, with this code.
+const GOLDEN_HASH: u64 = 0x1ea3_dacf_71bc_1788;
 
 #[test]
 fn ten_small_steps_match_one_big_step() {

@@ -241,11 +241,13 @@ impl InvariantChecker {
                 )
             })
             .count() as u64;
-        // Teleports are not motion: respawned entities start a fresh track.
+        // Teleports are not motion: respawned and teleported entities start a fresh track.
         let teleported: Vec<EntityId> = events
             .iter()
             .filter_map(|e| match e {
-                Event::Respawned { entity, .. } | Event::Spawned { entity } => Some(*entity),
+                Event::Respawned { entity, .. }
+                | Event::Spawned { entity }
+                | Event::Teleported { entity, .. } => Some(*entity),
                 _ => None,
             })
             .collect();

@@ -113,6 +113,10 @@ pub const SHIPPED: &[(&str, &str)] = &[
         "ramps_slab.txt",
         include_str!("../../assets/soak/ramps_slab.txt"),
     ),
+    (
+        "map_features.txt",
+        include_str!("../../assets/soak/map_features.txt"),
+    ),
 ];
 
 /// Parses every shipped script.

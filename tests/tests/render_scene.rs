@@ -263,10 +263,10 @@ fn the_arena_loads_with_its_materials_textures_and_lights() {
         arena.static_mesh.triangle_count(),
         physics.world.triangle_count()
     );
-    assert_eq!(arena.static_mesh.triangle_count(), 1802);
+    assert_eq!(arena.static_mesh.triangle_count(), 2812);
     let b = arena.static_mesh.bounds.expect("bounds");
     assert!(
-        (b.min - Vec3::new(-40.0, -0.5, -40.0)).length() < 1e-4,
+        (b.min - Vec3::new(-40.0, -8.0, -40.0)).length() < 1e-4,
         "{b:?}"
     );
     assert!((b.max.y - 11.497).abs() < 1e-2, "{b:?}");

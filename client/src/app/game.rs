@@ -331,6 +331,7 @@ impl GameClient {
                 ClientEvent::Notice { text, .. } => self.hud.push_message(now_s, text),
                 ClientEvent::Status { status, .. } => {
                     self.hud.health = Some((status.health, status.max_health));
+                    self.hud.armour = Some(status.armour);
                     self.hud.ammo = Some((status.ammo, status.max_ammo));
                     self.hud.alive = status.alive;
                 }
@@ -370,6 +371,11 @@ impl GameClient {
                 self.hud.alive = true;
                 self.hud.health = Some((self.hud.health.map_or(100.0, |(_, m)| m), 100.0));
                 self.look_from = None;
+            }
+            // The server turned the player to the destination's facing: the view follows
+            // (the look angles are the client's, so the next commands carry it).
+            GameEvent::Teleported { entity, yaw, .. } if Some(*entity) == me => {
+                self.input.set_yaw(*yaw);
             }
             GameEvent::Crushed { rider, .. } => {
                 let text = format!("{} was crushed", self.name_of(*rider));
@@ -756,6 +762,10 @@ mod tests {
         assert_eq!(
             death_line("alice", None, DeathCause::FellOutOfWorld),
             "alice fell out of the world"
+        );
+        assert_eq!(
+            death_line("alice", None, DeathCause::Hazard),
+            "alice was killed by the map"
         );
     }
 }

@@ -56,6 +56,8 @@ pub const CONNECT_STAGES: [&str; 4] = [
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct HudState {
     pub health: Option<(f32, f32)>,
+    /// Armour points, shown beside the health while there are any.
+    pub armour: Option<f32>,
     pub ammo: Option<(u32, u32)>,
     pub alive: bool,
     /// "first to N frags — you 3, leader 5", or the winner.
@@ -265,6 +267,16 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
             k,
             colour,
             &format!("HEALTH {:.0}", health.max(0.0)),
+        );
+    }
+    if let Some(armour) = hud.armour.filter(|a| *a >= 0.5) {
+        layer.rect(166.0 * k, bottom - 4.0 * k, 110.0 * k, 24.0 * k, PANEL);
+        layer.text(
+            170.0 * k,
+            bottom - 1.0 * k,
+            k,
+            WHITE,
+            &format!("ARMOUR {armour:.0}"),
         );
     }
     if let Some((ammo, max)) = hud.ammo {

@@ -209,6 +209,13 @@ impl InputState {
         self.pitch = (self.pitch - dy as f32 * self.sensitivity).clamp(-MAX_PITCH, MAX_PITCH);
     }
 
+    /// Turns the view to `yaw`, keeping the pitch (a teleporter's facing).
+    pub fn set_yaw(&mut self, yaw: f32) {
+        if yaw.is_finite() {
+            self.yaw = wrap_angle(yaw);
+        }
+    }
+
     /// Sets the look angles (from the player's entity when it (re)appears).
     pub fn set_look(&mut self, yaw: f32, pitch: f32) {
         if yaw.is_finite() && pitch.is_finite() {

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::{GameEvent, ModelKind};
+use engine_protocol::messages::{AnimationKind, GameEvent, ModelKind};
 use glam::{Mat4, Quat, Vec3};
 
 use crate::net::InterpolatedEntity;
@@ -142,7 +142,7 @@ struct Flash {
 pub struct WorldView {
     pub map: RenderScene,
     pub gpu: GpuScene,
-    models: BTreeMap<&'static str, ModelDraw>,
+    models: BTreeMap<BuiltinModel, ModelDraw>,
     /// The map's own entity meshes (the elevator), by node name: drawn where the server's
     /// entity of that name is.
     map_entities: BTreeMap<String, ModelDraw>,
@@ -160,12 +160,20 @@ pub struct WorldView {
     instances: Vec<ParticleInstance>,
 }
 
-fn model_key(model: ModelKind) -> &'static str {
-    match model {
-        ModelKind::Player | ModelKind::Soldier => "player",
-        ModelKind::Projectile => "projectile",
-        ModelKind::ElevatorPlatform => "elevator_platform",
-    }
+/// Models a map may give its own mesh to (on the entity's marker node), drawn in its place.
+fn map_may_draw(model: ModelKind) -> bool {
+    !matches!(
+        model,
+        ModelKind::Player | ModelKind::Soldier | ModelKind::Projectile
+    )
+}
+
+/// A pickup turns slowly where it floats.
+fn is_pickup(model: ModelKind) -> bool {
+    matches!(
+        model,
+        ModelKind::PickupHealth | ModelKind::PickupAmmo | ModelKind::PickupArmour
+    )
 }
 
 impl WorldView {
@@ -205,19 +213,13 @@ impl WorldView {
             );
         }
         let mut models = BTreeMap::new();
-        for (key, builtin, local) in [
-            (
-                "player",
-                BuiltinModel::Player,
-                Mat4::from_translation(Vec3::new(0.0, -PLAYER_HALF_HEIGHT, 0.0)),
-            ),
-            ("projectile", BuiltinModel::Projectile, Mat4::IDENTITY),
-            (
-                "elevator_platform",
-                BuiltinModel::ElevatorPlatform,
-                Mat4::IDENTITY,
-            ),
-        ] {
+        for builtin in BuiltinModel::ALL {
+            let local = match builtin {
+                BuiltinModel::Player => {
+                    Mat4::from_translation(Vec3::new(0.0, -PLAYER_HALF_HEIGHT, 0.0))
+                }
+                _ => Mat4::IDENTITY,
+            };
             let scene = builtin.load()?;
             let material_base = materials.len() as u32;
             let texture_base = textures.len();
@@ -242,7 +244,7 @@ impl WorldView {
                 &scene.static_mesh.indices,
             ));
             models.insert(
-                key,
+                builtin,
                 ModelDraw {
                     mesh,
                     parts: scene
@@ -347,6 +349,26 @@ impl WorldView {
                 self.flash(point + back * 0.1, [1.0, 0.6, 0.3], 2.0, 3.0, 0.1);
                 self.particles.burst(&ParticleDesc::IMPACT, point, back, 16);
             }
+            GameEvent::Launched { pad, .. } => {
+                if let Some(p) = entity(*pad) {
+                    self.flash(p.position + Vec3::Y * 0.3, [0.4, 0.9, 1.0], 8.0, 5.0, 0.3);
+                    self.particles
+                        .burst(&ParticleDesc::IMPACT, p.position, Vec3::Y, 24);
+                }
+            }
+            GameEvent::Teleported { from, to, .. } => {
+                for at in [Vec3::from(*from), Vec3::from(*to)] {
+                    if at.is_finite() {
+                        self.flash(at, [0.7, 0.5, 1.0], 10.0, 6.0, 0.4);
+                        self.particles.burst(&ParticleDesc::SMOKE, at, Vec3::Y, 16);
+                    }
+                }
+            }
+            GameEvent::PickedUp { pickup, .. } => {
+                if let Some(p) = entity(*pickup) {
+                    self.flash(p.position, [1.0, 1.0, 0.8], 4.0, 4.0, 0.2);
+                }
+            }
             GameEvent::Exploded { point, .. } => {
                 let point = Vec3::from(*point);
                 self.flash(point, [1.0, 0.55, 0.2], 30.0, 12.0, 0.35);
@@ -400,13 +422,19 @@ impl WorldView {
             if Some(e.id) == hide || !e.position.is_finite() {
                 continue;
             }
+            // A pickup that was taken is not there until it comes back.
+            if AnimationKind::from_index(e.animation) == Some(AnimationKind::Hidden) {
+                continue;
+            }
             let draw = names
                 .get(&e.id)
                 .and_then(|n| self.map_entities.get(n))
-                .filter(|_| e.model == ModelKind::ElevatorPlatform)
-                .or_else(|| self.models.get(model_key(e.model)));
+                .filter(|_| map_may_draw(e.model))
+                .or_else(|| self.models.get(&BuiltinModel::of(e.model)));
             let Some(draw) = draw else { continue };
-            let rotation = if e.rotation.is_finite() {
+            let rotation = if is_pickup(e.model) {
+                Quat::from_rotation_y(self.time * 1.5)
+            } else if e.rotation.is_finite() {
                 e.rotation.normalize()
             } else {
                 Quat::IDENTITY

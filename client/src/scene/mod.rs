@@ -46,15 +46,29 @@ pub const ELEVATOR_PLATFORM_GLB: &[u8] =
     include_bytes!("../../../assets/models/elevator_platform.glb");
 
 /// The models every client has without downloading anything.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum BuiltinModel {
     Player,
     Projectile,
     ElevatorPlatform,
+    JumpPad,
+    Teleporter,
+    PickupHealth,
+    PickupAmmo,
+    PickupArmour,
 }
 
 impl BuiltinModel {
-    pub const ALL: [Self; 3] = [Self::Player, Self::Projectile, Self::ElevatorPlatform];
+    pub const ALL: [Self; 8] = [
+        Self::Player,
+        Self::Projectile,
+        Self::ElevatorPlatform,
+        Self::JumpPad,
+        Self::Teleporter,
+        Self::PickupHealth,
+        Self::PickupAmmo,
+        Self::PickupArmour,
+    ];
 
     /// The file name the model is known by in errors and reports.
     pub fn file_name(self) -> &'static str {
@@ -62,6 +76,11 @@ impl BuiltinModel {
             Self::Player => "player.glb",
             Self::Projectile => "projectile.glb",
             Self::ElevatorPlatform => "elevator_platform.glb",
+            Self::JumpPad => "jump_pad.glb",
+            Self::Teleporter => "teleporter.glb",
+            Self::PickupHealth => "pickup_health.glb",
+            Self::PickupAmmo => "pickup_ammo.glb",
+            Self::PickupArmour => "pickup_armour.glb",
         }
     }
 
@@ -70,6 +89,26 @@ impl BuiltinModel {
             Self::Player => PLAYER_GLB,
             Self::Projectile => PROJECTILE_GLB,
             Self::ElevatorPlatform => ELEVATOR_PLATFORM_GLB,
+            Self::JumpPad => include_bytes!("../../../assets/models/jump_pad.glb"),
+            Self::Teleporter => include_bytes!("../../../assets/models/teleporter.glb"),
+            Self::PickupHealth => include_bytes!("../../../assets/models/pickup_health.glb"),
+            Self::PickupAmmo => include_bytes!("../../../assets/models/pickup_ammo.glb"),
+            Self::PickupArmour => include_bytes!("../../../assets/models/pickup_armour.glb"),
+        }
+    }
+
+    /// The model the server's `ModelKind` is drawn with.
+    pub fn of(model: engine_protocol::messages::ModelKind) -> Self {
+        use engine_protocol::messages::ModelKind;
+        match model {
+            ModelKind::Player | ModelKind::Soldier => Self::Player,
+            ModelKind::Projectile => Self::Projectile,
+            ModelKind::ElevatorPlatform => Self::ElevatorPlatform,
+            ModelKind::JumpPad => Self::JumpPad,
+            ModelKind::Teleporter => Self::Teleporter,
+            ModelKind::PickupHealth => Self::PickupHealth,
+            ModelKind::PickupAmmo => Self::PickupAmmo,
+            ModelKind::PickupArmour => Self::PickupArmour,
         }
     }
 

@@ -27,7 +27,7 @@ pub use server::*;
 /// in-band with a clear reason instead of as an opaque TLS alert.
 pub const ALPN: &[u8] = b"deferred-engine";
 /// Version of everything in this crate that goes on the wire (messages and snapshot codec).
-pub const PROTOCOL_VERSION: u32 = 5;
+pub const PROTOCOL_VERSION: u32 = 6;
 /// Default UDP port of the dedicated server.
 pub const DEFAULT_PORT: u16 = 4433;
 

@@ -19,6 +19,10 @@ pub enum EntityKind {
     Soldier,
     Elevator,
     Projectile,
+    /// A map's jump pad, teleporter, pickup (drawn; their animation says what they do).
+    JumpPad,
+    Teleporter,
+    Pickup,
 }
 
 /// Models a client knows how to draw (what the sim's render socket names; an entity type's
@@ -29,6 +33,11 @@ pub enum ModelKind {
     Soldier,
     Projectile,
     ElevatorPlatform,
+    JumpPad,
+    Teleporter,
+    PickupHealth,
+    PickupAmmo,
+    PickupArmour,
 }
 
 /// Animations, in the order of the `animation` index in snapshot entity states.
@@ -40,6 +49,10 @@ pub enum AnimationKind {
     Jump = 3,
     Fire = 4,
     Die = 5,
+    /// A pickup that was taken and is not back yet (not drawn), since `animation_start`.
+    Hidden = 6,
+    /// A jump pad or teleporter that last threw or sent a body at `animation_start`.
+    Active = 7,
 }
 
 impl AnimationKind {
@@ -53,6 +66,8 @@ impl AnimationKind {
             3 => AnimationKind::Jump,
             4 => AnimationKind::Fire,
             5 => AnimationKind::Die,
+            6 => AnimationKind::Hidden,
+            7 => AnimationKind::Active,
             _ => return None,
         })
     }
@@ -93,6 +108,8 @@ pub enum DeathCause {
     Damage,
     /// It fell below the map's kill height (out of the world).
     FellOutOfWorld,
+    /// A hazard of the map killed it (a hurt volume: a pit, lava).
+    Hazard,
 }
 
 impl DeathCause {
@@ -101,6 +118,7 @@ impl DeathCause {
         match self {
             DeathCause::Damage => "died",
             DeathCause::FellOutOfWorld => "fell out of the world",
+            DeathCause::Hazard => "was killed by the map",
         }
     }
 }
@@ -155,6 +173,35 @@ pub enum GameEvent {
         entity: EntityId,
         reason: RejectCode,
     },
+    /// A jump pad threw `entity`.
+    Launched {
+        pad: EntityId,
+        entity: EntityId,
+    },
+    /// A teleporter moved `entity` from `from` to `to` (its centre), now facing `yaw`: the
+    /// client turns its own view there and does not smooth the jump.
+    Teleported {
+        teleporter: EntityId,
+        entity: EntityId,
+        from: [f32; 3],
+        to: [f32; 3],
+        yaw: f32,
+    },
+    /// `entity` took `amount` of `item` from `pickup`.
+    PickedUp {
+        pickup: EntityId,
+        entity: EntityId,
+        item: PickupItem,
+        amount: f32,
+    },
+}
+
+/// What a pickup gives (the map's `"item"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum PickupItem {
+    Health,
+    Ammo,
+    Armour,
 }
 
 /// One scoreboard row.
@@ -306,16 +353,19 @@ pub struct PlayerStatus {
     pub ammo: u32,
     pub max_ammo: u32,
     pub alive: bool,
+    /// Added in version 6.
+    pub armour: f32,
+    pub max_armour: f32,
 }
 
 impl PlayerStatus {
-    /// Finite, `0 <= health <= max_health <= 1e6`, `ammo <= max_ammo`.
+    /// Finite, `0 <= health <= max_health <= 1e6`, the same for armour, `ammo <= max_ammo`.
     pub fn is_valid(&self) -> bool {
-        self.health.is_finite()
-            && self.max_health.is_finite()
-            && self.health >= 0.0
-            && self.health <= self.max_health
-            && self.max_health <= 1e6
+        let in_range = |v: f32, max: f32| {
+            v.is_finite() && max.is_finite() && v >= 0.0 && v <= max && max <= 1e6
+        };
+        in_range(self.health, self.max_health)
+            && in_range(self.armour, self.max_armour)
             && self.ammo <= self.max_ammo
     }
 }
@@ -354,7 +404,20 @@ impl ServerMsg {
                 check_name(name, "entity name", MAX_ENTITY_NAME_LEN)
             }
             ServerMsg::Despawn { .. } => in_phase("Despawn", Phase::InGame),
-            ServerMsg::Event { .. } => in_phase("Event", Phase::InGame),
+            ServerMsg::Event { event, .. } => {
+                in_phase("Event", Phase::InGame)?;
+                let finite = match event {
+                    GameEvent::Teleported { from, to, yaw, .. } => {
+                        from.iter().chain(to).all(|v| v.is_finite()) && yaw.is_finite()
+                    }
+                    GameEvent::PickedUp { amount, .. } => amount.is_finite() && *amount >= 0.0,
+                    _ => true,
+                };
+                if !finite {
+                    return Err(VerifyError::Invalid("Event with a non-finite value"));
+                }
+                Ok(())
+            }
             ServerMsg::Match { info, .. } => {
                 in_phase("Match", Phase::InGame)?;
                 if info.scores.len() > MAX_SCORE_ROWS {
@@ -552,6 +615,8 @@ mod tests {
             ammo: 3,
             max_ammo: 50,
             alive: true,
+            armour: 20.0,
+            max_armour: 100.0,
         };
         let msg = |status| ServerMsg::Status { tick: 7, status };
         assert!(msg(ok).verify(Phase::InGame).is_ok());
@@ -571,6 +636,14 @@ mod tests {
                 ..ok
             },
             PlayerStatus { ammo: 51, ..ok },
+            PlayerStatus {
+                armour: 100.5,
+                ..ok
+            },
+            PlayerStatus {
+                armour: f32::NAN,
+                ..ok
+            },
         ] {
             assert!(msg(bad).verify(Phase::InGame).is_err(), "{bad:?}");
         }

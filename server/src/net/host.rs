@@ -180,9 +180,13 @@ pub struct Host {
 
 /// Tells the operator about the map's spawn points the world left out (a foreign map's spawn
 /// inside a wall or in the air): the map still plays with the others.
+/// Logs the map's spawn points and entities the world left out at load, and why.
 fn report_spawn_problems(world: &World) {
     for p in world.spawn_problems() {
         tracing::warn!("{p}");
+    }
+    for p in world.entity_problems() {
+        tracing::warn!("map entity left out: {p}");
     }
 }
 

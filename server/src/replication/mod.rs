@@ -283,6 +283,11 @@ pub fn essential(event: &GameEvent, own: Option<EntityId>) -> bool {
             shooter, target, ..
         } => mine(Some(shooter)) || mine(target),
         GameEvent::Crushed { rider, .. } => mine(Some(rider)),
+        // The own player's teleport turns its view; a pickup changes its status.
+        GameEvent::Teleported { entity, .. } | GameEvent::PickedUp { entity, .. } => {
+            mine(Some(entity))
+        }
+        GameEvent::Launched { entity, .. } => mine(Some(entity)),
         GameEvent::Exploded { .. } => false,
     }
 }

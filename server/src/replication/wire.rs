@@ -5,11 +5,14 @@
 //! what a client hears and when is the replicator's business (`mod.rs`), not this file's.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::{GameEvent, MAX_ENTITY_NAME_LEN, RejectCode};
+use engine_protocol::messages::{
+    GameEvent, MAX_ENTITY_NAME_LEN, PickupItem as WireItem, RejectCode,
+};
 use engine_protocol::snapshot::EntityState;
 use glam::{Quat, Vec3};
 
 use engine_sim::events::{Event, RejectReason};
+use engine_sim::logic::PickupItem;
 use engine_sim::physics_socket::{Body, PhysicsSocket};
 use engine_sim::render_socket::RenderSocket;
 
@@ -134,6 +137,44 @@ pub fn wire_event(e: &Event) -> Option<(GameEvent, [Option<EntityId>; 2])> {
         ),
         Event::MatchOver { winner, frags } => (GameEvent::MatchOver { winner, frags }, [None; 2]),
         Event::MatchRestarted => (GameEvent::MatchRestarted, [None; 2]),
+        Event::Launched { pad, entity } => (
+            GameEvent::Launched { pad, entity },
+            [Some(entity), Some(pad)],
+        ),
+        Event::Teleported {
+            teleporter,
+            entity,
+            from,
+            to,
+            yaw,
+        } => (
+            GameEvent::Teleported {
+                teleporter,
+                entity,
+                from: f3(from),
+                to: f3(to),
+                yaw: yaw as f32,
+            },
+            [Some(entity), Some(teleporter)],
+        ),
+        Event::PickedUp {
+            pickup,
+            entity,
+            item,
+            amount,
+        } => (
+            GameEvent::PickedUp {
+                pickup,
+                entity,
+                item: match item {
+                    PickupItem::Health => WireItem::Health,
+                    PickupItem::Ammo => WireItem::Ammo,
+                    PickupItem::Armour => WireItem::Armour,
+                },
+                amount,
+            },
+            [Some(entity), Some(pickup)],
+        ),
         Event::CommandRejected { entity, reason, .. } => (
             GameEvent::Rejected {
                 entity,

@@ -1,7 +1,9 @@
 //! Logic sockets: "what an entity does". One behaviour per file (player, soldier, elevator,
-//! weapon, projectile, game rule, trigger), each implementing [`Behaviour`] with the thesis's
-//! operations — `get_value(query, index)`, `set_value(query, value, index)`, `action(command,
-//! param)`, `update()` — and its [`Descriptor`] (type name, replicated kind, model, whether it
+//! weapon, projectile, game rule, trigger, and the map's volumes: hurt, jump pad, teleporter,
+//! pickup), each implementing [`Behaviour`] with the thesis's operations — `get_value(query,
+//! index)`, `set_value(query, value, index)`, `action(command, param)`, `update()`, and
+//! `touch(entered)` for an entity whose physics socket is a trigger volume — and its
+//! [`Descriptor`] (type name, replicated kind, model, whether it
 //! is a character, updates every tick, can be used). The one `behaviours!` list generates
 //! `EntityType`, the `LogicSocket` enum over them and its dispatch.
 //!
@@ -11,10 +13,14 @@
 //! order. So the update order of entities can never let one read another's half-updated state.
 
 pub mod elevator;
+pub mod hurt;
+pub mod jump_pad;
+pub mod pickup;
 pub mod player;
 pub mod projectile;
 pub mod rules;
 pub mod soldier;
+pub mod teleporter;
 pub mod trigger;
 pub mod vitals;
 pub mod weapon;
@@ -33,10 +39,15 @@ use super::render_socket::RenderSocket;
 use super::rng::SimRng;
 
 pub use elevator::ElevatorLogic;
+pub use engine_content::PickupItem;
+pub use hurt::HurtLogic;
+pub use jump_pad::JumpPadLogic;
+pub use pickup::PickupLogic;
 pub use player::PlayerLogic;
 pub use projectile::ProjectileLogic;
 pub use rules::{GameRuleLogic, MatchState};
 pub use soldier::SoldierLogic;
+pub use teleporter::TeleporterLogic;
 pub use trigger::TriggerLogic;
 pub use vitals::Vitals;
 pub use weapon::{WeaponKind, WeaponLogic};
@@ -47,6 +58,10 @@ pub enum Query {
     Health,
     Alive,
     Ammo,
+    MaxHealth,
+    Armour,
+    MaxArmour,
+    MaxAmmo,
     /// Damage dealt by a weapon or projectile.
     Damage,
     Frags,
@@ -112,6 +127,28 @@ pub enum Effect {
         point: DVec3,
     },
     RestartMatch,
+    /// Throw `target` with this velocity (a jump pad): it leaves the ground.
+    Launch {
+        target: EntityId,
+        velocity: DVec3,
+        pad: EntityId,
+    },
+    /// Move `target` to stand at `feet` (or the nearest free spot around it) facing `yaw`, with
+    /// `velocity` (a teleporter). Not done while no free spot is near: it tries again next tick.
+    Teleport {
+        target: EntityId,
+        feet: DVec3,
+        yaw: f64,
+        velocity: DVec3,
+        teleporter: EntityId,
+    },
+    /// Give `target` `amount` of `item` (a pickup, which checked it can use it).
+    Give {
+        target: EntityId,
+        item: PickupItem,
+        amount: f32,
+        pickup: EntityId,
+    },
 }
 
 /// What a logic update may read of the other entities: their logic and physics sockets. The
@@ -128,6 +165,8 @@ pub trait SceneView: std::fmt::Debug {
 pub struct LogicContext<'a> {
     pub tick: u64,
     pub dt: f64,
+    /// Downward acceleration, m/s² (`WorldConfig::gravity`).
+    pub gravity: f64,
     pub me: EntityId,
     /// This entity's own sockets (taken out of the scene for the update).
     pub physics: Option<&'a mut PhysicsSocket>,
@@ -194,6 +233,11 @@ pub trait Behaviour: Into<LogicSocket> {
     }
 
     fn update(&mut self, _ctx: &mut LogicContext<'_>) {}
+
+    /// For an entity whose body is a trigger volume, after each physics update that found a
+    /// living character inside it: `entered` are those that came in this tick (ascending); the
+    /// whole occupancy is the volume's (`Body::Trigger::inside`, in `ctx.physics`).
+    fn touch(&mut self, _entered: &[EntityId], _ctx: &mut LogicContext<'_>) {}
 }
 
 /// Generates, from the one list of behaviours below, the entity types, the logic socket over
@@ -264,6 +308,12 @@ macro_rules! behaviours {
                     $(LogicSocket::$variant(l) => l.update(ctx),)*
                 }
             }
+
+            pub fn touch(&mut self, entered: &[EntityId], ctx: &mut LogicContext<'_>) {
+                match self {
+                    $(LogicSocket::$variant(l) => l.touch(entered, ctx),)*
+                }
+            }
         }
     };
 }
@@ -277,6 +327,10 @@ behaviours! {
     Projectile(ProjectileLogic),
     GameRule(GameRuleLogic),
     Trigger(TriggerLogic),
+    Hurt(HurtLogic),
+    JumpPad(JumpPadLogic),
+    Teleporter(TeleporterLogic),
+    Pickup(PickupLogic),
 }
 
 #[cfg(test)]
@@ -297,7 +351,7 @@ mod tests {
             );
             assert!(!(d.character && d.usable), "{}", d.name);
         }
-        assert_eq!(EntityType::ALL.len(), 7);
+        assert_eq!(EntityType::ALL.len(), 11);
         let e = EntityType::Elevator.descriptor();
         assert_eq!(
             (e.replicated, e.model, e.usable),
@@ -314,7 +368,6 @@ mod tests {
         let socket: LogicSocket = TriggerLogic {
             target: None,
             on_enter: None,
-            inside: Vec::new(),
         }
         .into();
         assert_eq!(socket.entity_type(), EntityType::Trigger);

@@ -1,10 +1,10 @@
-//! Trigger logic: who is inside the volume (kept by the physics module), and what entering it does
-//! (call an elevator to a floor).
+//! Trigger logic: what entering the volume does (call an elevator to a floor); who is inside is
+//! the volume's (`Body::Trigger`, kept by the physics module).
 
 use engine_protocol::EntityId;
 use serde::{Deserialize, Serialize};
 
-use super::{Behaviour, Descriptor};
+use super::{Behaviour, Descriptor, Effect, LogicContext};
 use crate::command::Command;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -13,8 +13,6 @@ pub struct TriggerLogic {
     pub target: Option<EntityId>,
     /// Command sent to `target` on entry.
     pub on_enter: Option<Command>,
-    /// Entities inside, ascending.
-    pub inside: Vec<EntityId>,
 }
 
 impl Behaviour for TriggerLogic {
@@ -26,4 +24,12 @@ impl Behaviour for TriggerLogic {
         updates: false,
         usable: true,
     };
+
+    fn touch(&mut self, entered: &[EntityId], ctx: &mut LogicContext<'_>) {
+        if let (Some(target), Some(command)) = (self.target, self.on_enter) {
+            for _ in entered {
+                ctx.effects.push(Effect::Command { target, command });
+            }
+        }
+    }
 }

@@ -50,6 +50,13 @@ impl WeaponLogic {
         true
     }
 
+    /// Adds up to `rounds`, never past `max_ammo`; returns how many it added.
+    pub fn give(&mut self, rounds: u32) -> u32 {
+        let added = rounds.min(self.max_ammo.saturating_sub(self.ammo));
+        self.ammo += added;
+        added
+    }
+
     pub fn refill(&mut self) {
         self.ammo = self.max_ammo;
         self.next_fire_tick = 0;
@@ -69,6 +76,7 @@ impl Behaviour for WeaponLogic {
     fn get_value(&self, q: Query, _index: usize) -> Value {
         match q {
             Query::Ammo => Value::Int(self.ammo as i64),
+            Query::MaxAmmo => Value::Int(self.max_ammo as i64),
             Query::Damage => Value::Float(match self.kind {
                 WeaponKind::Hitscan { damage, .. } | WeaponKind::Launcher { damage, .. } => {
                     damage as f64

@@ -47,6 +47,12 @@ impl Default for CharacterConfig {
 }
 
 impl CharacterConfig {
+    /// Height of the ellipsoid's centre over the feet of a body standing on flat ground (its
+    /// half height, the skin and a millimetre), for placing bodies by their feet.
+    pub fn centre_above_feet(&self) -> f64 {
+        self.radii.y * (1.0 + self.skin) + 1e-3
+    }
+
     fn min_ground_y(&self) -> f64 {
         self.max_slope_deg.to_radians().cos() - 1e-9
     }

@@ -1,6 +1,8 @@
 //! Effects: what logic updates ask the world to do to other entities, applied in order after
 //! each phase: damage (and kill credit), firing (hitscan, rewound to the shooter's view within
-//! `max_unlag_ms`, or a launched projectile), use, respawn, explosions and the match restart.
+//! `max_unlag_ms`, or a launched projectile), use, respawn, explosions, the match restart, and
+//! what the map's volumes do: a jump pad's throw, a teleporter's send (never into the world or
+//! another body) and a pickup's gift.
 
 use engine_protocol::EntityId;
 use glam::DVec3;
@@ -9,7 +11,7 @@ use super::World;
 use crate::command::{Command, ViewTime};
 use crate::events::Event;
 use crate::lagcomp::rewind_time;
-use crate::logic::{Behaviour, Effect, LogicSocket, ProjectileLogic, WeaponKind};
+use crate::logic::{Behaviour, Effect, LogicSocket, PickupItem, ProjectileLogic, WeaponKind};
 use crate::physics::triangle::Ray;
 use crate::physics_socket::{Body, PhysicsCommand, PhysicsSocket};
 use crate::scene::Entity;
@@ -65,6 +67,24 @@ impl World {
                         self.explode(projectile, point, effects, events)
                     }
                     Effect::RestartMatch => self.restart_match(events),
+                    Effect::Launch {
+                        target,
+                        velocity,
+                        pad: _,
+                    } => self.launch(target, velocity),
+                    Effect::Teleport {
+                        target,
+                        feet,
+                        yaw,
+                        velocity,
+                        teleporter,
+                    } => self.teleport(target, feet, yaw, velocity, teleporter, events),
+                    Effect::Give {
+                        target,
+                        item,
+                        amount,
+                        pickup,
+                    } => self.give(target, item, amount, pickup, events),
                 }
             }
         }
@@ -298,6 +318,7 @@ impl World {
                     Some(Body::Trigger {
                         centre,
                         half_extents,
+                        ..
                     }),
                     Some(LogicSocket::Trigger(t)),
                 ) => {
@@ -335,7 +356,7 @@ impl World {
         let mut position = feet;
         if let Some(p) = e.physics.as_mut() {
             if let Body::Character { config, .. } = &p.body {
-                position = feet + DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
+                position = feet + DVec3::new(0.0, config.centre_above_feet(), 0.0);
             }
             p.action(PhysicsCommand::Teleport(position));
             p.set_angle(yaw, 0.0);
@@ -348,6 +369,115 @@ impl World {
             w.refill();
         }
         events.push(Event::Respawned { entity, position });
+    }
+
+    /// A jump pad's throw: the living body takes the velocity and leaves the ground.
+    fn launch(&mut self, target: EntityId, velocity: DVec3) {
+        if !(self.is_alive(target) && velocity.is_finite()) {
+            return;
+        }
+        if let Some(Body::Character { state, .. }) = self
+            .state
+            .scene
+            .get_mut(target)
+            .and_then(|e| e.physics.as_mut())
+            .map(|p| &mut p.body)
+        {
+            state.velocity = velocity;
+            state.grounded = false;
+            state.ground = None;
+        }
+    }
+
+    /// A teleporter's send: the living body stands at `feet` (or the nearest free spot around
+    /// it) facing `yaw`, with `velocity`; when every spot is taken it stays, and the teleporter
+    /// tries again next tick.
+    fn teleport(
+        &mut self,
+        target: EntityId,
+        feet: DVec3,
+        yaw: f64,
+        velocity: DVec3,
+        teleporter: EntityId,
+        events: &mut Vec<Event>,
+    ) {
+        if !(self.is_alive(target) && feet.is_finite() && velocity.is_finite()) {
+            return;
+        }
+        let Some(spot) = self.free_spot_near(feet, Some(target)) else {
+            return;
+        };
+        let Some(p) = self
+            .state
+            .scene
+            .get_mut(target)
+            .and_then(|e| e.physics.as_mut())
+        else {
+            return;
+        };
+        let Body::Character { config, state } = &mut p.body else {
+            return;
+        };
+        let from = state.position;
+        let to = spot + DVec3::new(0.0, config.centre_above_feet(), 0.0);
+        state.position = to;
+        state.velocity = velocity;
+        state.grounded = false;
+        state.ground = None;
+        let pitch = p.pitch;
+        p.set_angle(yaw, pitch);
+        events.push(Event::Teleported {
+            teleporter,
+            entity: target,
+            from,
+            to,
+            yaw: p.yaw,
+        });
+    }
+
+    /// A pickup's gift: health and armour up to their maxima, rounds up to a full magazine.
+    fn give(
+        &mut self,
+        target: EntityId,
+        item: PickupItem,
+        amount: f32,
+        pickup: EntityId,
+        events: &mut Vec<Event>,
+    ) {
+        let added = match item {
+            PickupItem::Health | PickupItem::Armour => {
+                match self
+                    .state
+                    .scene
+                    .get_mut(target)
+                    .and_then(|e| e.logic.as_mut())
+                {
+                    Some(LogicSocket::Player(p)) => p.vitals.give(item, amount),
+                    Some(LogicSocket::Soldier(s)) => s.vitals.give(item, amount),
+                    _ => 0.0,
+                }
+            }
+            PickupItem::Ammo => {
+                let weapon = match self.state.scene.get(target).and_then(|e| e.logic.as_ref()) {
+                    Some(LogicSocket::Player(p)) if p.vitals.alive => p.weapon,
+                    Some(LogicSocket::Soldier(s)) if s.vitals.alive => s.weapon,
+                    _ => None,
+                };
+                match weapon
+                    .and_then(|w| self.state.scene.get_mut(w))
+                    .and_then(|e| e.logic.as_mut())
+                {
+                    Some(LogicSocket::Weapon(w)) => w.give(amount.round().max(0.0) as u32) as f32,
+                    _ => 0.0,
+                }
+            }
+        };
+        events.push(Event::PickedUp {
+            pickup,
+            entity: target,
+            item,
+            amount: added,
+        });
     }
 
     /// Radius damage around `point` (linear fall-off, walls shield), then the projectile goes.

@@ -4,7 +4,9 @@
 //! Order of one tick: apply the queued commands (`input`: validated once — the sender must
 //! control the entity, values must be finite, amounts are clamped) → logic update of every
 //! entity in id order → `effects` → `physics` update (movers, characters, projectiles, attached
-//! points, triggers) → the kill height (`bounds`) → effects → lag history. No clock and no I/O: the result depends only on the
+//! points, trigger volumes' occupancy) → the kill height (`bounds`) → the `touch` of every
+//! volume with someone inside (triggers, hurt, jump pads, teleporters, pickups; in id order) →
+//! effects → lag history. No clock and no I/O: the result depends only on the
 //! state and the inputs. `populate` brings a map's entity markers to life and adds characters.
 
 mod bounds;
@@ -58,6 +60,30 @@ pub struct WorldStats {
     pub projectiles_lost: u64,
 }
 
+/// A map entity that cannot work and was left out (a jump pad or teleporter without its
+/// target, a teleporter that would send bodies into another): operators should hear of it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EntityProblem {
+    /// The marker node's name.
+    pub node: String,
+    pub problem: String,
+}
+
+impl EntityProblem {
+    fn new(marker: &engine_content::EntityMarker, problem: String) -> Self {
+        Self {
+            node: marker.name.clone(),
+            problem: format!("{} {problem}", marker.kind.tag()),
+        }
+    }
+}
+
+impl std::fmt::Display for EntityProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "node '{}': {}", self.node, self.problem)
+    }
+}
+
 /// Everything that changes while the world runs; saved and restored whole.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct State {
@@ -85,6 +111,7 @@ pub struct World {
     spawns: Vec<(DVec3, f64)>,
     /// The map's spawn points that cannot hold a player, left out of `spawns`.
     spawn_problems: Vec<spawns::SpawnProblem>,
+    entity_problems: Vec<EntityProblem>,
     state: State,
     scratch: QueryScratch,
     broadphase: crate::physics::broadphase::Broadphase,
@@ -122,6 +149,7 @@ impl World {
             octree,
             spawns,
             spawn_problems,
+            entity_problems: Vec::new(),
             state: State {
                 map_digest: map.digest_hex(),
                 tick: 0,
@@ -193,6 +221,11 @@ impl World {
         &self.spawn_problems
     }
 
+    /// The map's entities left out at load, and why.
+    pub fn entity_problems(&self) -> &[EntityProblem] {
+        &self.entity_problems
+    }
+
     pub fn rule(&self) -> Option<EntityId> {
         self.state.rule
     }
@@ -213,12 +246,15 @@ impl World {
             })
             .unwrap_or((0, 0));
         let max_health = p.vitals.max_health.max(0.0);
+        let max_armour = p.vitals.max_armour.max(0.0);
         Some(PlayerStatus {
             health: p.vitals.health.clamp(0.0, max_health),
             max_health,
             ammo: ammo.min(max_ammo),
             max_ammo,
             alive: p.vitals.alive,
+            armour: p.vitals.armour.clamp(0.0, max_armour),
+            max_armour,
         })
     }
 
@@ -245,8 +281,13 @@ impl World {
             }
         }
         self.apply_effects(&mut effects, &mut events);
-        self.physics_update(&mut effects, &mut events);
+        let touched = self.physics_update(&mut effects, &mut events);
         self.enforce_kill_height(&mut effects, &mut events);
+        for (volume, entered) in touched {
+            self.with_logic(volume, &mut effects, &mut events, |logic, ctx| {
+                logic.touch(&entered, ctx)
+            });
+        }
         self.characters.rebuild(self.state.scene.characters());
         self.apply_effects(&mut effects, &mut events);
         self.state.lag.record(tick, &self.state.scene);
@@ -274,6 +315,7 @@ impl World {
             let mut ctx = LogicContext {
                 tick: self.state.tick,
                 dt: self.config.dt(),
+                gravity: self.config.gravity,
                 me: id,
                 physics: physics.as_mut(),
                 render: render.as_mut(),

@@ -2,7 +2,8 @@
 //! pushing characters; a squeezed rider stops the mover and takes crush damage), then characters
 //! (collide-and-slide against the world, the movers and nearby characters found through the
 //! broadphase), projectiles (swept, so they cannot tunnel; an impact explodes them), attached
-//! points (children follow their parent), and trigger volumes (enter / exit events).
+//! points (children follow their parent), and trigger volumes (who is inside; enter / exit
+//! events).
 
 use engine_protocol::EntityId;
 use glam::DVec3;
@@ -32,7 +33,13 @@ impl World {
             .map(|p| &mut p.body)
     }
 
-    pub(super) fn physics_update(&mut self, effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
+    /// Returns the trigger volumes with someone inside, each with who entered this tick (their
+    /// logic's `touch` runs after the kill height).
+    pub(super) fn physics_update(
+        &mut self,
+        effects: &mut Vec<Effect>,
+        events: &mut Vec<Event>,
+    ) -> Vec<(EntityId, Vec<EntityId>)> {
         let dt = self.config.dt();
         let ids = self.state.scene.ids();
 
@@ -261,17 +268,13 @@ impl World {
                 _ => None,
             })
             .collect();
+        let mut touched = Vec::new();
         for &id in &ids {
-            let Some(e) = self.state.scene.get_mut(id) else {
-                continue;
-            };
-            let (
-                Some(Body::Trigger {
-                    centre,
-                    half_extents,
-                }),
-                Some(LogicSocket::Trigger(t)),
-            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_mut())
+            let Some(Body::Trigger {
+                centre,
+                half_extents,
+                inside: was_inside,
+            }) = self.body_mut(id)
             else {
                 continue;
             };
@@ -282,26 +285,28 @@ impl World {
                 })
                 .map(|o| o.0)
                 .collect();
-            for &who in &inside {
-                if !t.inside.contains(&who) {
-                    events.push(Event::TriggerEnter {
-                        trigger: id,
-                        entity: who,
-                    });
-                    if let (Some(target), Some(command)) = (t.target, t.on_enter) {
-                        effects.push(Effect::Command { target, command });
-                    }
-                }
+            let entered: Vec<EntityId> = inside
+                .iter()
+                .copied()
+                .filter(|who| !was_inside.contains(who))
+                .collect();
+            for &entity in &entered {
+                events.push(Event::TriggerEnter {
+                    trigger: id,
+                    entity,
+                });
             }
-            for &who in &t.inside {
-                if !inside.contains(&who) {
-                    events.push(Event::TriggerExit {
-                        trigger: id,
-                        entity: who,
-                    });
-                }
+            for &entity in was_inside.iter().filter(|who| !inside.contains(who)) {
+                events.push(Event::TriggerExit {
+                    trigger: id,
+                    entity,
+                });
             }
-            t.inside = inside;
+            if !inside.is_empty() {
+                touched.push((id, entered));
+            }
+            *was_inside = inside;
         }
+        touched
     }
 }

@@ -1,19 +1,21 @@
-//! Bringing a map to life and adding characters: the map's elevators, triggers, soldiers and the
-//! game rule; players and soldiers with their weapons; free spawn spots (never inside another
+//! Bringing a map to life and adding characters: the map's elevators, triggers, hurt volumes,
+//! jump pads, teleporters, pickups, soldiers and the game rule (a map entity that cannot work —
+//! a jump pad or teleporter without its target — is reported and left out); players and soldiers with their weapons; free spawn spots (never inside another
 //! body or a wall).
 
 use std::collections::BTreeMap;
 
-use engine_content::{EntityKind, MapData};
+use engine_content::{EntityKind, EntityMarker, MapData, PickupItem};
 use engine_protocol::EntityId;
+use engine_protocol::messages::ModelKind;
 use glam::DVec3;
 
-use super::{World, WorldError, yaw_of};
+use super::{EntityProblem, World, WorldError, yaw_of};
 use crate::command::ClientId;
 use crate::command::Command;
 use crate::logic::{
-    Behaviour, GameRuleLogic, LogicSocket, PlayerLogic, SoldierLogic, TriggerLogic, WeaponKind,
-    WeaponLogic,
+    Behaviour, GameRuleLogic, HurtLogic, JumpPadLogic, LogicSocket, PickupLogic, PlayerLogic,
+    SoldierLogic, TeleporterLogic, TriggerLogic, WeaponKind, WeaponLogic,
 };
 use crate::map::v3;
 use crate::physics::character::{CharacterConfig, CharacterState};
@@ -52,16 +54,81 @@ impl World {
                     let logic = TriggerLogic {
                         target: target_id,
                         on_enter,
-                        inside: Vec::new(),
                     };
                     self.state.scene.spawn(|id| {
                         Entity::new(id, marker.name.clone(), logic).with_physics(
                             PhysicsSocket::new(Body::Trigger {
                                 centre,
                                 half_extents: v3(*half_extents),
+                                inside: Vec::new(),
                             }),
                         )
                     });
+                }
+                EntityKind::Hurt {
+                    half_extents,
+                    damage_per_s,
+                    kill,
+                } => {
+                    let logic = HurtLogic {
+                        damage_per_s: *damage_per_s,
+                        kill: *kill,
+                    };
+                    self.spawn_volume(marker, *half_extents, logic);
+                }
+                EntityKind::JumpPad {
+                    half_extents,
+                    target,
+                    apex,
+                } => match find_target(map, target) {
+                    Some(t) => {
+                        let logic = JumpPadLogic {
+                            target: v3(t.transform.translation),
+                            apex: f64::from(*apex),
+                        };
+                        self.spawn_volume(marker, *half_extents, logic);
+                    }
+                    None => self.entity_problems.push(EntityProblem::new(
+                        marker,
+                        format!("no marker named '{target}' to aim at"),
+                    )),
+                },
+                EntityKind::Teleporter {
+                    half_extents,
+                    target,
+                    keep_speed,
+                } => match find_target(map, target) {
+                    Some(t) => {
+                        let yaw = yaw_of(t.transform.rotation);
+                        let logic = TeleporterLogic {
+                            destination: v3(t.transform.translation),
+                            yaw,
+                            keep_speed: *keep_speed,
+                            turn: yaw - yaw_of(marker.transform.rotation),
+                        };
+                        self.spawn_volume(marker, *half_extents, logic);
+                    }
+                    None => self.entity_problems.push(EntityProblem::new(
+                        marker,
+                        format!("no marker named '{target}' to send bodies to"),
+                    )),
+                },
+                EntityKind::Pickup {
+                    item,
+                    amount,
+                    respawn_s,
+                    half_extents,
+                } => {
+                    let logic = PickupLogic {
+                        item: *item,
+                        amount: *amount,
+                        respawn_ticks: cfg.ticks(f64::from(*respawn_s)),
+                        available_at: 0,
+                    };
+                    let id = self.spawn_volume(marker, *half_extents, logic);
+                    if let Some(r) = self.state.scene.get_mut(id).and_then(|e| e.render.as_mut()) {
+                        r.model = pickup_model(*item);
+                    }
                 }
                 EntityKind::SoldierSpawn { waypoints } if cfg.soldiers => {
                     let feet = v3(marker.transform.translation);
@@ -77,6 +144,7 @@ impl World {
                 _ => {}
             }
         }
+        self.check_teleporters();
         self.state.usables = self
             .state
             .scene
@@ -97,15 +165,119 @@ impl World {
         Ok(())
     }
 
+    /// An entity of the map whose physics socket is a trigger volume of `half_extents` around
+    /// the marker.
+    fn spawn_volume(
+        &mut self,
+        marker: &EntityMarker,
+        half_extents: [f32; 3],
+        logic: impl Behaviour,
+    ) -> EntityId {
+        let body = Body::Trigger {
+            centre: v3(marker.transform.translation),
+            half_extents: v3(half_extents),
+            inside: Vec::new(),
+        };
+        self.state.scene.spawn(|id| {
+            Entity::new(id, marker.name.clone(), logic).with_physics(PhysicsSocket::new(body))
+        })
+    }
+
+    /// A teleporter whose destination lies in a teleporter's volume would hand bodies back
+    /// and forth for ever: it is reported and left out.
+    fn check_teleporters(&mut self) {
+        let centre_above = CharacterConfig::default().centre_above_feet();
+        let radii = CharacterConfig::default().radii;
+        let volumes: Vec<(DVec3, DVec3)> = self
+            .state
+            .scene
+            .iter()
+            .filter(|e| matches!(e.logic, Some(LogicSocket::Teleporter(_))))
+            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+                Some(Body::Trigger {
+                    centre,
+                    half_extents,
+                    ..
+                }) => Some((*centre, *half_extents)),
+                _ => None,
+            })
+            .collect();
+        let looping: Vec<(EntityId, String)> = self
+            .state
+            .scene
+            .iter()
+            .filter_map(|e| match &e.logic {
+                Some(LogicSocket::Teleporter(t)) => {
+                    let arrive = t.destination + DVec3::new(0.0, centre_above, 0.0);
+                    volumes
+                        .iter()
+                        .any(|(c, h)| ((arrive - *c).abs() - (*h + radii)).max_element() <= 0.0)
+                        .then(|| (e.id, e.name.clone()))
+                }
+                _ => None,
+            })
+            .collect();
+        for (id, name) in looping {
+            self.state.scene.despawn(id);
+            self.entity_problems.push(EntityProblem {
+                node: name,
+                problem: "its destination is inside a teleporter: bodies would bounce between them"
+                    .into(),
+            });
+        }
+    }
+
     /// Where a joining or respawning player appears: the next spawn point in rotation whose spot
     /// no other character occupies; when every spawn point is taken (more players than spawns),
     /// the first free spot on rings 1.2 m apart around them that is clear of the world and has
     /// ground under it. Bodies never appear inside each other or inside walls.
     pub(super) fn free_spawn(&mut self, exclude: Option<EntityId>) -> (DVec3, f64) {
-        let config = CharacterConfig::default();
-        let lift = DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
-        let occupied: Vec<DVec3> = self
-            .state
+        let occupied = self.bodies_except(exclude);
+        let lift = DVec3::new(0.0, CharacterConfig::default().centre_above_feet(), 0.0);
+        let n = self.spawns.len();
+        let base = self.state.next_spawn;
+        for k in 0..n {
+            let (feet, yaw) = self.spawns[(base + k) % n];
+            if clear_of_bodies(&occupied, feet + lift) {
+                self.state.next_spawn = base + k + 1;
+                return (feet, yaw);
+            }
+        }
+        self.state.next_spawn = base + 1;
+        for ring in 1..=6 {
+            for k in 0..n {
+                let (feet, yaw) = self.spawns[(base + k) % n];
+                for step in 0..8 {
+                    let spot = ring_spot(feet, ring, step);
+                    if self.stands_free(spot, &occupied) {
+                        return (spot, yaw);
+                    }
+                }
+            }
+        }
+        self.spawns[base % n]
+    }
+
+    /// A spot for a body's feet at `feet`, else the first free one on rings 1.2 m apart around
+    /// it (out to 7.2 m): clear of the world, with ground under it, and no character other than
+    /// `exclude` there. `None` when all of them are taken.
+    pub(super) fn free_spot_near(
+        &mut self,
+        feet: DVec3,
+        exclude: Option<EntityId>,
+    ) -> Option<DVec3> {
+        let occupied = self.bodies_except(exclude);
+        if self.stands_free(feet, &occupied) {
+            return Some(feet);
+        }
+        (1..=6)
+            .flat_map(|ring| (0..8).map(move |step| ring_spot(feet, ring, step)))
+            .find(|&spot| self.stands_free(spot, &occupied))
+    }
+
+    /// Every character's centre but `exclude`'s.
+    fn bodies_except(&self, exclude: Option<EntityId>) -> Vec<DVec3> {
+        self.state
             .scene
             .iter()
             .filter(|e| Some(e.id) != exclude)
@@ -113,46 +285,23 @@ impl World {
                 Some(Body::Character { state, .. }) => Some(state.position),
                 _ => None,
             })
-            .collect();
-        let apart = 2.0 * config.radii.x + 0.2;
-        let free_of_bodies = |centre: DVec3| {
-            occupied.iter().all(|p| {
-                let d = *p - centre;
-                d.x * d.x + d.z * d.z >= apart * apart || d.y.abs() >= 2.0 * config.radii.y + 0.2
-            })
-        };
-        let n = self.spawns.len();
-        let base = self.state.next_spawn;
-        for k in 0..n {
-            let (feet, yaw) = self.spawns[(base + k) % n];
-            if free_of_bodies(feet + lift) {
-                self.state.next_spawn = base + k + 1;
-                return (feet, yaw);
-            }
+            .collect()
+    }
+
+    /// A standard body with its feet at `spot` would touch neither `occupied` nor the world, and
+    /// has ground under it.
+    fn stands_free(&mut self, spot: DVec3, occupied: &[DVec3]) -> bool {
+        let config = CharacterConfig::default();
+        let centre = spot + DVec3::new(0.0, config.centre_above_feet(), 0.0);
+        if !clear_of_bodies(occupied, centre) {
+            return false;
         }
-        self.state.next_spawn = base + 1;
         let scene = CollisionScene::world_only(&self.octree);
-        for ring in 1..=6 {
-            for k in 0..n {
-                let (feet, yaw) = self.spawns[(base + k) % n];
-                for step in 0..8 {
-                    let (sin, cos) = (f64::from(step) * std::f64::consts::FRAC_PI_4).sin_cos();
-                    let spot = feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring));
-                    let centre = spot + lift;
-                    if !free_of_bodies(centre)
-                        || scene.clearance(centre, config.radii, &mut self.scratch)
-                            < 1.0 + config.skin
-                    {
-                        continue;
-                    }
-                    let down = Ray::new(centre, DVec3::NEG_Y, config.radii.y + 0.3);
-                    if self.octree.cast_ray(&down).is_some() {
-                        return (spot, yaw);
-                    }
-                }
-            }
+        if scene.clearance(centre, config.radii, &mut self.scratch) < 1.0 + config.skin {
+            return false;
         }
-        self.spawns[base % n]
+        let down = Ray::new(centre, DVec3::NEG_Y, config.radii.y + 0.3);
+        self.octree.cast_ray(&down).is_some()
     }
 
     fn spawn_character(
@@ -163,7 +312,7 @@ impl World {
         logic: impl Behaviour,
     ) -> EntityId {
         let config = CharacterConfig::default();
-        let centre = feet + DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
+        let centre = feet + DVec3::new(0.0, config.centre_above_feet(), 0.0);
         let mut physics = PhysicsSocket::new(Body::Character {
             config,
             state: CharacterState::new(centre),
@@ -282,5 +431,40 @@ impl World {
                 ..WeaponLogic::new(kind, ammo, cooldown)
             };
         }
+    }
+}
+
+/// Whether a standard body centred at `centre` stays clear of the characters at `occupied`
+/// (side by side with 0.2 m to spare, or stacked clear of each other).
+fn clear_of_bodies(occupied: &[DVec3], centre: DVec3) -> bool {
+    let radii = CharacterConfig::default().radii;
+    let apart = 2.0 * radii.x + 0.2;
+    occupied.iter().all(|p| {
+        let d = *p - centre;
+        d.x * d.x + d.z * d.z >= apart * apart || d.y.abs() >= 2.0 * radii.y + 0.2
+    })
+}
+
+/// The `step`-th of 8 points on the ring `ring` × 1.2 m around `feet`.
+fn ring_spot(feet: DVec3, ring: u32, step: u32) -> DVec3 {
+    let (sin, cos) = (f64::from(step) * std::f64::consts::FRAC_PI_4).sin_cos();
+    feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring))
+}
+
+/// The marker a jump pad or teleporter names: a `target` marker of that name, else any marker
+/// of that name (a spawn point can be a destination).
+fn find_target<'m>(map: &'m MapData, name: &str) -> Option<&'m EntityMarker> {
+    let named = || map.entities.iter().filter(move |m| m.name == name);
+    named()
+        .find(|m| matches!(m.kind, EntityKind::Target))
+        .or_else(|| named().next())
+}
+
+/// The model a pickup of `item` is drawn with.
+fn pickup_model(item: PickupItem) -> ModelKind {
+    match item {
+        PickupItem::Health => ModelKind::PickupHealth,
+        PickupItem::Ammo => ModelKind::PickupAmmo,
+        PickupItem::Armour => ModelKind::PickupArmour,
     }
 }

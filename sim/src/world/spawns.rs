@@ -105,7 +105,7 @@ fn place(
     config: &CharacterConfig,
     scratch: &mut QueryScratch,
 ) -> Result<DVec3, SpawnFault> {
-    let lift = DVec3::new(0.0, config.radii.y * (1.0 + config.skin) + 1e-3, 0.0);
+    let lift = DVec3::new(0.0, config.centre_above_feet(), 0.0);
     let walkable = config.max_slope_deg.to_radians().cos();
     let mut fault = SpawnFault::NoGround;
     let rings = (SEARCH_RADIUS / 0.25).round() as u32;

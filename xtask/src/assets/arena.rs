@@ -1,6 +1,8 @@
 //! The default arena `assets/maps/arena.glb`: the static layout (floor, walls, ramps, building
 //! with stairs, upper floor, shaft and roof, pillars, corners, corridor, thin test objects,
-//! emissive panels), the entity markers and the lights. The named nodes and their world-space
+//! emissive panels, a pit open to the void with a balcony over it), the entity markers
+//! (spawns, soldiers, the elevator and its triggers, the pit's kill volume, a jump pad, a
+//! teleporter pair, pickups) and the lights. The named nodes and their world-space
 //! geometry are a contract that the physics tests rely on; see `assets/README.md`.
 
 use anyhow::Result;
@@ -112,46 +114,47 @@ fn one_box(name: &str, lo: V3, hi: V3, mat: Mat) -> Piece {
     piece(name, vec![(boxes(&[(lo, hi)]), mat)])
 }
 
-/// Floor top y = 0 in 4 m cells (smaller triangles for the octrees), one bottom quad.
+/// Floor top y = 0, bottom y = -0.5, in 4 m cells (smaller triangles for the octrees), open
+/// over the pit.
 fn floor() -> Piece {
+    let cuts: Vec<f64> = (0..=20).map(|i| -40.0 + 4.0 * f64::from(i)).collect();
     let mut m = Mesh::new(UV_METRES);
-    let cut = |i: u32| -40.0 + 4.0 * f64::from(i);
-    for j in 0..20 {
-        for i in 0..20 {
-            let (xa, xb, za, zb) = (cut(i), cut(i + 1), cut(j), cut(j + 1));
-            m.polygon_facing(
-                &[[xa, 0.0, za], [xb, 0.0, za], [xb, 0.0, zb], [xa, 0.0, zb]],
-                [0.0, 1.0, 0.0],
-            );
-        }
-    }
-    let (lo, hi, y0) = (-40.0, 40.0, -0.5);
-    m.polygon_facing(
-        &[[lo, y0, lo], [hi, y0, lo], [hi, y0, hi], [lo, y0, hi]],
-        [0.0, -1.0, 0.0],
-    );
-    let sides: [([V3; 4], V3); 4] = [
-        (
-            [[lo, y0, lo], [lo, y0, hi], [lo, 0.0, hi], [lo, 0.0, lo]],
-            [-1.0, 0.0, 0.0],
-        ),
-        (
-            [[hi, y0, lo], [hi, y0, hi], [hi, 0.0, hi], [hi, 0.0, lo]],
-            [1.0, 0.0, 0.0],
-        ),
-        (
-            [[lo, y0, lo], [hi, y0, lo], [hi, 0.0, lo], [lo, 0.0, lo]],
-            [0.0, 0.0, -1.0],
-        ),
-        (
-            [[lo, y0, hi], [hi, y0, hi], [hi, 0.0, hi], [lo, 0.0, hi]],
-            [0.0, 0.0, 1.0],
-        ),
-    ];
-    for (quad, out) in sides {
-        m.polygon_facing(&quad, out);
-    }
+    m.grid_slab(&cuts, &cuts, -0.5, 0.0, &|i, j| {
+        let (x, z) = (cuts[i], cuts[j]);
+        !((PIT_MIN[0]..PIT_MAX[0]).contains(&x) && (PIT_MIN[1]..PIT_MAX[1]).contains(&z))
+    });
     piece("floor", vec![(m, Mat::Concrete)])
+}
+
+/// The pit in the floor (x, z): 8 × 8 m, open below; a kill volume fills it under the floor.
+pub const PIT_MIN: [f64; 2] = [16.0, -28.0];
+pub const PIT_MAX: [f64; 2] = [24.0, -20.0];
+/// How deep the pit's walls go; nothing is under them.
+pub const PIT_DEPTH: f64 = 8.0;
+/// The balcony: a slab whose top is at y = 4, over the west half of the pit, its east edge
+/// open over the void.
+pub const BALCONY_MIN: V3 = [12.0, 3.8, -28.0];
+pub const BALCONY_MAX: V3 = [20.0, 4.0, -20.0];
+/// Where the jump pad throws a body: feet on the balcony.
+pub const JUMP_PAD_AT: V3 = [21.0, 0.0, -14.0];
+pub const JUMP_PAD_TARGET: V3 = [14.5, 4.0, -24.0];
+
+/// The pit's walls (from the floor down to `PIT_DEPTH`, no bottom) and the balcony.
+fn pit_and_balcony(out: &mut Vec<Piece>) {
+    let ([x0, z0], [x1, z1], t, y) = (PIT_MIN, PIT_MAX, 0.3, -PIT_DEPTH);
+    out.push(piece(
+        "pit_walls",
+        vec![(
+            boxes(&[
+                ([x0, y, z0], [x0 + t, 0.0, z1]),
+                ([x1 - t, y, z0], [x1, 0.0, z1]),
+                ([x0 + t, y, z0], [x1 - t, 0.0, z0 + t]),
+                ([x0 + t, y, z1 - t], [x1 - t, 0.0, z1]),
+            ]),
+            Mat::Concrete,
+        )],
+    ));
+    out.push(one_box("balcony", BALCONY_MIN, BALCONY_MAX, Mat::Metal));
 }
 
 /// Top edge z of a ramp.
@@ -457,6 +460,7 @@ fn entities() -> Vec<EntitySpec> {
             mesh: None,
         });
     }
+    map_features(&mut out);
     out.push(EntitySpec {
         name: "trigger_arena_centre".into(),
         translation: [0.0, 1.0, 0.0],
@@ -465,6 +469,109 @@ fn entities() -> Vec<EntitySpec> {
         mesh: None,
     });
     out
+}
+
+/// A marker without a mesh.
+fn marker(name: &str, translation: V3, rotation: Option<[f64; 4]>, extras: Value) -> EntitySpec {
+    EntitySpec {
+        name: name.into(),
+        translation,
+        rotation,
+        extras,
+        mesh: None,
+    }
+}
+
+/// The map entities a converted real map brings: the pit's kill volume, the jump pad onto the
+/// balcony, a teleporter pair (one keeping speed, one not) and health, ammo and armour pickups.
+fn map_features(out: &mut Vec<EntitySpec>) {
+    let [x0, z0] = PIT_MIN;
+    let [x1, z1] = PIT_MAX;
+    out.push(marker(
+        "pit_kill",
+        [(x0 + x1) / 2.0, -5.0, (z0 + z1) / 2.0],
+        None,
+        json!({"entity": "hurt", "kill": true,
+               "half_extents": nums64(&[(x1 - x0) / 2.0, 3.0, (z1 - z0) / 2.0])}),
+    ));
+    out.push(marker(
+        "jump_pad_balcony",
+        JUMP_PAD_AT,
+        None,
+        json!({"entity": "jump_pad", "target": "jump_pad_balcony_target", "apex": num(1.5),
+               "half_extents": nums64(&[0.8, 0.5, 0.8])}),
+    ));
+    out.push(marker(
+        "jump_pad_balcony_target",
+        JUMP_PAD_TARGET,
+        None,
+        json!({"entity": "target"}),
+    ));
+    // Teleporter A (keeps speed) sends to the south-east corner facing west; B (stops) sends
+    // back north of A facing north.
+    for (name, at, dest, facing, keep) in [
+        (
+            "teleporter_a",
+            [31.0, 0.0, -18.0],
+            [35.0, 0.0, -30.0],
+            [-1.0, 0.0, 0.0],
+            true,
+        ),
+        (
+            "teleporter_b",
+            [28.0, 0.0, -32.0],
+            [31.0, 0.0, -23.0],
+            [0.0, 0.0, 1.0],
+            false,
+        ),
+    ] {
+        let dest_name = format!("{name}_destination");
+        out.push(marker(
+            name,
+            at,
+            None,
+            json!({"entity": "teleporter", "target": dest_name, "keep_speed": keep,
+                   "half_extents": nums64(&[0.8, 0.5, 0.8])}),
+        ));
+        out.push(marker(
+            &dest_name,
+            dest,
+            Some(yaw_towards(facing)),
+            json!({"entity": "target"}),
+        ));
+    }
+    for (name, at, item, amount, respawn) in [
+        (
+            "pickup_health_balcony",
+            [13.5, 4.5, -26.5],
+            "health",
+            50.0,
+            30.0,
+        ),
+        (
+            "pickup_health_floor",
+            [24.0, 0.5, -15.0],
+            "health",
+            25.0,
+            20.0,
+        ),
+        ("pickup_ammo_floor", [10.0, 0.5, -20.0], "ammo", 25.0, 20.0),
+        (
+            "pickup_armour_corner",
+            [36.0, 0.5, -36.0],
+            "armour",
+            50.0,
+            30.0,
+        ),
+    ] {
+        out.push(marker(
+            name,
+            at,
+            None,
+            json!({"entity": "pickup", "item": item, "amount": num(amount),
+                   "respawn": num(respawn)}),
+        ));
+    }
 }
 
 fn lights() -> Vec<LightSpec> {
@@ -598,6 +705,7 @@ pub fn layout() -> Layout {
     pillars(&mut pieces);
     corners_and_tests(&mut pieces);
     panels(&mut pieces);
+    pit_and_balcony(&mut pieces);
     Layout {
         pieces,
         entities: entities(),

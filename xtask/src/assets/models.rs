@@ -1,11 +1,15 @@
 //! Character and prop models: `player.glb` (low-poly humanoid, 1.8 m, feet at the origin,
-//! facing +Z), `projectile.glb` (0.3 m tracer along +Z) and `elevator_platform.glb` (the same
-//! 1.8 × 0.2 × 1.8 box as the arena's elevator, top at y = 0).
+//! facing +Z), `projectile.glb` (0.3 m tracer along +Z), `elevator_platform.glb` (the same
+//! 1.8 × 0.2 × 1.8 box as the arena's elevator, top at y = 0), and the map entities' looks,
+//! drawn at their marker: `jump_pad.glb` (a 1.6 m glowing disc on the floor), `teleporter.glb`
+//! (a 2 m ring of glowing segments on the floor) and the pickups, centred on the marker
+//! (`pickup_health.glb` a cross, `pickup_ammo.glb` a box of rounds, `pickup_armour.glb` a
+//! breastplate).
 
 use anyhow::Result;
 
 use super::glb::{GltfBuilder, NodeSpec};
-use super::materials::{GLOW, METAL, MaterialDef, SUIT, add_materials};
+use super::materials::{GLOW, METAL, MaterialDef, PANEL_EMISSIVE, SUIT, add_materials};
 use super::math::{V3, deg, sin_cos};
 use super::mesh::Mesh;
 
@@ -62,6 +66,54 @@ pub fn platform_mesh() -> Mesh {
     m
 }
 
+/// A regular octagon of radius `r` (corners), counter-clockwise seen from above.
+fn octagon(r: f64) -> Vec<[f64; 2]> {
+    (0..8)
+        .map(|k| {
+            let (s, c) = sin_cos(deg(45.0 * f64::from(k) + 22.5));
+            [r * c, -r * s]
+        })
+        .collect()
+}
+
+pub fn jump_pad_mesh() -> Mesh {
+    let mut m = Mesh::new(MODEL_UV_METRES);
+    m.prism(&octagon(0.8), 0.0, 0.08);
+    m
+}
+
+pub fn teleporter_mesh() -> Mesh {
+    let mut m = Mesh::new(MODEL_UV_METRES);
+    for k in 0..8 {
+        let (s, c) = sin_cos(deg(45.0 * f64::from(k)));
+        let (x, z) = (0.9 * c, 0.9 * s);
+        m.cuboid([x - 0.15, 0.0, z - 0.15], [x + 0.15, 0.12, z + 0.15]);
+    }
+    m
+}
+
+pub fn pickup_health_mesh() -> Mesh {
+    let mut m = Mesh::new(MODEL_UV_METRES);
+    m.cuboid([-0.25, -0.08, -0.08], [0.25, 0.08, 0.08]);
+    m.cuboid([-0.08, -0.25, -0.08], [0.08, -0.08, 0.08]);
+    m.cuboid([-0.08, 0.08, -0.08], [0.08, 0.25, 0.08]);
+    m
+}
+
+pub fn pickup_ammo_mesh() -> Mesh {
+    let mut m = Mesh::new(MODEL_UV_METRES);
+    m.cuboid([-0.2, -0.15, -0.15], [0.2, 0.15, 0.15]);
+    m
+}
+
+pub fn pickup_armour_mesh() -> Mesh {
+    let mut m = Mesh::new(MODEL_UV_METRES);
+    m.cuboid([-0.25, -0.3, -0.08], [0.25, 0.2, 0.08]);
+    m.cuboid([-0.25, 0.2, -0.08], [-0.1, 0.3, 0.08]);
+    m.cuboid([0.1, 0.2, -0.08], [0.25, 0.3, 0.08]);
+    m
+}
+
 fn model(name: &str, mesh: &Mesh, material: MaterialDef) -> Result<Vec<u8>> {
     let mut b = GltfBuilder::new();
     let (mats, _) = add_materials(&mut b, &[material])?;
@@ -84,6 +136,23 @@ pub fn build() -> Result<Vec<(&'static str, Vec<u8>)>> {
             "elevator_platform",
             model("elevator_platform", &platform_mesh(), METAL)?,
         ),
+        ("jump_pad", model("jump_pad", &jump_pad_mesh(), GLOW)?),
+        (
+            "teleporter",
+            model("teleporter", &teleporter_mesh(), PANEL_EMISSIVE)?,
+        ),
+        (
+            "pickup_health",
+            model("pickup_health", &pickup_health_mesh(), GLOW)?,
+        ),
+        (
+            "pickup_ammo",
+            model("pickup_ammo", &pickup_ammo_mesh(), METAL)?,
+        ),
+        (
+            "pickup_armour",
+            model("pickup_armour", &pickup_armour_mesh(), PANEL_EMISSIVE)?,
+        ),
     ])
 }
 
@@ -101,7 +170,20 @@ mod tests {
         assert!((hi[2] - lo[2] - 0.3).abs() < 1e-6);
         let (lo, hi) = platform_mesh().bounds().expect("platform");
         assert_eq!((lo, hi), ([-0.9, -0.2, -0.9], [0.9, 0.0, 0.9]));
-        for m in [player_mesh(), projectile_mesh(), platform_mesh()] {
+        let (lo, hi) = jump_pad_mesh().bounds().expect("pad");
+        // An octagon 0.8 m to its corners: 1.48 m across its flats.
+        let flats = 1.6 * deg(22.5).cos();
+        assert!(lo[1] == 0.0 && hi[1] < 0.1 && (f64::from(hi[0] - lo[0]) - flats).abs() < 1e-3);
+        for m in [
+            player_mesh(),
+            projectile_mesh(),
+            platform_mesh(),
+            jump_pad_mesh(),
+            teleporter_mesh(),
+            pickup_health_mesh(),
+            pickup_ammo_mesh(),
+            pickup_armour_mesh(),
+        ] {
             assert_consistent(&m);
             assert!(m.signed_volume() > 0.0);
         }

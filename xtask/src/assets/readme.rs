@@ -62,14 +62,18 @@ Every node of the default scene is one of:
   world. A living character that crosses it dies (cause "fell out of the world") and respawns
   as after any death; its body rests on that height meanwhile; a projectile there is removed.
   Default: the bottom of the static geometry minus 10 m (`engine_content::KILL_MARGIN`); for
-  the arena, whose lowest triangles are the floor slab's underside at y = -0.5, that is
-  y = -10.5. A map of platforms over a void sets it just under its lowest platform, e.g.
+  the arena, whose lowest triangles are the bottom of the pit's walls at y = -8, that is
+  y = -18 (the pit's kill volume catches a fall long before). A map of platforms over a void sets it just under its lowest platform, e.g.
   `"scenes": [{"nodes": [0, 1, 2], "extras": {"kill_height": -4.0}}]`. A value that is not a
   finite number refuses the map with an error naming the scene.
 
 ### Contract geometry
 
-- `floor`: box x∈[-40,40], z∈[-40,40], y∈[-0.5,0]; top split into 4 m cells.
+- `floor`: box x∈[-40,40], z∈[-40,40], y∈[-0.5,0] in 4 m cells, open over the pit
+  x∈[16,24], z∈[-28,-20].
+- `pit_walls`: 0.3 m walls lining the pit from y = 0 down to y = -8; nothing below (the void).
+- `balcony`: slab x∈[12,20], z∈[-28,-20], y∈[3.8,4.0] over the west half of the pit, its east
+  edge open over the void; the jump pad's target is on it.
 - `wall_north` z∈[39,40], `wall_south` z∈[-40,-39], `wall_east` x∈[39,40], `wall_west`
   x∈[-40,-39]: y∈[0,6], spanning the floor.
 - `ramp_15`, `ramp_30`, `ramp_45`, `ramp_60`: solid wedges 3 m wide centred at x = -30, -24,
@@ -106,6 +110,32 @@ Every node of the default scene is one of:
 | `"soldier_spawn"` | `"waypoints"`: `[[x,y,z], …]` (world, feet on the floor) | AI soldier; patrols the waypoints in order as a closed loop; every leg (including last → first) is a straight line over open floor |
 | `"elevator"` | `"floors"`: `[y, …]` world y of the platform top at each stop; `"wait"` s at a stop (default 2); `"speed"` m/s (default 2); `"door_timeout"` s before doors close (default 3) | moving platform; the node origin is the platform's top surface, its mesh is the 1.8 × 0.2 × 1.8 box with local y∈[-0.2,0] |
 | `"trigger"` | `"half_extents"`: `[x,y,z]` (required, > 0); `"target"`: entity name; `"action"`: e.g. `"call"`; `"floor"`: integer index into the target's `floors` | axis-aligned box volume centred on the node position |
+| `"hurt"` | `"half_extents"` (required); `"damage"`: per second (≥ 0); `"kill"`: boolean (default false); one of them must hurt | every living body in the box takes `damage` per second, or dies at once with `kill` (cause "killed by the map", no one credited) — `trigger_hurt` |
+| `"jump_pad"` | `"half_extents"` (required); `"target"`: marker name (required); `"apex"`: metres (default 1, 0–1000) | a living body in the box is thrown on the arc that peaks `apex` above the higher of where it is and the target, and lands with its feet on the target, whatever the tick rate — `trigger_push` |
+| `"teleporter"` | `"half_extents"` (required); `"target"`: marker name (required); `"keep_speed"`: boolean (default false) | a living body in the box is moved to stand on the target facing the target's +Z; with `keep_speed` its velocity turns as this node's facing turns into the target's, else it arrives still. Never into the world or another body: the nearest free spot within 7 m, or it waits a tick — `trigger_teleport` |
+| `"pickup"` | `"item"`: `"health"`, `"ammo"` or `"armour"` (required); `"amount"` (> 0, required); `"respawn"`: seconds (default 30); `"half_extents"` (default 0.5 each) | the first living body in the box that can use it takes it (health and armour up to 100, rounds up to a full magazine; armour takes 2/3 of each hit); two at once: the nearer to the centre, then the lower entity id. Back `respawn` s later; clients draw it from the node position |
+| `"target"` | — | a named point with a facing, for jump pads and teleporters (any marker's name works; a `target` of that name is preferred) |
+
+Example nodes (glTF JSON):
+
+```json
+{"name": "pit_kill", "translation": [20, -5, -24],
+ "extras": {"entity": "hurt", "kill": true, "half_extents": [4, 3, 4]}},
+{"name": "pad", "translation": [21, 0, -14],
+ "extras": {"entity": "jump_pad", "target": "ledge", "apex": 1.5, "half_extents": [0.8, 0.5, 0.8]}},
+{"name": "ledge", "translation": [14.5, 4, -24], "extras": {"entity": "target"}},
+{"name": "tele", "translation": [28, 0, -32],
+ "extras": {"entity": "teleporter", "target": "tele_out", "half_extents": [0.8, 0.5, 0.8]}},
+{"name": "tele_out", "translation": [31, 0, -23], "extras": {"entity": "target"}},
+{"name": "mega", "translation": [24, 0.5, -15],
+ "extras": {"entity": "pickup", "item": "health", "amount": 25, "respawn": 20}}
+```
+
+Volumes are axis-aligned boxes centred on the node position (its rotation only gives a
+teleporter's facing); a body is inside when its ellipsoid's box overlaps. Mark jump pads and
+teleporters at their floor. A jump pad or teleporter whose target no marker names, or a
+teleporter whose destination lies in a teleporter, is reported when the world loads and left
+out; the map plays without it.
 
 Any other `"entity"` string is kept as an unknown kind for game code. Wrong types (a waypoint
 that is not three numbers, a negative floor, …) make the loader fail with the node named.
@@ -139,6 +169,11 @@ const OUTRO: &str = r#"
 - `models/projectile.glb`: 0.3 m hexagonal tracer along z∈[-0.15,0.15], flying toward +Z.
   Material `glow` (fully emissive).
 - `models/elevator_platform.glb`: the elevator box x,z∈[-0.9,0.9], y∈[-0.2,0]. Material `metal`.
+- `models/jump_pad.glb` (octagon 0.8 m to its corners, y∈[0,0.08], `glow`) and
+  `models/teleporter.glb` (a 1.8 m ring of glowing segments, y∈[0,0.12], `panel_emissive`):
+  drawn at their marker, on the floor; a map's own mesh on the marker node replaces them.
+- `models/pickup_health.glb` (a cross), `models/pickup_ammo.glb` (a box),
+  `models/pickup_armour.glb` (a breastplate): about 0.5 m, centred on the marker, turning.
 
 Models use one texture repeat per metre and carry their own copies of the textures.
 
