@@ -2,7 +2,8 @@
 //! nothing uses it): an in-process server and N headless bots over loopback QUIC (`run`), the
 //! impairment relay (`impair`), invariant checks on the authoritative world (`invariants`),
 //! reproduction files that replay a violation deterministically (`repro`), the bot script
-//! language (`script`) and the judged report (`report`). The `soak` binary (`main.rs`) runs it.
+//! language (`script`), the judged report (`report`) and the generated void map
+//! (`void_map`). The `soak` binary (`main.rs`) runs it.
 
 pub mod impair;
 pub mod invariants;
@@ -10,3 +11,4 @@ pub mod report;
 pub mod repro;
 pub mod run;
 pub mod script;
+pub mod void_map;

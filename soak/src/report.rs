@@ -149,6 +149,10 @@ pub struct SoakReport {
     /// Deaths by falling out of the world: legitimate, counted (a body that stays alive below
     /// the kill height is a violation instead).
     pub falls_out_of_world: u64,
+    /// Of those, the falls that ended outside the map's horizontal bounds (off an outer
+    /// edge): legitimate too (a body out there alive for longer or farther than its fall
+    /// explains is a violation, `out_of_bounds`).
+    pub falls_outside_bounds: u64,
     pub violations: Vec<Violation>,
     /// Where the reproduction of the first violation was written.
     pub repro_file: Option<String>,
@@ -323,10 +327,12 @@ impl SoakReport {
         );
         let _ = writeln!(
             s,
-            "  physics   {} character checks, {} violations, {} falls out of the world",
+            "  physics   {} character checks, {} violations, {} falls out of the world ({} off \
+             the map's outer edges)",
             self.invariant_checks,
             self.violations.len(),
-            self.falls_out_of_world
+            self.falls_out_of_world,
+            self.falls_outside_bounds
         );
         for v in self.violations.iter().take(5) {
             let _ = writeln!(s, "    {v}");

@@ -13,7 +13,8 @@ use engine_sim::command::Input;
 use engine_sim::world::{World, WorldConfig, WorldError};
 
 const MAGIC: &[u8; 8] = b"ENGREPRO";
-const FORMAT: u32 = 1;
+/// 2: the checker tracks stretches outside the map's horizontal bounds.
+const FORMAT: u32 = 2;
 
 /// Everything needed to reproduce one violation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -27,6 +27,7 @@ use crate::invariants::{
 use crate::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
 use crate::repro::{Recorder, Repro, replay};
 use crate::script::{self, Observed, Script, ScriptRunner};
+use crate::void_map::{VOID_MAP_NAME, void_map};
 use engine_server::net::host::{ConnId, Host, HostConfig};
 use engine_server::net::limits::NetLimits;
 use engine_server::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
@@ -75,7 +76,8 @@ pub struct SoakArgs {
     /// Measurements before this are not judged (default: a quarter of the run, at most 30 s).
     #[arg(long, value_parser = duration_arg)]
     pub warmup: Option<Duration>,
-    /// Map file; the default arena when omitted.
+    /// Map file; the default arena when omitted; `generated:void` for the generated void map
+    /// (platforms over nothing, `engine_soak::void_map`).
     #[arg(long)]
     pub map: Option<PathBuf>,
     #[arg(long, default_value_t = 60)]
@@ -177,6 +179,7 @@ struct Live {
     repro_file: Option<PathBuf>,
     checks: u64,
     falls: u64,
+    falls_outside_bounds: u64,
     inputs_dropped: u64,
     ticks: u64,
 }
@@ -253,6 +256,7 @@ impl SoakHook {
         live.tick_p99_window_ms = percentile(&w, 99.0);
         live.checks = self.checker.checks;
         live.falls = self.checker.falls;
+        live.falls_outside_bounds = self.checker.falls_outside_bounds;
         live.violation_count = self.violation_count;
         live.repro_file.clone_from(&self.repro_file);
         live.ticks = self.ticks;
@@ -477,7 +481,7 @@ fn progress_line(elapsed: f64, total: f64, live: &Live, bots: u32, width: usize)
 pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     args.validate()?;
     count_panics();
-    let map = engine_server::ops::serve::load_map(args.map.as_deref())?;
+    let map = load_map(args.map.as_deref())?;
     let scripts = scripts(args)?;
     std::fs::create_dir_all(&args.out_dir)
         .with_context(|| format!("creating {}", args.out_dir.display()))?;
@@ -759,6 +763,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         snapshots_received: snapshots,
         invariant_checks: live.checks,
         falls_out_of_world: live.falls,
+        falls_outside_bounds: live.falls_outside_bounds,
         violations: live.violations.clone(),
         repro_file: live.repro_file.as_ref().map(|p| p.display().to_string()),
         panics: PANICS.load(Ordering::SeqCst),
@@ -778,7 +783,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
 pub struct ReplayArgs {
     /// A reproduction file written by `soak run` (violation-<tick>.repro).
     pub file: PathBuf,
-    /// The map the soak ran on, when it was not the default arena.
+    /// The map the soak ran on, when it was not the default arena (a file, or
+    /// `generated:void`).
     #[arg(long)]
     pub map: Option<PathBuf>,
 }
@@ -788,7 +794,7 @@ pub struct ReplayArgs {
 pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
     use std::fmt::Write;
     let repro = Repro::read(&args.file)?;
-    let map = engine_server::ops::serve::load_map(args.map.as_deref())?;
+    let map = load_map(args.map.as_deref())?;
     let outcome = replay(&map, &repro)?;
     let mut s = String::new();
     let _ = writeln!(
@@ -809,6 +815,15 @@ pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
         }
     );
     Ok((s, outcome.reproduced))
+}
+
+/// The map `--map` names: a file, [`VOID_MAP_NAME`] for the generated void map, or the default
+/// arena when omitted.
+pub fn load_map(path: Option<&Path>) -> Result<MapData> {
+    if path.is_some_and(|p| p == Path::new(VOID_MAP_NAME)) {
+        return Ok(void_map());
+    }
+    engine_server::ops::serve::load_map(path)
 }
 
 /// The reproduction files in a directory, oldest tick first.
