@@ -22,7 +22,7 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{ClientCommand, MovementParams, OwnState, Welcome};
 use engine_sim::command::Command;
 use engine_sim::logic::elevator::ElevatorLogic;
-use engine_sim::map::{MapElevator, elevators, static_world};
+use engine_sim::map::{Aim, AimedVolume, MapElevator, aimed_volumes, elevators, static_world};
 use engine_sim::movement::{self, MoveIntent, MoveTuning};
 use engine_sim::physics::character::{CharacterConfig, CharacterState};
 use engine_sim::physics::collision_scene::{
@@ -30,6 +30,7 @@ use engine_sim::physics::collision_scene::{
 };
 use engine_sim::physics::movers::MovableBody;
 use engine_sim::physics::octree::PhysicsOctree;
+use engine_sim::physics::volumes::box_touches;
 use engine_sim::world::WorldConfig;
 use engine_sim::world::input::sanitize;
 use glam::DVec3;
@@ -126,6 +127,8 @@ pub struct Predictor {
     world: PhysicsOctree,
     /// The map's elevators as built (shape and logic constants), by id.
     elevators: Vec<MapElevator>,
+    /// The map's jump pads and teleporters, as the world builds them.
+    volumes: Vec<AimedVolume>,
     tuning: MoveTuning,
     character: CharacterConfig,
     gravity: f64,
@@ -171,10 +174,12 @@ impl Predictor {
         let world = static_world(map).map_err(|e| PredictError::Map(e.to_string()))?;
         let elevators =
             elevators(map, &world_config).map_err(|e| PredictError::Map(e.to_string()))?;
+        let (volumes, _left_out) = aimed_volumes(map);
         Ok(Self {
             config,
             world,
             elevators,
+            volumes,
             tuning: MoveTuning {
                 walk_speed: p.walk_speed,
                 run_speed: p.run_speed,
@@ -517,7 +522,42 @@ impl Predictor {
             self.gravity,
             &mut self.scratch,
         );
+        if s.alive {
+            self.touch_volumes(s);
+        }
         outcome
+    }
+
+    /// The world's trigger phase for the own player: a jump pad it touches throws it, a
+    /// teleporter sends it (to the destination itself: the server moves it aside if another
+    /// body stands there, and the correction shows it), with the same functions the world uses.
+    fn touch_volumes(&self, s: &mut Predicted) {
+        let (position, radii) = (s.character.position, self.character.radii);
+        let mut throw = None;
+        let mut send = None;
+        for v in &self.volumes {
+            if !box_touches(v.centre, v.half_extents, position, radii) {
+                continue;
+            }
+            match &v.aim {
+                Aim::JumpPad(pad) => {
+                    throw = pad
+                        .throw(&self.character, &s.character, self.gravity)
+                        .or(throw);
+                }
+                Aim::Teleporter(t) => send = Some(t.arrival(s.character.velocity)),
+            }
+        }
+        if let Some(velocity) = throw {
+            engine_sim::logic::jump_pad::apply_throw(&mut s.character, velocity);
+        }
+        if let Some((feet, yaw, velocity)) = send {
+            s.character.position = feet + DVec3::new(0.0, self.character.centre_above_feet(), 0.0);
+            s.character.velocity = velocity;
+            s.character.grounded = false;
+            s.character.ground = None;
+            (s.yaw, s.pitch) = movement::look_angles((s.yaw, s.pitch), yaw, s.pitch);
+        }
     }
 }
 

@@ -499,7 +499,7 @@ fn map_entities_that_cannot_work_are_reported_and_left_out() {
     for (node, needle) in [
         ("pad_to_nowhere", "'nowhere'"),
         ("teleporter_to_nowhere", "'nowhere'"),
-        ("teleporter_loop", "inside a teleporter"),
+        ("teleporter_loop", "into a teleporter"),
     ] {
         assert!(
             problems

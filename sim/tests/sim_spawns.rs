@@ -6,6 +6,7 @@
 //! appear at the good spawns.
 
 use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
+use engine_sim::physics_socket::PhysicsCommand;
 use engine_sim::world::spawns::SpawnFault;
 use engine_sim::world::{World, WorldConfig, WorldError};
 use glam::DVec3;
@@ -171,4 +172,58 @@ fn the_arenas_spawns_are_all_usable() {
         "{:?}",
         world.spawn_problems()
     );
+}
+
+/// Two rooms with a solid wall between them: a spawn no enemy can see is preferred to the next
+/// one in rotation, and when every free spawn is seen, rotation decides.
+#[test]
+fn a_player_spawns_out_of_sight_of_enemies_where_it_can() {
+    let mut world_mesh = TriMesh::default();
+    quad(
+        &mut world_mesh,
+        [
+            [-20.0, 0.0, -10.0],
+            [20.0, 0.0, -10.0],
+            [20.0, 0.0, 10.0],
+            [-20.0, 0.0, 10.0],
+        ],
+    );
+    solid(&mut world_mesh, [-0.25, 0.0, -10.0], [0.25, 6.0, 10.0]);
+    let bounds = Aabb::from_points(world_mesh.positions.iter().copied()).unwrap();
+    let map = MapData {
+        source: "two_rooms.glb".into(),
+        digest: [9; 32],
+        world: world_mesh,
+        features: Vec::new(),
+        entities: vec![
+            spawn("west_0", [-10.0, 0.0, -5.0]),
+            spawn("west_1", [-10.0, 0.0, 5.0]),
+            spawn("east_0", [10.0, 0.0, 0.0]),
+        ],
+        lights: Vec::new(),
+        bounds,
+        kill_height: None,
+    };
+    let mut world = World::new(&map, WorldConfig::default()).expect("loads");
+    let feet = |w: &World, id| position(w, id) - DVec3::new(0.0, 0.9, 0.0);
+    // Alone: the first in rotation.
+    let enemy = world.add_player(0);
+    assert!((feet(&world, enemy) - DVec3::new(-10.0, 0.0, -5.0)).length() < 0.05);
+    // The enemy in the middle of the west room sees both west spawns: the next player goes
+    // east, although rotation would give it west_1.
+    let p = world
+        .scene_mut()
+        .get_mut(enemy)
+        .unwrap()
+        .physics
+        .as_mut()
+        .unwrap();
+    p.action(PhysicsCommand::Teleport(DVec3::new(-10.0, 0.902, 0.0)));
+    let second = world.add_player(1);
+    let at = feet(&world, second);
+    assert!((at - DVec3::new(10.0, 0.0, 0.0)).length() < 0.05, "{at}");
+    // Now every free spawn is in the west room, in sight: rotation goes on (west_0).
+    let third = world.add_player(2);
+    let at = feet(&world, third);
+    assert!((at - DVec3::new(-10.0, 0.0, -5.0)).length() < 0.05, "{at}");
 }

@@ -213,6 +213,7 @@ mod tests {
     use super::*;
     use crate::invariants::{InvariantConfig, plant_fall_fault};
     use engine_sim::bots::WanderBot;
+    use engine_sim::events::Event;
 
     #[test]
     fn a_recorded_violation_replays_on_the_same_tick() {
@@ -237,8 +238,14 @@ mod tests {
             // is moved outside the arena, 50 m up, with the world's kill height disabled, and
             // falls past the map's kill height alive seconds later, after the recorder's
             // checkpoints.
+            let mut events = events;
             if tick == 100 {
                 assert!(plant_fall_fault(&mut world, victim));
+                // Told to the checker as the teleport it is, as `soak run` does.
+                events.push(Event::Respawned {
+                    entity: victim,
+                    position: crate::invariants::PLANTED_AT,
+                });
             }
             let found = checker.check(&world, tick, &inputs, &events);
             recorder.record(tick, &inputs, &world, &checker);

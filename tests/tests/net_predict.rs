@@ -264,6 +264,37 @@ fn routes() -> Vec<Route> {
             },
         },
         Route {
+            name: "onto the jump pad, thrown onto the balcony",
+            start: stand(21.0, 0.0, -11.0),
+            yaw: PI,
+            seconds: 5,
+            climbs_to: Some(5.0),
+            script: |t, _, _| {
+                if t < SETTLE {
+                    return vec![];
+                }
+                // Walk south onto the pad, then let the throw carry the body.
+                if t < SETTLE + 0.8 {
+                    vec![mv(1.0, 0.0, false), look(PI)]
+                } else {
+                    vec![mv(0.0, 0.0, false), look(PI)]
+                }
+            },
+        },
+        Route {
+            name: "through teleporter B, walking on",
+            start: stand(28.0, 0.0, -29.0),
+            yaw: PI,
+            seconds: 4,
+            climbs_to: None,
+            script: |t, _, _| {
+                if t < SETTLE {
+                    return vec![];
+                }
+                vec![mv(1.0, 0.0, false), look(PI)]
+            },
+        },
+        Route {
             name: "into the 90 degree corner, jumping",
             start: stand(-27.0, 0.0, 23.0),
             yaw: -PI * 0.75,

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Behaviour, Descriptor, Effect, LogicContext};
 use crate::events::Event;
+use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics_socket::Body;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,6 +44,28 @@ pub fn launch_velocity(from: DVec3, to: DVec3, apex: f64, gravity: f64) -> Optio
     v.is_finite().then_some(v)
 }
 
+impl JumpPadLogic {
+    /// The velocity the pad gives a body of `config` in `state` (its centre aimed at the centre
+    /// of a body standing on the target), under `gravity`. The world's throw and the client's
+    /// prediction of it.
+    pub fn throw(
+        &self,
+        config: &CharacterConfig,
+        state: &CharacterState,
+        gravity: f64,
+    ) -> Option<DVec3> {
+        let to = self.target + DVec3::new(0.0, config.centre_above_feet(), 0.0);
+        launch_velocity(state.position, to, self.apex, gravity)
+    }
+}
+
+/// What a throw does to the body: the velocity, off the ground.
+pub fn apply_throw(state: &mut CharacterState, velocity: DVec3) {
+    state.velocity = velocity;
+    state.grounded = false;
+    state.ground = None;
+}
+
 impl Behaviour for JumpPadLogic {
     const DESCRIPTOR: Descriptor = Descriptor {
         name: "jump_pad",
@@ -62,8 +85,7 @@ impl Behaviour for JumpPadLogic {
             else {
                 continue;
             };
-            let to = self.target + DVec3::new(0.0, config.centre_above_feet(), 0.0);
-            if let Some(velocity) = launch_velocity(state.position, to, self.apex, ctx.gravity) {
+            if let Some(velocity) = self.throw(config, state, ctx.gravity) {
                 ctx.effects.push(Effect::Launch {
                     target: who,
                     velocity,

@@ -23,6 +23,19 @@ pub struct TeleporterLogic {
     pub turn: f64,
 }
 
+impl TeleporterLogic {
+    /// Where a body arriving with `velocity` is sent: its feet, its heading and its new
+    /// velocity (before the world's check that the spot is free).
+    pub fn arrival(&self, velocity: DVec3) -> (DVec3, f64, DVec3) {
+        let velocity = if self.keep_speed {
+            DQuat::from_rotation_y(self.turn) * velocity
+        } else {
+            DVec3::ZERO
+        };
+        (self.destination, self.yaw, velocity)
+    }
+}
+
 impl Behaviour for TeleporterLogic {
     const DESCRIPTOR: Descriptor = Descriptor {
         name: "teleporter",
@@ -41,15 +54,11 @@ impl Behaviour for TeleporterLogic {
             let Some(body) = ctx.scene.physics(who) else {
                 continue;
             };
-            let velocity = if self.keep_speed {
-                DQuat::from_rotation_y(self.turn) * body.velocity()
-            } else {
-                DVec3::ZERO
-            };
+            let (feet, yaw, velocity) = self.arrival(body.velocity());
             ctx.effects.push(Effect::Teleport {
                 target: who,
-                feet: self.destination,
-                yaw: self.yaw,
+                feet,
+                yaw,
                 velocity,
                 teleporter: ctx.me,
             });

@@ -20,6 +20,13 @@ pub enum Containment {
     Outside,
 }
 
+/// Whether a body's ellipsoid (centre, radii) touches a trigger's axis-aligned box (centre,
+/// half extents): its bounding box overlaps the box, boundary included. The one test of who is
+/// inside a volume, for the world and the client's predictor.
+pub fn box_touches(centre: DVec3, half_extents: DVec3, body: DVec3, radii: DVec3) -> bool {
+    ((body - centre).abs() - (half_extents + radii)).max_element() <= 0.0
+}
+
 /// A ray hit on a volume's surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VolumeRayHit {

@@ -383,9 +383,7 @@ impl World {
             .and_then(|e| e.physics.as_mut())
             .map(|p| &mut p.body)
         {
-            state.velocity = velocity;
-            state.grounded = false;
-            state.ground = None;
+            crate::logic::jump_pad::apply_throw(state, velocity);
         }
     }
 

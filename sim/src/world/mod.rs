@@ -21,11 +21,12 @@ use std::collections::BTreeMap;
 use engine_content::MapData;
 use engine_protocol::EntityId;
 use engine_protocol::messages::PlayerStatus;
-use glam::{DQuat, DVec3};
+use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 pub use crate::config::WorldConfig;
 pub use crate::error::WorldError;
+pub use crate::map::EntityProblem;
 
 use crate::command::{ClientId, Input};
 use crate::events::Event;
@@ -58,30 +59,6 @@ pub struct WorldStats {
     /// removed there.
     pub fell_out_of_world: u64,
     pub projectiles_lost: u64,
-}
-
-/// A map entity that cannot work and was left out (a jump pad or teleporter without its
-/// target, a teleporter that would send bodies into another): operators should hear of it.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct EntityProblem {
-    /// The marker node's name.
-    pub node: String,
-    pub problem: String,
-}
-
-impl EntityProblem {
-    fn new(marker: &engine_content::EntityMarker, problem: String) -> Self {
-        Self {
-            node: marker.name.clone(),
-            problem: format!("{} {problem}", marker.kind.tag()),
-        }
-    }
-}
-
-impl std::fmt::Display for EntityProblem {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "node '{}': {}", self.node, self.problem)
-    }
 }
 
 /// Everything that changes while the world runs; saved and restored whole.
@@ -119,11 +96,7 @@ pub struct World {
     near: Vec<EntityId>,
 }
 
-fn yaw_of(rotation: [f32; 4]) -> f64 {
-    let q = DQuat::from_array(rotation.map(f64::from));
-    let f = q * DVec3::Z;
-    f.x.atan2(f.z)
-}
+use crate::map::yaw_of;
 
 impl World {
     /// Loads the map's static world into the physics octree and brings its entity markers to

@@ -14,6 +14,7 @@ use crate::logic::{Effect, LogicSocket};
 use crate::movement::{Crush, step_movers};
 use crate::physics::collision_scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
 use crate::physics::movers::MovableBody;
+use crate::physics::volumes::box_touches;
 use crate::physics_socket::Body;
 
 impl World {
@@ -280,9 +281,7 @@ impl World {
             };
             let inside: Vec<EntityId> = occupants
                 .iter()
-                .filter(|(_, c, r)| {
-                    ((*c - *centre).abs() - (*half_extents + *r)).max_element() <= 0.0
-                })
+                .filter(|(_, c, r)| box_touches(*centre, *half_extents, *c, *r))
                 .map(|o| o.0)
                 .collect();
             let entered: Vec<EntityId> = inside

@@ -10,14 +10,15 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::ModelKind;
 use glam::DVec3;
 
-use super::{EntityProblem, World, WorldError, yaw_of};
+use super::{World, WorldError, yaw_of};
 use crate::command::ClientId;
 use crate::command::Command;
 use crate::logic::{
-    Behaviour, GameRuleLogic, HurtLogic, JumpPadLogic, LogicSocket, PickupLogic, PlayerLogic,
-    SoldierLogic, TeleporterLogic, TriggerLogic, WeaponKind, WeaponLogic,
+    Behaviour, GameRuleLogic, HurtLogic, LogicSocket, PickupLogic, PlayerLogic, SoldierLogic,
+    TriggerLogic, WeaponKind, WeaponLogic,
 };
-use crate::map::v3;
+use crate::map::{Aim, v3};
+use crate::movement::EYE_HEIGHT;
 use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics::collision_scene::CollisionScene;
 use crate::physics::triangle::Ray;
@@ -76,43 +77,6 @@ impl World {
                     };
                     self.spawn_volume(marker, *half_extents, logic);
                 }
-                EntityKind::JumpPad {
-                    half_extents,
-                    target,
-                    apex,
-                } => match find_target(map, target) {
-                    Some(t) => {
-                        let logic = JumpPadLogic {
-                            target: v3(t.transform.translation),
-                            apex: f64::from(*apex),
-                        };
-                        self.spawn_volume(marker, *half_extents, logic);
-                    }
-                    None => self.entity_problems.push(EntityProblem::new(
-                        marker,
-                        format!("no marker named '{target}' to aim at"),
-                    )),
-                },
-                EntityKind::Teleporter {
-                    half_extents,
-                    target,
-                    keep_speed,
-                } => match find_target(map, target) {
-                    Some(t) => {
-                        let yaw = yaw_of(t.transform.rotation);
-                        let logic = TeleporterLogic {
-                            destination: v3(t.transform.translation),
-                            yaw,
-                            keep_speed: *keep_speed,
-                            turn: yaw - yaw_of(marker.transform.rotation),
-                        };
-                        self.spawn_volume(marker, *half_extents, logic);
-                    }
-                    None => self.entity_problems.push(EntityProblem::new(
-                        marker,
-                        format!("no marker named '{target}' to send bodies to"),
-                    )),
-                },
                 EntityKind::Pickup {
                     item,
                     amount,
@@ -144,7 +108,26 @@ impl World {
                 _ => {}
             }
         }
-        self.check_teleporters();
+        let (aimed, problems) = crate::map::aimed_volumes(map);
+        self.entity_problems.extend(problems);
+        for v in aimed {
+            let body = Body::Trigger {
+                centre: v.centre,
+                half_extents: v.half_extents,
+                inside: Vec::new(),
+            };
+            let physics = PhysicsSocket::new(body);
+            match v.aim {
+                Aim::JumpPad(logic) => self
+                    .state
+                    .scene
+                    .spawn(|id| Entity::new(id, v.name, logic).with_physics(physics)),
+                Aim::Teleporter(logic) => self
+                    .state
+                    .scene
+                    .spawn(|id| Entity::new(id, v.name, logic).with_physics(physics)),
+            };
+        }
         self.state.usables = self
             .state
             .scene
@@ -183,65 +166,30 @@ impl World {
         })
     }
 
-    /// A teleporter whose destination lies in a teleporter's volume would hand bodies back
-    /// and forth for ever: it is reported and left out.
-    fn check_teleporters(&mut self) {
-        let centre_above = CharacterConfig::default().centre_above_feet();
-        let radii = CharacterConfig::default().radii;
-        let volumes: Vec<(DVec3, DVec3)> = self
-            .state
-            .scene
-            .iter()
-            .filter(|e| matches!(e.logic, Some(LogicSocket::Teleporter(_))))
-            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
-                Some(Body::Trigger {
-                    centre,
-                    half_extents,
-                    ..
-                }) => Some((*centre, *half_extents)),
-                _ => None,
-            })
-            .collect();
-        let looping: Vec<(EntityId, String)> = self
-            .state
-            .scene
-            .iter()
-            .filter_map(|e| match &e.logic {
-                Some(LogicSocket::Teleporter(t)) => {
-                    let arrive = t.destination + DVec3::new(0.0, centre_above, 0.0);
-                    volumes
-                        .iter()
-                        .any(|(c, h)| ((arrive - *c).abs() - (*h + radii)).max_element() <= 0.0)
-                        .then(|| (e.id, e.name.clone()))
-                }
-                _ => None,
-            })
-            .collect();
-        for (id, name) in looping {
-            self.state.scene.despawn(id);
-            self.entity_problems.push(EntityProblem {
-                node: name,
-                problem: "its destination is inside a teleporter: bodies would bounce between them"
-                    .into(),
-            });
-        }
-    }
-
     /// Where a joining or respawning player appears: the next spawn point in rotation whose spot
-    /// no other character occupies; when every spawn point is taken (more players than spawns),
-    /// the first free spot on rings 1.2 m apart around them that is clear of the world and has
-    /// ground under it. Bodies never appear inside each other or inside walls.
+    /// no other character occupies and that no living character can see (eye to eye, through
+    /// the static world) — or, when every free spawn point is seen, the next free one; when
+    /// every spawn point is taken (more players than spawns), the first free spot on rings
+    /// 1.2 m apart around them that is clear of the world and has ground under it. Bodies never
+    /// appear inside each other or inside walls.
     pub(super) fn free_spawn(&mut self, exclude: Option<EntityId>) -> (DVec3, f64) {
         let occupied = self.bodies_except(exclude);
+        let eyes = self.living_eyes_except(exclude);
         let lift = DVec3::new(0.0, CharacterConfig::default().centre_above_feet(), 0.0);
         let n = self.spawns.len();
         let base = self.state.next_spawn;
-        for k in 0..n {
-            let (feet, yaw) = self.spawns[(base + k) % n];
-            if clear_of_bodies(&occupied, feet + lift) {
-                self.state.next_spawn = base + k + 1;
-                return (feet, yaw);
-            }
+        let free: Vec<usize> = (0..n)
+            .map(|k| (base + k) % n)
+            .filter(|&i| clear_of_bodies(&occupied, self.spawns[i].0 + lift))
+            .collect();
+        let unseen = free.iter().copied().find(|&i| {
+            let eye = self.spawns[i].0 + lift + DVec3::new(0.0, EYE_HEIGHT, 0.0);
+            eyes.iter().all(|&e| !self.sees(e, eye))
+        });
+        if let Some(i) = unseen.or(free.first().copied()) {
+            // The rotation goes on after the one taken.
+            self.state.next_spawn = base + (i + n - base % n) % n + 1;
+            return self.spawns[i];
         }
         self.state.next_spawn = base + 1;
         for ring in 1..=6 {
@@ -256,6 +204,32 @@ impl World {
             }
         }
         self.spawns[base % n]
+    }
+
+    /// The eyes of every living character but `exclude`.
+    fn living_eyes_except(&self, exclude: Option<EntityId>) -> Vec<DVec3> {
+        let ids: Vec<EntityId> = self
+            .state
+            .scene
+            .characters()
+            .map(|(id, _)| id)
+            .filter(|&id| Some(id) != exclude && self.is_alive(id))
+            .collect();
+        ids.iter()
+            .filter_map(|&id| self.position(id))
+            .map(|c| c + DVec3::new(0.0, EYE_HEIGHT, 0.0))
+            .collect()
+    }
+
+    /// Nothing static between the two points.
+    fn sees(&self, from: DVec3, to: DVec3) -> bool {
+        let d = to - from;
+        let len = d.length();
+        len < 1e-9
+            || self
+                .octree
+                .cast_ray(&Ray::new(from, d / len, len))
+                .is_none()
     }
 
     /// A spot for a body's feet at `feet`, else the first free one on rings 1.2 m apart around
@@ -449,15 +423,6 @@ fn clear_of_bodies(occupied: &[DVec3], centre: DVec3) -> bool {
 fn ring_spot(feet: DVec3, ring: u32, step: u32) -> DVec3 {
     let (sin, cos) = (f64::from(step) * std::f64::consts::FRAC_PI_4).sin_cos();
     feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring))
-}
-
-/// The marker a jump pad or teleporter names: a `target` marker of that name, else any marker
-/// of that name (a spawn point can be a destination).
-fn find_target<'m>(map: &'m MapData, name: &str) -> Option<&'m EntityMarker> {
-    let named = || map.entities.iter().filter(move |m| m.name == name);
-    named()
-        .find(|m| matches!(m.kind, EntityKind::Target))
-        .or_else(|| named().next())
 }
 
 /// The model a pickup of `item` is drawn with.
