@@ -520,3 +520,74 @@ fn map_entities_that_cannot_work_are_reported_and_left_out() {
     }
     assert!(engine_content::default_map_ref().entities.len() + 4 == map.entities.len());
 }
+
+#[test]
+fn a_hurt_volume_deals_its_damage_per_second_and_its_deaths_are_the_maps() {
+    let mut map: MapData = engine_content::default_map_ref().clone();
+    // Lava on open floor south of the spawns: 20 per second.
+    map.entities.push(marker(
+        "lava",
+        EntityKind::Hurt {
+            half_extents: [2.0, 0.5, 2.0],
+            damage_per_s: 20.0,
+            kill: false,
+        },
+        [-20.0, 0.0, -20.0],
+    ));
+    let mut w = World::new(
+        &map,
+        WorldConfig {
+            soldiers: false,
+            ..WorldConfig::default()
+        },
+    )
+    .expect("loads");
+    let p = w.add_player(0);
+    step(&mut w);
+    stand(&mut w, p, DVec3::new(-20.0, 0.0, -20.0));
+    // One second inside: 20 points, a third of a point a tick.
+    for _ in 0..60 {
+        step(&mut w);
+    }
+    let health = get(&w, p, Query::Health);
+    assert!((health - 80.0).abs() < 1e-3, "health {health}");
+    // Out of it, nothing more.
+    stand(&mut w, p, DVec3::new(-20.0, 0.0, -26.0));
+    for _ in 0..30 {
+        step(&mut w);
+    }
+    assert!((get(&w, p, Query::Health) - health).abs() < 1e-9);
+    // Back in until it dies: four more seconds, a death of the map, no one credited.
+    stand(&mut w, p, DVec3::new(-20.0, 0.0, -20.0));
+    let back_in = w.tick();
+    let mut death = None;
+    for _ in 0..(5 * 60) {
+        for e in step(&mut w) {
+            if let Event::Died {
+                victim,
+                killer,
+                cause,
+            } = e
+                && victim == p
+            {
+                death = Some((w.tick(), killer, cause));
+            }
+        }
+        if death.is_some() {
+            break;
+        }
+    }
+    let (tick, killer, cause) = death.expect("the lava kills");
+    assert_eq!((killer, cause), (None, DeathCause::Hazard));
+    // 80 points at 1/3 a tick: 240 ticks.
+    let took = tick - back_in;
+    assert!(
+        (239..=241).contains(&took),
+        "died {took} ticks after going back in"
+    );
+    let frags = match w.scene().get(p).unwrap().logic.as_ref() {
+        Some(LogicSocket::Player(pl)) => (pl.frags, pl.deaths),
+        _ => unreachable!(),
+    };
+    assert_eq!(frags, (0, 1));
+}
