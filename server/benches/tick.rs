@@ -1,7 +1,9 @@
 //! Simulation tick benchmark: `World::step` with many active entities (bot players, soldiers and
 //! the projectiles they fire) on the default arena, and how the cost per entity grows with the
-//! entity count (1 000, 4 000, 10 000) on a large procedural terrain. Prints `RESULT <name>
-//! <value>` lines; single-threaded.
+//! entity count (1 000, 4 000, 10 000) on a large procedural terrain, on one thread and on the
+//! world's thread pool (every core: the bench does no networking), measured on alternate ticks
+//! of the same world so both see the same work and the same machine; and whether the worlds
+//! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
 //!
 //! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
 //! (60 ticks), small enough to profile under callgrind.
@@ -18,7 +20,11 @@ mod common;
 
 use common::{clear_spots, result, terrain_map};
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+use engine_content::MapData;
+use rayon::ThreadPool;
 
 use engine_sim::bots::WanderBot;
 use engine_sim::logic::{LogicSocket, WeaponKind};
@@ -73,22 +79,44 @@ fn populate(mut world: World, spots: &[DVec3]) -> Setup {
     }
 }
 
-/// Mean and p99 tick time over `ticks` ticks after a warm-up, plus projectiles alive on average.
-fn measure(s: &mut Setup, ticks: usize) -> (Duration, Duration, f64) {
+/// Tick times of one configuration.
+#[derive(Default, Clone)]
+struct Times(Vec<Duration>);
+
+impl Times {
+    fn mean(&self) -> Duration {
+        self.0.iter().sum::<Duration>() / self.0.len().max(1) as u32
+    }
+
+    fn p99(&self) -> Duration {
+        let mut t = self.0.clone();
+        t.sort_unstable();
+        t.get((t.len().max(1) - 1) * 99 / 100)
+            .copied()
+            .unwrap_or_default()
+    }
+}
+
+/// `ticks` ticks after a warm-up, alternating the world between one thread (even ticks) and
+/// `pool` (odd ticks; every tick on one thread without it): the two sets of tick times, and the
+/// projectiles alive on average.
+fn measure(s: &mut Setup, ticks: usize, pool: Option<&Arc<ThreadPool>>) -> (Times, Times, f64) {
     let mut inputs = Vec::new();
-    let mut times = Vec::with_capacity(ticks);
+    let (mut one, mut many) = (Times::default(), Times::default());
     let mut projectiles = 0usize;
     for k in 0..(60 + ticks) {
         inputs.clear();
         for b in s.bots.iter_mut() {
             b.inputs(&mut inputs);
         }
+        let parallel = pool.is_some() && k % 2 == 1;
+        s.world.set_thread_pool(pool.filter(|_| parallel).cloned());
         let tick = s.world.tick() + 1;
         let t = Instant::now();
         s.world.step(tick, &inputs);
         let took = t.elapsed();
         if k >= 60 {
-            times.push(took);
+            if parallel { &mut many } else { &mut one }.0.push(took);
             projectiles += s
                 .world
                 .scene()
@@ -97,10 +125,35 @@ fn measure(s: &mut Setup, ticks: usize) -> (Duration, Duration, f64) {
                 .count();
         }
     }
-    let mean = times.iter().sum::<Duration>() / times.len() as u32;
-    times.sort_unstable();
-    let p99 = times[(times.len() - 1) * 99 / 100];
-    (mean, p99, projectiles as f64 / ticks as f64)
+    (one, many, projectiles as f64 / ticks as f64)
+}
+
+/// The world's hash after `ticks` ticks with `threads` pool threads.
+fn hash_after(map: &MapData, config: &WorldConfig, n: usize, threads: usize, ticks: u64) -> u64 {
+    let world = World::new(map, config.clone()).expect("terrain world");
+    let half = (n as f64).sqrt() * 3.9 * 0.5 * 1.15;
+    let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, n);
+    let mut s = populate(world, &spots);
+    s.world.set_thread_pool(Some(pool(threads)));
+    let mut inputs = Vec::new();
+    for _ in 0..ticks {
+        inputs.clear();
+        for b in s.bots.iter_mut() {
+            b.inputs(&mut inputs);
+        }
+        let tick = s.world.tick() + 1;
+        s.world.step(tick, &inputs);
+    }
+    s.world.state_hash()
+}
+
+fn pool(threads: usize) -> Arc<ThreadPool> {
+    Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool"),
+    )
 }
 
 fn main() {
@@ -109,21 +162,32 @@ fn main() {
         frag_limit: 1_000_000,
         ..WorldConfig::default()
     };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let many = pool(threads);
+    result("sim_threads", threads as f64);
 
     let arena = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
     let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
     let mut setup = populate(arena, &spots);
     let arena_only = std::env::args().any(|a| a == "--arena-only");
-    let (mean, p99, proj) = measure(&mut setup, if arena_only { 60 } else { 300 });
+    let (one, par, proj) = measure(
+        &mut setup,
+        if arena_only { 60 } else { 300 },
+        Some(&many).filter(|_| !arena_only),
+    );
+    let par = if arena_only { &one } else { &par };
     result("arena_characters", setup.characters as f64);
     result("arena_projectiles_alive_mean", proj);
     result("arena_active_entities", setup.characters as f64 + proj);
-    result("arena_tick_ms_mean", mean.as_secs_f64() * 1e3);
-    result("arena_tick_ms_p99", p99.as_secs_f64() * 1e3);
-
+    result("arena_tick_ms_mean", par.mean().as_secs_f64() * 1e3);
+    result("arena_tick_ms_p99", par.p99().as_secs_f64() * 1e3);
     if arena_only {
         return;
     }
+    result(
+        "arena_tick_ms_mean_1_thread",
+        one.mean().as_secs_f64() * 1e3,
+    );
     let map = terrain_map(420);
     let mut per_entity = Vec::new();
     for n in [1000usize, 4000, 10_000] {
@@ -137,20 +201,40 @@ fn main() {
             spots.len()
         );
         let mut setup = populate(world, &spots[..n.min(spots.len())]);
-        let (mean, p99, proj) = measure(&mut setup, if n >= 10_000 { 60 } else { 150 });
+        let (one, par, proj) =
+            measure(&mut setup, if n >= 10_000 { 120 } else { 300 }, Some(&many));
         let active = setup.characters as f64 + proj;
-        let us = mean.as_secs_f64() * 1e6 / active;
+        let us = par.mean().as_secs_f64() * 1e6 / active;
         per_entity.push(us);
         result(&format!("terrain_{n}_active_entities"), active);
         result(
             &format!("terrain_{n}_tick_ms_mean"),
-            mean.as_secs_f64() * 1e3,
+            par.mean().as_secs_f64() * 1e3,
         );
-        result(&format!("terrain_{n}_tick_ms_p99"), p99.as_secs_f64() * 1e3);
+        result(
+            &format!("terrain_{n}_tick_ms_p99"),
+            par.p99().as_secs_f64() * 1e3,
+        );
         result(&format!("terrain_{n}_us_per_entity"), us);
+        if n == 10_000 {
+            result("tick10k_ms_mean", par.mean().as_secs_f64() * 1e3);
+            result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
+            result(
+                "parallel_speedup_10k",
+                one.mean().as_secs_f64() / par.mean().as_secs_f64(),
+            );
+        }
     }
     result(
         "per_entity_cost_ratio_10000_vs_1000",
         per_entity[2] / per_entity[0],
+    );
+    let hashes: Vec<u64> = [1, 2, 8]
+        .iter()
+        .map(|&t| hash_after(&map, &config, 4000, t, 30))
+        .collect();
+    result(
+        "threads_hash_equal",
+        f64::from(u8::from(hashes.iter().all(|&h| h == hashes[0]))),
     );
 }

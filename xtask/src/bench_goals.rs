@@ -191,6 +191,28 @@ pub const GOALS: &[Goal] = &[
         0.15,
         "issue 3",
     ),
+    // The parallel tick (issue 16).
+    checked(
+        "tick",
+        "threads_hash_equal",
+        AtLeast(1.0),
+        0.0,
+        "issue 16: the world on 1, 2 and 8 threads agrees bit for bit",
+    ),
+    reported(
+        "tick",
+        "parallel_speedup_10k",
+        AtLeast(1.7),
+        "not met: 1.2 with 2 threads (only the lone characters' moves run in parallel)",
+        "issue 16",
+    ),
+    reported(
+        "tick",
+        "tick10k_ms_mean",
+        AtMost(16.7),
+        "not met: 66 ms with 2 threads, 80 ms with one",
+        "issue 16",
+    ),
     // Networking (issue 4).
     checked(
         "net",

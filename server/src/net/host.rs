@@ -53,6 +53,8 @@ pub struct HostConfig {
     pub default_max_datagram: usize,
     /// Connection caps and rate limits the network shell applies.
     pub limits: NetLimits,
+    /// Threads the world moves characters on (1: the tick thread alone).
+    pub sim_threads: usize,
 }
 
 impl Default for HostConfig {
@@ -65,6 +67,7 @@ impl Default for HostConfig {
             bot_seed: 2011,
             default_max_datagram: 1200,
             limits: NetLimits::default(),
+            sim_threads: 1,
         }
     }
 }
@@ -203,6 +206,16 @@ impl Host {
     /// A host around an existing world (tests and benchmarks build worlds their own way).
     pub fn with_world(mut world: World, map: &MapData, config: HostConfig) -> Self {
         report_spawn_problems(&world);
+        if world.thread_pool().is_none() && config.sim_threads > 1 {
+            match rayon::ThreadPoolBuilder::new()
+                .num_threads(config.sim_threads)
+                .thread_name(|i| format!("sim-{i}"))
+                .build()
+            {
+                Ok(pool) => world.set_thread_pool(Some(std::sync::Arc::new(pool))),
+                Err(e) => tracing::warn!(error = %e, "no simulation threads: the tick runs alone"),
+            }
+        }
         let bounds = (
             Vec3::from_array(map.bounds.min),
             Vec3::from_array(map.bounds.max),
@@ -329,8 +342,9 @@ impl Host {
     /// bots back on it, and every connection closed with `MapChange` so the clients reconnect
     /// (they do on their own: the reason is retryable) and join the new map with its `Welcome`.
     pub fn switch_map(&mut self, map: &MapData, now: Duration) -> Result<(), WorldError> {
-        let world = World::new(map, self.world.config.clone())?;
-        report_spawn_problems(&world);
+        let mut world = World::new(map, self.world.config.clone())?;
+        // The same threads go on with the new map.
+        world.set_thread_pool(self.world.thread_pool().cloned());
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         for id in ids {
             if let Some(c) = self.conns.get_mut(&id) {

@@ -61,6 +61,9 @@ pub struct ServerConfig {
     pub bots: u32,
     /// Seed of the world's random numbers.
     pub seed: u64,
+    /// Threads the simulation spreads the characters' moves over; 0: the available cores
+    /// minus one (for networking), at least one. The world is the same on any number.
+    pub sim_threads: u32,
     /// Certificate chain and private key (PEM); a self-signed pair in `state_dir` when absent.
     pub cert_file: Option<PathBuf>,
     pub key_file: Option<PathBuf>,
@@ -83,6 +86,19 @@ pub struct ServerConfig {
     pub max_datagram_bytes: u32,
 }
 
+impl ServerConfig {
+    /// The simulation's thread count `sim_threads` asks for on this machine.
+    pub fn sim_thread_count(&self) -> usize {
+        match self.sim_threads {
+            0 => std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .saturating_sub(1)
+                .max(1),
+            n => n as usize,
+        }
+    }
+}
+
 impl Default for ServerConfig {
     fn default() -> Self {
         let limits = NetLimits::default();
@@ -102,6 +118,7 @@ impl Default for ServerConfig {
             idle_timeout_s: 10,
             bots: 0,
             seed: 2011,
+            sim_threads: 0,
             cert_file: None,
             key_file: None,
             orchestrator: Orchestrator::None,
@@ -208,6 +225,9 @@ pub struct ConfigFlags {
     /// Seed of the world's and the bots' random numbers.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Simulation threads (0: the available cores minus one).
+    #[arg(long)]
+    pub sim_threads: Option<u32>,
     /// PEM certificate chain instead of the self-signed one (needs --key-file).
     #[arg(long, alias = "cert")]
     pub cert_file: Option<PathBuf>,
@@ -324,6 +344,7 @@ impl ServerConfig {
             idle_timeout_s,
             bots,
             seed,
+            sim_threads,
             orchestrator,
             max_connections_per_ip,
             handshakes_per_s,
@@ -354,6 +375,12 @@ impl ServerConfig {
             return Err(invalid(
                 "max_unlag_ms",
                 format!("{} is outside 0..=1000", self.max_unlag_ms),
+            ));
+        }
+        if self.sim_threads > 256 {
+            return Err(invalid(
+                "sim_threads",
+                format!("{} is outside 0..=256", self.sim_threads),
             ));
         }
         if !(1..=1024).contains(&self.max_players) {
@@ -577,6 +604,8 @@ idle_timeout_s = {idle}
 bots = {bots}
 # Seed of the world's random numbers.
 seed = {seed}
+# Threads the simulation spreads characters' moves over; 0: the cores minus one.
+sim_threads = {sim_threads}
 # Certificate chain and key (PEM). Commented out: a self-signed pair kept in state_dir.
 # cert_file = "cert.pem"
 # key_file = "key.pem"
@@ -618,6 +647,7 @@ max_datagram_bytes = {max_dgram}
         idle = d.idle_timeout_s,
         bots = d.bots,
         seed = d.seed,
+        sim_threads = d.sim_threads,
         per_ip = d.max_connections_per_ip,
         hs = d.handshakes_per_s,
         hs_ip = d.handshakes_per_ip_per_s,
@@ -663,6 +693,7 @@ mod tests {
         assert_eq!(bad(|c| c.snapshot_rate = 120), "snapshot_rate");
         assert_eq!(bad(|c| c.snapshot_rate = 25), "snapshot_rate");
         assert_eq!(bad(|c| c.max_players = 0), "max_players");
+        assert_eq!(bad(|c| c.sim_threads = 300), "sim_threads");
         assert_eq!(bad(|c| c.bandwidth_cap = 100), "bandwidth_cap");
         assert_eq!(
             bad(|c| c.metrics_addr = Some("0.0.0.0:9100".parse().unwrap())),

@@ -122,6 +122,7 @@ pub fn world_and_host(config: &ServerConfig) -> (WorldConfig, HostConfig) {
         },
         bots: config.bots,
         bot_seed: config.seed,
+        sim_threads: config.sim_thread_count(),
         ..HostConfig::default()
     };
     (world, host)

@@ -94,6 +94,9 @@ pub struct World {
     broadphase: crate::physics::broadphase::Broadphase,
     characters: CharacterIndex,
     near: Vec<EntityId>,
+    /// Threads the physics may spread the characters' moves over (`None`: the caller's
+    /// thread). Not state: the result is the same on any number of threads.
+    pool: Option<std::sync::Arc<rayon::ThreadPool>>,
 }
 
 use crate::map::yaw_of;
@@ -140,6 +143,7 @@ impl World {
             broadphase: Default::default(),
             characters: CharacterIndex::default(),
             near: Vec::new(),
+            pool: None,
             config,
         };
         world.populate(map)?;
@@ -148,6 +152,18 @@ impl World {
 
     pub fn tick(&self) -> u64 {
         self.state.tick
+    }
+
+    /// Lets the physics move characters on `pool`'s threads (the caller builds it: the
+    /// simulation starts no threads of its own). Every tick's result is bit for bit the same
+    /// as on one thread.
+    pub fn set_thread_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
+        self.pool = pool;
+    }
+
+    /// The pool set by [`World::set_thread_pool`].
+    pub fn thread_pool(&self) -> Option<&std::sync::Arc<rayon::ThreadPool>> {
+        self.pool.as_ref()
     }
 
     pub fn scene(&self) -> &Scene {

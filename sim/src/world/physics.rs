@@ -12,7 +12,12 @@ use super::World;
 use crate::events::Event;
 use crate::logic::{Effect, LogicSocket};
 use crate::movement::{Crush, step_movers};
-use crate::physics::collision_scene::{BodyObstacle, BodyShape, CollisionScene, MoverShape};
+use rayon::prelude::*;
+
+use crate::physics::character::{CharacterConfig, CharacterState};
+use crate::physics::collision_scene::{
+    BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
+};
 use crate::physics::movers::MovableBody;
 use crate::physics::volumes::box_touches;
 use crate::physics_socket::Body;
@@ -131,13 +136,73 @@ impl World {
             .collect();
         // Crowds are dense: cells of a few metres keep the spheres per cell few.
         self.broadphase.build(&spheres, 2.5);
+        // A character with no other character within reach moves against the world and the
+        // movers alone: a pure function of its own state, run in parallel on the world's pool.
+        // The others move after them, one by one in slot order, against their neighbours as
+        // they are by then. Reach is symmetric (sphere against sphere), so no lone mover is
+        // anyone's neighbour, and the result is the same as moving everyone in slot order, on
+        // any number of threads.
         let mut neighbours = Vec::new();
-        let mut obstacles = Vec::new();
-        for (i, &id) in character_ids.iter().enumerate() {
-            let (centre, reach) = spheres[i];
+        // The crowded characters, each with the range of its candidates in `near`.
+        let mut crowded: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
+        let mut near: Vec<u32> = Vec::new();
+        let mut alone = Vec::new();
+        for (i, &(centre, reach)) in spheres.iter().enumerate() {
             self.broadphase.query_sphere(centre, reach, &mut neighbours);
+            if neighbours.iter().any(|&j| j as usize != i) {
+                let start = near.len();
+                near.extend_from_slice(&neighbours);
+                crowded.push((i, start..near.len()));
+            } else {
+                alone.push(i);
+            }
+        }
+        let gravity = self.config.gravity;
+        let lone: Vec<(usize, CharacterConfig, CharacterState)> = alone
+            .iter()
+            .filter_map(|&i| match self.body(character_ids[i]) {
+                Some(Body::Character { config, state }) => Some((i, *config, *state)),
+                _ => None,
+            })
+            .collect();
+        let world = &self.octree;
+        let movers = &shapes;
+        let char_ids = &character_ids;
+        let step =
+            |scratch: &mut QueryScratch,
+             (i, config, mut state): (usize, CharacterConfig, CharacterState)| {
+                let scene = CollisionScene {
+                    world,
+                    movers,
+                    bodies: &[],
+                    ignore_body: Some(char_ids[i].index),
+                    ignore_mover: None,
+                };
+                crate::movement::walk(&config, &mut state, &scene, dt, gravity, scratch);
+                (i, state)
+            };
+        let moved: Vec<(usize, CharacterState)> = match &self.pool {
+            Some(pool) if pool.current_num_threads() > 1 && lone.len() > 1 => pool.install(|| {
+                lone.into_par_iter()
+                    .with_min_len(32)
+                    .map_init(QueryScratch::default, step)
+                    .collect()
+            }),
+            _ => lone
+                .into_iter()
+                .map(|l| step(&mut self.scratch, l))
+                .collect(),
+        };
+        for (i, state) in moved {
+            if let Some(Body::Character { state: s, .. }) = self.body_mut(character_ids[i]) {
+                *s = state;
+            }
+        }
+        let mut obstacles = Vec::new();
+        for (i, candidates) in crowded {
+            let id = character_ids[i];
             obstacles.clear();
-            for &j in &neighbours {
+            for &j in &near[candidates] {
                 let other = character_ids[j as usize];
                 if other == id || !self.is_alive(other) {
                     continue;
@@ -152,7 +217,6 @@ impl World {
                     });
                 }
             }
-            let gravity = self.config.gravity;
             let Some(e) = self.state.scene.get_mut(id) else {
                 continue;
             };

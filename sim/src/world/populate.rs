@@ -167,8 +167,8 @@ impl World {
     }
 
     /// Where a joining or respawning player appears: the next spawn point in rotation whose spot
-    /// no other character occupies and that no living character can see (eye to eye, through
-    /// the static world) — or, when every free spawn point is seen, the next free one; when
+    /// no other character occupies and that no living character within 60 m can see (eye to
+    /// eye, through the static world) — or, when every free spawn point is seen, the next free one; when
     /// every spawn point is taken (more players than spawns), the first free spot on rings
     /// 1.2 m apart around them that is clear of the world and has ground under it. Bodies never
     /// appear inside each other or inside walls.
@@ -182,9 +182,18 @@ impl World {
             .map(|k| (base + k) % n)
             .filter(|&i| clear_of_bodies(&occupied, self.spawns[i].0 + lift))
             .collect();
+        // Sight is checked against the characters within `SPAWN_SIGHT_RANGE`, with at most
+        // `SPAWN_SIGHT_RAYS` rays per choice: a join costs a bounded amount however full the
+        // world is.
+        let mut rays = 0;
         let unseen = free.iter().copied().find(|&i| {
             let eye = self.spawns[i].0 + lift + DVec3::new(0.0, EYE_HEIGHT, 0.0);
-            eyes.iter().all(|&e| !self.sees(e, eye))
+            eyes.iter()
+                .filter(|e| e.distance_squared(eye) < SPAWN_SIGHT_RANGE * SPAWN_SIGHT_RANGE)
+                .all(|&e| {
+                    rays += 1;
+                    rays <= SPAWN_SIGHT_RAYS && !self.sees(e, eye)
+                })
         });
         if let Some(i) = unseen.or(free.first().copied()) {
             // The rotation goes on after the one taken.
@@ -407,6 +416,11 @@ impl World {
         }
     }
 }
+
+/// How far an enemy can see a spawn point (metres), and the most sight rays one spawn choice
+/// casts (past it, the remaining spawn points count as seen).
+const SPAWN_SIGHT_RANGE: f64 = 60.0;
+const SPAWN_SIGHT_RAYS: usize = 256;
 
 /// Whether a standard body centred at `centre` stays clear of the characters at `occupied`
 /// (side by side with 0.2 m to spare, or stacked clear of each other).
