@@ -88,4 +88,12 @@ fn the_world_is_the_same_on_any_number_of_threads() {
     for threads in [1, 2, 8] {
         assert_eq!(run(Some(threads), 300), reference, "{threads} threads");
     }
+    // And the same as moving every character in slot order, as the tick did before it went
+    // parallel: recorded with that code. A behaviour change elsewhere (the arena, the rules)
+    // re-records it; a grouping that lets characters see each other out of order breaks it.
+    assert_eq!(
+        reference[0], 0xa8fb_aaf3_6132_f41e,
+        "tick 50 differs from the slot-order result: {:#018x}",
+        reference[0]
+    );
 }

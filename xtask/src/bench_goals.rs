@@ -203,14 +203,14 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.2 with 2 threads (only the lone characters' moves run in parallel)",
+        "not met: 1.46 with 2 threads (the logic phase, effects and bookkeeping are serial)",
         "issue 16",
     ),
     reported(
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "not met: 66 ms with 2 threads, 80 ms with one",
+        "not met: 51 ms with 2 threads, 75 ms with one",
         "issue 16",
     ),
     // Networking (issue 4).

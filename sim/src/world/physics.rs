@@ -1,7 +1,9 @@
 //! The physics module: updates every physics socket once per tick. Movers first (carrying and
 //! pushing characters; a squeezed rider stops the mover and takes crush damage), then characters
 //! (collide-and-slide against the world, the movers and nearby characters found through the
-//! broadphase), projectiles (swept, so they cannot tunnel; an impact explodes them), attached
+//! broadphase; characters that can touch this tick form groups, moved in slot order within a
+//! group and group by group in parallel on the world's pool, with the same result on any
+//! number of threads), projectiles (swept, so they cannot tunnel; an impact explodes them), attached
 //! points (children follow their parent), and trigger volumes (who is inside; enter / exit
 //! events).
 
@@ -123,114 +125,150 @@ impl World {
             }
         }
 
-        // Characters, against the world, the movers and living neighbours.
-        let spheres: Vec<(DVec3, f64)> = character_ids
+        // Characters, against the world, the movers and living neighbours. A move never reaches
+        // beyond a box around its start (the radii with skin, the tick's travel after gravity,
+        // and below it the ground snap); two characters whose boxes do not
+        // overlap cannot touch this tick. Characters linked by overlapping boxes form a group;
+        // each group moves on its own, its members one by one in slot order against the others
+        // as they are by then — exactly what moving everyone in slot order gives, since nothing
+        // outside a group can touch it. Groups run in parallel on the world's pool, and the
+        // result is the same on any number of threads.
+        let gravity = self.config.gravity;
+        let bodies: Vec<Option<(CharacterConfig, CharacterState, bool)>> = character_ids
             .iter()
             .map(|&id| match self.body(id) {
-                Some(Body::Character { config, state }) => (
-                    state.position,
-                    config.radii.max_element() + state.velocity.length() * dt,
-                ),
-                _ => (DVec3::splat(f64::NAN), 0.0),
-            })
-            .collect();
-        // Crowds are dense: cells of a few metres keep the spheres per cell few.
-        self.broadphase.build(&spheres, 2.5);
-        // A character with no other character within reach moves against the world and the
-        // movers alone: a pure function of its own state, run in parallel on the world's pool.
-        // The others move after them, one by one in slot order, against their neighbours as
-        // they are by then. Reach is symmetric (sphere against sphere), so no lone mover is
-        // anyone's neighbour, and the result is the same as moving everyone in slot order, on
-        // any number of threads.
-        let mut neighbours = Vec::new();
-        // The crowded characters, each with the range of its candidates in `near`.
-        let mut crowded: Vec<(usize, std::ops::Range<usize>)> = Vec::new();
-        let mut near: Vec<u32> = Vec::new();
-        let mut alone = Vec::new();
-        for (i, &(centre, reach)) in spheres.iter().enumerate() {
-            self.broadphase.query_sphere(centre, reach, &mut neighbours);
-            if neighbours.iter().any(|&j| j as usize != i) {
-                let start = near.len();
-                near.extend_from_slice(&neighbours);
-                crowded.push((i, start..near.len()));
-            } else {
-                alone.push(i);
-            }
-        }
-        let gravity = self.config.gravity;
-        let lone: Vec<(usize, CharacterConfig, CharacterState)> = alone
-            .iter()
-            .filter_map(|&i| match self.body(character_ids[i]) {
-                Some(Body::Character { config, state }) => Some((i, *config, *state)),
+                Some(Body::Character { config, state }) => {
+                    Some((*config, *state, self.is_alive(id)))
+                }
                 _ => None,
             })
             .collect();
+        let boxes: Vec<(DVec3, DVec3)> = bodies
+            .iter()
+            .map(|b| match b {
+                Some((config, state, _)) => {
+                    let travel = (state.velocity.length() + gravity.abs() * dt) * dt + 0.01;
+                    let half = config.radii * (1.0 + 4.0 * config.skin)
+                        + DVec3::new(travel, travel + config.snap_distance, travel);
+                    (state.position, half)
+                }
+                None => (DVec3::splat(f64::NAN), DVec3::ZERO),
+            })
+            .collect();
+        let spheres: Vec<(DVec3, f64)> = boxes.iter().map(|(c, h)| (*c, h.length())).collect();
+        // Crowds are dense: cells of a few metres keep the spheres per cell few.
+        self.broadphase.build(&spheres, 2.5);
+        let touch = |i: usize, j: usize| {
+            let ((a, ha), (b, hb)) = (boxes[i], boxes[j]);
+            ((a - b).abs() - (ha + hb)).max_element() <= 0.0
+        };
+        // Who each character can touch (ascending), and the groups they link into.
+        let n = character_ids.len();
+        let mut neighbours = Vec::new();
+        let mut near: Vec<u32> = Vec::new();
+        let mut near_of: Vec<std::ops::Range<usize>> = Vec::with_capacity(n);
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for i in 0..n {
+            let start = near.len();
+            if bodies[i].is_some() {
+                let (centre, reach) = spheres[i];
+                self.broadphase.query_sphere(centre, reach, &mut neighbours);
+                for &j in &neighbours {
+                    let j = j as usize;
+                    if j != i && bodies[j].is_some() && touch(i, j) {
+                        near.push(j as u32);
+                        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                        parent[a.max(b)] = a.min(b);
+                    }
+                }
+            }
+            near_of.push(start..near.len());
+        }
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        let mut group_of = vec![usize::MAX; n];
+        for i in (0..n).filter(|&i| bodies[i].is_some()) {
+            let r = root(&mut parent, i);
+            if group_of[r] == usize::MAX {
+                group_of[r] = groups.len();
+                groups.push(Vec::new());
+            }
+            groups[group_of[r]].push(i);
+        }
         let world = &self.octree;
         let movers = &shapes;
-        let char_ids = &character_ids;
-        let step =
-            |scratch: &mut QueryScratch,
-             (i, config, mut state): (usize, CharacterConfig, CharacterState)| {
-                let scene = CollisionScene {
-                    world,
-                    movers,
-                    bodies: &[],
-                    ignore_body: Some(char_ids[i].index),
-                    ignore_mover: None,
-                };
-                crate::movement::walk(&config, &mut state, &scene, dt, gravity, scratch);
-                (i, state)
-            };
-        let moved: Vec<(usize, CharacterState)> = match &self.pool {
-            Some(pool) if pool.current_num_threads() > 1 && lone.len() > 1 => pool.install(|| {
-                lone.into_par_iter()
-                    .with_min_len(32)
-                    .map_init(QueryScratch::default, step)
-                    .collect()
-            }),
-            _ => lone
-                .into_iter()
-                .map(|l| step(&mut self.scratch, l))
-                .collect(),
-        };
-        for (i, state) in moved {
-            if let Some(Body::Character { state: s, .. }) = self.body_mut(character_ids[i]) {
-                *s = state;
-            }
-        }
-        let mut obstacles = Vec::new();
-        for (i, candidates) in crowded {
-            let id = character_ids[i];
-            obstacles.clear();
-            for &j in &near[candidates] {
-                let other = character_ids[j as usize];
-                if other == id || !self.is_alive(other) {
-                    continue;
-                }
-                if let Some(Body::Character { config, state }) = self.body(other) {
+        let (char_ids, bodies, near, near_of) = (&character_ids, &bodies, &near, &near_of);
+        // One group: its members in slot order, each against the living members it can touch.
+        let move_group = |scratch: &mut QueryScratch, members: &Vec<usize>| {
+            let mut states: Vec<CharacterState> = members
+                .iter()
+                .map(|&i| {
+                    bodies[i]
+                        .as_ref()
+                        .map(|b| b.1)
+                        .unwrap_or_else(|| unreachable!())
+                })
+                .collect();
+            let mut obstacles = Vec::new();
+            for (k, &i) in members.iter().enumerate() {
+                obstacles.clear();
+                for &j in &near[near_of[i].clone()] {
+                    let j = j as usize;
+                    let Some((config, _, true)) = &bodies[j] else {
+                        continue;
+                    };
+                    let at = members.binary_search(&j).map_or_else(
+                        |_| unreachable!("a neighbour is in the group"),
+                        |m| states[m].position,
+                    );
                     obstacles.push(BodyObstacle {
-                        id: other.index,
+                        id: char_ids[j].index,
                         shape: BodyShape::Ellipsoid {
                             radii: config.radii,
                         },
-                        centre: state.position,
+                        centre: at,
                     });
                 }
+                let scene = CollisionScene {
+                    world,
+                    movers,
+                    bodies: &obstacles,
+                    ignore_body: Some(char_ids[i].index),
+                    ignore_mover: None,
+                };
+                let config = bodies[i]
+                    .as_ref()
+                    .map(|b| b.0)
+                    .unwrap_or_else(|| unreachable!());
+                crate::movement::walk(&config, &mut states[k], &scene, dt, gravity, scratch);
             }
-            let Some(e) = self.state.scene.get_mut(id) else {
-                continue;
-            };
-            let Some(physics) = e.physics.as_mut() else {
-                continue;
-            };
-            let scene = CollisionScene {
-                world: &self.octree,
-                movers: &shapes,
-                bodies: &obstacles,
-                ignore_body: Some(id.index),
-                ignore_mover: None,
-            };
-            physics.update(dt, gravity, &scene, &mut self.scratch);
+            members.iter().copied().zip(states).collect::<Vec<_>>()
+        };
+        let moved: Vec<Vec<(usize, CharacterState)>> = match &self.pool {
+            Some(pool) if pool.current_num_threads() > 1 && groups.len() > 1 => {
+                pool.install(|| {
+                    groups
+                        .par_iter()
+                        .with_min_len(16)
+                        .map_init(QueryScratch::default, move_group)
+                        .collect()
+                })
+            }
+            _ => groups
+                .iter()
+                .map(|g| move_group(&mut self.scratch, g))
+                .collect(),
+        };
+        for (i, state) in moved.into_iter().flatten() {
+            if let Some(Body::Character { state: s, .. }) = self.body_mut(character_ids[i]) {
+                *s = state;
+            }
         }
 
         // Projectiles (against the world, the movers and every living character; the obstacle
