@@ -94,6 +94,33 @@ pub fn host_steal_ms() -> Option<f64> {
     Some(jiffies * 10.0)
 }
 
+/// How many of the slowest judged ticks a report names.
+pub const SLOWEST_KEPT: usize = 5;
+
+/// One of the slowest ticks of a run (by the tick thread's CPU time, steal excluded), and what
+/// happened in it, so an outlier can be traced to its cause.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SlowTick {
+    pub tick: u64,
+    /// The tick thread's CPU time for the tick and the network work after it.
+    pub cpu_ms: f64,
+    /// The tick's wall time, and its split: session deadlines, inputs and the world's step;
+    /// snapshots and events out.
+    pub wall_ms: f64,
+    pub simulate_ms: f64,
+    pub replicate_ms: f64,
+    /// Players who joined and left (including leaves by churn), and map changes, since the
+    /// previous tick.
+    pub joins: u64,
+    pub leaves: u64,
+    pub map_changes: u64,
+    /// A snapshot tick (replication ran).
+    pub snapshot: bool,
+    /// World events of the tick.
+    pub events: u64,
+    pub players: u64,
+}
+
 /// Everything a soak run measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SoakReport {
@@ -118,6 +145,8 @@ pub struct SoakReport {
     /// clock ran while its virtual CPU did not), only reported with its maximum.
     pub ticks_with_steal: u64,
     pub tick_cpu_max_with_steal_ms: f64,
+    /// The judged ticks with the most CPU time, slowest first.
+    pub slowest_ticks: Vec<SlowTick>,
     /// (seconds since start, resident bytes).
     pub memory_samples: Vec<(f64, u64)>,
     pub memory_slope_bytes_per_min: f64,
@@ -272,6 +301,24 @@ impl SoakReport {
                 s,
                 "  tick CPU  p99 {:.3} ms  max {:.3} ms  (the tick thread's own work)",
                 self.tick_cpu_p99_ms, self.tick_cpu_max_ms
+            );
+        }
+        for t in self.slowest_ticks.iter().take(3) {
+            let _ = writeln!(
+                s,
+                "  slow tick #{}: CPU {:.3} ms, wall {:.3} ms (simulate {:.3}, replicate {:.3}{}); \
+                 {} joins, {} leaves, {} map changes, {} events, {} players",
+                t.tick,
+                t.cpu_ms,
+                t.wall_ms,
+                t.simulate_ms,
+                t.replicate_ms,
+                if t.snapshot { ", a snapshot tick" } else { "" },
+                t.joins,
+                t.leaves,
+                t.map_changes,
+                t.events,
+                t.players
             );
         }
         if let Some(steal) = self.host_steal_ms {

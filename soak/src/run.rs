@@ -24,7 +24,9 @@ use crate::impair::{self, Impairment};
 use crate::invariants::{
     InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
 };
-use crate::report::{SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes};
+use crate::report::{
+    SLOWEST_KEPT, SlowTick, SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes,
+};
 use crate::repro::{Recorder, Repro, replay};
 use crate::script::{self, Observed, Script, ScriptRunner};
 use crate::void_map::{VOID_MAP_NAME, void_map};
@@ -173,6 +175,7 @@ struct Live {
     cpu_judged: Vec<f32>,
     /// CPU times of ticks during which the hypervisor stole CPU from the machine.
     cpu_stolen: Vec<f32>,
+    slowest: Vec<SlowTick>,
     traffic: Vec<f64>,
     violations: Vec<Violation>,
     violation_count: u64,
@@ -201,9 +204,14 @@ struct SoakHook {
     /// the virtual CPU did not.
     cpu_stolen: Vec<f32>,
     steal_mark: Option<f64>,
-    /// The last tick's CPU time and whether steal showed up in its interval, until the next
-    /// tick says whether steal was booked just after it.
-    cpu_pending: Option<(f32, bool)>,
+    /// The last tick's CPU time, whether steal showed up in its interval, and what happened
+    /// in it, until the next tick says whether steal was booked just after it.
+    cpu_pending: Option<(f32, bool, SlowTick)>,
+    /// The last tick's split (from `tick_split`) and the host's counters after the previous one.
+    split: (Duration, Duration),
+    counters: [u64; 4],
+    /// The judged ticks with the most CPU time, slowest first.
+    slowest: Vec<SlowTick>,
     window: Vec<f32>,
     last_publish: Duration,
     last_traffic: Duration,
@@ -222,11 +230,47 @@ struct SoakHook {
 
 impl SoakHook {
     /// Files one tick's CPU time as judged, or apart when the hypervisor stole time in it.
-    fn classify(&mut self, ms: f32, stolen: bool) {
+    fn classify(&mut self, ms: f32, stolen: bool, note: SlowTick) {
         if stolen {
             self.cpu_stolen.push(ms);
         } else {
             self.cpu_durations.push(ms);
+            let at = self.slowest.partition_point(|s| s.cpu_ms >= f64::from(ms));
+            if at < SLOWEST_KEPT {
+                self.slowest.insert(
+                    at,
+                    SlowTick {
+                        cpu_ms: f64::from(ms),
+                        ..note
+                    },
+                );
+                self.slowest.truncate(SLOWEST_KEPT);
+            }
+        }
+    }
+
+    /// What happened in the tick that just ran, for the slowest-ticks list.
+    fn note(&mut self, host: &Host, events: &[Event], took: Duration) -> SlowTick {
+        let s = host.stats();
+        let now = [s.joins, s.leaves, s.map_changes, s.snapshot_ticks];
+        let delta: Vec<u64> = now
+            .iter()
+            .zip(self.counters)
+            .map(|(n, p)| n.saturating_sub(p))
+            .collect();
+        self.counters = now;
+        SlowTick {
+            tick: host.tick(),
+            cpu_ms: 0.0,
+            wall_ms: took.as_secs_f64() * 1e3,
+            simulate_ms: self.split.0.as_secs_f64() * 1e3,
+            replicate_ms: self.split.1.as_secs_f64() * 1e3,
+            joins: delta[0],
+            leaves: delta[1],
+            map_changes: delta[2],
+            snapshot: delta[3] > 0,
+            events: events.len() as u64,
+            players: host.players() as u64,
         }
     }
 
@@ -267,6 +311,7 @@ impl SoakHook {
             live.ticks_judged.clone_from(&self.durations);
             live.cpu_judged.clone_from(&self.cpu_durations);
             live.cpu_stolen.clone_from(&self.cpu_stolen);
+            live.slowest.clone_from(&self.slowest);
             live.traffic.clone_from(&self.traffic);
             live.violations.clone_from(&self.violations);
             let stats = host.stats();
@@ -283,11 +328,16 @@ impl SoakHook {
 }
 
 impl LoopHook for SoakHook {
+    fn tick_split(&mut self, simulate: Duration, replicate: Duration) {
+        self.split = (simulate, replicate);
+    }
+
     fn after_tick(&mut self, host: &mut Host, events: &[Event], took: Duration, now: Duration) {
         // The tick thread's CPU time since the last hook returned: the tick (and the network
         // work around it), without the hook's own checks and without time spent descheduled.
         let cpu = thread_cpu_time();
         let steal = host_steal_ms();
+        let note = self.note(host, events, took);
         if let Some(mark) = self.cpu_mark
             && now >= self.warmup
         {
@@ -295,8 +345,10 @@ impl LoopHook for SoakHook {
             let stolen = steal.zip(self.steal_mark).is_some_and(|(s, m)| s > m);
             // The kernel books steal at its next timer tick, which may fall in the following
             // interval: a tick counts as stolen when steal showed up in its interval or the next.
-            if let Some((previous, previous_stolen)) = self.cpu_pending.replace((ms, stolen)) {
-                self.classify(previous, previous_stolen || stolen);
+            if let Some((previous, previous_stolen, previous_note)) =
+                self.cpu_pending.replace((ms, stolen, note))
+            {
+                self.classify(previous, previous_stolen || stolen, previous_note);
             }
         }
         self.steal_mark = steal;
@@ -384,8 +436,8 @@ impl LoopHook for SoakHook {
     }
 
     fn before_shutdown(&mut self, host: &mut Host, _now: Duration) {
-        if let Some((ms, stolen)) = self.cpu_pending.take() {
-            self.classify(ms, stolen);
+        if let Some((ms, stolen, note)) = self.cpu_pending.take() {
+            self.classify(ms, stolen, note);
         }
         self.publish(true, host);
     }
@@ -529,6 +581,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         cpu_stolen: Vec::new(),
         steal_mark: None,
         cpu_pending: None,
+        split: (Duration::ZERO, Duration::ZERO),
+        counters: [0; 4],
+        slowest: Vec::new(),
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
@@ -738,6 +793,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         tick_cpu_max_ms: cpu.iter().copied().fold(0.0, f64::max),
         host_steal_ms: steal_at_start.zip(host_steal_ms()).map(|(a, b)| b - a),
         ticks_with_steal: live.cpu_stolen.len() as u64,
+        slowest_ticks: live.slowest.clone(),
         tick_cpu_max_with_steal_ms: live
             .cpu_stolen
             .iter()

@@ -76,6 +76,25 @@ fn sixteen_bots_for_a_minute_on_the_void_map_fall_off_edges_and_break_nothing() 
     let falls = json["falls_out_of_world"].as_u64().unwrap();
     let outside = json["falls_outside_bounds"].as_u64().unwrap();
     assert!(falls > 0 && outside > 0 && outside <= falls, "{stdout}");
+    // The slowest ticks are named, slowest first, the first being the CPU maximum, each with
+    // its split and what happened in it (issue 16: an outlier must be traceable).
+    let slow = json["slowest_ticks"].as_array().unwrap();
+    assert!((1..=5).contains(&slow.len()), "{stdout}");
+    let cpu = |t: &serde_json::Value| t["cpu_ms"].as_f64().unwrap();
+    assert!(slow.windows(2).all(|w| cpu(&w[0]) >= cpu(&w[1])), "{stdout}");
+    assert_eq!(cpu(&slow[0]), json["tick_cpu_max_ms"].as_f64().unwrap());
+    for t in slow {
+        let tick = t["tick"].as_u64().unwrap();
+        assert!(tick > 0 && tick <= json["ticks"].as_u64().unwrap() + 1, "{t}");
+        let (wall, sim, rep) = (
+            t["wall_ms"].as_f64().unwrap(),
+            t["simulate_ms"].as_f64().unwrap(),
+            t["replicate_ms"].as_f64().unwrap(),
+        );
+        assert!(sim > 0.0 && rep >= 0.0 && sim + rep <= wall + 1e-6, "{t}");
+        assert!(t["players"].as_u64().unwrap() <= 16, "{t}");
+    }
+    assert!(stdout.contains("slow tick #"), "{stdout}");
     eprintln!("{stdout}");
     // Kept when the test fails: the report and any reproduction file are in it.
     let _ = std::fs::remove_dir_all(&dir);

@@ -58,6 +58,11 @@ pub trait LoopHook: Send {
     fn after_tick(&mut self, host: &mut Host, events: &[Event], took: Duration, now: Duration) {
         let _ = (host, events, took, now);
     }
+    /// Just before `after_tick`: how the tick's time split between the simulation (session
+    /// deadlines, inputs, the world's step) and replication (snapshots and events out).
+    fn tick_split(&mut self, simulate: Duration, replicate: Duration) {
+        let _ = (simulate, replicate);
+    }
     /// Once per loop pass, after the due ticks and network events. `true` stops the server
     /// (the goodbyes go out after `before_shutdown`).
     fn poll(&mut self, host: &mut Host, now: Duration) -> bool {
@@ -411,9 +416,13 @@ fn tick_loop(
             }
             for _ in 0..due {
                 let began = Instant::now();
-                let events = h.step(start.elapsed());
+                let at = start.elapsed();
+                let events = h.simulate(at);
+                let simulated = began.elapsed();
+                h.replicate_if_due(at);
                 let took = began.elapsed();
                 tick_stats.record(took);
+                hook.tick_split(simulated, took.saturating_sub(simulated));
                 hook.after_tick(&mut h, &events, took, start.elapsed());
                 for e in &events {
                     if let Event::MatchOver { winner, frags } = e {
