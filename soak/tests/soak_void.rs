@@ -81,11 +81,17 @@ fn sixteen_bots_for_a_minute_on_the_void_map_fall_off_edges_and_break_nothing() 
     let slow = json["slowest_ticks"].as_array().unwrap();
     assert!((1..=5).contains(&slow.len()), "{stdout}");
     let cpu = |t: &serde_json::Value| t["cpu_ms"].as_f64().unwrap();
-    assert!(slow.windows(2).all(|w| cpu(&w[0]) >= cpu(&w[1])), "{stdout}");
+    assert!(
+        slow.windows(2).all(|w| cpu(&w[0]) >= cpu(&w[1])),
+        "{stdout}"
+    );
     assert_eq!(cpu(&slow[0]), json["tick_cpu_max_ms"].as_f64().unwrap());
     for t in slow {
         let tick = t["tick"].as_u64().unwrap();
-        assert!(tick > 0 && tick <= json["ticks"].as_u64().unwrap() + 1, "{t}");
+        assert!(
+            tick > 0 && tick <= json["ticks"].as_u64().unwrap() + 1,
+            "{t}"
+        );
         let (wall, sim, rep) = (
             t["wall_ms"].as_f64().unwrap(),
             t["simulate_ms"].as_f64().unwrap(),
