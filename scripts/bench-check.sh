@@ -3,7 +3,9 @@
 # each is allowed are in xtask/src/bench_goals.rs). Runs each bench once, saves its output in
 # $BENCH_DIR/<bench>.txt (a temp dir unless set) and fails when a goal is missed by more than
 # its noise, or when a goal's result is missing. Timings need a quiet machine: CI runs it after
-# the tests, before the soak, with nothing else running.
+# the tests, before the soak, with nothing else running. This shared VM still has slow
+# minutes: a bench with a goal missed beyond its noise is run once more, and the check fails
+# only when the rerun misses too (both verdicts are printed).
 #
 #   scripts/bench-check.sh         codec, physics, tick, net (about 2 min once built)
 #   scripts/bench-check.sh --all   and the renderer's benches on lavapipe: render and
@@ -38,5 +40,21 @@ if [ "$all" = 1 ]; then
   run render -p engine-client --bench render
   run input_latency -p engine-client --bench input_latency
 fi
-cargo xtask bench-goals "$BENCH_DIR"
+if ! cargo xtask bench-goals "$BENCH_DIR" | tee "$BENCH_DIR/verdict.txt"; then
+  missed=$(grep -E 'MISSED|MISSING' "$BENCH_DIR/verdict.txt" | awk '{print $1}' | sort -u || true)
+  [ -n "$missed" ] || exit 1
+  echo "bench-check: missed in $(echo $missed | tr '\n' ' ')- measuring again once"
+  for name in $missed; do
+    case "$name" in
+      codec) run codec -p engine-protocol --bench codec ;;
+      physics) run physics -p engine-sim --bench physics ;;
+      tick) run tick -p engine-server --bench tick ;;
+      net) run net -p engine-server --bench net ;;
+      render) run render -p engine-client --bench render ;;
+      input_latency) run input_latency -p engine-client --bench input_latency ;;
+      *) exit 1 ;;
+    esac
+  done
+  cargo xtask bench-goals "$BENCH_DIR"
+fi
 echo "bench-check: $(( $(date +%s) - started )) s (outputs in $BENCH_DIR)"

@@ -1,6 +1,8 @@
 //! Simulation tick benchmark: `World::step` with many active entities (bot players, soldiers and
 //! the projectiles they fire) on the default arena, and how the cost per entity grows with the
-//! entity count (1 000, 4 000, 10 000) on a large procedural terrain, on one thread and on the
+//! entity count (1 000, 4 000, 10 000) on a large procedural terrain; 1 000 players joining
+//! through the arena's 8 spawn points (how far apart the spawn search puts them, what a join
+//! costs, the crowd's tick against the spread-out one), on one thread and on the
 //! world's thread pool (every core: the bench does no networking), measured on alternate ticks
 //! of the same world so both see the same work and the same machine; and whether the worlds
 //! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
@@ -188,6 +190,40 @@ fn main() {
         "arena_tick_ms_mean_1_thread",
         one.mean().as_secs_f64() * 1e3,
     );
+    let spread_ms = par.mean().as_secs_f64() * 1e3;
+
+    // A crowd: 1 000 players joining through the arena's 8 spawn points, as a full server
+    // fills up; the spawn search spreads them on rings around the points.
+    let mut crowd = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
+    let joined = Instant::now();
+    let bots: Vec<WanderBot> = (0..1000u32)
+        .map(|c| WanderBot::new(c, crowd.add_player(c), 4242 + u64::from(c)))
+        .collect();
+    let join_ms = joined.elapsed().as_secs_f64() * 1e3 / 1000.0;
+    let centres: Vec<DVec3> = bots
+        .iter()
+        .filter_map(|b| crowd.position(b.entity))
+        .collect();
+    let mut closest = f64::INFINITY;
+    for (i, a) in centres.iter().enumerate() {
+        for b in &centres[i + 1..] {
+            let d = *a - *b;
+            if d.y.abs() < 1.8 {
+                closest = closest.min((d.x * d.x + d.z * d.z).sqrt());
+            }
+        }
+    }
+    let mut setup = Setup {
+        world: crowd,
+        bots,
+        characters: 1000,
+    };
+    let (_, crowd_par, _) = measure(&mut setup, 300, Some(&many));
+    let crowd_ms = crowd_par.mean().as_secs_f64() * 1e3;
+    result("crowd_1000_join_ms_mean", join_ms);
+    result("crowd_1000_closest_m", closest);
+    result("crowd_1000_tick_ms_mean", crowd_ms);
+    result("crowd_vs_spread_ratio", crowd_ms / spread_ms);
     let map = terrain_map(420);
     let mut per_entity = Vec::new();
     for n in [1000usize, 4000, 10_000] {

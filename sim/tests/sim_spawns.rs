@@ -227,3 +227,31 @@ fn a_player_spawns_out_of_sight_of_enemies_where_it_can() {
     let at = feet(&world, third);
     assert!((at - DVec3::new(-10.0, 0.0, -5.0)).length() < 0.05, "{at}");
 }
+
+/// More players than spawn points (600 on the arena's 8): every one stands apart from the
+/// others, on the ground, none over the pit.
+#[test]
+fn six_hundred_players_on_eight_spawn_points_stand_apart() {
+    let mut world = World::new(
+        engine_content::default_map_ref(),
+        WorldConfig {
+            soldiers: false,
+            ..WorldConfig::default()
+        },
+    )
+    .expect("arena");
+    let ids: Vec<_> = (0..600).map(|c| world.add_player(c)).collect();
+    let centres: Vec<DVec3> = ids.iter().map(|&id| position(&world, id)).collect();
+    let mut closest = f64::INFINITY;
+    for (i, a) in centres.iter().enumerate() {
+        assert!(
+            (a.y - 0.902).abs() < 0.01,
+            "player {i} at {a}: not on the floor"
+        );
+        for b in &centres[i + 1..] {
+            let d = *a - *b;
+            closest = closest.min((d.x * d.x + d.z * d.z).sqrt());
+        }
+    }
+    assert!(closest >= 0.99, "two players {closest:.3} m apart");
+}

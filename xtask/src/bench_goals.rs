@@ -191,6 +191,21 @@ pub const GOALS: &[Goal] = &[
         0.15,
         "issue 3",
     ),
+    // A crowd through few spawn points (issue 16, part 4).
+    checked(
+        "tick",
+        "crowd_1000_closest_m",
+        AtLeast(0.8),
+        0.0,
+        "issue 16: 1 000 joins on 8 spawn points never overlap",
+    ),
+    checked(
+        "tick",
+        "crowd_vs_spread_ratio",
+        AtMost(2.0),
+        0.2,
+        "issue 16: the crowd within 2x of the spread-out arena",
+    ),
     // The parallel tick (issue 16).
     checked(
         "tick",

@@ -180,7 +180,7 @@ impl World {
         let base = self.state.next_spawn;
         let free: Vec<usize> = (0..n)
             .map(|k| (base + k) % n)
-            .filter(|&i| clear_of_bodies(&occupied, self.spawns[i].0 + lift))
+            .filter(|&i| occupied.clear(self.spawns[i].0 + lift))
             .collect();
         // Sight is checked against the characters within `SPAWN_SIGHT_RANGE`, with at most
         // `SPAWN_SIGHT_RAYS` rays per choice: a join costs a bounded amount however full the
@@ -201,11 +201,14 @@ impl World {
             return self.spawns[i];
         }
         self.state.next_spawn = base + 1;
-        for ring in 1..=6 {
+        // Rings 1.2 m apart with a spot every metre or so, out to 36 m: a thousand players on
+        // a handful of spawn points still stand apart. Bodies are checked first (on a grid:
+        // cheap), the world only for spots no body takes.
+        for ring in 1..=SPAWN_RINGS {
             for k in 0..n {
                 let (feet, yaw) = self.spawns[(base + k) % n];
-                for step in 0..8 {
-                    let spot = ring_spot(feet, ring, step);
+                for step in 0..8 * ring {
+                    let spot = dense_ring_spot(feet, ring, step);
                     if self.stands_free(spot, &occupied) {
                         return (spot, yaw);
                     }
@@ -259,24 +262,25 @@ impl World {
     }
 
     /// Every character's centre but `exclude`'s.
-    fn bodies_except(&self, exclude: Option<EntityId>) -> Vec<DVec3> {
-        self.state
-            .scene
-            .iter()
-            .filter(|e| Some(e.id) != exclude)
-            .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
-                Some(Body::Character { state, .. }) => Some(state.position),
-                _ => None,
-            })
-            .collect()
+    fn bodies_except(&self, exclude: Option<EntityId>) -> Occupancy {
+        Occupancy::new(
+            self.state
+                .scene
+                .iter()
+                .filter(|e| Some(e.id) != exclude)
+                .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
+                    Some(Body::Character { state, .. }) => Some(state.position),
+                    _ => None,
+                }),
+        )
     }
 
     /// A standard body with its feet at `spot` would touch neither `occupied` nor the world, and
     /// has ground under it.
-    fn stands_free(&mut self, spot: DVec3, occupied: &[DVec3]) -> bool {
+    fn stands_free(&mut self, spot: DVec3, occupied: &Occupancy) -> bool {
         let config = CharacterConfig::default();
         let centre = spot + DVec3::new(0.0, config.centre_above_feet(), 0.0);
-        if !clear_of_bodies(occupied, centre) {
+        if !occupied.clear(centre) {
             return false;
         }
         let scene = CollisionScene::world_only(&self.octree);
@@ -431,6 +435,58 @@ fn clear_of_bodies(occupied: &[DVec3], centre: DVec3) -> bool {
         let d = *p - centre;
         d.x * d.x + d.z * d.z >= apart * apart || d.y.abs() >= 2.0 * radii.y + 0.2
     })
+}
+
+/// How many rings around the spawn points a join searches when they are all taken.
+const SPAWN_RINGS: u32 = 30;
+
+/// The characters' centres on a grid of cells as wide as two bodies side by side, so a spot is
+/// checked against the few bodies near it, not every body in the world.
+struct Occupancy {
+    cells: std::collections::BTreeMap<(i64, i64), Vec<DVec3>>,
+}
+
+impl Occupancy {
+    const CELL: f64 = 1.0;
+
+    fn new(centres: impl Iterator<Item = DVec3>) -> Self {
+        let mut cells: std::collections::BTreeMap<(i64, i64), Vec<DVec3>> = Default::default();
+        for c in centres.filter(|c| c.is_finite()) {
+            cells.entry(Self::cell(c)).or_default().push(c);
+        }
+        Self { cells }
+    }
+
+    fn cell(c: DVec3) -> (i64, i64) {
+        (
+            (c.x / Self::CELL).floor() as i64,
+            (c.z / Self::CELL).floor() as i64,
+        )
+    }
+
+    /// [`clear_of_bodies`] against the bodies in the cells around `centre` (the spacing it
+    /// asks for is at most one cell).
+    fn clear(&self, centre: DVec3) -> bool {
+        if !centre.is_finite() {
+            return false;
+        }
+        let (x, z) = Self::cell(centre);
+        (-1..=1).all(|dx| {
+            (-1..=1).all(|dz| {
+                self.cells
+                    .get(&(x + dx, z + dz))
+                    .is_none_or(|near| clear_of_bodies(near, centre))
+            })
+        })
+    }
+}
+
+/// The `step`-th of `8 × ring` points on the ring `ring` × 1.2 m around `feet` (a spot about
+/// every 0.94 m along it).
+fn dense_ring_spot(feet: DVec3, ring: u32, step: u32) -> DVec3 {
+    let angle = std::f64::consts::TAU * f64::from(step) / f64::from(8 * ring);
+    let (sin, cos) = angle.sin_cos();
+    feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring))
 }
 
 /// The `step`-th of 8 points on the ring `ring` × 1.2 m around `feet`.
