@@ -309,6 +309,12 @@ const REACH_SLACK: f64 = 1.0;
 /// the map (a world bug), so the body falls forever, alive, which [`InvariantChecker`] (holding
 /// the map's kill height) must report seconds later. False when `victim` is not a character.
 pub fn plant_fall_fault(world: &mut World, victim: EntityId) -> bool {
+    strand(world, victim, PLANTED_AT)
+}
+
+/// The planted faults' common part: `victim` is put at rest at `at` and the world stops
+/// killing bodies that fall out of it. False when `victim` is not a character.
+fn strand(world: &mut World, victim: EntityId, at: DVec3) -> bool {
     let Some(Body::Character { state, .. }) = world
         .scene_mut()
         .get_mut(victim)
@@ -317,7 +323,7 @@ pub fn plant_fall_fault(world: &mut World, victim: EntityId) -> bool {
     else {
         return false;
     };
-    state.position = PLANTED_AT;
+    state.position = at;
     state.velocity = DVec3::ZERO;
     world.set_kill_height(f64::NEG_INFINITY);
     true
@@ -347,18 +353,7 @@ pub fn plant_out_of_bounds_fault(
         f64::from(b.max[1]) + 1.0,
         f64::from(b.min[2] + b.max[2]) / 2.0,
     );
-    let Some(Body::Character { state, .. }) = world
-        .scene_mut()
-        .get_mut(victim)
-        .and_then(|e| e.physics.as_mut())
-        .map(|p| &mut p.body)
-    else {
-        return None;
-    };
-    state.position = at;
-    state.velocity = DVec3::ZERO;
-    world.set_kill_height(f64::NEG_INFINITY);
-    Some(at)
+    strand(world, victim, at).then_some(at)
 }
 
 /// Checks the invariants tick after tick.

@@ -4,17 +4,11 @@
 //! of the suite; CI's own soak judges them on a quiet machine): the runs are given thresholds
 //! no tick can miss, and the test asserts on counts and states.
 
-use std::path::PathBuf;
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_soak");
+mod common;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("engine-soak-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{BIN, temp_dir};
 
 #[test]
 fn short_soak_passes_and_a_planted_fault_replays() {

@@ -7,17 +7,12 @@
 //! timings are not judged here (the test shares the machine with the rest of the suite; CI's
 //! own soak judges them on a quiet machine); the verdict on everything else is the soak's.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_soak");
+mod common;
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("engine-soak-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{BIN, temp_dir};
 
 #[test]
 fn sixteen_bots_for_a_minute_on_the_void_map_fall_off_edges_and_break_nothing() {

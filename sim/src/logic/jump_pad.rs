@@ -5,7 +5,6 @@
 //! physics integrates gravity exactly, so the landing does not depend on the tick rate.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::AnimationKind;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -99,13 +98,7 @@ impl Behaviour for JumpPadLogic {
                 entity: who,
             });
         }
-        if !entered.is_empty()
-            && let Some(r) = ctx.render.as_deref_mut()
-        {
-            // Restarted on every launch: clients pulse the pad from `animation_start`.
-            r.animation = AnimationKind::Active;
-            r.animation_start = ctx.tick;
-        }
+        super::show_active(entered, ctx);
     }
 }
 

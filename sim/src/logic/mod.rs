@@ -194,6 +194,17 @@ impl LogicContext<'_> {
     }
 }
 
+/// A jump pad or teleporter that acted on someone who came in this tick shows it: `Active`
+/// from this tick (restarted every time, so clients pulse it from `animation_start`).
+pub(crate) fn show_active(entered: &[EntityId], ctx: &mut LogicContext<'_>) {
+    if !entered.is_empty()
+        && let Some(r) = ctx.render.as_deref_mut()
+    {
+        r.animation = engine_protocol::messages::AnimationKind::Active;
+        r.animation_start = ctx.tick;
+    }
+}
+
 /// What an entity type declares about itself, once. The world, the replication and the tools
 /// read it from here instead of listing types themselves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

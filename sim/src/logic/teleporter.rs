@@ -5,7 +5,6 @@
 //! nearest free spot around it, never inside the world or another body.
 
 use engine_protocol::EntityId;
-use engine_protocol::messages::AnimationKind;
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -63,11 +62,6 @@ impl Behaviour for TeleporterLogic {
                 teleporter: ctx.me,
             });
         }
-        if !entered.is_empty()
-            && let Some(r) = ctx.render.as_deref_mut()
-        {
-            r.animation = AnimationKind::Active;
-            r.animation_start = ctx.tick;
-        }
+        super::show_active(entered, ctx);
     }
 }
