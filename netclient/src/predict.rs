@@ -552,10 +552,8 @@ impl Predictor {
             engine_sim::logic::jump_pad::apply_throw(&mut s.character, velocity);
         }
         if let Some((feet, yaw, velocity)) = send {
-            s.character.position = feet + DVec3::new(0.0, self.character.centre_above_feet(), 0.0);
-            s.character.velocity = velocity;
-            s.character.grounded = false;
-            s.character.ground = None;
+            let centre = feet + DVec3::new(0.0, self.character.centre_above_feet(), 0.0);
+            engine_sim::logic::teleporter::apply_send(&mut s.character, centre, velocity);
             (s.yaw, s.pitch) = movement::look_angles((s.yaw, s.pitch), yaw, s.pitch);
         }
     }

@@ -54,6 +54,28 @@ fn step(w: &mut World) -> Vec<Event> {
     w.step(t, &[])
 }
 
+/// Steps up to `ticks` ticks until `who` dies: the tick, the killer and the cause.
+fn step_until_death(
+    w: &mut World,
+    who: EntityId,
+    ticks: u32,
+) -> Option<(u64, Option<EntityId>, DeathCause)> {
+    for _ in 0..ticks {
+        for e in step(w) {
+            if let Event::Died {
+                victim,
+                killer,
+                cause,
+            } = e
+                && victim == who
+            {
+                return Some((w.tick(), killer, cause));
+            }
+        }
+    }
+    None
+}
+
 fn named(w: &World, name: &str) -> EntityId {
     w.scene()
         .iter()
@@ -108,24 +130,9 @@ fn a_fall_into_the_pit_kills_and_the_body_respawns() {
     step(&mut w);
     // Over the middle of the pit, at floor height.
     stand(&mut w, p, DVec3::new(20.0, 0.3, -24.0));
-    let mut died = None;
-    for _ in 0..120 {
-        for e in step(&mut w) {
-            if let Event::Died {
-                victim,
-                killer,
-                cause,
-            } = e
-                && victim == p
-            {
-                died = Some((w.tick(), killer, cause, body(&w, p).position.y));
-            }
-        }
-        if died.is_some() {
-            break;
-        }
-    }
-    let (tick, killer, cause, y) = died.expect("the pit's kill volume kills");
+    let (tick, killer, cause) =
+        step_until_death(&mut w, p, 120).expect("the pit's kill volume kills");
+    let y = body(&w, p).position.y;
     assert_eq!((killer, cause), (None, DeathCause::Hazard));
     // The volume starts 2 m under the floor: the body's bottom reaches it with its centre at
     // -1.1 m, well before the kill height.
@@ -560,24 +567,7 @@ fn a_hurt_volume_deals_its_damage_per_second_and_its_deaths_are_the_maps() {
     // Back in until it dies: four more seconds, a death of the map, no one credited.
     stand(&mut w, p, DVec3::new(-20.0, 0.0, -20.0));
     let back_in = w.tick();
-    let mut death = None;
-    for _ in 0..(5 * 60) {
-        for e in step(&mut w) {
-            if let Event::Died {
-                victim,
-                killer,
-                cause,
-            } = e
-                && victim == p
-            {
-                death = Some((w.tick(), killer, cause));
-            }
-        }
-        if death.is_some() {
-            break;
-        }
-    }
-    let (tick, killer, cause) = death.expect("the lava kills");
+    let (tick, killer, cause) = step_until_death(&mut w, p, 5 * 60).expect("the lava kills");
     assert_eq!((killer, cause), (None, DeathCause::Hazard));
     // 80 points at 1/3 a tick: 240 ticks.
     let took = tick - back_in;

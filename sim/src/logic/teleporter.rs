@@ -9,6 +9,7 @@ use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
 use super::{Behaviour, Descriptor, Effect, LogicContext};
+use crate::physics::character::CharacterState;
 use crate::physics_socket::Body;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,6 +34,15 @@ impl TeleporterLogic {
         };
         (self.destination, self.yaw, velocity)
     }
+}
+
+/// What a send does to the body: its centre at `centre`, moving at `velocity`, off the ground
+/// (the world and the client's prediction both apply it).
+pub fn apply_send(state: &mut CharacterState, centre: DVec3, velocity: DVec3) {
+    state.position = centre;
+    state.velocity = velocity;
+    state.grounded = false;
+    state.ground = None;
 }
 
 impl Behaviour for TeleporterLogic {

@@ -418,10 +418,7 @@ impl World {
         };
         let from = state.position;
         let to = spot + DVec3::new(0.0, config.centre_above_feet(), 0.0);
-        state.position = to;
-        state.velocity = velocity;
-        state.grounded = false;
-        state.ground = None;
+        crate::logic::teleporter::apply_send(state, to, velocity);
         let pitch = p.pitch;
         p.set_angle(yaw, pitch);
         events.push(Event::Teleported {

@@ -208,7 +208,8 @@ impl World {
             for k in 0..n {
                 let (feet, yaw) = self.spawns[(base + k) % n];
                 for step in 0..8 * ring {
-                    let spot = dense_ring_spot(feet, ring, step);
+                    // A spot about every 0.94 m along the ring.
+                    let spot = ring_spot(feet, ring, step, 8 * ring);
                     if self.stands_free(spot, &occupied) {
                         return (spot, yaw);
                     }
@@ -257,7 +258,7 @@ impl World {
             return Some(feet);
         }
         (1..=6)
-            .flat_map(|ring| (0..8).map(move |step| ring_spot(feet, ring, step)))
+            .flat_map(|ring| (0..8).map(move |step| ring_spot(feet, ring, step, 8)))
             .find(|&spot| self.stands_free(spot, &occupied))
     }
 
@@ -481,17 +482,10 @@ impl Occupancy {
     }
 }
 
-/// The `step`-th of `8 × ring` points on the ring `ring` × 1.2 m around `feet` (a spot about
-/// every 0.94 m along it).
-fn dense_ring_spot(feet: DVec3, ring: u32, step: u32) -> DVec3 {
-    let angle = std::f64::consts::TAU * f64::from(step) / f64::from(8 * ring);
+/// The `step`-th of `per_ring` points evenly spaced on the ring `ring` × 1.2 m around `feet`.
+fn ring_spot(feet: DVec3, ring: u32, step: u32, per_ring: u32) -> DVec3 {
+    let angle = std::f64::consts::TAU * f64::from(step) / f64::from(per_ring);
     let (sin, cos) = angle.sin_cos();
-    feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring))
-}
-
-/// The `step`-th of 8 points on the ring `ring` × 1.2 m around `feet`.
-fn ring_spot(feet: DVec3, ring: u32, step: u32) -> DVec3 {
-    let (sin, cos) = (f64::from(step) * std::f64::consts::FRAC_PI_4).sin_cos();
     feet + DVec3::new(cos, 0.0, sin) * (1.2 * f64::from(ring))
 }
 
