@@ -401,6 +401,63 @@ fn fast_projectile_does_not_pass_through_the_thin_slab_and_deals_radius_damage()
     );
 }
 
+/// A rocket is swept against the characters near its path (from the grid), not every living
+/// one: fired down a row through a full server, it explodes on the first player in its path,
+/// not on the one beside the path nor the one behind.
+#[test]
+fn a_rocket_through_a_crowd_explodes_on_the_first_player_in_its_path() {
+    let mut g = Game::without_soldiers();
+    let shooter = g.world.add_player(0);
+    let beside = g.world.add_player(1);
+    let target = g.world.add_player(2);
+    let behind = g.world.add_player(3);
+    let crowd: Vec<EntityId> = (4..304).map(|c| g.world.add_player(c)).collect();
+    g.world.set_weapon(
+        shooter,
+        WeaponKind::Launcher {
+            speed: 40.0,
+            damage: 30.0,
+            radius: 1.0,
+        },
+        10,
+        0.5,
+    );
+    let east = std::f64::consts::FRAC_PI_2;
+    g.place(shooter, DVec3::new(-30.0, 0.0, -32.0), east);
+    g.place(beside, DVec3::new(-26.0, 0.0, -30.5), 0.0);
+    g.place(target, DVec3::new(-20.0, 0.0, -32.0), 0.0);
+    g.place(behind, DVec3::new(-14.0, 0.0, -32.0), 0.0);
+    g.run(10, |_| vec![]);
+    g.aim_and_fire(0, shooter, east, 0.0);
+    g.run(40, |_| vec![]);
+    let boom = g
+        .events
+        .iter()
+        .find_map(|e| match e {
+            Event::Exploded { point, .. } => Some(*point),
+            _ => None,
+        })
+        .expect("exploded");
+    let t = g.position(target);
+    for &c in &crowd {
+        if (g.position(c) - boom).length() < 3.0 {
+            eprintln!("crowd {c:?} at {:?}", g.position(c));
+        }
+    }
+    assert!(
+        boom.x > t.x - 0.6 && boom.x < t.x - 0.2 && (boom.z + 32.0).abs() < 0.05,
+        "exploded at {boom:?}, the target stands at {t:?}"
+    );
+    assert!(g.health(target) < 100.0, "the target took the blast");
+    assert_eq!(
+        g.health(beside),
+        100.0,
+        "beside the path, 6 m from the blast"
+    );
+    assert_eq!(g.health(behind), 100.0);
+    assert!(crowd.iter().all(|&c| g.health(c) == 100.0));
+}
+
 #[test]
 fn soldier_behind_a_wall_never_fires_and_with_line_of_sight_it_does() {
     let mut g = Game::new(WorldConfig::default());

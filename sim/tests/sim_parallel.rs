@@ -10,8 +10,9 @@ use engine_sim::physics_socket::PhysicsCommand;
 use engine_sim::world::{World, WorldConfig};
 use glam::DVec3;
 
-/// 400 players on the arena: a loose grid (mostly alone) and a tight block (crowded).
-fn populated() -> (World, Vec<WanderBot>) {
+/// 400 players on the arena: a loose grid (mostly alone) and a tight block (crowded); and
+/// `soldiers` soldiers patrolling among them, on a grid of their own.
+fn populated(soldiers: usize) -> (World, Vec<WanderBot>) {
     let mut world = World::new(
         engine_content::default_map_ref(),
         WorldConfig {
@@ -53,11 +54,36 @@ fn populated() -> (World, Vec<WanderBot>) {
         p.action(PhysicsCommand::Teleport(feet + DVec3::new(0.0, 0.92, 0.0)));
         bots.push(WanderBot::new(k as u32, id, 5 + k as u64));
     }
+    for k in 0..soldiers {
+        let feet = DVec3::new(
+            -35.0 + 7.0 * (k % 10) as f64,
+            0.0,
+            -34.0 + 7.0 * (k / 10) as f64,
+        );
+        let patrol = vec![
+            feet + DVec3::new(2.0, 0.0, 0.0),
+            feet + DVec3::new(-2.0, 0.0, 0.0),
+        ];
+        world.add_soldier(feet, k as f64, patrol);
+    }
     (world, bots)
 }
 
+/// The state hash every 50 ticks.
 fn run(threads: Option<usize>, ticks: u64) -> Vec<u64> {
-    let (mut world, mut bots) = populated();
+    run_with(threads, ticks, 0).0
+}
+
+/// The state hash every 50 ticks with `soldiers` more soldiers, and how many shots they fired.
+fn run_with(threads: Option<usize>, ticks: u64, soldiers: usize) -> (Vec<u64>, usize) {
+    let (mut world, mut bots) = populated(soldiers);
+    let soldier_ids: Vec<_> = world
+        .scene()
+        .iter()
+        .filter(|e| matches!(e.logic, Some(engine_sim::logic::LogicSocket::Soldier(_))))
+        .map(|e| e.id)
+        .collect();
+    let mut shots = 0;
     if let Some(n) = threads {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -73,12 +99,18 @@ fn run(threads: Option<usize>, ticks: u64) -> Vec<u64> {
             b.inputs(&mut inputs);
         }
         let t = world.tick() + 1;
-        world.step(t, &inputs);
+        for e in world.step(t, &inputs) {
+            if let engine_sim::events::Event::Fired { shooter, .. } = e
+                && soldier_ids.contains(&shooter)
+            {
+                shots += 1;
+            }
+        }
         if t % 50 == 0 {
             hashes.push(world.state_hash());
         }
     }
-    hashes
+    (hashes, shots)
 }
 
 #[test]
@@ -96,4 +128,16 @@ fn the_world_is_the_same_on_any_number_of_threads() {
         "tick 50 differs from the slot-order result: {:#018x}",
         reference[0]
     );
+}
+
+/// Soldiers look around before the logic runs, all at once on the pool: 60 of them among the
+/// players must see, turn and shoot the same on any number of threads, and as on the caller's.
+#[test]
+fn soldiers_see_the_same_on_any_number_of_threads() {
+    let (reference, shots) = run_with(None, 200, 60);
+    assert!(shots > 20, "the soldiers must fight: {shots} shots");
+    for threads in [1, 2, 8] {
+        let (hashes, n) = run_with(Some(threads), 200, 60);
+        assert_eq!((hashes, n), (reference.clone(), shots), "{threads} threads");
+    }
 }

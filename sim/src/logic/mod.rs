@@ -153,7 +153,7 @@ pub enum Effect {
 
 /// What a logic update may read of the other entities: their logic and physics sockets. The
 /// scene implements it; the logic never names the scene (which holds the logic sockets).
-pub trait SceneView: std::fmt::Debug {
+pub trait SceneView: std::fmt::Debug + Sync {
     fn logic(&self, id: EntityId) -> Option<&LogicSocket>;
     fn physics(&self, id: EntityId) -> Option<&PhysicsSocket>;
     /// Every entity's logic socket, in update (slot) order.
@@ -179,9 +179,38 @@ pub struct LogicContext<'a> {
     pub characters: &'a CharacterIndex,
     pub effects: &'a mut Vec<Effect>,
     pub events: &'a mut Vec<Event>,
+    /// What the soldiers see this tick, by soldier (ascending), looked at before the logic
+    /// ran (`World::look_around`); empty outside the logic phase.
+    pub sensed: &'a [(EntityId, soldier::Sight)],
 }
 
 impl LogicContext<'_> {
+    /// What this update can see without changing anything.
+    pub fn senses(&self) -> Senses<'_> {
+        Senses {
+            scene: self.scene,
+            world: self.world,
+            characters: self.characters,
+        }
+    }
+
+    /// Is the straight segment from `a` to `b` free of static geometry?
+    pub fn line_of_sight(&self, a: DVec3, b: DVec3) -> bool {
+        self.senses().line_of_sight(a, b)
+    }
+}
+
+/// The read-only part of a logic context: the other entities, the static world and where the
+/// characters are. Nothing in it can change, so sight for many entities can be looked at
+/// together, on any number of threads.
+#[derive(Debug, Clone, Copy)]
+pub struct Senses<'a> {
+    pub scene: &'a dyn SceneView,
+    pub world: &'a PhysicsOctree,
+    pub characters: &'a CharacterIndex,
+}
+
+impl Senses<'_> {
     /// Is the straight segment from `a` to `b` free of static geometry?
     pub fn line_of_sight(&self, a: DVec3, b: DVec3) -> bool {
         let d = b - a;

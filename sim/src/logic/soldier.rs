@@ -8,12 +8,18 @@ use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Behaviour, Descriptor, Effect, LogicContext, LogicSocket, Query, Value, Vitals};
+use super::{
+    Behaviour, Descriptor, Effect, LogicContext, LogicSocket, Query, Senses, Value, Vitals,
+};
 use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
+use crate::physics_socket::PhysicsSocket;
 
 /// Ticks between full look-arounds (10 Hz at 60 Hz).
 pub const THINK_TICKS: u64 = 6;
+
+/// What a soldier sees in a tick: the player it targets and the eye it aims at.
+pub type Sight = Option<(EntityId, DVec3)>;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SoldierLogic {
@@ -62,14 +68,27 @@ impl SoldierLogic {
         }
     }
 
+    /// What the soldier `me`, whose body is `phys`, sees this tick: a full look-around every
+    /// few ticks (staggered per soldier), in between only the current target re-checked. Reads
+    /// only, so the world looks for every soldier at once before the logic runs.
+    pub fn look(
+        &self,
+        me: EntityId,
+        tick: u64,
+        phys: &PhysicsSocket,
+        senses: &Senses<'_>,
+    ) -> Sight {
+        let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
+        if (tick + me.index as u64).is_multiple_of(THINK_TICKS) {
+            self.find_target(eye, phys.look_direction(), senses)
+        } else {
+            self.recheck_target(eye, senses)
+        }
+    }
+
     /// The nearest living player within range, inside the field of view and in line of sight
     /// (candidates come from the character index, nearest first; rays only until one is seen).
-    fn find_target(
-        &self,
-        eye: DVec3,
-        look: DVec3,
-        ctx: &mut LogicContext<'_>,
-    ) -> Option<(EntityId, DVec3)> {
+    fn find_target(&self, eye: DVec3, look: DVec3, ctx: &Senses<'_>) -> Sight {
         let mut near = Vec::new();
         ctx.characters.within(eye, self.sight_range, &mut near);
         // Nearest first, lazily: a heap costs O(n) to build and the first candidate in sight is
@@ -113,7 +132,7 @@ impl SoldierLogic {
     }
 
     /// The current target, if still alive, in range and in sight.
-    fn recheck_target(&self, eye: DVec3, ctx: &LogicContext<'_>) -> Option<(EntityId, DVec3)> {
+    fn recheck_target(&self, eye: DVec3, ctx: &Senses<'_>) -> Sight {
         let id = self.target?;
         let Some(LogicSocket::Player(p)) = ctx.scene.logic(id) else {
             return None;
@@ -194,15 +213,10 @@ impl Behaviour for SoldierLogic {
         };
         let pos = phys.position();
         let eye = pos + DVec3::new(0.0, 0.7, 0.0);
-        let look = phys.look_direction();
         let yaw = phys.yaw;
-        // Think: a full look-around every few ticks (staggered per soldier); in between only the
-        // current target is re-checked.
-        let think = (ctx.tick + ctx.me.index as u64).is_multiple_of(THINK_TICKS);
-        let found = if think {
-            self.find_target(eye, look, ctx)
-        } else {
-            self.recheck_target(eye, ctx)
+        let found = match ctx.sensed.binary_search_by_key(&ctx.me, |s| s.0) {
+            Ok(k) => ctx.sensed[k].1,
+            Err(_) => self.look(ctx.me, ctx.tick, phys, &ctx.senses()),
         };
         self.target = found.map(|f| f.0);
         let dt = ctx.dt;

@@ -92,6 +92,10 @@ pub struct World {
     state: State,
     scratch: QueryScratch,
     broadphase: crate::physics::broadphase::Broadphase,
+    /// The broadphase's pairs, kept between ticks so the list is not reallocated.
+    pairs: Vec<(u32, u32)>,
+    /// What each soldier sees this tick, looked at before the logic phase (`look_around`).
+    sensed: Vec<(EntityId, crate::logic::soldier::Sight)>,
     characters: CharacterIndex,
     near: Vec<EntityId>,
     /// Threads the physics may spread the characters' moves over (`None`: the caller's
@@ -141,6 +145,8 @@ impl World {
             },
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
+            pairs: Vec::new(),
+            sensed: Vec::new(),
             characters: CharacterIndex::default(),
             near: Vec::new(),
             pool: None,
@@ -256,6 +262,7 @@ impl World {
         for input in inputs {
             self.apply_input(input, &mut effects, &mut events);
         }
+        self.look_around();
         for id in self.state.scene.ids() {
             // Types without per-tick logic (weapons, triggers): skip moving their sockets around.
             let idle = self
@@ -269,6 +276,7 @@ impl World {
                 });
             }
         }
+        self.sensed.clear();
         self.apply_effects(&mut effects, &mut events);
         let touched = self.physics_update(&mut effects, &mut events);
         self.enforce_kill_height(&mut effects, &mut events);
@@ -281,6 +289,53 @@ impl World {
         self.apply_effects(&mut effects, &mut events);
         self.state.lag.record(tick, &self.state.scene);
         events
+    }
+
+    /// Looks, for every living soldier, at what it sees this tick (rays through the octree, the
+    /// costly part of its update), on the world's pool when it has one. Only reads: nothing the
+    /// logic phase changes before a soldier's update (its own body, the players' bodies and
+    /// lives, the character index) is changed by another entity's update, since those act
+    /// through effects applied after the phase, so the soldier's update finds exactly what it
+    /// would have seen itself, on any number of threads.
+    fn look_around(&mut self) {
+        use crate::logic::Senses;
+        let scene = &self.state.scene;
+        let soldiers: Vec<EntityId> = scene
+            .iter()
+            .filter(|e| {
+                e.physics.is_some()
+                    && matches!(&e.logic, Some(LogicSocket::Soldier(s)) if s.vitals.alive)
+            })
+            .map(|e| e.id)
+            .collect();
+        let senses = Senses {
+            scene,
+            world: &self.octree,
+            characters: &self.characters,
+        };
+        let tick = self.state.tick;
+        let look = |&id: &EntityId| {
+            let sight = scene.get(id).and_then(|e| match (&e.logic, &e.physics) {
+                (Some(LogicSocket::Soldier(s)), Some(p)) => s.look(id, tick, p, &senses),
+                _ => None,
+            });
+            (id, sight)
+        };
+        self.sensed.clear();
+        match &self.pool {
+            Some(pool) if pool.current_num_threads() > 1 && soldiers.len() > 16 => {
+                use rayon::prelude::*;
+                let sensed = &mut self.sensed;
+                pool.install(|| {
+                    soldiers
+                        .par_iter()
+                        .with_min_len(8)
+                        .map(look)
+                        .collect_into_vec(sensed)
+                });
+            }
+            _ => self.sensed.extend(soldiers.iter().map(look)),
+        }
     }
 
     /// Runs `f` on the entity's logic socket with its own render and physics sockets taken out
@@ -314,6 +369,7 @@ impl World {
                 characters: &self.characters,
                 effects,
                 events,
+                sensed: &self.sensed,
             };
             f(&mut logic, &mut ctx);
         }

@@ -162,11 +162,29 @@ impl World {
             let ((a, ha), (b, hb)) = (boxes[i], boxes[j]);
             ((a - b).abs() - (ha + hb)).max_element() <= 0.0
         };
-        // Who each character can touch (ascending), and the groups they link into.
+        // Who each character can touch (ascending), and the groups they link into: one pass
+        // over the grid's overlapping pairs (sorted, so each list comes out ascending: first
+        // the lower partners, then the higher ones).
         let n = character_ids.len();
-        let mut neighbours = Vec::new();
-        let mut near: Vec<u32> = Vec::new();
-        let mut near_of: Vec<std::ops::Range<usize>> = Vec::with_capacity(n);
+        let mut pairs = std::mem::take(&mut self.pairs);
+        self.broadphase.pairs(&mut pairs);
+        pairs.retain(|&(i, j)| {
+            let (i, j) = (i as usize, j as usize);
+            bodies[i].is_some() && bodies[j].is_some() && touch(i, j)
+        });
+        let mut degree = vec![0u32; n + 1];
+        for &(i, j) in &pairs {
+            degree[i as usize + 1] += 1;
+            degree[j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            degree[k + 1] += degree[k];
+        }
+        let near_of: Vec<std::ops::Range<usize>> = (0..n)
+            .map(|k| degree[k] as usize..degree[k + 1] as usize)
+            .collect();
+        let mut fill: Vec<u32> = degree[..n].to_vec();
+        let mut near = vec![0u32; pairs.len() * 2];
         let mut parent: Vec<usize> = (0..n).collect();
         fn root(parent: &mut [usize], mut i: usize) -> usize {
             while parent[i] != i {
@@ -175,22 +193,15 @@ impl World {
             }
             i
         }
-        for i in 0..n {
-            let start = near.len();
-            if bodies[i].is_some() {
-                let (centre, reach) = spheres[i];
-                self.broadphase.query_sphere(centre, reach, &mut neighbours);
-                for &j in &neighbours {
-                    let j = j as usize;
-                    if j != i && bodies[j].is_some() && touch(i, j) {
-                        near.push(j as u32);
-                        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-                        parent[a.max(b)] = a.min(b);
-                    }
-                }
-            }
-            near_of.push(start..near.len());
+        for &(i, j) in &pairs {
+            near[fill[i as usize] as usize] = j;
+            fill[i as usize] += 1;
+            near[fill[j as usize] as usize] = i;
+            fill[j as usize] += 1;
+            let (a, b) = (root(&mut parent, i as usize), root(&mut parent, j as usize));
+            parent[a.max(b)] = a.min(b);
         }
+        self.pairs = pairs;
         let mut groups: Vec<Vec<usize>> = Vec::new();
         let mut group_of = vec![usize::MAX; n];
         for i in (0..n).filter(|&i| bodies[i].is_some()) {
@@ -271,12 +282,27 @@ impl World {
             }
         }
 
-        // Projectiles (against the world, the movers and every living character; the obstacle
-        // list is only built when something is in flight).
-        let any_projectile = ids
+        // Projectiles, against the world, the movers and the living characters near their path:
+        // the characters (after their moves) go into the grid, and each sweep gets the ones whose
+        // bounding sphere meets the sphere around its swept box, in slot order. That keeps every
+        // body the sweep's own box test would keep, in the same order, so the result is the
+        // sweep over every living character, without visiting each of them per projectile.
+        let projectiles: Vec<EntityId> = ids
             .iter()
-            .any(|&id| matches!(self.body(id), Some(Body::Projectile { .. })));
-        let living: Vec<BodyObstacle> = if !any_projectile {
+            .copied()
+            .filter(|&id| {
+                self.state.scene.get(id).is_some_and(|e| {
+                    matches!(
+                        (e.physics.as_ref().map(|p| &p.body), &e.logic),
+                        (
+                            Some(Body::Projectile { .. }),
+                            Some(LogicSocket::Projectile(_))
+                        )
+                    )
+                })
+            })
+            .collect();
+        let living: Vec<BodyObstacle> = if projectiles.is_empty() {
             Vec::new()
         } else {
             character_ids
@@ -294,20 +320,41 @@ impl World {
                 })
                 .collect()
         };
-        for &id in ids.iter().filter(|_| any_projectile) {
+        if !projectiles.is_empty() {
+            let spheres: Vec<(DVec3, f64)> = living
+                .iter()
+                .map(|b| (b.centre, b.shape.half_extents().length()))
+                .collect();
+            self.broadphase.build(&spheres, 2.5);
+        }
+        let mut nearby: Vec<BodyObstacle> = Vec::new();
+        let mut found = Vec::new();
+        for &id in &projectiles {
             let Some(e) = self.state.scene.get(id) else {
                 continue;
             };
-            let (Some(Body::Projectile { .. }), Some(LogicSocket::Projectile(p))) =
-                (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
+            let (
+                Some(Body::Projectile {
+                    radius,
+                    position,
+                    velocity,
+                }),
+                Some(LogicSocket::Projectile(p)),
+            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
             else {
                 continue;
             };
             let owner = p.owner.map(|o| o.index);
+            let (from, to) = (*position, *position + *velocity * dt);
+            let (lo, hi) = (from.min(to) - *radius, from.max(to) + *radius);
+            self.broadphase
+                .query_sphere((lo + hi) * 0.5, (hi - lo).length() * 0.5, &mut found);
+            nearby.clear();
+            nearby.extend(found.iter().map(|&k| living[k as usize]));
             let scene = CollisionScene {
                 world: &self.octree,
                 movers: &shapes,
-                bodies: &living,
+                bodies: &nearby,
                 ignore_body: owner,
                 ignore_mover: None,
             };
