@@ -35,7 +35,7 @@ use engine_protocol::messages::{
 use engine_protocol::snapshot::{SNAPSHOT_TAG, peek_header};
 use engine_server::net::host::{ConnId, FIRST_NET_CLIENT, Host, HostConfig, Transmit};
 use engine_server::replication::ReplicationStats;
-use engine_sim::physics_socket::{Body, PhysicsCommand};
+use engine_sim::physics_socket::Body;
 use engine_sim::world::{World, WorldConfig};
 use glam::{DVec3, Vec3};
 
@@ -43,14 +43,7 @@ fn teleport(host: &mut Host, client: u32, feet: DVec3) {
     let Some(id) = host.world().controlled_by(client) else {
         return;
     };
-    if let Some(p) = host
-        .world_mut()
-        .scene_mut()
-        .get_mut(id)
-        .and_then(|e| e.physics.as_mut())
-    {
-        p.action(PhysicsCommand::Teleport(feet + DVec3::new(0.0, 0.92, 0.0)));
-    }
+    host.world_mut().place_character(id, feet);
 }
 
 /// A host whose `bots` wander from `spots`, with the map's bounds widened to the spots.

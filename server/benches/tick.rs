@@ -2,9 +2,10 @@
 //! the projectiles they fire) on the default arena, and how the cost per entity grows with the
 //! entity count (1 000, 4 000, 10 000) on a large procedural terrain; 1 000 players joining
 //! through the arena's 8 spawn points (how far apart the spawn search puts them, what a join
-//! costs, the crowd's tick against the spread-out one), on one thread and on the
-//! world's thread pool (every core: the bench does no networking), measured on alternate ticks
-//! of the same world so both see the same work and the same machine; and whether the worlds
+//! costs, the crowd's tick against the spread-out one) and what a join into a full world costs;
+//! on one thread and on the world's thread pool (every core: the bench does no networking),
+//! measured on alternate ticks of the same world so both see the same work and the same
+//! machine; and whether the worlds
 //! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
 //!
 //! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
@@ -30,7 +31,6 @@ use rayon::ThreadPool;
 
 use engine_sim::bots::WanderBot;
 use engine_sim::logic::{LogicSocket, WeaponKind};
-use engine_sim::physics_socket::PhysicsCommand;
 use engine_sim::world::{World, WorldConfig};
 use glam::DVec3;
 
@@ -53,12 +53,7 @@ fn populate(mut world: World, spots: &[DVec3]) -> Setup {
         } else {
             let client = bots.len() as u32;
             let id = world.add_player(client);
-            let p = world
-                .scene_mut()
-                .get_mut(id)
-                .and_then(|e| e.physics.as_mut())
-                .expect("player body");
-            p.action(PhysicsCommand::Teleport(feet + DVec3::new(0.0, 0.92, 0.0)));
+            world.place_character(id, feet);
             if i % 10 == 0 {
                 world.set_weapon(
                     id,
@@ -252,6 +247,20 @@ fn main() {
             par.p99().as_secs_f64() * 1e3,
         );
         result(&format!("terrain_{n}_us_per_entity"), us);
+        // A join into the full world, a tick after the last one (as on a server): what the
+        // spawn search costs must not grow with the world.
+        let mut join = Duration::ZERO;
+        for k in 0..20u32 {
+            let tick = setup.world.tick() + 1;
+            setup.world.step(tick, &[]);
+            let t = Instant::now();
+            setup.world.add_player(1_000_000 + k);
+            join += t.elapsed();
+        }
+        result(
+            &format!("terrain_{n}_join_ms_mean"),
+            join.as_secs_f64() * 1e3 / 20.0,
+        );
         if n == 10_000 {
             result("tick10k_ms_mean", par.mean().as_secs_f64() * 1e3);
             result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);

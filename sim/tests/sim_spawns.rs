@@ -255,3 +255,75 @@ fn six_hundred_players_on_eight_spawn_points_stand_apart() {
     }
     assert!(closest >= 0.99, "two players {closest:.3} m apart");
 }
+
+/// More players than spawn points on a hillside (a 20° slope, and a flight of 0.25 m stairs
+/// across it): the rings around the two spawn points stand each player on the ground where it
+/// is, not at the spawn point's height (inside the hill uphill, in the air downhill), apart
+/// from the others.
+#[test]
+fn players_beyond_the_spawn_points_stand_on_a_hillside_apart() {
+    let mut world = TriMesh::default();
+    let rise = 20f32.to_radians().tan();
+    quad(
+        &mut world,
+        [
+            [-30.0, -30.0 * rise, -30.0],
+            [-30.0, -30.0 * rise, 30.0],
+            [30.0, 30.0 * rise, 30.0],
+            [30.0, 30.0 * rise, -30.0],
+        ],
+    );
+    // Stairs up the slope at z ∈ [12, 16]: 0.25 m steps, each as deep as the slope climbs.
+    let run = 0.25 / rise;
+    for k in -20..20 {
+        let x0 = k as f32 * run;
+        let top = (k + 1) as f32 * 0.25;
+        solid(&mut world, [x0, top - 1.0, 12.0], [x0 + run, top, 16.0]);
+    }
+    let bounds = Aabb::from_points(world.positions.iter().copied()).unwrap();
+    let map = MapData {
+        source: "hillside.glb".into(),
+        digest: [9; 32],
+        world,
+        features: Vec::new(),
+        entities: vec![spawn("a", [0.0, 0.0, 0.0]), spawn("b", [0.0, 0.25, 14.0])],
+        lights: Vec::new(),
+        bounds,
+        kill_height: None,
+    };
+    let mut world = World::new(
+        &map,
+        WorldConfig {
+            soldiers: false,
+            ..WorldConfig::default()
+        },
+    )
+    .expect("hillside");
+    let ids: Vec<_> = (0..150).map(|c| world.add_player(c)).collect();
+    let centres: Vec<DVec3> = ids.iter().map(|&id| position(&world, id)).collect();
+    let lift = engine_sim::physics::character::CharacterConfig::default().centre_above_feet();
+    let mut heights = Vec::new();
+    for (i, c) in centres.iter().enumerate() {
+        let down = engine_sim::physics::triangle::Ray::new(*c, DVec3::NEG_Y, 3.0);
+        let ground = world.octree().cast_ray(&down).map(|h| h.t);
+        assert!(
+            ground.is_some_and(|t| t > lift - 0.05 && t < lift + 0.05),
+            "player {i} at {c}: ground {ground:?} below its centre, not its feet"
+        );
+        heights.push((c.y * 10.0).round() as i64);
+        for (j, d) in centres[..i].iter().enumerate() {
+            let h = *c - *d;
+            assert!(
+                (h.x * h.x + h.z * h.z).sqrt() >= 0.99 || h.y.abs() >= 2.0,
+                "players {j} and {i} overlap at {d} and {c}"
+            );
+        }
+    }
+    heights.sort_unstable();
+    heights.dedup();
+    assert!(
+        heights.len() >= 15,
+        "the crowd spreads up and down the hill: {} heights",
+        heights.len()
+    );
+}

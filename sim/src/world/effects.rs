@@ -360,6 +360,7 @@ impl World {
             }
             p.action(PhysicsCommand::Teleport(position));
             p.set_angle(yaw, 0.0);
+            self.placed.push((entity, position));
         }
         if let Some(Entity {
             logic: Some(LogicSocket::Weapon(w)),
@@ -421,6 +422,7 @@ impl World {
         crate::logic::teleporter::apply_send(state, to, velocity);
         let pitch = p.pitch;
         p.set_angle(yaw, pitch);
+        self.placed.push((target, to));
         events.push(Event::Teleported {
             teleporter,
             entity: target,

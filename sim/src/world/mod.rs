@@ -96,7 +96,18 @@ pub struct World {
     pairs: Vec<(u32, u32)>,
     /// What each soldier sees this tick, looked at before the logic phase (`look_around`).
     sensed: Vec<(EntityId, crate::logic::soldier::Sight)>,
+    /// Where the characters are, as of `index_characters` (the start of the tick, after the
+    /// physics, or the first spawn search after the scene was handed out).
     characters: CharacterIndex,
+    /// The scene may have changed under the index (`scene_mut`, `load_state`): rebuild it
+    /// before a spawn search reads it.
+    characters_stale: bool,
+    /// Bodies placed since the index was built (joins, respawns, teleports) and their centres,
+    /// so a spawn search sees them without rebuilding the index.
+    placed: Vec<(EntityId, DVec3)>,
+    /// The characters on a fine grid for the spawn search, built on its first search after
+    /// `index_characters`.
+    occupancy: Option<populate::Occupancy>,
     near: Vec<EntityId>,
     /// Threads the physics may spread the characters' moves over (`None`: the caller's
     /// thread). Not state: the result is the same on any number of threads.
@@ -148,6 +159,9 @@ impl World {
             pairs: Vec::new(),
             sensed: Vec::new(),
             characters: CharacterIndex::default(),
+            characters_stale: true,
+            placed: Vec::new(),
+            occupancy: None,
             near: Vec::new(),
             pool: None,
             config,
@@ -178,7 +192,9 @@ impl World {
 
     /// Mutable scene access for tools and tests that set up situations; gameplay goes through
     /// `step`.
+    /// The scene to change directly (tools, tests, benches); the spawn search re-reads it.
     pub fn scene_mut(&mut self) -> &mut Scene {
+        self.characters_stale = true;
         &mut self.state.scene
     }
 
@@ -197,6 +213,30 @@ impl World {
     /// Where an entity's physics body is (a character's centre); `None` without one.
     pub fn position(&self, id: EntityId) -> Option<DVec3> {
         Some(self.state.scene.get(id)?.physics.as_ref()?.position())
+    }
+
+    /// Stands a character with its feet at `feet` (tools, benches, an operator's command): its
+    /// centre goes its body's height above them and its velocity is kept. Returns whether `id`
+    /// is a character and `feet` is finite.
+    pub fn place_character(&mut self, id: EntityId, feet: DVec3) -> bool {
+        let Some(p) = self
+            .state
+            .scene
+            .get_mut(id)
+            .and_then(|e| e.physics.as_mut())
+        else {
+            return false;
+        };
+        let crate::physics_socket::Body::Character { config, .. } = &p.body else {
+            return false;
+        };
+        let centre = feet + DVec3::new(0.0, config.centre_above_feet(), 0.0);
+        if !centre.is_finite() {
+            return false;
+        }
+        p.action(crate::physics_socket::PhysicsCommand::Teleport(centre));
+        self.placed.push((id, centre));
+        true
     }
 
     /// Below this height (world Y, metres) a body has fallen out of the world: a character
@@ -258,7 +298,7 @@ impl World {
         self.state.tick = tick;
         let mut events = Vec::new();
         let mut effects = Vec::new();
-        self.characters.rebuild(self.state.scene.characters());
+        self.index_characters();
         for input in inputs {
             self.apply_input(input, &mut effects, &mut events);
         }
@@ -285,10 +325,18 @@ impl World {
                 logic.touch(&entered, ctx)
             });
         }
-        self.characters.rebuild(self.state.scene.characters());
+        self.index_characters();
         self.apply_effects(&mut effects, &mut events);
         self.state.lag.record(tick, &self.state.scene);
         events
+    }
+
+    /// Files every character's position in the index, which then holds the whole scene.
+    pub(super) fn index_characters(&mut self) {
+        self.characters.rebuild(self.state.scene.characters());
+        self.characters_stale = false;
+        self.placed.clear();
+        self.occupancy = None;
     }
 
     /// Looks, for every living soldier, at what it sees this tick (rays through the octree, the
@@ -401,6 +449,7 @@ impl World {
         }
         let mut world = Self::new(map, config)?;
         world.state = state;
+        world.characters_stale = true;
         Ok(world)
     }
 

@@ -173,65 +173,99 @@ impl World {
     /// 1.2 m apart around them that is clear of the world and has ground under it. Bodies never
     /// appear inside each other or inside walls.
     pub(super) fn free_spawn(&mut self, exclude: Option<EntityId>) -> (DVec3, f64) {
-        let occupied = self.bodies_except(exclude);
-        let eyes = self.living_eyes_except(exclude);
+        self.freshen_characters();
+        let mut near = std::mem::take(&mut self.near);
         let lift = DVec3::new(0.0, CharacterConfig::default().centre_above_feet(), 0.0);
         let n = self.spawns.len();
         let base = self.state.next_spawn;
         let free: Vec<usize> = (0..n)
             .map(|k| (base + k) % n)
-            .filter(|&i| occupied.clear(self.spawns[i].0 + lift))
+            .filter(|&i| self.clear_of_characters(self.spawns[i].0 + lift, exclude, &mut near))
             .collect();
-        // Sight is checked against the characters within `SPAWN_SIGHT_RANGE`, with at most
-        // `SPAWN_SIGHT_RAYS` rays per choice: a join costs a bounded amount however full the
-        // world is.
+        // Sight is checked against the living characters within `SPAWN_SIGHT_RANGE` (in slot
+        // order), with at most `SPAWN_SIGHT_RAYS` rays per choice: a join costs a bounded
+        // amount however full the world is.
         let mut rays = 0;
+        let mut eyes = Vec::new();
         let unseen = free.iter().copied().find(|&i| {
             let eye = self.spawns[i].0 + lift + DVec3::new(0.0, EYE_HEIGHT, 0.0);
-            eyes.iter()
-                .filter(|e| e.distance_squared(eye) < SPAWN_SIGHT_RANGE * SPAWN_SIGHT_RANGE)
-                .all(|&e| {
-                    rays += 1;
-                    rays <= SPAWN_SIGHT_RAYS && !self.sees(e, eye)
-                })
+            self.living_eyes_near(eye, exclude, &mut near, &mut eyes);
+            eyes.iter().all(|&e| {
+                rays += 1;
+                rays <= SPAWN_SIGHT_RAYS && !self.sees(e, eye)
+            })
         });
         if let Some(i) = unseen.or(free.first().copied()) {
             // The rotation goes on after the one taken.
             self.state.next_spawn = base + (i + n - base % n) % n + 1;
+            self.near = near;
             return self.spawns[i];
         }
         self.state.next_spawn = base + 1;
         // Rings 1.2 m apart with a spot every metre or so, out to 36 m: a thousand players on
-        // a handful of spawn points still stand apart. Bodies are checked first (on a grid:
-        // cheap), the world only for spots no body takes.
-        for ring in 1..=SPAWN_RINGS {
+        // a handful of spawn points still stand apart. Bodies are checked first (in the
+        // character index: cheap), the world only for spots no body takes.
+        let mut found = None;
+        'rings: for ring in 1..=SPAWN_RINGS {
             for k in 0..n {
                 let (feet, yaw) = self.spawns[(base + k) % n];
                 for step in 0..8 * ring {
                     // A spot about every 0.94 m along the ring.
                     let spot = ring_spot(feet, ring, step, 8 * ring);
-                    if self.stands_free(spot, &occupied) {
-                        return (spot, yaw);
+                    if let Some(at) = self.stands_free(spot, exclude, &mut near) {
+                        found = Some((at, yaw));
+                        break 'rings;
                     }
                 }
             }
         }
-        self.spawns[base % n]
+        self.near = near;
+        found.unwrap_or(self.spawns[base % n])
     }
 
-    /// The eyes of every living character but `exclude`.
-    fn living_eyes_except(&self, exclude: Option<EntityId>) -> Vec<DVec3> {
-        let ids: Vec<EntityId> = self
-            .state
-            .scene
-            .characters()
-            .map(|(id, _)| id)
-            .filter(|&id| Some(id) != exclude && self.is_alive(id))
-            .collect();
-        ids.iter()
-            .filter_map(|&id| self.position(id))
-            .map(|c| c + DVec3::new(0.0, EYE_HEIGHT, 0.0))
-            .collect()
+    /// Rebuilds the character index if the scene was handed out since it was built, or once
+    /// enough bodies were placed since that checking each of them costs more than filing
+    /// everyone again (a server filling up joins many players between ticks).
+    fn freshen_characters(&mut self) {
+        if self.characters_stale || self.placed.len() > PLACED_BEFORE_REINDEX {
+            self.index_characters();
+        }
+        if self.occupancy.is_none() {
+            self.occupancy = Some(Occupancy::new(self.state.scene.characters()));
+        }
+    }
+
+    /// The eyes of the living characters but `exclude` within `SPAWN_SIGHT_RANGE` of `eye`, in
+    /// slot order, where they are now: those the index holds near it and those placed since.
+    fn living_eyes_near(
+        &self,
+        eye: DVec3,
+        exclude: Option<EntityId>,
+        near: &mut Vec<EntityId>,
+        eyes: &mut Vec<DVec3>,
+    ) {
+        // The index files a body by its centre; its eye is EYE_HEIGHT above.
+        self.characters
+            .within(eye, SPAWN_SIGHT_RANGE + EYE_HEIGHT, near);
+        near.extend(self.placed.iter().map(|p| p.0));
+        near.sort_unstable();
+        near.dedup();
+        eyes.clear();
+        eyes.extend(
+            near.iter()
+                .filter(|&&id| Some(id) != exclude && self.is_alive(id))
+                .filter_map(|&id| self.character_centre(id))
+                .map(|c| c + DVec3::new(0.0, EYE_HEIGHT, 0.0))
+                .filter(|e| e.distance_squared(eye) < SPAWN_SIGHT_RANGE * SPAWN_SIGHT_RANGE),
+        );
+    }
+
+    /// The centre of a character's body, where it is now.
+    fn character_centre(&self, id: EntityId) -> Option<DVec3> {
+        match self.state.scene.get(id)?.physics.as_ref().map(|p| &p.body) {
+            Some(Body::Character { state, .. }) => Some(state.position),
+            _ => None,
+        }
     }
 
     /// Nothing static between the two points.
@@ -253,43 +287,101 @@ impl World {
         feet: DVec3,
         exclude: Option<EntityId>,
     ) -> Option<DVec3> {
-        let occupied = self.bodies_except(exclude);
-        if self.stands_free(feet, &occupied) {
-            return Some(feet);
-        }
-        (1..=6)
-            .flat_map(|ring| (0..8).map(move |step| ring_spot(feet, ring, step, 8)))
-            .find(|&spot| self.stands_free(spot, &occupied))
+        self.freshen_characters();
+        let mut near = std::mem::take(&mut self.near);
+        let spot = std::iter::once(feet)
+            .chain((1..=6).flat_map(|ring| (0..8).map(move |step| ring_spot(feet, ring, step, 8))))
+            .find_map(|spot| self.stands_free(spot, exclude, &mut near));
+        self.near = near;
+        spot
     }
 
-    /// Every character's centre but `exclude`'s.
-    fn bodies_except(&self, exclude: Option<EntityId>) -> Occupancy {
-        Occupancy::new(
-            self.state
-                .scene
-                .iter()
-                .filter(|e| Some(e.id) != exclude)
-                .filter_map(|e| match e.physics.as_ref().map(|p| &p.body) {
-                    Some(Body::Character { state, .. }) => Some(state.position),
-                    _ => None,
-                }),
-        )
-    }
-
-    /// A standard body with its feet at `spot` would touch neither `occupied` nor the world, and
-    /// has ground under it.
-    fn stands_free(&mut self, spot: DVec3, occupied: &Occupancy) -> bool {
-        let config = CharacterConfig::default();
-        let centre = spot + DVec3::new(0.0, config.centre_above_feet(), 0.0);
-        if !occupied.clear(centre) {
+    /// A standard body centred at `centre` would stay clear of every character but `exclude`
+    /// ([`clear_of_bodies`]): those the occupancy grid holds near it and those placed since,
+    /// where they are now. A body that left the spot since the index was built was placed elsewhere, so it
+    /// is seen where it went.
+    fn clear_of_characters(
+        &self,
+        centre: DVec3,
+        exclude: Option<EntityId>,
+        near: &mut Vec<EntityId>,
+    ) -> bool {
+        if !centre.is_finite() {
             return false;
+        }
+        near.clear();
+        if let Some(occupancy) = &self.occupancy {
+            occupancy.around(centre, near);
+        }
+        let indexed = near
+            .iter()
+            .filter(|&&id| Some(id) != exclude)
+            .filter_map(|&id| self.character_centre(id));
+        let placed = self
+            .placed
+            .iter()
+            .filter(|p| Some(p.0) != exclude)
+            .map(|p| p.1);
+        clear_of_bodies(indexed.chain(placed), centre)
+    }
+
+    /// Where a standard body put at `spot` stands: its feet on the walkable ground within
+    /// `GROUND_REACH` above or below the spot (ring spots around a spawn point on a slope or on
+    /// stairs stand on the ground there, not at the spawn point's height), touching neither a
+    /// character but `exclude` nor the world. `None` when it cannot.
+    fn stands_free(
+        &mut self,
+        spot: DVec3,
+        exclude: Option<EntityId>,
+        near: &mut Vec<EntityId>,
+    ) -> Option<DVec3> {
+        let config = CharacterConfig::default();
+        let lift = DVec3::new(0.0, config.centre_above_feet(), 0.0);
+        // Bodies first (cheap), at the spot's own height; again at the ground's if it differs.
+        if !self.clear_of_characters(spot + lift, exclude, near) {
+            return None;
+        }
+        let feet = self.ground_under(spot, &config)?;
+        if feet != spot && !self.clear_of_characters(feet + lift, exclude, near) {
+            return None;
         }
         let scene = CollisionScene::world_only(&self.octree);
-        if scene.clearance(centre, config.radii, &mut self.scratch) < 1.0 + config.skin {
-            return false;
+        (scene.clearance(feet + lift, config.radii, &mut self.scratch) >= 1.0 + config.skin)
+            .then_some(feet)
+    }
+
+    /// Where a body of `config` put at `spot` rests on the first ground below
+    /// `spot + GROUND_REACH` within twice that, if it is walkable, as the feet position its
+    /// centre is `centre_above_feet` over: on flat ground within a millimetre of the spot's
+    /// height, the spot itself; on a slope, as high over the ground as the ellipsoid stands
+    /// tangent to it (higher than on flat ground).
+    fn ground_under(&self, spot: DVec3, config: &CharacterConfig) -> Option<DVec3> {
+        let from = spot + DVec3::new(0.0, GROUND_REACH, 0.0);
+        let hit = self
+            .octree
+            .cast_ray(&Ray::new(from, DVec3::NEG_Y, 2.0 * GROUND_REACH))?;
+        let n = hit.normal * hit.normal.y.signum();
+        if n.y < config.max_slope_deg.to_radians().cos() {
+            return None;
         }
-        let down = Ray::new(centre, DVec3::NEG_Y, config.radii.y + 0.3);
-        self.octree.cast_ray(&down).is_some()
+        let y = from.y - hit.t;
+        if n.y >= 1.0 - 1e-12 {
+            return Some(if (y - spot.y).abs() < 1e-3 {
+                spot
+            } else {
+                DVec3::new(spot.x, y, spot.z)
+            });
+        }
+        // The ellipsoid's support along the normal over the normal's height gives the centre's
+        // height over the ground point below it; skin and millimetre as on flat ground.
+        let r = config.radii;
+        let support = (r * n).length();
+        let centre = y + support * (1.0 + config.skin) / n.y + 1e-3;
+        Some(DVec3::new(
+            spot.x,
+            centre - config.centre_above_feet(),
+            spot.z,
+        ))
     }
 
     fn spawn_character(
@@ -306,9 +398,12 @@ impl World {
             state: CharacterState::new(centre),
         });
         physics.set_angle(yaw, 0.0);
-        self.state
+        let id = self
+            .state
             .scene
-            .spawn(|id| Entity::new(id, name, logic).with_physics(physics))
+            .spawn(|id| Entity::new(id, name, logic).with_physics(physics));
+        self.placed.push((id, centre));
+        id
     }
 
     fn spawn_weapon(
@@ -429,56 +524,90 @@ const SPAWN_SIGHT_RAYS: usize = 256;
 
 /// Whether a standard body centred at `centre` stays clear of the characters at `occupied`
 /// (side by side with 0.2 m to spare, or stacked clear of each other).
-fn clear_of_bodies(occupied: &[DVec3], centre: DVec3) -> bool {
+fn clear_of_bodies(occupied: impl IntoIterator<Item = DVec3>, centre: DVec3) -> bool {
     let radii = CharacterConfig::default().radii;
     let apart = 2.0 * radii.x + 0.2;
-    occupied.iter().all(|p| {
-        let d = *p - centre;
+    occupied.into_iter().all(|p| {
+        let d = p - centre;
         d.x * d.x + d.z * d.z >= apart * apart || d.y.abs() >= 2.0 * radii.y + 0.2
     })
 }
 
+/// How far above or below a ring spot's height the spawn search looks for the ground (a
+/// 45° slope rises 1.2 m from one ring to the next).
+const GROUND_REACH: f64 = 1.5;
+
+/// Bodies placed since the character index was built that a spawn search checks one by one
+/// before it rebuilds the index.
+const PLACED_BEFORE_REINDEX: usize = 32;
+
 /// How many rings around the spawn points a join searches when they are all taken.
 const SPAWN_RINGS: u32 = 30;
 
-/// The characters' centres on a grid of cells as wide as two bodies side by side, so a spot is
-/// checked against the few bodies near it, not every body in the world.
-struct Occupancy {
-    cells: std::collections::BTreeMap<(i64, i64), Vec<DVec3>>,
+/// The characters on a grid of 1 m columns (as wide as two bodies side by side), for the spawn
+/// search's spot checks: a spot is checked against the few bodies near it, not every body in
+/// the world. Built on the first search after the character index, from the same scene.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Occupancy {
+    /// `(column, character)`, sorted.
+    entries: Vec<(u64, EntityId)>,
 }
 
 impl Occupancy {
     const CELL: f64 = 1.0;
 
-    fn new(centres: impl Iterator<Item = DVec3>) -> Self {
-        let mut cells: std::collections::BTreeMap<(i64, i64), Vec<DVec3>> = Default::default();
-        for c in centres.filter(|c| c.is_finite()) {
-            cells.entry(Self::cell(c)).or_default().push(c);
-        }
-        Self { cells }
+    fn new<'a>(characters: impl IntoIterator<Item = (EntityId, &'a Body)>) -> Self {
+        let mut entries: Vec<(u64, EntityId)> = characters
+            .into_iter()
+            .filter_map(|(id, body)| match body {
+                Body::Character { state, .. } if state.position.is_finite() => {
+                    Some((Self::key(Self::column(state.position)), id))
+                }
+                _ => None,
+            })
+            .collect();
+        entries.sort_unstable();
+        Self { entries }
     }
 
-    fn cell(c: DVec3) -> (i64, i64) {
+    fn column(c: DVec3) -> (i64, i64) {
         (
             (c.x / Self::CELL).floor() as i64,
             (c.z / Self::CELL).floor() as i64,
         )
     }
 
-    /// [`clear_of_bodies`] against the bodies in the cells around `centre` (the spacing it
-    /// asks for is at most one cell).
-    fn clear(&self, centre: DVec3) -> bool {
-        if !centre.is_finite() {
-            return false;
+    fn key((x, z): (i64, i64)) -> u64 {
+        ((x as i32 as u32 as u64) << 32) | (z as i32 as u32 as u64)
+    }
+
+    fn extend_range(&self, lo: u64, hi: u64, out: &mut Vec<EntityId>) {
+        let start = self.entries.partition_point(|e| e.0 < lo);
+        out.extend(
+            self.entries[start..]
+                .iter()
+                .take_while(|e| e.0 <= hi)
+                .map(|e| e.1),
+        );
+    }
+
+    /// The characters filed in the 3 × 3 columns around `centre` (every body
+    /// [`clear_of_bodies`] can refuse: they stand within one column of it).
+    fn around(&self, centre: DVec3, out: &mut Vec<EntityId>) {
+        let (x, z) = Self::column(centre);
+        for dx in -1..=1 {
+            // Columns z − 1 ..= z + 1 of one x are adjacent keys: one range.
+            let (lo, hi) = (Self::key((x + dx, z - 1)), Self::key((x + dx, z + 1)));
+            if lo > hi {
+                // z − 1 and z + 1 straddle the wrap of the low 32 bits: look at each.
+                for dz in -1..=1 {
+                    let k = Self::key((x + dx, z + dz));
+                    self.extend_range(k, k, out);
+                }
+            } else {
+                self.extend_range(lo, hi, out);
+            }
         }
-        let (x, z) = Self::cell(centre);
-        (-1..=1).all(|dx| {
-            (-1..=1).all(|dz| {
-                self.cells
-                    .get(&(x + dx, z + dz))
-                    .is_none_or(|near| clear_of_bodies(near, centre))
-            })
-        })
     }
 }
 
