@@ -2,14 +2,17 @@
 //! the projectiles they fire) on the default arena, and how the cost per entity grows with the
 //! entity count (1 000, 4 000, 10 000) on a large procedural terrain; 1 000 players joining
 //! through the arena's 8 spawn points (how far apart the spawn search puts them, what a join
-//! costs, the crowd's tick against the spread-out one) and what a join into a full world costs;
+//! costs, the crowd's tick against the spread-out one); 1 000 players on a detailed map (220 000
+//! small triangles, 10 spawn points) against the arena's cost per character; what a join
+//! into a full world costs;
 //! on one thread and on the world's thread pool (every core: the bench does no networking),
 //! measured on alternate ticks of the same world so both see the same work and the same
 //! machine; and whether the worlds
 //! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
 //!
 //! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
-//! (60 ticks), small enough to profile under callgrind.
+//! and `-- --detailed-only` just the detailed map (60 ticks on one thread), small enough to
+//! profile.
 #![allow(
     clippy::print_stdout,
     reason = "a bench binary prints its RESULT lines"
@@ -21,7 +24,7 @@
 
 mod common;
 
-use common::{clear_spots, result, terrain_map};
+use common::{clear_spots, detailed_map, result, terrain_map};
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -144,6 +147,24 @@ fn hash_after(map: &MapData, config: &WorldConfig, n: usize, threads: usize, tic
     s.world.state_hash()
 }
 
+/// Detailed geometry: 1 000 players joining a map of many small triangles (pipes, columns,
+/// arches, stairs) through its 10 spawn points: the map's triangles and the mean tick (ms).
+fn detailed(config: &WorldConfig, ticks: usize, pool: Option<&Arc<ThreadPool>>) -> (usize, f64) {
+    let map = detailed_map();
+    let mut world = World::new(&map, config.clone()).expect("detailed map");
+    let bots: Vec<WanderBot> = (0..1000u32)
+        .map(|c| WanderBot::new(c, world.add_player(c), 99 + u64::from(c)))
+        .collect();
+    let mut setup = Setup {
+        world,
+        bots,
+        characters: 1000,
+    };
+    let (one, par, _) = measure(&mut setup, ticks, pool);
+    let times = if pool.is_some() { par } else { one };
+    (map.world.indices.len(), times.mean().as_secs_f64() * 1e3)
+}
+
 fn pool(threads: usize) -> Arc<ThreadPool> {
     Arc::new(
         rayon::ThreadPoolBuilder::new()
@@ -166,6 +187,11 @@ fn main() {
     let arena = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
     let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
     let mut setup = populate(arena, &spots);
+    if std::env::args().any(|a| a == "--detailed-only") {
+        let (_, ms) = detailed(&config, 60, None);
+        result("detailed_map_tick_ms_mean_1_thread", ms);
+        return;
+    }
     let arena_only = std::env::args().any(|a| a == "--arena-only");
     let (one, par, proj) = measure(
         &mut setup,
@@ -186,6 +212,7 @@ fn main() {
         one.mean().as_secs_f64() * 1e3,
     );
     let spread_ms = par.mean().as_secs_f64() * 1e3;
+    let arena_active = setup.characters as f64 + proj;
 
     // A crowd: 1 000 players joining through the arena's 8 spawn points, as a full server
     // fills up; the spawn search spreads them on rings around the points.
@@ -219,6 +246,18 @@ fn main() {
     result("crowd_1000_closest_m", closest);
     result("crowd_1000_tick_ms_mean", crowd_ms);
     result("crowd_vs_spread_ratio", crowd_ms / spread_ms);
+
+    let (triangles, detailed_ms) = detailed(&config, 300, Some(&many));
+    let arena_us = spread_ms * 1e3 / arena_active;
+    let detailed_us = detailed_ms * 1e3 / 1000.0;
+    result("detailed_map_triangles", triangles as f64);
+    result("detailed_map_tick_ms_mean", detailed_ms);
+    result("detailed_map_us_per_character", detailed_us);
+    result("arena_us_per_character", arena_us);
+    result(
+        "detailed_vs_arena_per_character_ratio",
+        detailed_us / arena_us,
+    );
     let map = terrain_map(420);
     let mut per_entity = Vec::new();
     for n in [1000usize, 4000, 10_000] {

@@ -77,3 +77,144 @@ pub fn clear_spots(
     }
     out
 }
+
+/// A map shaped like the detailed third-party maps players bring (issue 16, part 4): an
+/// 80 m × 80 m floor tessellated into 0.4 m cells, finely tessellated pipes lying across it,
+/// columns, arches to walk under and flights of stairs, about 220 000 triangles in all, and
+/// only 10 spawn points.
+#[allow(
+    dead_code,
+    reason = "the tick bench's; the net bench shares this module"
+)]
+pub fn detailed_map() -> MapData {
+    let mut m = TriMesh::default();
+    let quad = |m: &mut TriMesh, q: [[f32; 3]; 4]| {
+        let i = m.positions.len() as u32;
+        m.positions.extend(q);
+        m.indices.extend([[i, i + 1, i + 2], [i, i + 2, i + 3]]);
+    };
+    // The floor: 200 × 200 cells of 0.4 m.
+    let cell = 0.4f32;
+    for i in 0..200 {
+        for j in 0..200 {
+            let (x, z) = (-40.0 + i as f32 * cell, -40.0 + j as f32 * cell);
+            quad(
+                &mut m,
+                [
+                    [x, 0.0, z],
+                    [x, 0.0, z + cell],
+                    [x + cell, 0.0, z + cell],
+                    [x + cell, 0.0, z],
+                ],
+            );
+        }
+    }
+    // A tube of `segments` around a path of `rings + 1` points (`at(k)`, with the tube's two
+    // cross-section axes).
+    let tube = |m: &mut TriMesh,
+                radius: f32,
+                segments: usize,
+                rings: usize,
+                at: &dyn Fn(usize) -> ([f32; 3], [f32; 3], [f32; 3])| {
+        let base = m.positions.len() as u32;
+        for k in 0..=rings {
+            let (c, u, v) = at(k);
+            for s in 0..segments {
+                let a = std::f32::consts::TAU * s as f32 / segments as f32;
+                let (sin, cos) = a.sin_cos();
+                m.positions.push(std::array::from_fn(|d| {
+                    c[d] + radius * (cos * u[d] + sin * v[d])
+                }));
+            }
+        }
+        let seg = segments as u32;
+        for k in 0..rings as u32 {
+            for s in 0..seg {
+                let (a, b) = (base + k * seg + s, base + k * seg + (s + 1) % seg);
+                let (c, d) = (a + seg, b + seg);
+                m.indices.extend([[a, b, d], [a, d, c]]);
+            }
+        }
+    };
+    // Ten pipes of 0.2 m radius lying along x (a body steps over them).
+    for p in 0..10 {
+        let z = -36.0 + 8.0 * p as f32;
+        tube(&mut m, 0.2, 24, 80, &|k| {
+            (
+                [-30.0 + 60.0 * k as f32 / 80.0, 0.2, z],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            )
+        });
+    }
+    // Forty columns, 0.5 m radius, 4 m tall.
+    for c in 0..40 {
+        let (x, z) = (
+            -35.0 + 10.0 * (c % 8) as f32,
+            -32.0 + 16.0 * (c / 8) as f32 + 4.0,
+        );
+        tube(&mut m, 0.5, 48, 20, &|k| {
+            (
+                [x, 4.0 * k as f32 / 20.0, z],
+                [1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+            )
+        });
+    }
+    // Twelve arches: half tori of 3 m radius and a 0.3 m tube, standing on the floor.
+    for a in 0..12 {
+        let (x, z) = (-30.0 + 12.0 * (a % 6) as f32, -20.0 + 40.0 * (a / 6) as f32);
+        tube(&mut m, 0.3, 16, 48, &|k| {
+            let t = std::f32::consts::PI * k as f32 / 48.0;
+            let (sin, cos) = t.sin_cos();
+            (
+                [x + 3.0 * cos, 3.0 * sin, z],
+                [cos, sin, 0.0],
+                [0.0, 0.0, 1.0],
+            )
+        });
+    }
+    // Eight flights of 16 steps, 0.2 m high and 0.3 m deep, 2 m wide, each a closed box.
+    for f in 0..8 {
+        let (x0, z0) = (-38.0 + 10.0 * f as f32, 37.0);
+        for s in 0..16 {
+            let (lo, hi) = (
+                [x0, 0.0, z0 - 0.3 * (s + 1) as f32],
+                [x0 + 2.0, 0.2 * (s + 1) as f32, z0 - 0.3 * s as f32],
+            );
+            let [a, b, c] = lo;
+            let [d, e, g] = hi;
+            quad(&mut m, [[a, e, c], [a, e, g], [d, e, g], [d, e, c]]);
+            quad(&mut m, [[a, b, c], [d, b, c], [d, e, c], [a, e, c]]);
+            quad(&mut m, [[a, b, g], [a, e, g], [d, e, g], [d, b, g]]);
+            quad(&mut m, [[a, b, c], [a, e, c], [a, e, g], [a, b, g]]);
+            quad(&mut m, [[d, b, c], [d, b, g], [d, e, g], [d, e, c]]);
+        }
+    }
+    let bounds = Aabb::from_points(m.positions.iter().copied()).expect("non-empty map");
+    let entities = (0..10)
+        .map(|k| EntityMarker {
+            name: format!("spawn_{k}"),
+            kind: EntityKind::PlayerSpawn,
+            transform: Transform {
+                translation: [
+                    -30.0 + 15.0 * (k % 5) as f32,
+                    0.0,
+                    -24.0 + 48.0 * (k / 5) as f32,
+                ],
+                ..Transform::IDENTITY
+            },
+            mesh: None,
+        })
+        .collect();
+    MapData {
+        source: "detailed".into(),
+        digest: [3; 32],
+        world: m,
+        features: Vec::new(),
+        entities,
+        lights: Vec::new(),
+        bounds,
+        kill_height: None,
+    }
+}

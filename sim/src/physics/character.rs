@@ -211,8 +211,11 @@ pub fn move_character(
     };
 
     // Every query of this move stays within reach of the start: gather the triangles once.
-    let reach = cfg.radii * (1.0 + 4.0 * cfg.skin)
-        + DVec3::splat(velocity.length() * dt + cfg.snap_distance + 0.05);
+    // Sideways a move reaches its travel; the ground pass also reaches the snap distance down
+    // (a query outside the box walks the octree itself, with the same result).
+    let travel = velocity.length() * dt + 0.05;
+    let reach =
+        cfg.radii * (1.0 + 4.0 * cfg.skin) + DVec3::new(travel, travel + cfg.snap_distance, travel);
     scratch.prefetch(scene.world, start - reach, start + reach);
 
     // Slide.

@@ -264,12 +264,17 @@ impl<'a> CollisionScene<'a> {
         let hi = centre.max(centre + disp) + radii;
         scratch.gather(self.world, lo, hi);
         let world = self.world;
+        // The prefetched list covers a whole move; an f32 test on the stored vertices drops the
+        // triangles outside this sweep's box before the exact f64 sweep (which keeps its own
+        // box test, so the result is the same).
+        let local = world.local_box(lo, hi);
         let mut best = sweep_ellipsoid_triangles(
             radii,
             disp,
             scratch
                 .tris
                 .iter()
+                .filter(|&&i| local.is_none_or(|(l, h)| world.may_touch_local_box(i, l, h)))
                 .map(|&i| (i, world.triangle_relative(i, centre))),
         )
         .map(|hit| Contact {

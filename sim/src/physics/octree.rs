@@ -286,6 +286,30 @@ impl PhysicsOctree {
         self.tris[index as usize].map(|i| off + self.verts[i as usize].as_dvec3())
     }
 
+    /// The world box `[min, max]` in the tree's local `f32` frame, padded past the rounding of
+    /// the conversion, for [`Self::may_touch_local_box`]. `None` for a non-finite box.
+    pub fn local_box(&self, min: DVec3, max: DVec3) -> Option<(Vec3, Vec3)> {
+        if !(min.is_finite() && max.is_finite()) {
+            return None;
+        }
+        let (lo, hi) = ((min - self.origin), (max - self.origin));
+        let pad = slack((max - min).max_element() as f32)
+            + 1e-6 * lo.abs().max(hi.abs()).max_element() as f32;
+        Some((
+            lo.as_vec3() - Vec3::splat(pad),
+            hi.as_vec3() + Vec3::splat(pad),
+        ))
+    }
+
+    /// Whether triangle `index`'s bounds overlap the local box from [`Self::local_box`]: an
+    /// `f32` pre-filter on the stored vertices, before any `f64` work. A triangle it rejects
+    /// cannot touch the world box.
+    #[inline]
+    pub fn may_touch_local_box(&self, index: u32, lo: Vec3, hi: Vec3) -> bool {
+        let [a, b, c] = self.tris[index as usize].map(|i| self.verts[i as usize]);
+        !(a.min(b).min(c).cmpgt(hi).any() || a.max(b).max(c).cmplt(lo).any())
+    }
+
     /// World-space bounds of the root cube.
     pub fn root_bounds(&self) -> (DVec3, DVec3) {
         let min = self.origin + self.root_min.as_dvec3();
@@ -307,7 +331,8 @@ impl PhysicsOctree {
     }
 
     /// Appends to `out` every triangle that can touch the world-space box `[min, max]`, each
-    /// once, in ascending index order (deterministic). Returns how many were appended.
+    /// once, in the walk's order (deterministic: the same tree and box give the same list;
+    /// callers whose result could depend on the order sort it). Returns how many were appended.
     pub fn get_tris(&self, min: DVec3, max: DVec3, out: &mut Vec<u32>) -> usize {
         let start = out.len();
         if !(min.is_finite() && max.is_finite()) || self.tris.is_empty() {
@@ -350,16 +375,30 @@ impl PhysicsOctree {
             leaves
         });
         if leaves > 1 {
-            // A triangle straddling leaves was listed once per leaf.
-            out[start..].sort_unstable();
-            let mut w = start;
-            for r in start..out.len() {
-                if w == start || out[r] != out[w - 1] {
-                    out[w] = out[r];
-                    w += 1;
+            // A triangle straddling leaves was listed once per leaf: keep its first listing,
+            // marking each triangle with this query's stamp (no sort; triangles are numbered
+            // in leaf order, so the marks a query touches sit close together).
+            SEEN.with_borrow_mut(|(stamp, marks)| {
+                *stamp = stamp.wrapping_add(1);
+                if *stamp == 0 {
+                    marks.fill(0);
+                    *stamp = 1;
                 }
-            }
-            out.truncate(w);
+                if marks.len() < self.tris.len() {
+                    marks.resize(self.tris.len(), 0);
+                }
+                let mut w = start;
+                for r in start..out.len() {
+                    let t = out[r];
+                    let mark = &mut marks[t as usize];
+                    if *mark != *stamp {
+                        *mark = *stamp;
+                        out[w] = t;
+                        w += 1;
+                    }
+                }
+                out.truncate(w);
+            });
         }
         out.len() - start
     }
@@ -544,6 +583,9 @@ thread_local! {
         RefCell::new(vec![RayEntry::default(); RAY_STACK]);
     /// The box walk's stack (`get_tris`): (node, cube min, cube size).
     static BOX_WALK: RefCell<Vec<(u32, Vec3, f32)>> = RefCell::new(Vec::with_capacity(160));
+    /// `get_tris`'s duplicate marks: the current query's stamp and each triangle's last stamp
+    /// (sized to the largest tree this thread queried).
+    static SEEN: RefCell<(u32, Vec<u32>)> = const { RefCell::new((0, Vec::new())) };
 }
 
 /// Depth of the ray walk's stack: below each of at most 20 levels at most seven siblings wait
@@ -856,8 +898,9 @@ mod tests {
             &mut out,
         );
         let mut sorted = out.clone();
+        sorted.sort_unstable();
         sorted.dedup();
-        assert_eq!(sorted, out);
+        assert_eq!(sorted.len(), out.len(), "no triangle twice");
         assert!(
             out.len() >= 72,
             "6×6 cells hold 72 triangles, got {}",
