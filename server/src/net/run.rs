@@ -385,6 +385,7 @@ fn tick_loop(
     let step = Duration::from_secs_f64(1.0 / tick_rate as f64);
     let mut clock = FixedStep::new(step, run.max_catch_up);
     let mut tick_stats = TickStats::new(step);
+    let mut slow_ticks = super::slow_ticks::SlowTicks::new(&lock(host).stats());
     let mut handles = BTreeMap::new();
     let start = Instant::now();
     let mut last_report = Instant::now();
@@ -422,6 +423,30 @@ fn tick_loop(
                 h.replicate_if_due(at);
                 let took = began.elapsed();
                 tick_stats.record(took);
+                if let Some(n) = slow_ticks.record(
+                    h.tick(),
+                    took,
+                    simulated,
+                    &h.stats(),
+                    events.len(),
+                    h.players(),
+                    step,
+                    start.elapsed(),
+                ) {
+                    warn!(
+                        tick = n.tick,
+                        took_us = n.took.as_micros() as u64,
+                        simulate_us = n.simulate.as_micros() as u64,
+                        replicate_us = n.replicate().as_micros() as u64,
+                        joins = n.joins,
+                        leaves = n.leaves,
+                        map_changes = n.map_changes,
+                        snapshot = n.snapshot,
+                        events = n.events,
+                        players = n.players,
+                        "slow tick: over twice the tick budget"
+                    );
+                }
                 hook.tick_split(simulated, took.saturating_sub(simulated));
                 hook.after_tick(&mut h, &events, took, start.elapsed());
                 for e in &events {
@@ -439,6 +464,7 @@ fn tick_loop(
                 && last_report.elapsed() >= every
             {
                 let s = tick_stats.summary();
+                let slow = slow_ticks.take_slowest().unwrap_or_default();
                 info!(
                     tick = h.tick(),
                     players = h.players(),
@@ -446,6 +472,13 @@ fn tick_loop(
                     p99_us = s.p99_us,
                     max_us = s.max_us,
                     over_budget = s.over_budget,
+                    slowest_tick = slow.tick,
+                    slowest_simulate_us = slow.simulate.as_micros() as u64,
+                    slowest_replicate_us = slow.replicate().as_micros() as u64,
+                    slowest_joins = slow.joins,
+                    slowest_leaves = slow.leaves,
+                    slowest_snapshot = slow.snapshot,
+                    slowest_events = slow.events,
                     "tick statistics"
                 );
                 tick_stats.reset_window();
