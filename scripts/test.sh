@@ -67,10 +67,11 @@ done
 echo "== fuzz";   ./scripts/fuzz.sh smoke
 echo "== supply chain"
 cargo xtask lock-policy
+# The RustSec advisories, offline, against the snapshot next to the checkout (issue 19).
+cargo xtask audit
 # cargo-deny repeats the bans and sources with its own reading of the lock when it is installed
 # (`cargo install --locked cargo-deny --root /var/tmp/engine-tools`, ~10 min to build, so CI
-# does not build it); its advisories check needs the RustSec database, which lives on GitHub
-# and cannot be fetched from this network (fuzz/README.md).
+# does not build it).
 export PATH="/var/tmp/engine-tools/bin:$PATH"
 if command -v cargo-deny >/dev/null 2>&1; then
   # cargo metadata (under cargo-deny) needs every locked crate downloaded, other platforms too.

@@ -218,15 +218,30 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.46 with 2 threads (the logic phase, effects and bookkeeping are serial)",
+        "not met: 1.45-1.55 with 2 threads (the logic phase, effects and bookkeeping are serial)",
         "issue 16",
     ),
     reported(
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "not met: 51 ms with 2 threads, 75 ms with one",
+        "not met: 43-54 ms with 2 threads, 62-83 ms with one",
         "issue 16",
+    ),
+    // Detailed geometry (issue 16, part 4).
+    reported(
+        "tick",
+        "detailed_vs_arena_per_character_ratio",
+        AtMost(2.0),
+        "not met: 4.2-4.5 (15.8-21.8 us per character on 215 000 small triangles)",
+        "issue 16",
+    ),
+    checked(
+        "tick",
+        "detailed_map_us_per_character",
+        AtMost(22.0),
+        0.3,
+        "regression bound: 15.8-21.8 us measured",
     ),
     // Networking (issue 4).
     checked(

@@ -1,6 +1,8 @@
 //! Project automation library behind `cargo xtask`: asset generation (`assets`), the
-//! lock-file policy (`lock_policy`) and the benchmark goals CI holds (`bench_goals`).
+//! lock-file policy (`lock_policy`), the offline advisory audit (`advisories`) and the
+//! benchmark goals CI holds (`bench_goals`).
 
+pub mod advisories;
 pub mod assets;
 pub mod bench_goals;
 pub mod lock_policy;

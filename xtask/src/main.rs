@@ -11,6 +11,8 @@ subcommands:
   gen-assets            regenerate assets/ (maps, models, textures, README.md)
   gen-assets --check    fail if the committed assets differ from the generator
   lock-policy           fail if a committed Cargo.lock breaks the dependency policy
+  audit [--db DIR]      check every committed Cargo.lock against the RustSec advisory
+                        database, offline (default DIR: ../shared/advisory-db)
   bench-goals DIR       judge the bench outputs DIR/<bench>.txt against their goals
                         (scripts/bench-check.sh runs the benches)
   help                  show this message";
@@ -80,6 +82,73 @@ fn lock_policy() -> Result<()> {
     Ok(())
 }
 
+fn audit(args: &[String]) -> Result<()> {
+    use xtask::advisories;
+    let root = xtask::repo_root();
+    let dir = match args {
+        [] => root.join("../shared/advisory-db"),
+        [flag, dir] if flag == "--db" => std::path::PathBuf::from(dir),
+        other => bail!("audit: unexpected arguments {other:?}\n\n{USAGE}"),
+    };
+    let db = advisories::load(&dir)?;
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "audit: {} advisories for {} crates, snapshot of {} ({})",
+        db.count,
+        db.by_package.len(),
+        db.snapshot.as_deref().unwrap_or("an unknown date"),
+        dir.display()
+    )?;
+    let (mut failing, mut warnings) = (Vec::new(), Vec::new());
+    for file in ["Cargo.lock", "fuzz/Cargo.lock"] {
+        let path = root.join(file);
+        if file != "Cargo.lock" && !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let packages = xtask::lock_policy::packages(&text);
+        let found = advisories::audit(&db, file, &packages)?;
+        writeln!(out, "audit: {file}: {} packages checked", packages.len())?;
+        for f in found {
+            let line = format!(
+                "{} {} {}: {} ({}{})",
+                f.lock,
+                f.package,
+                f.version,
+                f.advisory.id,
+                f.advisory.title,
+                f.advisory
+                    .informational
+                    .as_deref()
+                    .map_or(String::new(), |k| format!("; {k}"))
+            );
+            if f.advisory.fails() {
+                failing.push(line);
+            } else {
+                warnings.push(line);
+            }
+        }
+    }
+    for w in &warnings {
+        writeln!(out, "audit: warning: {w}")?;
+    }
+    if !failing.is_empty() {
+        bail!(
+            "audit: {} advisories affect locked versions:\n  {}",
+            failing.len(),
+            failing.join("\n  ")
+        );
+    }
+    writeln!(
+        out,
+        "audit: no vulnerability or unsound advisory affects a locked version ({} warnings)",
+        warnings.len()
+    )?;
+    Ok(())
+}
+
 fn bench_goals(dir: &str) -> Result<()> {
     use xtask::bench_goals;
     let mut outputs = std::collections::BTreeMap::new();
@@ -121,6 +190,7 @@ fn run(args: &[String]) -> Result<()> {
     match args.first().map(String::as_str) {
         Some("gen-assets") => gen_assets(&args[1..]),
         Some("lock-policy") if args.len() == 1 => lock_policy(),
+        Some("audit") => audit(&args[1..]),
         Some("bench-goals") if args.len() == 2 => bench_goals(&args[1]),
         Some("help" | "-h" | "--help") => {
             writeln!(std::io::stdout().lock(), "{USAGE}")?;
