@@ -11,8 +11,8 @@
 //! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
 //!
 //! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
-//! and `-- --detailed-only` just the detailed map (60 ticks on one thread), small enough to
-//! profile.
+//! `-- --detailed-only` just the detailed map and `-- --terrain-10k-only` just the 10 000
+//! characters (60 ticks on one thread), small enough to profile.
 #![allow(
     clippy::print_stdout,
     reason = "a bench binary prints its RESULT lines"
@@ -187,6 +187,16 @@ fn main() {
     let arena = World::new(engine_content::default_map_ref(), config.clone()).expect("arena");
     let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
     let mut setup = populate(arena, &spots);
+    if std::env::args().any(|a| a == "--terrain-10k-only") {
+        let map = terrain_map(420);
+        let world = World::new(&map, config.clone()).expect("terrain world");
+        let half = (10_000f64).sqrt() * 3.9 * 0.5 * 1.15;
+        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, 10_000);
+        let mut setup = populate(world, &spots);
+        let (one, _, _) = measure(&mut setup, 60, None);
+        result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
+        return;
+    }
     if std::env::args().any(|a| a == "--detailed-only") {
         let (_, ms) = detailed(&config, 60, None);
         result("detailed_map_tick_ms_mean_1_thread", ms);

@@ -401,7 +401,7 @@ fn fast_projectile_does_not_pass_through_the_thin_slab_and_deals_radius_damage()
     );
 }
 
-/// A rocket is swept against the characters near its path (from the grid), not every living
+/// A rocket is swept against the characters near its path (from the index), not every living
 /// one: fired down a row through a full server, it explodes on the first player in its path,
 /// not on the one beside the path nor the one behind.
 #[test]

@@ -45,6 +45,7 @@ impl World {
                         // Dead (or without vitals): rests on the kill plane until it respawns.
                         state.position.y = kill;
                         state.velocity = DVec3::ZERO;
+                        self.placed.push((e.id, state.position));
                     }
                 }
                 Body::Projectile { .. } => lost.push(e.id),

@@ -298,7 +298,7 @@ impl World {
         self.state.tick = tick;
         let mut events = Vec::new();
         let mut effects = Vec::new();
-        self.index_characters();
+        self.freshen_index();
         for input in inputs {
             self.apply_input(input, &mut effects, &mut events);
         }
@@ -325,10 +325,19 @@ impl World {
                 logic.touch(&entered, ctx)
             });
         }
-        self.index_characters();
+        self.freshen_index();
         self.apply_effects(&mut effects, &mut events);
         self.state.lag.record(tick, &self.state.scene);
         events
+    }
+
+    /// Rebuilds the character index unless it already holds every character where it is: it
+    /// is rebuilt right after the characters move, and whatever places a body since (a join,
+    /// a respawn, a teleport, the kill plane) is listed in `placed`; `scene_mut` marks it stale.
+    pub(super) fn freshen_index(&mut self) {
+        if self.characters_stale || !self.placed.is_empty() {
+            self.index_characters();
+        }
     }
 
     /// Files every character's position in the index, which then holds the whole scene.

@@ -281,12 +281,16 @@ impl World {
                 *s = state;
             }
         }
+        // Everyone has moved: the index files them where they are now (the projectiles below
+        // and the effects after the physics read it).
+        self.index_characters();
 
-        // Projectiles, against the world, the movers and the living characters near their path:
-        // the characters (after their moves) go into the grid, and each sweep gets the ones whose
-        // bounding sphere meets the sphere around its swept box, in slot order. That keeps every
-        // body the sweep's own box test would keep, in the same order, so the result is the
-        // sweep over every living character, without visiting each of them per projectile.
+        // Projectiles, against the world, the movers and the living characters that can be on
+        // their path: those the index (just rebuilt) files within reach of the sphere around
+        // the sweep, in slot order. A hit needs the projectile's centre within the body's
+        // largest radius plus its own of the body's centre, so no body that could be hit is
+        // left out, and the result is the sweep over every living character, without visiting
+        // each of them per projectile.
         let projectiles: Vec<EntityId> = ids
             .iter()
             .copied()
@@ -302,33 +306,8 @@ impl World {
                 })
             })
             .collect();
-        let living: Vec<BodyObstacle> = if projectiles.is_empty() {
-            Vec::new()
-        } else {
-            character_ids
-                .iter()
-                .filter(|&&id| self.is_alive(id))
-                .filter_map(|&id| match self.body(id) {
-                    Some(Body::Character { config, state }) => Some(BodyObstacle {
-                        id: id.index,
-                        shape: BodyShape::Ellipsoid {
-                            radii: config.radii,
-                        },
-                        centre: state.position,
-                    }),
-                    _ => None,
-                })
-                .collect()
-        };
-        if !projectiles.is_empty() {
-            let spheres: Vec<(DVec3, f64)> = living
-                .iter()
-                .map(|b| (b.centre, b.shape.half_extents().length()))
-                .collect();
-            self.broadphase.build(&spheres, 2.5);
-        }
         let mut nearby: Vec<BodyObstacle> = Vec::new();
-        let mut found = Vec::new();
+        let mut found = std::mem::take(&mut self.near);
         for &id in &projectiles {
             let Some(e) = self.state.scene.get(id) else {
                 continue;
@@ -345,12 +324,29 @@ impl World {
                 continue;
             };
             let owner = p.owner.map(|o| o.index);
-            let (from, to) = (*position, *position + *velocity * dt);
-            let (lo, hi) = (from.min(to) - *radius, from.max(to) + *radius);
-            self.broadphase
-                .query_sphere((lo + hi) * 0.5, (hi - lo).length() * 0.5, &mut found);
+            let disp = *velocity * dt;
+            self.characters.within(
+                *position + disp * 0.5,
+                disp.length() * 0.5 + *radius,
+                &mut found,
+            );
+            found.sort_unstable();
             nearby.clear();
-            nearby.extend(found.iter().map(|&k| living[k as usize]));
+            nearby.extend(
+                found
+                    .iter()
+                    .filter(|&&c| self.is_alive(c))
+                    .filter_map(|&c| match self.body(c) {
+                        Some(Body::Character { config, state }) => Some(BodyObstacle {
+                            id: c.index,
+                            shape: BodyShape::Ellipsoid {
+                                radii: config.radii,
+                            },
+                            centre: state.position,
+                        }),
+                        _ => None,
+                    }),
+            );
             let scene = CollisionScene {
                 world: &self.octree,
                 movers: &shapes,
@@ -377,6 +373,7 @@ impl World {
                 });
             }
         }
+        self.near = found;
 
         // Attached points follow their parent.
         for &id in &ids {
