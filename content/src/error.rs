@@ -18,6 +18,13 @@ pub enum MapError {
         file: String,
         error: serde_json::Error,
     },
+    /// A glTF document of another major version than 2 (glTF 1.0, or one that says so by its
+    /// shape: objects keyed by name where glTF 2.0 has arrays).
+    #[error(
+        "{file}: glTF {version} is not supported; convert it to glTF 2.0 (for example with \
+         gltf-pipeline or Blender's importer and exporter)"
+    )]
+    UnsupportedVersion { file: String, version: String },
     /// The document parsed but breaks glTF rules (dangling indices, missing fields, …).
     #[error("{file}: glTF validation failed: {problems}")]
     Invalid { file: String, problems: String },
@@ -115,6 +122,7 @@ impl MapError {
             | Self::NotGltf { file, .. }
             | Self::Glb { file, .. }
             | Self::Json { file, .. }
+            | Self::UnsupportedVersion { file, .. }
             | Self::Invalid { file, .. }
             | Self::Buffer { file, .. }
             | Self::BufferRead { file, .. }

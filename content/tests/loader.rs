@@ -332,6 +332,38 @@ fn garbage_and_bad_json_are_rejected() {
     assert!(matches!(e, MapError::Json { .. }), "{e}");
 }
 
+/// glTF 1.0 files (as older exporters and archives have them) are named for what they are.
+#[test]
+fn gltf_1_0_is_refused_with_its_version_and_what_to_do() {
+    let v1 = br#"{
+        "asset": {"version": "1.0", "generator": "collada2gltf"},
+        "meshes": {"mesh_0": {"primitives": [{"attributes": {"POSITION": "acc_0"},
+            "indices": "acc_1", "primitive": 4}]}},
+        "nodes": {"node_0": {"meshes": ["mesh_0"]}},
+        "scenes": {"scene_0": {"nodes": ["node_0"]}},
+        "scene": "scene_0"
+    }"#;
+    let e = err_of("duck.gltf", v1);
+    assert!(
+        matches!(&e, MapError::UnsupportedVersion { version, .. } if version == "1.0"),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("glTF 1.0 is not supported") && text.contains("convert it to glTF 2.0"),
+        "{text}"
+    );
+    // A 1.0 file without its asset block is known by its shape.
+    let e = err_of("old.gltf", br#"{"meshes": {"m": {"primitives": []}}}"#);
+    assert!(matches!(e, MapError::UnsupportedVersion { .. }), "{e}");
+    // A document that says 3.0 but parses as 2.0.
+    let e = err_of("future.gltf", br#"{"asset": {"version": "3.0"}}"#);
+    assert!(
+        matches!(&e, MapError::UnsupportedVersion { version, .. } if version == "3.0"),
+        "{e}"
+    );
+}
+
 #[test]
 fn out_of_range_index_is_named() {
     let mut d = Doc::new();

@@ -42,7 +42,9 @@ pub enum ReproError {
     },
     #[error("{path}: not a reproduction file ({reason})")]
     Format { path: String, reason: String },
-    #[error("the reproduction is for map {wanted}, but {loaded} was loaded (pass --map)")]
+    #[error(
+        "the reproduction is for map {wanted}, but {loaded} was loaded (pass --map with the map it names)"
+    )]
     WrongMap { wanted: String, loaded: String },
     #[error("restoring the world: {0}")]
     World(#[from] WorldError),

@@ -839,8 +839,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
 pub struct ReplayArgs {
     /// A reproduction file written by `soak run` (violation-<tick>.repro).
     pub file: PathBuf,
-    /// The map the soak ran on, when it was not the default arena (a file, or
-    /// `generated:void`).
+    /// The map to replay on (a file, or `generated:void`). Without it, the map the
+    /// reproduction names: the default arena or the void map when its digest or name says so,
+    /// else the file at the path it was recorded from.
     #[arg(long)]
     pub map: Option<PathBuf>,
 }
@@ -850,7 +851,10 @@ pub struct ReplayArgs {
 pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
     use std::fmt::Write;
     let repro = Repro::read(&args.file)?;
-    let map = load_map(args.map.as_deref())?;
+    let map = match args.map.as_deref() {
+        Some(path) => load_map(Some(path))?,
+        None => map_of(&repro)?,
+    };
     let outcome = replay(&map, &repro)?;
     let mut s = String::new();
     let _ = writeln!(
@@ -871,6 +875,30 @@ pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
         }
     );
     Ok((s, outcome.reproduced))
+}
+
+/// The map a reproduction was recorded on, found from what it names: the default arena when
+/// the digest is the arena's, the generated void map by its name, else the file at the path it
+/// was loaded from (its digest is checked by the replay). An error says what to pass when none
+/// of them is there.
+pub fn map_of(repro: &Repro) -> Result<MapData> {
+    let arena = engine_content::default_map_ref();
+    if repro.map_digest == arena.digest_hex() {
+        return Ok(arena.clone());
+    }
+    if repro.map_source == VOID_MAP_NAME {
+        return Ok(void_map());
+    }
+    let path = Path::new(&repro.map_source);
+    if path.is_file() {
+        return load_map(Some(path));
+    }
+    anyhow::bail!(
+        "the reproduction was recorded on {} (digest {}), which is not the default arena and is \
+         not at that path from here: pass --map with that file",
+        repro.map_source,
+        repro.map_digest
+    )
 }
 
 /// The map `--map` names: a file, [`VOID_MAP_NAME`] for the generated void map, or the default
@@ -903,4 +931,53 @@ fn thread_cpu_time() -> Duration {
         u64::try_from(t.tv_sec).unwrap_or(0),
         u32::try_from(t.tv_nsec).unwrap_or(0),
     )
+}
+
+#[cfg(test)]
+mod replay_map_tests {
+    use super::*;
+    use crate::invariants::{InvariantChecker, InvariantConfig, Violation};
+    use crate::repro::Recorder;
+    use engine_sim::world::{World, WorldConfig};
+
+    fn repro_on(map: &MapData) -> Repro {
+        let world = World::new(map, WorldConfig::default()).expect("world");
+        let checker = InvariantChecker::new(InvariantConfig::default(), map);
+        Recorder::new(map, &world, &checker, 60).repro(Violation::NonFinite {
+            tick: 0,
+            entity: engine_protocol::EntityId {
+                index: 0,
+                generation: 0,
+            },
+        })
+    }
+
+    /// `soak replay` without `--map` finds the map the reproduction names: the arena by its
+    /// digest, the void map by its name, a map file at its recorded path; else it says what to
+    /// pass.
+    #[test]
+    fn the_replay_uses_the_map_the_reproduction_names() {
+        let arena = engine_content::default_map_ref();
+        assert_eq!(
+            map_of(&repro_on(arena)).unwrap().digest_hex(),
+            arena.digest_hex()
+        );
+        let void = void_map();
+        assert_eq!(map_of(&repro_on(&void)).unwrap().source, VOID_MAP_NAME);
+        // A map file: recorded with its path, found there.
+        let dir = std::env::temp_dir().join(format!("replay-map-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("copy.glb");
+        std::fs::write(&path, engine_content::DEFAULT_MAP_GLB).unwrap();
+        let mut file_map = engine_content::load_map_file(&path).unwrap();
+        file_map.digest[0] ^= 1; // as if another map: not found as the arena by its digest
+        let repro = repro_on(&file_map);
+        assert_eq!(map_of(&repro).unwrap().source, path.display().to_string());
+        std::fs::remove_file(&path).unwrap();
+        let e = map_of(&repro).unwrap_err().to_string();
+        assert!(
+            e.contains("pass --map") && e.contains(&repro.map_digest),
+            "{e}"
+        );
+    }
 }

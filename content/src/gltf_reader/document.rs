@@ -140,10 +140,29 @@ pub(crate) fn parse<'a>(
                 .to_owned(),
         });
     };
-    let root: gltf::json::Root = serde_json::from_slice(json).map_err(|error| MapError::Json {
-        file: file.to_owned(),
-        error,
-    })?;
+    let root: gltf::json::Root = match serde_json::from_slice(json) {
+        Ok(root) => root,
+        // A glTF 1.0 file fails the 2.0 schema with a message about maps and sequences: say
+        // what it is instead.
+        Err(error) => {
+            return Err(other_version(json).map_or_else(
+                || MapError::Json {
+                    file: file.to_owned(),
+                    error,
+                },
+                |version| MapError::UnsupportedVersion {
+                    file: file.to_owned(),
+                    version,
+                },
+            ));
+        }
+    };
+    if !root.asset.version.starts_with("2.") && root.asset.version != "2" {
+        return Err(MapError::UnsupportedVersion {
+            file: file.to_owned(),
+            version: root.asset.version.clone(),
+        });
+    }
     validate(file, &root)?;
     let document = gltf::Document::from_json_without_validation(root);
     let mut hasher = Sha256::new();
@@ -155,6 +174,25 @@ pub(crate) fn parse<'a>(
         buffers,
         digest,
     })
+}
+
+/// The glTF version of a document that is not glTF 2.0, when it says or shows it: its
+/// `asset.version` if that is not 2.x, else "1.0" when its top-level collections are objects
+/// keyed by name (glTF 1.0's layout; 2.0 has arrays). `None` for anything else.
+fn other_version(json: &[u8]) -> Option<String> {
+    let value: serde_json::Value = serde_json::from_slice(json).ok()?;
+    let doc = value.as_object()?;
+    if let Some(v) = doc
+        .get("asset")
+        .and_then(|a| a.get("version"))
+        .and_then(serde_json::Value::as_str)
+    {
+        return (!(v.starts_with("2.") || v == "2")).then(|| v.to_owned());
+    }
+    let keyed = ["meshes", "nodes", "accessors", "buffers", "scenes"]
+        .iter()
+        .any(|k| doc.get(*k).is_some_and(serde_json::Value::is_object));
+    keyed.then(|| "1.0".to_owned())
 }
 
 /// The JSON text when `bytes` look like a JSON object (an optional UTF-8 BOM is dropped).
