@@ -97,12 +97,16 @@ impl CheckpointStore {
         let name = format!("{PREFIX}{tick:020}{SUFFIX}");
         let path = self.dir.join(&name);
         let tmp = self.dir.join(format!(".{name}.tmp"));
-        {
-            let mut f = fs::File::create(&tmp).map_err(|e| self.io(e))?;
-            f.write_all(&bytes).map_err(|e| self.io(e))?;
-            f.sync_all().map_err(|e| self.io(e))?;
+        let written = fs::File::create(&tmp).and_then(|mut f| {
+            f.write_all(&bytes)?;
+            f.sync_all()
+        });
+        if let Err(e) = written.and_then(|()| fs::rename(&tmp, &path)) {
+            // A full disk leaves a partial temporary file: take it away (the previous
+            // checkpoints are untouched), so the space is not held until the next try.
+            let _ = fs::remove_file(&tmp);
+            return Err(self.io(e));
         }
-        fs::rename(&tmp, &path).map_err(|e| self.io(e))?;
         if let Ok(d) = fs::File::open(&self.dir) {
             // Makes the rename durable; not every platform can sync a directory.
             let _ = d.sync_all();
