@@ -72,11 +72,42 @@ pub fn check_world(world: &World) {
     }
 }
 
+/// The world every input starts from (the arena with its two players), built once per
+/// process and per thread, and its state to reset it to: an input pays a state decode, not the
+/// map load.
+struct Start {
+    world: World,
+    players: [engine_protocol::EntityId; 2],
+    state: Vec<u8>,
+}
+
+thread_local! {
+    static START: std::cell::RefCell<Option<Start>> = const { std::cell::RefCell::new(None) };
+}
+
 pub fn run(data: &[u8]) {
-    let config = WorldConfig::default();
-    let tick_rate = config.tick_rate;
-    let mut world = World::new(map(), config).expect("the default map loads");
-    let players = [world.add_player(0), world.add_player(1)];
+    START.with_borrow_mut(|start| {
+        let s = start.get_or_insert_with(|| {
+            let mut world =
+                World::new(map(), WorldConfig::default()).expect("the default map loads");
+            let players = [world.add_player(0), world.add_player(1)];
+            let state = world.save_state();
+            Start {
+                world,
+                players,
+                state,
+            }
+        });
+        s.world
+            .restore_state(&s.state)
+            .expect("the start state restores");
+        run_on(&mut s.world, s.players, data);
+    });
+}
+
+/// One input on `world`, as it stands after the two players joined.
+fn run_on(world: &mut World, players: [engine_protocol::EntityId; 2], data: &[u8]) {
+    let tick_rate = world.config.tick_rate;
     let mut validators = [0, 1].map(|_| InputValidator::new(InputLimits::new(tick_rate)));
     let mut now = Duration::from_secs(1);
     let mut ticks = 0;
@@ -112,14 +143,14 @@ pub fn run(data: &[u8]) {
                         });
                     });
                 }
-                step(&mut world, &inputs);
+                step(world, &inputs);
                 ticks += 1;
             }
             _ => {
                 let Ok((raw, _)) = postcard::take_from_bytes::<Vec<Input>>(record.bytes) else {
                     continue;
                 };
-                step(&mut world, &raw);
+                step(world, &raw);
                 ticks += 1;
             }
         }

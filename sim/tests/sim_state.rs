@@ -87,3 +87,39 @@ fn corrupt_or_foreign_state_is_rejected() {
         Err(WorldError::WrongMap { .. })
     ));
 }
+
+/// A world reset in place from a saved state (`restore_state`, what the fuzzer does per input)
+/// runs exactly as the world it was saved from, however far it had run on its own before, and
+/// refuses the state of another map.
+#[test]
+fn a_world_restored_in_place_runs_as_the_saved_one() {
+    let map = engine_content::default_map_ref();
+    let mut w = World::new(map, WorldConfig::default()).unwrap();
+    let mut b = bots(&mut w, 6);
+    run(&mut w, &mut b, 1, 300);
+    let saved = w.save_state();
+    let bots_then = b.clone();
+    run(&mut w, &mut b, 301, 900);
+    let want = w.state_hash();
+    // Another world of the map, 700 ticks into a different run, with other players.
+    let mut other = World::new(map, WorldConfig::default()).unwrap();
+    let mut ob = bots(&mut other, 11);
+    run(&mut other, &mut ob, 1, 700);
+    other.restore_state(&saved).unwrap();
+    assert_eq!(other.tick(), 300);
+    let mut b2 = bots_then;
+    run(&mut other, &mut b2, 301, 900);
+    assert_eq!(other.state_hash(), want, "the restored world diverged");
+
+    let mut foreign = map.clone();
+    foreign.digest[0] ^= 1;
+    let mut f = World::new(&foreign, WorldConfig::default()).unwrap();
+    assert!(matches!(
+        f.restore_state(&saved),
+        Err(WorldError::WrongMap { .. })
+    ));
+    assert!(matches!(
+        other.restore_state(&saved[..saved.len() / 2]),
+        Err(WorldError::Decode(_))
+    ));
+}

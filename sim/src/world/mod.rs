@@ -457,9 +457,35 @@ impl World {
             });
         }
         let mut world = Self::new(map, config)?;
-        world.state = state;
-        world.characters_stale = true;
+        world.replace_state(state);
         Ok(world)
+    }
+
+    /// Replaces this world's state with `bytes` from `save_state` of a world of the same map,
+    /// keeping the static world (octree, spawn points, map entities) already built: a reset
+    /// costs the decode, not the map load. Nothing of the previous state survives it (the
+    /// caches that follow the state are dropped), so the world then runs exactly as one
+    /// loaded from `bytes`.
+    pub fn restore_state(&mut self, bytes: &[u8]) -> Result<(), WorldError> {
+        let state: State =
+            postcard::from_bytes(bytes).map_err(|e| WorldError::Decode(e.to_string()))?;
+        if state.map_digest != self.state.map_digest {
+            return Err(WorldError::WrongMap {
+                saved: state.map_digest,
+                loaded: self.state.map_digest.clone(),
+            });
+        }
+        self.replace_state(state);
+        Ok(())
+    }
+
+    fn replace_state(&mut self, state: State) {
+        self.state = state;
+        self.characters_stale = true;
+        self.placed.clear();
+        self.occupancy = None;
+        self.sensed.clear();
+        self.scratch.forget();
     }
 
     /// FNV-1a over the saved state: equal hashes mean equal worlds.
