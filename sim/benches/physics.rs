@@ -3,7 +3,8 @@
 //! work in the same run as the baseline. Prints `RESULT <name> <value>` lines.
 //!
 //! Run: `cargo bench -p engine-sim --bench physics`. Single-threaded; each figure is the best
-//! of several timed batches.
+//! of several timed batches, and the sweeps and rays time ours and parry's batch by batch in
+//! turn, so a slow minute of a shared machine slows both.
 #![allow(
     clippy::print_stdout,
     reason = "a bench binary prints its RESULT lines"
@@ -77,6 +78,32 @@ fn throughput(items: usize, batches: usize, mut f: impl FnMut()) -> f64 {
     items as f64 / best.as_secs_f64()
 }
 
+/// Best throughputs of `ours` and `theirs` (each processing `items` items) over `batches`
+/// rounds that time one after the other, so a slow minute of the machine slows both and their
+/// ratio holds.
+fn throughputs(
+    items: usize,
+    batches: usize,
+    mut ours: impl FnMut(),
+    mut theirs: impl FnMut(),
+) -> (f64, f64) {
+    ours();
+    theirs();
+    let (mut a, mut b) = (Duration::MAX, Duration::MAX);
+    for _ in 0..batches {
+        let t = Instant::now();
+        ours();
+        a = a.min(t.elapsed());
+        let t = Instant::now();
+        theirs();
+        b = b.min(t.elapsed());
+    }
+    (
+        items as f64 / a.as_secs_f64(),
+        items as f64 / b.as_secs_f64(),
+    )
+}
+
 fn best_time(batches: usize, mut f: impl FnMut()) -> Duration {
     let mut best = Duration::MAX;
     for _ in 0..batches {
@@ -142,11 +169,6 @@ fn sweeps(case: &Case) {
         .collect();
     let scene = CollisionScene::world_only(&case.octree);
     let mut scratch = QueryScratch::default();
-    let ours = throughput(case.starts.len(), BATCHES, || {
-        for (s, d) in case.starts.iter().zip(&disps) {
-            black_box(scene.sweep(*s, RADII, *d, &mut scratch));
-        }
-    });
     let mesh = parry_mesh(&case.pos, &case.idx, RADII);
     let ball = Ball::new(1.0);
     let opts = ShapeCastOptions {
@@ -154,7 +176,12 @@ fn sweeps(case: &Case) {
         stop_at_penetration: true,
         ..Default::default()
     };
-    let theirs = throughput(case.starts.len(), BATCHES, || {
+    let ours = || {
+        for (s, d) in case.starts.iter().zip(&disps) {
+            black_box(scene.sweep(*s, RADII, *d, &mut scratch));
+        }
+    };
+    let theirs = || {
         for (s, d) in case.starts.iter().zip(&disps) {
             black_box(
                 cast_shapes(
@@ -169,7 +196,8 @@ fn sweeps(case: &Case) {
                 .ok(),
             );
         }
-    });
+    };
+    let (ours, theirs) = throughputs(case.starts.len(), BATCHES, ours, theirs);
     result(&format!("{}_sweep_queries_per_s", case.name), ours);
     result(&format!("{}_parry_ball_cast_per_s", case.name), theirs);
     result(
@@ -194,22 +222,26 @@ fn rays(case: &Case, long: bool) {
             OurRay::new(o, d, len)
         })
         .collect();
-    let ours = throughput(n, BATCHES, || {
-        for r in &rays {
-            black_box(case.octree.cast_ray(r));
-        }
-    });
     let mesh = parry_mesh(&case.pos, &case.idx, DVec3::ONE);
-    let theirs = throughput(n, BATCHES, || {
-        for r in &rays {
-            black_box(mesh.cast_ray(
-                &Pose::IDENTITY,
-                &Ray::new(v(r.origin), v(r.dir)),
-                r.max_t,
-                false,
-            ));
-        }
-    });
+    let (ours, theirs) = throughputs(
+        n,
+        BATCHES,
+        || {
+            for r in &rays {
+                black_box(case.octree.cast_ray(r));
+            }
+        },
+        || {
+            for r in &rays {
+                black_box(mesh.cast_ray(
+                    &Pose::IDENTITY,
+                    &Ray::new(v(r.origin), v(r.dir)),
+                    r.max_t,
+                    false,
+                ));
+            }
+        },
+    );
     let kind = if long { "long" } else { "short" };
     result(&format!("{}_{kind}_rays_per_s", case.name), ours);
     result(&format!("{}_parry_{kind}_rays_per_s", case.name), theirs);
