@@ -1,7 +1,7 @@
 //! The `server` binary as an operator runs it: the ready line, /metrics /healthz /readyz, the
 //! stdin console, SIGTERM → countdown → clients told → final checkpoint → exit 0, `kill -9` and
 //! `--resume`, a corrupt newest checkpoint falling back to the previous one, configuration
-//! errors naming the key, Agones against a fake SDK server.
+//! errors naming the key, Agones against a fake SDK server, a 10 s SIGSTOP stall.
 #![allow(
     clippy::disallowed_methods,
     reason = "process tests wait on real time for a real server"
@@ -603,4 +603,80 @@ fn agones_sees_ready_health_and_shutdown() {
         seen.lock().unwrap().last().map(String::as_str),
         Some("/shutdown")
     );
+}
+
+/// The clock jumps under the server (a VM suspended, SIGSTOP): after a 10 s stall the tick
+/// loop runs its bounded catch-up and drops the rest of the backlog, saying so, rather than
+/// simulating ten seconds at once; nothing is simulated twice, and a player whose idle timeout
+/// allows the stall stays connected and in the game.
+#[cfg(unix)]
+#[test]
+fn a_ten_second_stall_is_caught_up_within_its_bound_and_the_player_stays() {
+    let dir = temp_dir("stall");
+    let mut p = start(
+        &dir,
+        &[
+            "--metrics-addr",
+            "127.0.0.2:0",
+            "--idle-timeout-s",
+            "30",
+            "--shutdown-countdown-s",
+            "0",
+        ],
+    );
+    let ready = p.ready();
+    let metrics = ready.metrics.strip_prefix("http://").unwrap().to_string();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let bot = rt.block_on(async {
+        let mut c = ConnectConfig::new(ready.addr);
+        c.fingerprint = Some(ready.fingerprint);
+        c.reconnect = false;
+        c.session.idle_timeout = Duration::from_secs(30);
+        let bot = Bot::start(BotConfig::new(c, BotScript::Idle)).unwrap();
+        bot.wait_joined(T).await.unwrap();
+        bot
+    });
+    let ticks = || -> u64 {
+        get(&metrics, "/metrics")
+            .1
+            .lines()
+            .find_map(|l| l.strip_prefix("engine_tick_seconds_count "))
+            .expect("the tick count is exported")
+            .parse()
+            .unwrap()
+    };
+    wait_for(|| (ticks() > 60).then_some(())).expect("ticks run");
+    let signal = |sig: &str| {
+        let ok = Command::new("kill")
+            .args([sig, &p.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    };
+    let (t0, w0) = (ticks(), Instant::now());
+    signal("-STOP");
+    std::thread::sleep(Duration::from_secs(10));
+    signal("-CONT");
+    assert!(
+        p.stderr_has("server stalled", T),
+        "no stall warning; stderr:\n{}",
+        p.err.lock().unwrap()
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let (t1, elapsed) = (ticks(), w0.elapsed().as_secs_f64());
+    let ran = t1 - t0;
+    // Awake for `elapsed - 10` s at 60 Hz, plus at most 5 catch-up ticks (and the exporter's
+    // refresh): far fewer than the 60 Hz × elapsed a loop replaying the stall would run.
+    let awake = ((elapsed - 10.0) * 60.0).max(0.0);
+    assert!(
+        (ran as f64) < awake + 5.0 + 60.0 && ran > 30,
+        "{ran} ticks in {elapsed:.1} s with a 10 s stall"
+    );
+    p.send("status");
+    let s = p.line(|l| l.starts_with("tick "), "status reply");
+    assert!(s.contains("1 players"), "{s}");
+    assert!(bot.record().closes.is_empty(), "{:?}", bot.record().closes);
+    rt.block_on(bot.stop());
+    p.term();
+    assert_eq!(p.wait(T), 0);
 }
