@@ -1,7 +1,8 @@
 //! Fuzz harnesses for every surface that reads bytes someone else wrote: the control-stream and
 //! datagram decoders in both directions (with the server's and the client's sans-I/O sessions
 //! behind them), the snapshot decoder and frame assembler, client inputs through the server's
-//! validator into `World::step`, the server config parser and the glTF map loader.
+//! validator into `World::step`, the server config parser, the server's checkpoint reader and
+//! the glTF map loader.
 //!
 //! Each module's `run` is one fuzz target's body (`fuzz_targets/*.rs` only call it), so a crash
 //! input replays from a plain test as well as from `cargo fuzz run`. `seeds` builds the
@@ -10,6 +11,7 @@
 //! The harnesses panic only on a broken property (an assertion here) or a panic in the code
 //! under test; everything else a hostile input causes must be an error value.
 
+pub mod checkpoint;
 pub mod client_msg;
 pub mod gltf_map;
 pub mod records;

@@ -442,6 +442,40 @@ pub fn gltf_map() -> Vec<Seed> {
     ]
 }
 
+/// A checkpoint of the arena two seconds into a game of two players (written by the server's
+/// own store), and one of another map.
+pub fn checkpoint() -> Vec<Seed> {
+    use engine_server::ops::checkpoint::CheckpointStore;
+    use engine_sim::world::{World, WorldConfig};
+    let map = engine_content::default_map_ref();
+    let mut world = World::new(map, WorldConfig::default()).expect("the arena loads");
+    for c in 0..2 {
+        world.add_player(c);
+    }
+    for t in 1..=120 {
+        world.step(t, &[]);
+    }
+    let dir = std::env::temp_dir().join(format!("fuzz-seed-ckpt-{}", std::process::id()));
+    let store = CheckpointStore::new(&dir, 4);
+    let read = |tick: u64, digest: &str| {
+        let path = store
+            .write(tick, digest, &world.save_state())
+            .expect("the seed checkpoint writes");
+        std::fs::read(path).expect("the seed checkpoint reads")
+    };
+    let arena = read(120, &map.digest_hex());
+    let other = read(121, &"0".repeat(64));
+    let _ = std::fs::remove_dir_all(&dir);
+    // The payload alone, behind an odd first byte: the harness wraps it.
+    let mut payload = vec![1u8];
+    payload.extend(world.save_state());
+    vec![
+        ("arena-120.ckpt", arena),
+        ("other-map.ckpt", other),
+        ("payload-120", payload),
+    ]
+}
+
 /// Every target's seeds, by target name.
 pub fn all() -> Vec<(&'static str, Vec<Seed>)> {
     vec![
@@ -451,6 +485,7 @@ pub fn all() -> Vec<(&'static str, Vec<Seed>)> {
         ("sim_input", sim_input()),
         ("server_config", server_config()),
         ("gltf_map", gltf_map()),
+        ("checkpoint", checkpoint()),
     ]
 }
 
@@ -488,6 +523,7 @@ mod tests {
                 "sim_input" => crate::sim_input::run,
                 "server_config" => crate::server_config::run,
                 "gltf_map" => crate::gltf_map::run,
+                "checkpoint" => crate::checkpoint::run,
                 other => panic!("no harness for {other}"),
             };
             for (_, bytes) in seeds {
@@ -551,6 +587,17 @@ mod tests {
             let want = if name == "keyframe" { 2 } else { 4 };
             assert_eq!(a.stats().frames, want, "{name}");
         }
+    }
+
+    #[test]
+    fn the_checkpoint_seed_verifies_and_restores_the_arena_world() {
+        use engine_server::ops::checkpoint::verify;
+        use engine_sim::world::{World, WorldConfig};
+        let (tick, digest, payload) = verify(&seed(checkpoint(), "arena-120.ckpt")).unwrap();
+        let map = engine_content::default_map_ref();
+        assert_eq!((tick, digest), (120, map.digest_hex()));
+        let world = World::load_state(map, WorldConfig::default(), &payload).unwrap();
+        assert_eq!(world.tick(), 120);
     }
 
     #[test]

@@ -81,18 +81,8 @@ impl CheckpointStore {
         map_digest: &str,
         state: &[u8],
     ) -> Result<PathBuf, CheckpointError> {
-        if map_digest.len() != 64 || !map_digest.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err(CheckpointError::BadDigest);
-        }
+        let bytes = encode(tick, map_digest, state)?;
         fs::create_dir_all(&self.dir).map_err(|e| self.io(e))?;
-        let mut bytes = Vec::with_capacity(HEADER + state.len());
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&VERSION.to_le_bytes());
-        bytes.extend_from_slice(&tick.to_le_bytes());
-        bytes.extend_from_slice(&(state.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&Sha256::digest(state));
-        bytes.extend_from_slice(map_digest.as_bytes());
-        bytes.extend_from_slice(state);
 
         let name = format!("{PREFIX}{tick:020}{SUFFIX}");
         let path = self.dir.join(&name);
@@ -181,6 +171,26 @@ impl CheckpointStore {
         }
         Ok((None, rejected))
     }
+}
+
+/// Bytes of a checkpoint's header; the payload follows it.
+pub const HEADER_BYTES: usize = HEADER;
+
+/// A checkpoint file's bytes for `state` at `tick` on the map with `map_digest` (64 hex
+/// digits).
+pub fn encode(tick: u64, map_digest: &str, state: &[u8]) -> Result<Vec<u8>, CheckpointError> {
+    if map_digest.len() != 64 || !map_digest.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(CheckpointError::BadDigest);
+    }
+    let mut bytes = Vec::with_capacity(HEADER + state.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&VERSION.to_le_bytes());
+    bytes.extend_from_slice(&tick.to_le_bytes());
+    bytes.extend_from_slice(&(state.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&Sha256::digest(state));
+    bytes.extend_from_slice(map_digest.as_bytes());
+    bytes.extend_from_slice(state);
+    Ok(bytes)
 }
 
 /// Checks a checkpoint's bytes; returns its tick, map digest and payload.
