@@ -225,7 +225,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "not met: 43-54 ms with 2 threads, 62-83 ms with one",
+        "not met: 36-54 ms with 2 threads, 55-83 ms with one",
         "issue 16",
     ),
     // Detailed geometry (issue 16, part 4).
@@ -233,7 +233,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 4.2-4.5 (15.8-21.8 us per character on 215 000 small triangles)",
+        "not met: 3.8-4.6 (13-22 us per character on 215 000 small triangles)",
         "issue 16",
     ),
     checked(
@@ -241,7 +241,7 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(22.0),
         0.3,
-        "regression bound: 15.8-21.8 us measured",
+        "regression bound: 13-22 us measured",
     ),
     // Networking (issue 4).
     checked(
