@@ -108,6 +108,14 @@ impl Game {
         self.value(id, Query::Health).as_f64().unwrap()
     }
 
+    /// Where the first explosion so far went off.
+    fn first_explosion(&self) -> Option<DVec3> {
+        self.events.iter().find_map(|e| match e {
+            Event::Exploded { point, .. } => Some(*point),
+            _ => None,
+        })
+    }
+
     fn weapon_of(&self, id: EntityId) -> EntityId {
         match self.world.scene().get(id).unwrap().logic.as_ref().unwrap() {
             LogicSocket::Player(p) => p.weapon.unwrap(),
@@ -373,14 +381,7 @@ fn fast_projectile_does_not_pass_through_the_thin_slab_and_deals_radius_damage()
     g.run(10, |_| vec![]);
     g.aim_and_fire(0, shooter, 0.0, 1.55);
     g.run(30, |_| vec![]);
-    let boom = g
-        .events
-        .iter()
-        .find_map(|e| match e {
-            Event::Exploded { point, .. } => Some(*point),
-            _ => None,
-        })
-        .expect("exploded");
+    let boom = g.first_explosion().expect("exploded");
     assert!(
         (boom.y - (2.99 - 0.1)).abs() < 1e-3,
         "hit the slab underside (centre one radius below): {boom:?}"
@@ -430,14 +431,7 @@ fn a_rocket_through_a_crowd_explodes_on_the_first_player_in_its_path() {
     g.run(10, |_| vec![]);
     g.aim_and_fire(0, shooter, east, 0.0);
     g.run(40, |_| vec![]);
-    let boom = g
-        .events
-        .iter()
-        .find_map(|e| match e {
-            Event::Exploded { point, .. } => Some(*point),
-            _ => None,
-        })
-        .expect("exploded");
+    let boom = g.first_explosion().expect("exploded");
     let t = g.position(target);
     for &c in &crowd {
         if (g.position(c) - boom).length() < 3.0 {

@@ -57,10 +57,11 @@ fn gen_assets(args: &[String]) -> Result<()> {
     }
 }
 
-fn lock_policy() -> Result<()> {
+/// The committed lock files and their text: the workspace's, and the fuzz workspace's when
+/// the checkout has one.
+fn committed_locks() -> Result<Vec<(&'static str, String)>> {
     let root = xtask::repo_root();
-    let mut problems = Vec::new();
-    let mut checked = Vec::new();
+    let mut out = Vec::new();
     for file in ["Cargo.lock", "fuzz/Cargo.lock"] {
         let path = root.join(file);
         if file != "Cargo.lock" && !path.exists() {
@@ -68,6 +69,15 @@ fn lock_policy() -> Result<()> {
         }
         let text = std::fs::read_to_string(&path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        out.push((file, text));
+    }
+    Ok(out)
+}
+
+fn lock_policy() -> Result<()> {
+    let mut problems = Vec::new();
+    let mut checked = Vec::new();
+    for (file, text) in committed_locks()? {
         problems.extend(xtask::lock_policy::check(file, &text));
         checked.push(file);
     }
@@ -101,13 +111,7 @@ fn audit(args: &[String]) -> Result<()> {
         dir.display()
     )?;
     let (mut failing, mut warnings) = (Vec::new(), Vec::new());
-    for file in ["Cargo.lock", "fuzz/Cargo.lock"] {
-        let path = root.join(file);
-        if file != "Cargo.lock" && !path.exists() {
-            continue;
-        }
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    for (file, text) in committed_locks()? {
         let packages = xtask::lock_policy::packages(&text);
         let found = advisories::audit(&db, file, &packages)?;
         writeln!(out, "audit: {file}: {} packages checked", packages.len())?;
