@@ -33,6 +33,7 @@ use crate::void_map::{VOID_MAP_NAME, void_map};
 use engine_server::net::host::{ConnId, Host, HostConfig};
 use engine_server::net::limits::NetLimits;
 use engine_server::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
+use engine_server::net::slow_ticks::SlowTicks;
 use engine_server::net::tls::CertSource;
 use engine_server::replication::ReplicationConfig;
 use engine_sim::events::Event;
@@ -207,9 +208,10 @@ struct SoakHook {
     /// The last tick's CPU time, whether steal showed up in its interval, and what happened
     /// in it, until the next tick says whether steal was booked just after it.
     cpu_pending: Option<(f32, bool, SlowTick)>,
-    /// The last tick's split (from `tick_split`) and the host's counters after the previous one.
+    /// The last tick's split (from `tick_split`), and what happened in each tick (the
+    /// server's own notes).
     split: (Duration, Duration),
-    counters: [u64; 4],
+    notes: SlowTicks,
     /// The judged ticks with the most CPU time, slowest first.
     slowest: Vec<SlowTick>,
     window: Vec<f32>,
@@ -251,26 +253,26 @@ impl SoakHook {
 
     /// What happened in the tick that just ran, for the slowest-ticks list.
     fn note(&mut self, host: &Host, events: &[Event], took: Duration) -> SlowTick {
-        let s = host.stats();
-        let now = [s.joins, s.leaves, s.map_changes, s.snapshot_ticks];
-        let delta: Vec<u64> = now
-            .iter()
-            .zip(self.counters)
-            .map(|(n, p)| n.saturating_sub(p))
-            .collect();
-        self.counters = now;
+        let n = self.notes.note(
+            host.tick(),
+            took,
+            self.split.0,
+            &host.stats(),
+            events.len(),
+            host.players(),
+        );
         SlowTick {
-            tick: host.tick(),
+            tick: n.tick,
             cpu_ms: 0.0,
-            wall_ms: took.as_secs_f64() * 1e3,
-            simulate_ms: self.split.0.as_secs_f64() * 1e3,
+            wall_ms: n.took.as_secs_f64() * 1e3,
+            simulate_ms: n.simulate.as_secs_f64() * 1e3,
             replicate_ms: self.split.1.as_secs_f64() * 1e3,
-            joins: delta[0],
-            leaves: delta[1],
-            map_changes: delta[2],
-            snapshot: delta[3] > 0,
-            events: events.len() as u64,
-            players: host.players() as u64,
+            joins: n.joins,
+            leaves: n.leaves,
+            map_changes: n.map_changes,
+            snapshot: n.snapshot,
+            events: n.events as u64,
+            players: n.players as u64,
         }
     }
 
@@ -582,7 +584,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         steal_mark: None,
         cpu_pending: None,
         split: (Duration::ZERO, Duration::ZERO),
-        counters: [0; 4],
+        notes: SlowTicks::default(),
         slowest: Vec::new(),
         window: Vec::new(),
         last_publish: Duration::ZERO,

@@ -57,9 +57,40 @@ impl SlowTicks {
         [s.joins, s.leaves, s.map_changes, s.snapshot_ticks]
     }
 
-    /// Notes the tick that just ran: `stats` are the host's counters after it. Returns the note
-    /// when it should be warned of now (over `WARN_OVER_BUDGETS` budgets, and no warning in the
-    /// last `WARN_EVERY`).
+    /// What happened in the tick that just ran: `stats` are the host's counters after it, so
+    /// the joins, leaves, map changes and snapshot are those since the previous note.
+    pub fn note(
+        &mut self,
+        tick: u64,
+        took: Duration,
+        simulate: Duration,
+        stats: &HostStats,
+        events: usize,
+        players: usize,
+    ) -> TickNote {
+        let after = Self::counters(stats);
+        let d: Vec<u64> = after
+            .iter()
+            .zip(self.counters)
+            .map(|(a, b)| a.saturating_sub(b))
+            .collect();
+        self.counters = after;
+        TickNote {
+            tick,
+            took,
+            simulate,
+            joins: d[0],
+            leaves: d[1],
+            map_changes: d[2],
+            snapshot: d[3] > 0,
+            events,
+            players,
+        }
+    }
+
+    /// Notes the tick that just ran (`note`) and keeps it if it is the period's slowest.
+    /// Returns the note when it should be warned of now (over `WARN_OVER_BUDGETS` budgets, and
+    /// no warning in the last `WARN_EVERY`).
     #[allow(clippy::too_many_arguments, reason = "one tick's facts, each named")]
     pub fn record(
         &mut self,
@@ -72,24 +103,7 @@ impl SlowTicks {
         budget: Duration,
         now: Duration,
     ) -> Option<TickNote> {
-        let after = Self::counters(stats);
-        let d: Vec<u64> = after
-            .iter()
-            .zip(self.counters)
-            .map(|(a, b)| a.saturating_sub(b))
-            .collect();
-        self.counters = after;
-        let note = TickNote {
-            tick,
-            took,
-            simulate,
-            joins: d[0],
-            leaves: d[1],
-            map_changes: d[2],
-            snapshot: d[3] > 0,
-            events,
-            players,
-        };
+        let note = self.note(tick, took, simulate, stats, events, players);
         if self.slowest.is_none_or(|s| took > s.took) {
             self.slowest = Some(note);
         }
