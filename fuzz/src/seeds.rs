@@ -442,10 +442,10 @@ pub fn gltf_map() -> Vec<Seed> {
     ]
 }
 
-/// A checkpoint of the arena two seconds into a game of two players (written by the server's
-/// own store), and one of another map.
+/// A checkpoint of the arena two seconds into a game of two players (the bytes the server's
+/// store writes, from its own encoder), and one of another map.
 pub fn checkpoint() -> Vec<Seed> {
-    use engine_server::ops::checkpoint::CheckpointStore;
+    use engine_server::ops::checkpoint::encode;
     use engine_sim::world::{World, WorldConfig};
     let map = engine_content::default_map_ref();
     let mut world = World::new(map, WorldConfig::default()).expect("the arena loads");
@@ -455,20 +455,12 @@ pub fn checkpoint() -> Vec<Seed> {
     for t in 1..=120 {
         world.step(t, &[]);
     }
-    let dir = std::env::temp_dir().join(format!("fuzz-seed-ckpt-{}", std::process::id()));
-    let store = CheckpointStore::new(&dir, 4);
-    let read = |tick: u64, digest: &str| {
-        let path = store
-            .write(tick, digest, &world.save_state())
-            .expect("the seed checkpoint writes");
-        std::fs::read(path).expect("the seed checkpoint reads")
-    };
-    let arena = read(120, &map.digest_hex());
-    let other = read(121, &"0".repeat(64));
-    let _ = std::fs::remove_dir_all(&dir);
+    let state = world.save_state();
+    let arena = encode(120, &map.digest_hex(), &state).expect("the arena's digest is hex");
+    let other = encode(121, &"0".repeat(64), &state).expect("a hex digest");
     // The payload alone, behind an odd first byte: the harness wraps it.
     let mut payload = vec![1u8];
-    payload.extend(world.save_state());
+    payload.extend(state);
     vec![
         ("arena-120.ckpt", arena),
         ("other-map.ckpt", other),
