@@ -3,5 +3,6 @@
 //! and the tokio + quinn connection with reconnect) and `bot` (headless bot players driven by a
 //! built-in script or by an external driver). Never depends on the server crate.
 pub mod bot;
+pub mod demo;
 pub mod net;
 pub mod predict;

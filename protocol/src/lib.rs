@@ -9,6 +9,8 @@ pub mod snapshot;
 
 pub mod messages;
 
+pub mod demo;
+
 /// A generational entity id: `index` is a slot in the server's scene table, `generation` changes
 /// every time the slot is reused, so a stale id never aliases a newer entity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -40,6 +40,9 @@ pub struct SessionConfig {
     pub interp: InterpConfig,
     /// Emit `ClientEvent::Frame` for every applied frame (bots and tests record them).
     pub emit_frames: bool,
+    /// Demo playback: the player sets the render tick (`entities_at`), so arriving data never
+    /// retires entities by the clock's estimate.
+    pub playback: bool,
 }
 
 impl Default for SessionConfig {
@@ -54,6 +57,7 @@ impl Default for SessionConfig {
             max_pending_frames: 16,
             interp: InterpConfig::default(),
             emit_frames: false,
+            playback: false,
         }
     }
 }
@@ -304,6 +308,18 @@ impl ClientSession {
         }
     }
 
+    /// Every entity as it was at `render_tick` (demo playback, which sets the tick itself).
+    pub fn entities_at(&mut self, render_tick: f64, out: &mut Vec<InterpolatedEntity>) {
+        out.clear();
+        self.interp.retire(render_tick);
+        self.interp.sample_all(render_tick, out);
+    }
+
+    /// One entity as it was at `render_tick`.
+    pub fn entity_at(&self, render_tick: f64, id: EntityId) -> Option<InterpolatedEntity> {
+        self.interp.sample(id, render_tick)
+    }
+
     /// One entity as drawn at `now`.
     pub fn entity(&self, now: Duration, id: EntityId) -> Option<InterpolatedEntity> {
         self.interp.sample(id, self.render_tick(now)?)
@@ -498,7 +514,9 @@ impl ClientSession {
                 // Forget despawned entities the render tick has passed here too, not only when
                 // the view is drawn: a headless client never calls `entities`, and the sample
                 // buffers of every projectile it saw would pile up.
-                if let Some(rt) = self.render_tick(now) {
+                if !self.config.playback
+                    && let Some(rt) = self.render_tick(now)
+                {
                     self.interp.retire(rt);
                 }
             }

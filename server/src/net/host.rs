@@ -23,6 +23,7 @@ use glam::Vec3;
 use super::input::{InputLimits, InputStats, InputValidator};
 use super::limits::NetLimits;
 use super::session::{Session, SessionConfig, SessionEvent, SessionStats};
+use crate::replication::demo::{DemoRecorder, DemoSink, RecorderStats};
 use crate::replication::own::InputPosition;
 use crate::replication::{
     ClientOutput, ClientView, ReplicationConfig, ReplicationStats, Replicator,
@@ -105,6 +106,27 @@ pub struct HostStats {
     pub map_changes: u64,
     /// Connections closed before they joined (refused, protocol violation, handshake timeout).
     pub handshakes_abandoned: u64,
+    /// Demo recordings started, and those stopped by a failing sink (disk full, too slow).
+    pub recordings: u64,
+    pub recordings_failed: u64,
+}
+
+/// A demo recording in progress.
+#[derive(Debug)]
+struct Recording {
+    recorder: DemoRecorder,
+    sink: Box<dyn DemoSink>,
+    /// What the operator named it (the file).
+    label: String,
+}
+
+/// How a recording ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RecordingSummary {
+    pub label: String,
+    pub stats: RecorderStats,
+    /// Why it stopped early (the sink failed, the map changed); `None` when asked to stop.
+    pub failure: Option<String>,
 }
 
 /// Most departures kept for `take_departures` (older ones are dropped).
@@ -179,6 +201,9 @@ pub struct Host {
     last_tick_at: Duration,
     stats: HostStats,
     departures: VecDeque<Departure>,
+    recording: Option<Recording>,
+    /// The last recording that ended on its own (failed), for the operator to ask about.
+    recording_ended: Option<RecordingSummary>,
 }
 
 /// Tells the operator about the map's spawn points the world left out (a foreign map's spawn
@@ -250,6 +275,8 @@ impl Host {
             last_tick_at: Duration::ZERO,
             stats: HostStats::default(),
             departures: VecDeque::new(),
+            recording: None,
+            recording_ended: None,
             config,
         }
     }
@@ -323,6 +350,9 @@ impl Host {
             tick: self.world.tick() as u32,
             text,
         };
+        if let Some(r) = &mut self.recording {
+            r.recorder.note_message(&msg);
+        }
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         let mut sent = 0;
         for id in ids {
@@ -343,6 +373,8 @@ impl Host {
     /// (they do on their own: the reason is retryable) and join the new map with its `Welcome`.
     pub fn switch_map(&mut self, map: &MapData, now: Duration) -> Result<(), WorldError> {
         let mut world = World::new(map, self.world.config.clone())?;
+        // A demo is of one map: the recording ends with it.
+        self.end_recording(Some(format!("the map changed to {}", map.source)));
         // The same threads go on with the new map.
         world.set_thread_pool(self.world.thread_pool().cloned());
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
@@ -365,6 +397,7 @@ impl Host {
         fresh.stats = self.stats;
         fresh.stats.map_changes += 1;
         fresh.departures = std::mem::take(&mut self.departures);
+        fresh.recording_ended = self.recording_ended.take();
         *self = fresh;
         Ok(())
     }
@@ -504,6 +537,9 @@ impl Host {
 
     /// Says goodbye to everyone (`ServerShutdown`).
     pub fn shutdown(&mut self, now: Duration) {
+        if let Some(summary) = self.stop_recording() {
+            tracing::info!(demo = %summary.label, records = summary.stats.records, bytes = summary.stats.bytes, "demo recording closed at shutdown");
+        }
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         for id in ids {
             if let Some(c) = self.conns.get_mut(&id) {
@@ -588,8 +624,23 @@ impl Host {
         let client = self.next_client;
         self.next_client = self.next_client.wrapping_add(1).max(FIRST_NET_CLIENT);
         let player = self.world.add_player(client);
+        let welcome = self.welcome(client, player);
+        let config = self.replicator.config;
+        let Some(c) = self.conns.get_mut(&conn) else {
+            return;
+        };
+        c.session.accept(now, welcome);
+        c.client = Some(client);
+        c.player = Some(player);
+        c.view = Some(ClientView::new(client, Some(player), &config));
+        self.stats.joins += 1;
+        tracing::info!(conn, client, %player, name = %name, "player joined");
+    }
+
+    /// The welcome of a client joining now.
+    fn welcome(&self, client: ClientId, player: EntityId) -> Welcome {
         let tick_rate = self.world.config.tick_rate;
-        let welcome = Welcome {
+        Welcome {
             version: PROTOCOL_VERSION,
             client,
             player,
@@ -602,17 +653,87 @@ impl Host {
             bounds_max: self.bounds.1.to_array(),
             max_input_rate: InputLimits::new(tick_rate).max_rate(),
             movement: engine_sim::movement::params(&self.world.config),
-        };
-        let config = self.replicator.config;
-        let Some(c) = self.conns.get_mut(&conn) else {
+        }
+    }
+
+    /// Starts recording a demo into `sink` (its header is written at once; the first record
+    /// is the next snapshot tick). `label` names it in logs; `marked` is a body the demo is
+    /// about; `keyframe_every` ticks between seek points (0: five seconds).
+    pub fn start_recording(
+        &mut self,
+        mut sink: Box<dyn DemoSink>,
+        label: &str,
+        marked: Option<EntityId>,
+        note: String,
+        keyframe_every: u32,
+    ) -> Result<(), String> {
+        if let Some(r) = &self.recording {
+            return Err(format!("already recording {}", r.label));
+        }
+        let mut recorder = DemoRecorder::new(&self.replicator, keyframe_every);
+        let welcome = self.welcome(0, engine_protocol::demo::NOBODY);
+        let header = recorder.header(welcome, marked, note)?;
+        sink.write(header)?;
+        recorder.confirm();
+        self.stats.recordings += 1;
+        tracing::info!(demo = %label, tick = self.world.tick(), "demo recording started");
+        self.recording = Some(Recording {
+            recorder,
+            sink,
+            label: label.to_string(),
+        });
+        Ok(())
+    }
+
+    /// Stops the recording (flushing its sink); what it wrote, or `None` when none was on.
+    pub fn stop_recording(&mut self) -> Option<RecordingSummary> {
+        let mut r = self.recording.take()?;
+        let failure = r.sink.finish().err();
+        Some(RecordingSummary {
+            label: r.label,
+            stats: r.recorder.stats(),
+            failure,
+        })
+    }
+
+    /// The recording in progress: its label and counters.
+    pub fn recording(&self) -> Option<(&str, RecorderStats)> {
+        self.recording
+            .as_ref()
+            .map(|r| (r.label.as_str(), r.recorder.stats()))
+    }
+
+    /// The last recording that stopped on its own, and why (taken: asked once).
+    pub fn take_ended_recording(&mut self) -> Option<RecordingSummary> {
+        self.recording_ended.take()
+    }
+
+    /// Ends the recording because of `failure` (logged; the server goes on).
+    fn end_recording(&mut self, failure: Option<String>) {
+        let Some(mut summary) = self.stop_recording() else {
             return;
         };
-        c.session.accept(now, welcome);
-        c.client = Some(client);
-        c.player = Some(player);
-        c.view = Some(ClientView::new(client, Some(player), &config));
-        self.stats.joins += 1;
-        tracing::info!(conn, client, %player, name = %name, "player joined");
+        if let Some(why) = failure {
+            self.stats.recordings_failed += 1;
+            tracing::warn!(demo = %summary.label, records = summary.stats.records, reason = %why, "demo recording stopped");
+            summary.failure = Some(why);
+        }
+        self.recording_ended = Some(summary);
+    }
+
+    /// Writes this snapshot tick's demo record, ending the recording if its sink fails.
+    fn record_demo(&mut self, events: &[(u32, Event)]) {
+        let Some(r) = &mut self.recording else {
+            return;
+        };
+        let result = r
+            .recorder
+            .record(&mut self.replicator, &self.world, events)
+            .and_then(|bytes| r.sink.write(bytes));
+        match result {
+            Ok(()) => r.recorder.confirm(),
+            Err(why) => self.end_recording(Some(why)),
+        }
     }
 
     fn leave(&mut self, conn: ConnId) {
@@ -727,6 +848,7 @@ impl Host {
         self.replicator.gather(&self.world);
         let ids: Vec<ConnId> = self.conns.keys().copied().collect();
         let events = std::mem::take(&mut self.pending_events);
+        self.record_demo(&events);
         for id in ids {
             let Some(c) = self.conns.get_mut(&id) else {
                 continue;

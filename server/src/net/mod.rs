@@ -5,6 +5,7 @@
 //! identity and rustls/quinn configuration), `endpoint` (tokio + quinn: accepts connections
 //! and moves bytes between them and the host), `slow_ticks` (what the loop logs of its slowest
 //! ticks, sans-I/O) and `run` (the real-time tick loop the `server` binary and the tests start).
+pub mod demo_file;
 pub mod endpoint;
 pub mod host;
 pub mod input;

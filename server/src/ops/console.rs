@@ -27,6 +27,11 @@ pub enum AdminCommand {
         reason: Option<String>,
     },
     ShutdownCancel,
+    /// Start recording a demo (to a new file in the state directory when no file is named).
+    RecordStart(Option<PathBuf>),
+    RecordStop,
+    /// What is being recorded.
+    RecordStatus,
 }
 
 pub const HELP: &str = "\
@@ -36,6 +41,9 @@ commands:
   say <message>                   message every client
   map <file>                      switch map (.glb/.gltf)
   checkpoint                      write a checkpoint now
+  record start [file]             record a demo (default: the state directory)
+  record stop                     stop recording
+  record                          what is being recorded
   shutdown [seconds] [reason]     shut down after a countdown
   shutdown cancel                 cancel a pending shutdown
   help                            this text";
@@ -79,6 +87,15 @@ pub fn parse(line: &str) -> Result<Option<AdminCommand>, String> {
             };
             AdminCommand::Kick { client, reason }
         }
+        "record" => match rest.split_once(char::is_whitespace) {
+            _ if rest.is_empty() => AdminCommand::RecordStatus,
+            _ if rest.eq_ignore_ascii_case("start") => AdminCommand::RecordStart(None),
+            _ if rest.eq_ignore_ascii_case("stop") => AdminCommand::RecordStop,
+            Some((verb, file)) if verb.eq_ignore_ascii_case("start") => {
+                AdminCommand::RecordStart(Some(PathBuf::from(file.trim())))
+            }
+            _ => return fail("record takes `start [file]` or `stop`"),
+        },
         "say" if !rest.is_empty() => AdminCommand::Say(rest.to_string()),
         "say" => return fail("say needs a message"),
         "map" if !rest.is_empty() => AdminCommand::Map(PathBuf::from(rest)),
@@ -164,6 +181,18 @@ mod tests {
             Ok(Some(AdminCommand::ShutdownCancel))
         );
         assert_eq!(parse("checkpoint"), Ok(Some(AdminCommand::Checkpoint)));
+        assert_eq!(parse("record"), Ok(Some(AdminCommand::RecordStatus)));
+        assert_eq!(
+            parse("record start"),
+            Ok(Some(AdminCommand::RecordStart(None)))
+        );
+        assert_eq!(
+            parse("record start  demos/final match.edemo "),
+            Ok(Some(AdminCommand::RecordStart(Some(
+                "demos/final match.edemo".into()
+            ))))
+        );
+        assert_eq!(parse("record STOP"), Ok(Some(AdminCommand::RecordStop)));
     }
 
     #[test]
@@ -176,6 +205,8 @@ mod tests {
             "map",
             "status now",
             "shutdown 99999",
+            "record play",
+            "record stop now",
         ] {
             let e = parse(line).unwrap_err();
             assert!(e.contains("commands:"), "{line}: {e}");

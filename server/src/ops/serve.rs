@@ -60,6 +60,10 @@ pub struct RunFlags {
     /// Do not write the fingerprint file local clients find the server by.
     #[arg(long)]
     pub no_advertise: bool,
+    /// Record a demo of the whole run to this new file (the console's `record stop` ends it;
+    /// `record start` begins another).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 /// Time since the process's first call: the one clock the metrics, the health verdict and the
@@ -258,6 +262,10 @@ pub struct OpsHook {
     /// Process clock (uptime) for the metrics; the loop's clock drives the rest.
     clock: fn() -> Duration,
     started: Duration,
+    /// Where `record start` without a file puts demos.
+    demo_dir: PathBuf,
+    /// A recording to start on the first pass (`--record`).
+    record_at_start: Option<PathBuf>,
 }
 
 impl std::fmt::Debug for OpsHook {
@@ -292,7 +300,46 @@ impl OpsHook {
             traffic: BTreeMap::new(),
             clock,
             started: clock(),
+            demo_dir: config.state_dir.join("demos"),
+            record_at_start: None,
         }
+    }
+
+    /// Records a demo to `path` from the first tick on (`--record`).
+    pub fn record_at_start(mut self, path: Option<PathBuf>) -> Self {
+        self.record_at_start = path;
+        self
+    }
+
+    /// Starts a demo recording to `path` (a new file in the demo directory when `None`).
+    fn start_recording(
+        &mut self,
+        host: &mut Host,
+        path: Option<PathBuf>,
+    ) -> Result<PathBuf, String> {
+        if let Some((label, _)) = host.recording() {
+            return Err(format!("already recording {label} (`record stop` first)"));
+        }
+        let path = match path {
+            Some(p) => p,
+            None => {
+                std::fs::create_dir_all(&self.demo_dir).map_err(|e| {
+                    format!(
+                        "cannot create the demo directory {}: {e}",
+                        self.demo_dir.display()
+                    )
+                })?;
+                crate::net::demo_file::default_name(&self.demo_dir, host.tick())
+            }
+        };
+        let file = crate::net::demo_file::DemoFile::create(&path)?;
+        let note = format!(
+            "recorded by engine-server {} from tick {}",
+            env!("CARGO_PKG_VERSION"),
+            host.tick()
+        );
+        host.start_recording(Box::new(file), &path.display().to_string(), None, note, 0)?;
+        Ok(path)
     }
 
     fn say(&mut self, text: &str) {
@@ -381,6 +428,31 @@ impl OpsHook {
                     return self.countdown.as_ref().is_some_and(|c| c.due(now));
                 }
             }
+            AdminCommand::RecordStart(path) => match self.start_recording(host, path) {
+                Ok(path) => self.say(&format!("recording a demo to {}", path.display())),
+                Err(e) => self.say(&format!("not recording: {e}")),
+            },
+            AdminCommand::RecordStop => match host.stop_recording() {
+                Some(s) => {
+                    info!(demo = %s.label, records = s.stats.records, bytes = s.stats.bytes, "demo recording stopped");
+                    let tail = s
+                        .failure
+                        .map(|f| format!(" (but: {f})"))
+                        .unwrap_or_default();
+                    self.say(&format!(
+                        "stopped recording {}: {} records, {} keyframes, {} bytes{tail}",
+                        s.label, s.stats.records, s.stats.keyframes, s.stats.bytes
+                    ));
+                }
+                None => self.say("not recording"),
+            },
+            AdminCommand::RecordStatus => match host.recording() {
+                Some((label, st)) => self.say(&format!(
+                    "recording {label}: {} records, {} keyframes, {} bytes",
+                    st.records, st.keyframes, st.bytes
+                )),
+                None => self.say("not recording (`record start [file]`)"),
+            },
             AdminCommand::ShutdownCancel => {
                 if self.countdown.take().is_some() {
                     self.metrics.set_shutting_down(false);
@@ -473,6 +545,20 @@ impl LoopHook for OpsHook {
     }
 
     fn poll(&mut self, host: &mut Host, now: Duration) -> bool {
+        if let Some(path) = self.record_at_start.take() {
+            match self.start_recording(host, Some(path)) {
+                Ok(path) => info!(demo = %path.display(), "recording a demo"),
+                Err(e) => error!("--record: {e}"),
+            }
+        }
+        if let Some(s) = host.take_ended_recording()
+            && let Some(why) = &s.failure
+        {
+            self.say(&format!(
+                "demo recording {} stopped after {} records: {why}",
+                s.label, s.stats.records
+            ));
+        }
         while let Ok(control) = self.controls.try_recv() {
             match control {
                 Control::Line(line) => match console::parse(&line) {
@@ -615,7 +701,8 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         jobs,
         Box::new(print_reply),
         uptime,
-    );
+    )
+    .record_at_start(flags.record.clone());
     let cert = match (&config.cert_file, &config.key_file) {
         (Some(cert), Some(key)) => CertSource::Files {
             cert: cert.clone(),
@@ -740,6 +827,13 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
     server.wait();
     // The hook (and its job sender) went with the tick thread: the writer drains and ends.
     let _ = writer.join();
+    let open = crate::net::demo_file::wait_for_writers(Duration::from_secs(10));
+    if open > 0 {
+        warn!(
+            open,
+            "demo files still closing at exit (the disk is slow); their tails may be cut"
+        );
+    }
     if let Some(sdk) = agones {
         ops_rt.block_on(async {
             match sdk.shutdown().await {

@@ -15,6 +15,7 @@
 //! itself, so the host only sends what it gets. The sim-to-wire translation (kinds, models,
 //! entity states, events, names) is `wire.rs`.
 
+pub mod demo;
 pub mod interest;
 pub mod own;
 pub mod priority;
@@ -118,11 +119,23 @@ pub struct Replicated {
     pub always: bool,
 }
 
+/// Who a view is for: what it is shown and what it is charged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Audience {
+    /// A player: its area of interest around its body, its byte budget.
+    #[default]
+    Player,
+    /// A recording (demo): every replicated entity, every event and every state change, with
+    /// no byte budget (it is written to a file, not sent).
+    Everything,
+}
+
 /// A client's replication state.
 #[derive(Debug)]
 pub struct ClientView {
     pub client: ClientId,
     pub player: Option<EntityId>,
+    pub audience: Audience,
     /// Entity indices in the area of interest, sorted.
     in_view: Vec<u32>,
     /// Entities the client has been told about (spawned and not despawned), sorted by index.
@@ -145,6 +158,7 @@ impl ClientView {
         Self {
             client,
             player,
+            audience: Audience::Player,
             in_view: Vec::new(),
             known: Vec::new(),
             priority: Vec::new(),
@@ -180,6 +194,11 @@ impl ClientView {
         if !self.history.ack(tick) {
             self.stats.acks_ignored += 1;
         }
+    }
+
+    /// Forgets the frames sent, so the next snapshot is a keyframe (a recording's seek point).
+    pub fn force_keyframe(&mut self) {
+        self.history.reset();
     }
 
     /// Budget bytes left for this snapshot interval (negative: in debt).
@@ -481,6 +500,7 @@ impl Replicator {
             })
         };
         let relevant = match event {
+            _ if view.audience == Audience::Everything => true,
             GameEvent::Rejected { entity, .. } => view.player == Some(entity),
             // Short-lived projectiles may come and go between snapshots: explosions and hits
             // are heard by everyone near them.
@@ -496,7 +516,10 @@ impl Replicator {
         if !relevant {
             return None;
         }
-        if view.tokens <= 0.0 && !essential(&event, view.player) {
+        if view.audience == Audience::Player
+            && view.tokens <= 0.0
+            && !essential(&event, view.player)
+        {
             view.stats.events_dropped += 1;
             return None;
         }
@@ -585,15 +608,21 @@ impl Replicator {
         always.extend(player.map(|p| p.index));
         let mut in_view = std::mem::take(&mut view.in_view);
         let mut scratch = std::mem::take(&mut self.scratch_interest);
-        update_interest(
-            &self.config.interest,
-            &self.grid,
-            centre,
-            &always,
-            |i| self.position(i),
-            &mut in_view,
-            &mut scratch,
-        );
+        match view.audience {
+            Audience::Player => update_interest(
+                &self.config.interest,
+                &self.grid,
+                centre,
+                &always,
+                |i| self.position(i),
+                &mut in_view,
+                &mut scratch,
+            ),
+            Audience::Everything => {
+                in_view.clear();
+                in_view.extend_from_slice(&self.present);
+            }
+        }
         self.scratch_interest = scratch;
         self.scratch_always = always;
 
@@ -742,7 +771,11 @@ impl Replicator {
         let parts_estimate = 1 + (carried_bits / 8) as usize / max_payload.max(1);
         let overhead =
             parts_estimate * (engine_protocol::snapshot::HEADER_LEN + cfg.datagram_overhead);
-        let budget = ((spendable - overhead as f64) * 8.0) as i64 - carried_bits;
+        let budget = match view.audience {
+            Audience::Player => ((spendable - overhead as f64) * 8.0) as i64 - carried_bits,
+            // Unbounded, with room for negative extra costs.
+            Audience::Everything => i64::MAX / 4,
+        };
         // Candidates are in plan order; `fresh[k]` belongs to `candidates[k]` before sorting.
         let slot_to_fresh: Vec<(usize, usize)> = candidates
             .iter()
