@@ -2,8 +2,10 @@
 //! server on this machine (its certificate found automatically); `--connect host:port
 //! --cert-hash <sha256>` joins a remote one. `client --headless --connect …` plays offscreen and
 //! writes a screenshot; `client --headless …` without `--connect` renders a map to a PNG (the
-//! frame or one debug view); `client inspect-map [FILE]` loads a map exactly as the client will
-//! and prints what it contains, or the loader's error.
+//! frame or one debug view); `client --demo FILE` plays a recorded demo in the window, and
+//! `client --headless --demo FILE --at TICK --screenshot out.png` renders one moment of it;
+//! `client inspect-map [FILE]` loads a map exactly as the client will and prints what it
+//! contains, or the loader's error.
 
 use std::net::{SocketAddr, ToSocketAddrs as _};
 use std::path::PathBuf;
@@ -11,7 +13,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args as ClapArgs, Parser, Subcommand};
-use engine_client::app::{config, game::GameOptions, headless_live, window};
+use engine_client::app::{config, demo, game::GameOptions, headless_live, window};
 use engine_client::headless::{self, HeadlessOptions};
 use engine_protocol::messages::Fingerprint;
 
@@ -60,6 +62,13 @@ struct PlayArgs {
     /// comparison; overrides `net.predict` in the settings file).
     #[arg(long)]
     no_predict: bool,
+    /// Play a demo file (recorded by `server --record` or the console's `record start`)
+    /// instead of joining a server.
+    #[arg(long, value_name = "FILE", conflicts_with = "connect")]
+    demo: Option<PathBuf>,
+    /// With `--headless --demo`: the tick to show (the demo's first when omitted).
+    #[arg(long, value_name = "TICK", requires = "demo")]
+    at: Option<u32>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -77,9 +86,10 @@ struct HeadlessArgs {
     /// omitted); when joining, a local copy of the server's map (its SHA-256 must match).
     #[arg(long)]
     map: Option<PathBuf>,
-    /// Camera as x,y,z,yaw,pitch (metres, degrees; yaw 0 looks along +Z, 90 along +X).
-    #[arg(long, default_value = "0,1.7,-20,0,0")]
-    camera: String,
+    /// Camera as x,y,z,yaw,pitch (metres, degrees; yaw 0 looks along +Z, 90 along +X);
+    /// offscreen maps default to 0,1.7,-20,0,0, demos follow the marked body (or a player).
+    #[arg(long)]
+    camera: Option<String>,
     /// Frame size WIDTHxHEIGHT.
     #[arg(long, default_value = "640x360")]
     size: String,
@@ -146,6 +156,9 @@ fn main() -> Result<()> {
             {
                 print!("{}", engine_client::map_report(&map));
             }
+        }
+        None if args.headless.headless && args.play.demo.is_some() => {
+            run_headless_demo(&args.play, &args.headless)?;
         }
         None if args.headless.headless && args.play.connect.is_some() => {
             run_headless_live(&args.play, &args.headless)?;
@@ -232,6 +245,7 @@ fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
             .unwrap_or_else(default_screenshot_dir),
         seconds: play.seconds,
         warning,
+        demo: play.demo.clone(),
     };
     let report = window::run(options)?;
     tracing::info!(?report, "window closed");
@@ -264,13 +278,48 @@ fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
     Ok(())
 }
 
+/// The offscreen map render's camera when none is given.
+const DEFAULT_CAMERA: &str = "0,1.7,-20,0,0";
+
+fn run_headless_demo(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+    let (Some(file), Some(screenshot)) = (play.demo.clone(), h.screenshot.clone()) else {
+        bail!("--headless --demo FILE needs --screenshot FILE.png");
+    };
+    let shot = demo::DemoShot {
+        demo: file,
+        map: h.map.clone(),
+        at: play.at,
+        camera: h
+            .camera
+            .as_deref()
+            .map(headless::parse_camera)
+            .transpose()?,
+        size: headless::parse_size(&h.size)?,
+        screenshot,
+    };
+    let report = demo::screenshot(&shot)?;
+    #[allow(clippy::print_stdout, reason = "the summary is this command's output")]
+    {
+        println!(
+            "demo tick {:.0}: {} entities, camera {:?}, marked {:?} at {:?}, wrote {}",
+            report.tick,
+            report.entities,
+            report.camera.position,
+            report.marked,
+            report.marked_at,
+            shot.screenshot.display()
+        );
+    }
+    Ok(())
+}
+
 fn run_headless(a: &HeadlessArgs) -> Result<()> {
     let Some(screenshot) = a.screenshot.clone() else {
         bail!("--headless needs --screenshot FILE.png");
     };
     let options = HeadlessOptions {
         map: a.map.clone(),
-        camera: headless::parse_camera(&a.camera)?,
+        camera: headless::parse_camera(a.camera.as_deref().unwrap_or(DEFAULT_CAMERA))?,
         size: headless::parse_size(&a.size)?,
         frames: a.frames,
         screenshot,

@@ -31,6 +31,10 @@ pub enum PlayError {
     Empty,
     #[error("the demo has no keyframe to start from")]
     NoKeyframe,
+    #[error(
+        "the demo was recorded with protocol version {found}; this client plays version {expected}"
+    )]
+    Version { found: u32, expected: u32 },
     #[error("the demo's header does not describe a playable world: {0}")]
     BadHeader(String),
 }
@@ -57,6 +61,12 @@ impl DemoPlayer {
     /// Starts at the first record, paused at neither end: playing at 1×.
     pub fn new(demo: Demo) -> Result<Self, PlayError> {
         let w = &demo.header.welcome;
+        if w.version != engine_protocol::messages::PROTOCOL_VERSION {
+            return Err(PlayError::Version {
+                found: w.version,
+                expected: engine_protocol::messages::PROTOCOL_VERSION,
+            });
+        }
         ServerMsg::Welcome(w.clone())
             .verify(engine_protocol::messages::Phase::Handshake)
             .map_err(|e| PlayError::BadHeader(e.to_string()))?;

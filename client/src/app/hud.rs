@@ -523,3 +523,93 @@ mod tests {
         );
     }
 }
+
+/// What the demo timeline shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoLine {
+    pub source: String,
+    pub tick: f64,
+    pub first: u32,
+    pub last: u32,
+    pub tick_rate: u32,
+    pub keyframes: Vec<u32>,
+    pub speed: f64,
+    pub paused: bool,
+    pub following: Option<String>,
+    pub marked: Option<String>,
+    pub entities: usize,
+}
+
+/// Demo playback's HUD: the timeline (played part, keyframe ticks, the cursor), the time and
+/// speed, who is followed, the marked body, and the keys.
+pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine) {
+    let (w, h) = (size.0 as f32, size.1 as f32);
+    let k = scale_for(w);
+    let rate = f64::from(d.tick_rate.max(1));
+    let span = f64::from(d.last.saturating_sub(d.first)).max(1.0);
+    let frac = ((d.tick - f64::from(d.first)) / span).clamp(0.0, 1.0) as f32;
+    let (x0, bar_w) = (20.0 * k, w - 40.0 * k);
+    let y = h - 34.0 * k;
+    layer.rect(
+        x0 - 6.0 * k,
+        y - 22.0 * k,
+        bar_w + 12.0 * k,
+        44.0 * k,
+        PANEL,
+    );
+    layer.rect(x0, y, bar_w, 4.0 * k, DIM);
+    layer.rect(x0, y, bar_w * frac, 4.0 * k, ACCENT);
+    for &kf in &d.keyframes {
+        let f = ((f64::from(kf) - f64::from(d.first)) / span).clamp(0.0, 1.0) as f32;
+        layer.rect(
+            x0 + bar_w * f - 0.5 * k,
+            y - 3.0 * k,
+            k.max(1.0),
+            10.0 * k,
+            WHITE,
+        );
+    }
+    layer.rect(
+        x0 + bar_w * frac - 2.0 * k,
+        y - 6.0 * k,
+        4.0 * k,
+        16.0 * k,
+        WARN,
+    );
+    let secs = |t: f64| (t - f64::from(d.first)) / rate;
+    let state = if d.paused { "PAUSED" } else { "PLAYING" };
+    layer.text(
+        x0,
+        y - 18.0 * k,
+        k,
+        WHITE,
+        &format!(
+            "{state} {:.2}x  {:.1} / {:.1} s  tick {:.0}  {} entities",
+            d.speed,
+            secs(d.tick),
+            secs(f64::from(d.last)),
+            d.tick,
+            d.entities
+        ),
+    );
+    let who = match &d.following {
+        Some(n) => format!("following {n}"),
+        None => "free camera".to_string(),
+    };
+    let tw = HudLayer::text_width(&who, k);
+    layer.text(w - tw - x0, y - 18.0 * k, k, ACCENT, &who);
+    layer.rect(6.0 * k, 6.0 * k, w - 12.0 * k, 18.0 * k, PANEL);
+    layer.text(10.0 * k, 9.0 * k, k, DIM, &format!("DEMO {}", d.source));
+    if let Some(m) = &d.marked {
+        let text = format!("MARKED {m}");
+        let tw = HudLayer::text_width(&text, k);
+        layer.text(w - tw - 10.0 * k, 9.0 * k, k, WARN, &text);
+    }
+    layer.text(
+        10.0 * k,
+        28.0 * k,
+        k,
+        DIM,
+        "SPACE pause  BRACKETS speed  LEFT RIGHT 10 s  PGUP PGDN keyframe  TAB follow  F free",
+    );
+}

@@ -3,7 +3,8 @@
 //! captures it, Esc or losing focus releases it), the bound keys and buttons fed to the
 //! player's input, F3 the debug overlay (and GPU pass timing), F12 a PNG screenshot read back
 //! from the same output the window shows. Closing the window leaves the game cleanly: the
-//! server hears `ClientQuit`.
+//! server hears `ClientQuit`. With a demo (`client --demo FILE`) the window plays it instead
+//! (`app::demo`: its keys are listed there).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -17,6 +18,7 @@ use winit::keyboard::{KeyCode, PhysicalKey};
 use winit::window::{CursorGrabMode, Fullscreen, Window, WindowId};
 
 use super::config::ClientConfig;
+use super::demo::DemoViewer;
 use super::game::{GameClient, GameOptions};
 use super::input::{Binding, InputState};
 use crate::render::passes::present::PresentPass;
@@ -33,6 +35,19 @@ pub struct WindowOptions {
     pub seconds: Option<f64>,
     /// Shown on the HUD until the first key press (an invalid settings file).
     pub warning: Option<String>,
+    /// Play this demo instead of joining a server.
+    pub demo: Option<PathBuf>,
+}
+
+/// What the window shows: a live game or a demo.
+#[derive(Debug)]
+enum Show {
+    Game(Box<GameClient>),
+    Demo {
+        viewer: Box<DemoViewer>,
+        last_frame: Option<Instant>,
+        shift: bool,
+    },
 }
 
 /// What a window session ended with.
@@ -51,8 +66,9 @@ struct Running {
     surface_config: wgpu::SurfaceConfiguration,
     present: PresentPass,
     renderer: Renderer,
-    game: GameClient,
+    show: Show,
     window: Arc<Window>,
+    sensitivity: f32,
     captured: bool,
     screenshot_pending: bool,
 }
@@ -137,9 +153,23 @@ impl Running {
         surface.configure(&gpu.device, &surface_config);
         let renderer = Renderer::new(gpu, w, h)?;
         let present = PresentPass::new(&renderer.gpu, &renderer.targets, view);
-        let input = InputState::new(c.bindings.clone(), c.sensitivity, c.invert_y);
-        let mut game = GameClient::connect(options.game.clone(), input)?;
-        game.hud.warning = options.warning.clone();
+        let show = match &options.demo {
+            Some(path) => Show::Demo {
+                viewer: Box::new(DemoViewer::open(
+                    path,
+                    options.game.map.as_deref(),
+                    &renderer,
+                )?),
+                last_frame: None,
+                shift: false,
+            },
+            None => {
+                let input = InputState::new(c.bindings.clone(), c.sensitivity, c.invert_y);
+                let mut game = GameClient::connect(options.game.clone(), input)?;
+                game.hud.warning = options.warning.clone();
+                Show::Game(Box::new(game))
+            }
+        };
         tracing::info!(
             adapter = %renderer.gpu.info.name,
             ?format,
@@ -153,8 +183,9 @@ impl Running {
             surface_config,
             present,
             renderer,
-            game,
+            show,
             window,
+            sensitivity: c.sensitivity,
             captured: false,
             screenshot_pending: false,
         })
@@ -192,11 +223,15 @@ impl Running {
         } else {
             let _ = self.window.set_cursor_grab(CursorGrabMode::None);
             self.window.set_cursor_visible(true);
-            self.game.input.release_all();
-            self.game.input_changed();
+            if let Show::Game(game) = &mut self.show {
+                game.input.release_all();
+                game.input_changed();
+            }
         }
         self.captured = on;
-        self.game.hud.mouse_captured = on;
+        if let Show::Game(game) = &mut self.show {
+            game.hud.mouse_captured = on;
+        }
         tracing::info!(captured = on, "mouse");
     }
 
@@ -224,7 +259,20 @@ impl Running {
                 anyhow::bail!("the swapchain image could not be acquired (validation error)")
             }
         };
-        self.game.frame(&mut self.renderer)?;
+        match &mut self.show {
+            Show::Game(game) => {
+                game.frame(&mut self.renderer)?;
+            }
+            Show::Demo {
+                viewer, last_frame, ..
+            } => {
+                let now = Instant::now();
+                let dt = last_frame.map_or(Duration::ZERO, |t| now - t);
+                *last_frame = Some(now);
+                // A stall (a seek, a slow frame) does not jump playback.
+                viewer.frame(&mut self.renderer, dt.min(Duration::from_millis(250)))?;
+            }
+        }
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor {
             format: Some(self.present.format()),
             ..Default::default()
@@ -243,10 +291,11 @@ impl Running {
         if self.screenshot_pending {
             self.screenshot_pending = false;
             let path = save_screenshot(&self.renderer, dir, report.screenshots.len())?;
-            let now = self.game.now().as_secs_f64();
-            self.game
-                .hud
-                .push_message(now, format!("screenshot {}", path.display()));
+            if let Show::Game(game) = &mut self.show {
+                let now = game.now().as_secs_f64();
+                game.hud
+                    .push_message(now, format!("screenshot {}", path.display()));
+            }
             report.screenshots.push(path);
         }
         Ok(())
@@ -281,9 +330,11 @@ impl App {
     }
 
     fn quit(&mut self, event_loop: &ActiveEventLoop) {
-        if let Some(mut r) = self.running.take() {
-            r.game.close();
-            let c = r.game.counters;
+        if let Some(mut r) = self.running.take()
+            && let Show::Game(game) = &mut r.show
+        {
+            game.close();
+            let c = game.counters;
             tracing::info!(
                 frames = c.frames,
                 input_frames = c.input_frames,
@@ -325,20 +376,36 @@ impl ApplicationHandler for App {
                     return;
                 };
                 let down = event.state == ElementState::Pressed;
-                r.game.hud.warning = None;
+                if let Show::Game(game) = &mut r.show {
+                    game.hud.warning = None;
+                }
                 match code {
                     KeyCode::Escape if down => r.capture(false),
                     KeyCode::F3 if down && !event.repeat => {
-                        r.game.debug = !r.game.debug;
-                        r.renderer.set_profiling(r.game.debug);
+                        let on = match &mut r.show {
+                            Show::Game(game) => {
+                                game.debug = !game.debug;
+                                game.debug
+                            }
+                            Show::Demo { viewer, .. } => {
+                                viewer.debug = !viewer.debug;
+                                viewer.debug
+                            }
+                        };
+                        r.renderer.set_profiling(on);
                     }
                     KeyCode::F11 if down && !event.repeat => r.toggle_fullscreen(),
                     KeyCode::F12 if down && !event.repeat => r.screenshot_pending = true,
-                    _ => {
-                        if r.game.input.button(Binding::Key(code), down).is_some() {
-                            r.game.input_changed();
+                    _ => match &mut r.show {
+                        Show::Game(game) => {
+                            if game.input.button(Binding::Key(code), down).is_some() {
+                                game.input_changed();
+                            }
                         }
-                    }
+                        Show::Demo { viewer, shift, .. } => {
+                            demo_key(viewer, shift, code, down, event.repeat);
+                        }
+                    },
                 }
             }
             WindowEvent::MouseInput { state, button, .. } => {
@@ -349,8 +416,10 @@ impl ApplicationHandler for App {
                     }
                     return;
                 }
-                if r.game.input.button(Binding::Mouse(button), down).is_some() {
-                    r.game.input_changed();
+                if let Show::Game(game) = &mut r.show
+                    && game.input.button(Binding::Mouse(button), down).is_some()
+                {
+                    game.input_changed();
                 }
             }
             WindowEvent::RedrawRequested => {
@@ -375,7 +444,13 @@ impl ApplicationHandler for App {
         if let (Some(r), DeviceEvent::MouseMotion { delta }) = (self.running.as_mut(), event)
             && r.captured
         {
-            r.game.input.mouse_motion(delta.0, delta.1);
+            match &mut r.show {
+                Show::Game(game) => game.input.mouse_motion(delta.0, delta.1),
+                Show::Demo { viewer, .. } => {
+                    let k = r.sensitivity.to_radians();
+                    viewer.look(delta.0 as f32 * k, -delta.1 as f32 * k);
+                }
+            }
         }
     }
 
@@ -383,5 +458,34 @@ impl ApplicationHandler for App {
         if let Some(r) = &self.running {
             r.window.request_redraw();
         }
+    }
+}
+
+/// A key in demo playback (the keys are listed in `app::demo`).
+fn demo_key(viewer: &mut DemoViewer, shift: &mut bool, code: KeyCode, down: bool, repeat: bool) {
+    let fly = &mut viewer.fly;
+    match code {
+        KeyCode::ShiftLeft | KeyCode::ShiftRight => *shift = down,
+        KeyCode::KeyW => fly.forward = down,
+        KeyCode::KeyS => fly.back = down,
+        KeyCode::KeyA => fly.left = down,
+        KeyCode::KeyD => fly.right = down,
+        KeyCode::KeyE => fly.up = down,
+        KeyCode::KeyQ | KeyCode::KeyC => fly.down = down,
+        // The rest act on a press; only the ±10 s skips repeat while held.
+        _ if !down || (repeat && !matches!(code, KeyCode::ArrowLeft | KeyCode::ArrowRight)) => {}
+        KeyCode::Space => {
+            let p = viewer.player.paused();
+            viewer.player.set_paused(!p);
+        }
+        KeyCode::BracketLeft => viewer.player.set_speed(viewer.player.speed() * 0.5),
+        KeyCode::BracketRight => viewer.player.set_speed(viewer.player.speed() * 2.0),
+        KeyCode::ArrowLeft => viewer.player.skip(-10.0),
+        KeyCode::ArrowRight => viewer.player.skip(10.0),
+        KeyCode::PageUp => viewer.player.seek_keyframe(false),
+        KeyCode::PageDown => viewer.player.seek_keyframe(true),
+        KeyCode::Tab => viewer.cycle_follow(!*shift),
+        KeyCode::KeyF => viewer.toggle_free(),
+        _ => {}
     }
 }

@@ -478,6 +478,28 @@ impl WorldView {
         self.particles.instances(eye, &mut self.instances);
     }
 
+    /// Marks a body of the last build (a demo's marked body): a strong red light above it
+    /// and one at its feet, so it stands out from any distance and in any light.
+    pub fn highlight(&mut self, position: Vec3) {
+        if !position.is_finite() {
+            return;
+        }
+        self.lights.push(point_light(
+            "highlight",
+            position + Vec3::Y * 1.8,
+            [1.0, 0.15, 0.1],
+            40.0,
+            6.0,
+        ));
+        self.lights.push(point_light(
+            "highlight-floor",
+            position - Vec3::Y * 0.6,
+            [1.0, 0.2, 0.1],
+            15.0,
+            3.0,
+        ));
+    }
+
     /// The draws of the last [`WorldView::build`] (static world draws come from the octree).
     pub fn draws(&self) -> &[DrawCmd] {
         &self.draws

@@ -657,6 +657,14 @@ pub fn serve(flags: &RunFlags) -> Result<()> {
 /// [`serve`] with an already resolved configuration.
 pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
     let start = uptime();
+    if let Some(p) = &flags.record
+        && p.exists()
+    {
+        bail!(
+            "--record {}: the file exists (a demo is never overwritten)",
+            p.display()
+        );
+    }
     let map = load_map(config.map.as_deref())?;
     let (world, host_config) = world_and_host(config);
     let store = CheckpointStore::new(&config.state_dir, CHECKPOINTS_KEPT);
