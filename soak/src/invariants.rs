@@ -136,6 +136,18 @@ impl Violation {
         }
     }
 
+    /// The body the violation is about.
+    pub fn entity(&self) -> EntityId {
+        match self {
+            Violation::NonFinite { entity, .. }
+            | Violation::Penetration { entity, .. }
+            | Violation::BelowMap { entity, .. }
+            | Violation::Stuck { entity, .. }
+            | Violation::Tunnel { entity, .. }
+            | Violation::OutOfBounds { entity, .. } => *entity,
+        }
+    }
+
     /// Short name of the invariant, for reports.
     pub fn kind(&self) -> &'static str {
         match self {

@@ -5,7 +5,11 @@
 
 use std::path::Path;
 
+use std::time::Duration;
+
 use engine_content::MapData;
+use engine_server::net::host::{Host, HostConfig};
+use engine_server::replication::demo::{DemoSink, RecorderStats};
 use serde::{Deserialize, Serialize};
 
 use crate::invariants::{InvariantChecker, Violation};
@@ -48,6 +52,8 @@ pub enum ReproError {
     WrongMap { wanted: String, loaded: String },
     #[error("restoring the world: {0}")]
     World(#[from] WorldError),
+    #[error("recording the demo: {0}")]
+    Demo(String),
 }
 
 impl Repro {
@@ -122,6 +128,58 @@ pub fn replay(map: &MapData, repro: &Repro) -> Result<ReplayOutcome, ReproError>
         reproduced,
         ticks,
     })
+}
+
+/// [`replay`], recorded as a demo into `sink` (the violating body marked), so an engineer
+/// can watch the failure in the client (`client --demo`). The world runs inside a server host
+/// for the recording, with the reproduction's inputs, exactly the ticks `replay` steps.
+pub fn replay_to_demo(
+    map: &MapData,
+    repro: &Repro,
+    sink: Box<dyn DemoSink>,
+    label: &str,
+) -> Result<(ReplayOutcome, RecorderStats), ReproError> {
+    if map.digest_hex() != repro.map_digest {
+        return Err(ReproError::WrongMap {
+            wanted: format!("{} ({})", repro.map_source, repro.map_digest),
+            loaded: format!("{} ({})", map.source, map.digest_hex()),
+        });
+    }
+    let world = World::load_state(map, repro.world_config.clone(), &repro.world_state)?;
+    let tick_rate = world.config.tick_rate.max(1);
+    let mut host = Host::with_world(world, map, HostConfig::default());
+    let note = format!(
+        "soak reproduction from tick {}: {}",
+        repro.start_tick, repro.violation
+    );
+    host.start_recording(sink, label, Some(repro.violation.entity()), note, 0)
+        .map_err(ReproError::Demo)?;
+    let mut checker = repro.checker.clone();
+    let mut violations = Vec::new();
+    let mut ticks = 0;
+    for (tick, inputs) in &repro.inputs {
+        let now = Duration::from_secs_f64(*tick as f64 / f64::from(tick_rate));
+        let events = host.step_with_inputs(*tick, inputs, now);
+        violations.extend(checker.check(host.world(), *tick, inputs, &events));
+        ticks += 1;
+    }
+    // The violation's tick is in the demo even when it was not a snapshot tick.
+    let last = repro.inputs.last().map_or(0, |(t, _)| *t);
+    host.snapshot_now(Duration::from_secs_f64(last as f64 / f64::from(tick_rate)));
+    let failed = host.take_ended_recording().and_then(|s| s.failure);
+    let summary = host.stop_recording();
+    if let Some(why) = failed.or_else(|| summary.as_ref().and_then(|s| s.failure.clone())) {
+        return Err(ReproError::Demo(why));
+    }
+    let reproduced = violations.contains(&repro.violation);
+    Ok((
+        ReplayOutcome {
+            violations,
+            reproduced,
+            ticks,
+        },
+        summary.map(|s| s.stats).unwrap_or_default(),
+    ))
 }
 
 /// Keeps what a reproduction needs while a soak runs: an in-memory checkpoint every
@@ -284,5 +342,57 @@ mod tests {
         };
         assert!(!replay(&map, &tampered).unwrap().reproduced);
         assert!(Repro::from_bytes(&bytes[..20], "mem").is_err());
+
+        // As a demo: the same replay, every tick up to the violation's recorded, the body
+        // marked, and where the demo shows it at the end is where the world had it.
+        let sink = MemSink::default();
+        let bytes = sink.0.clone();
+        let (again, stats) = replay_to_demo(&map, &back, Box::new(sink), "mem").unwrap();
+        assert_eq!(again, outcome);
+        let demo = engine_protocol::demo::Demo::parse(&bytes.lock().unwrap()).unwrap();
+        assert_eq!(demo.damage, None);
+        assert_eq!(stats.records as usize, demo.records.len());
+        assert_eq!(demo.header.marked, Some(victim));
+        assert!(demo.header.note.contains("below"), "{}", demo.header.note);
+        assert_eq!(
+            demo.span().unwrap().1 as u64,
+            at,
+            "the violation's tick is in it"
+        );
+        assert!(u64::from(demo.span().unwrap().0) <= repro.start_tick + 2);
+        let mut world =
+            World::load_state(&map, back.world_config.clone(), &back.world_state).unwrap();
+        for (tick, inputs) in &back.inputs {
+            world.step(*tick, inputs);
+        }
+        let truth = world
+            .scene()
+            .get(victim)
+            .unwrap()
+            .physics
+            .as_ref()
+            .unwrap()
+            .position();
+        let mut player = engine_netclient::demo::DemoPlayer::new(demo).unwrap();
+        player.seek(at as f64);
+        let shown = player
+            .entity(victim)
+            .expect("the marked body is in the demo");
+        let d = (shown.position.as_dvec3() - truth).abs().max_element();
+        assert!(d < 0.01, "shown {} vs {truth}", shown.position);
+    }
+
+    /// A demo sink in memory.
+    #[derive(Debug, Default)]
+    struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+    impl DemoSink for MemSink {
+        fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
+            self.0.lock().unwrap().extend_from_slice(&bytes);
+            Ok(())
+        }
+        fn finish(&mut self) -> Result<(), String> {
+            Ok(())
+        }
     }
 }

@@ -846,6 +846,10 @@ pub struct ReplayArgs {
     /// else the file at the path it was recorded from.
     #[arg(long)]
     pub map: Option<PathBuf>,
+    /// Also record the replayed ticks as a demo to this new file, the violating body marked
+    /// (`client --demo FILE` shows it; `--headless --demo FILE --at TICK` renders a moment).
+    #[arg(long, value_name = "OUT")]
+    pub demo: Option<PathBuf>,
 }
 
 /// Replays a reproduction: returns the text to print and whether the recorded violation
@@ -857,8 +861,29 @@ pub fn replay_file(args: &ReplayArgs) -> Result<(String, bool)> {
         Some(path) => load_map(Some(path))?,
         None => map_of(&repro)?,
     };
-    let outcome = replay(&map, &repro)?;
     let mut s = String::new();
+    let outcome = match &args.demo {
+        None => replay(&map, &repro)?,
+        Some(out) => {
+            let file =
+                engine_server::net::demo_file::DemoFile::create(out).map_err(anyhow::Error::msg)?;
+            let label = out.display().to_string();
+            let (outcome, stats) =
+                crate::repro::replay_to_demo(&map, &repro, Box::new(file), &label)?;
+            if engine_server::net::demo_file::wait_for_writers(Duration::from_secs(30)) > 0 {
+                anyhow::bail!("demo {label}: the disk did not take it within 30 s");
+            }
+            let _ = writeln!(
+                s,
+                "demo {label}: {} records, {} keyframes, {} bytes; marked body {} (client --demo {label})",
+                stats.records,
+                stats.keyframes,
+                stats.bytes,
+                repro.violation.entity()
+            );
+            outcome
+        }
+    };
     let _ = writeln!(
         s,
         "replayed {} ticks from tick {} on {} (recorded: {})",

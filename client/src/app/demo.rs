@@ -315,7 +315,7 @@ impl DemoViewer {
         self.world
             .build(&self.view, &self.names, None, camera.position);
         if let Some(m) = marked.and_then(|m| self.view.iter().find(|e| e.id == m)) {
-            self.world.highlight(m.position);
+            self.world.highlight(m.position, camera.position);
         }
         renderer.set_particles(self.world.particle_instances());
         let size = renderer.targets.size();

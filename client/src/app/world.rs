@@ -478,25 +478,27 @@ impl WorldView {
         self.particles.instances(eye, &mut self.instances);
     }
 
-    /// Marks a body of the last build (a demo's marked body): a strong red light above it
-    /// and one at its feet, so it stands out from any distance and in any light.
-    pub fn highlight(&mut self, position: Vec3) {
-        if !position.is_finite() {
+    /// Marks a body of the last build (a demo's marked body) seen from `eye`: a strong red
+    /// light between it and the camera and one above it, so the side facing the viewer glows
+    /// whatever the map's lighting (or the lack of it, in a void).
+    pub fn highlight(&mut self, position: Vec3, eye: Vec3) {
+        if !(position.is_finite() && eye.is_finite()) {
             return;
         }
+        let toward = (eye - position).normalize_or(Vec3::Z);
         self.lights.push(point_light(
             "highlight",
-            position + Vec3::Y * 1.8,
-            [1.0, 0.15, 0.1],
-            40.0,
-            6.0,
+            position + toward * 1.3 + Vec3::Y * 0.4,
+            [1.0, 0.12, 0.08],
+            30.0,
+            5.0,
         ));
         self.lights.push(point_light(
-            "highlight-floor",
-            position - Vec3::Y * 0.6,
-            [1.0, 0.2, 0.1],
-            15.0,
-            3.0,
+            "highlight-top",
+            position + Vec3::Y * 1.8,
+            [1.0, 0.15, 0.1],
+            20.0,
+            4.0,
         ));
     }
 

@@ -805,6 +805,26 @@ impl Host {
         events
     }
 
+    /// A tick with the given inputs instead of the bots' and clients' (replaying a recorded
+    /// run: a soak reproduction), then replication when a snapshot is due, so a recording
+    /// shows it. Returns the world's events.
+    pub fn step_with_inputs(&mut self, tick: u64, inputs: &[Input], now: Duration) -> Vec<Event> {
+        let events = self.world.step(tick, inputs);
+        self.last_tick_at = now;
+        self.pending_events
+            .extend(events.iter().map(|e| (tick as u32, e.clone())));
+        self.replicate_if_due(now);
+        events
+    }
+
+    /// Replicates the current tick now if it was not a snapshot tick (a recording's last tick:
+    /// the violation of a replayed reproduction).
+    pub fn snapshot_now(&mut self, now: Duration) {
+        if self.replicator.tick() != self.world.tick() as u32 || self.stats.snapshot_ticks == 0 {
+            self.replicate(now);
+        }
+    }
+
     /// The first half of `step`: session deadlines, inputs, the world step (for profiling the
     /// two halves separately).
     pub fn simulate(&mut self, now: Duration) -> Vec<Event> {
