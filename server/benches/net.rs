@@ -8,7 +8,11 @@
 //!   entities that moved and those any client was sent are counted, not assumed;
 //! - bytes per second per client with 256 visible moving entities at 30 Hz (default budget
 //!   64 KiB/s), counting snapshot bytes, world messages and 48 bytes of UDP/QUIC framing per
-//!   datagram.
+//!   datagram;
+//! - demo recording (issue 17): a demo's bytes per minute of a match of 8 and of 32 bots on the
+//!   arena, against the live traffic of one client in the same run; the recorder's CPU per
+//!   snapshot tick (the same match with and without it, interleaved); playback CPU per 60 Hz
+//!   frame (the client's session and interpolation fed from the demo, no rendering).
 //!
 //! Prints `RESULT <name> <value>` lines. Run: `cargo bench -p engine-server --bench net`.
 #![allow(
@@ -459,9 +463,105 @@ fn bytes_256() {
     );
 }
 
+/// A demo sink that keeps the bytes in memory.
+#[derive(Debug, Default)]
+struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl engine_server::replication::demo::DemoSink for MemSink {
+    fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
+        self.0
+            .lock()
+            .map_err(|_| "poisoned".to_string())?
+            .extend_from_slice(&bytes);
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+fn arena_host(bots: u32) -> Host {
+    let config = HostConfig {
+        bots,
+        max_clients: 64,
+        ..HostConfig::default()
+    };
+    Host::new(
+        &engine_content::default_map(),
+        WorldConfig::default(),
+        config,
+    )
+    .expect("arena")
+}
+
+fn demo_bytes() {
+    for bots in [8u32, 32] {
+        // The recorded match and the same match unrecorded, ticked alternately.
+        let mut host = arena_host(bots);
+        let mut plain = arena_host(bots);
+        let mut clients = connect(&mut host, 1, Duration::ZERO);
+        let mut plain_clients = connect(&mut plain, 1, Duration::ZERO);
+        run(&mut host, &mut clients, 0, 120);
+        run(&mut plain, &mut plain_clients, 0, 120);
+        let sink = MemSink::default();
+        let bytes = sink.0.clone();
+        host.start_recording(Box::new(sink), "bench", None, String::new(), 0)
+            .expect("recording starts");
+        let before = host.clients()[0].replication.expect("in game");
+        let dt = Duration::from_secs_f64(1.0 / 60.0);
+        let ticks = 3600usize;
+        let (mut with, mut without) = (Duration::ZERO, Duration::ZERO);
+        let start = host.tick() as u32;
+        for k in 0..ticks {
+            let now = dt * (start + k as u32 + 1);
+            let (a, _) = tick_once(&mut host, &mut clients, now, k);
+            let (b, _) = tick_once(&mut plain, &mut plain_clients, now, k);
+            with += a;
+            without += b;
+        }
+        let after = host.clients()[0].replication.expect("in game");
+        let stats = host.stop_recording().expect("recording").stats;
+        let minutes = ticks as f64 / 60.0 / 60.0;
+        let live = (after.snapshot_bytes - before.snapshot_bytes) as f64
+            + (after.message_bytes - before.message_bytes) as f64
+            + (after.datagrams - before.datagrams) as f64 * 48.0;
+        let demo = bytes.lock().map(|b| b.len()).unwrap_or(0) as f64;
+        let snapshots = stats.records.max(1) as f64;
+        result(&format!("demo{bots}_bytes_per_min"), demo / minutes);
+        result(
+            &format!("demo{bots}_live_client_bytes_per_min"),
+            live / minutes,
+        );
+        result(&format!("demo{bots}_to_live_ratio"), demo / live.max(1.0));
+        result(&format!("demo{bots}_keyframes"), stats.keyframes as f64);
+        result(
+            &format!("demo{bots}_recorder_us_per_snapshot"),
+            (with.as_secs_f64() - without.as_secs_f64()) * 1e6 / snapshots,
+        );
+        // Playback: the whole demo at 60 frames per second.
+        let parsed = engine_protocol::demo::Demo::parse(&bytes.lock().expect("bytes"))
+            .expect("the demo parses");
+        let parse_start = Instant::now();
+        let mut player = engine_netclient::demo::DemoPlayer::new(parsed).expect("plays");
+        let mut out = Vec::new();
+        let mut frames = 0u32;
+        while !player.at_end() {
+            player.advance(dt);
+            player.entities(&mut out);
+            frames += 1;
+        }
+        let per_frame = parse_start.elapsed().as_secs_f64() * 1e6 / f64::from(frames.max(1));
+        result(&format!("demo{bots}_playback_us_per_frame"), per_frame);
+        result(&format!("demo{bots}_playback_entities"), out.len() as f64);
+    }
+}
+
 fn main() {
-    // `-- bytes` or `-- tick` runs one part only.
-    let only = std::env::args().find(|a| a == "bytes" || a == "tick");
+    // `-- bytes`, `-- tick` or `-- demo` runs one part only.
+    let only = std::env::args().find(|a| a == "bytes" || a == "tick" || a == "demo");
+    if only.as_deref().is_none_or(|o| o == "demo") {
+        demo_bytes();
+    }
     if only.as_deref().is_none_or(|o| o == "bytes") {
         bytes_256();
     }

@@ -266,6 +266,14 @@ pub const GOALS: &[Goal] = &[
         0.0,
         "issue 4: the 64 KiB/s budget",
     ),
+    // A demo of 32 players is no bigger than one live client's stream of the same match.
+    checked(
+        "net",
+        "demo32_to_live_ratio",
+        AtMost(1.0),
+        0.1,
+        "issue 17: demo bytes per minute",
+    ),
     // The renderer on lavapipe (issue 5; `--all`).
     checked(
         "render",
@@ -500,7 +508,7 @@ mod tests {
             judge(&outputs(
                 "net",
                 &format!(
-                    "RESULT tick10k_budget64k_net_share_pct {share}\nRESULT bytes256_budget_ratio 0.7\n"
+                    "RESULT tick10k_budget64k_net_share_pct {share}\nRESULT bytes256_budget_ratio 0.7\nRESULT demo32_to_live_ratio 0.7\n"
                 ),
             ))
         };
