@@ -74,7 +74,7 @@ pub fn run(data: &[u8]) {
         }
         while let Some(event) = session.poll_event() {
             match event {
-                SessionEvent::JoinRequest { name } => {
+                SessionEvent::JoinRequest { name, .. } => {
                     assert!(
                         name.len() <= MAX_NAME_LEN,
                         "over-long name {name:?} reached the host"

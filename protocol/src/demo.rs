@@ -33,7 +33,7 @@ pub const RECORD_PREFIX: usize = 8;
 /// Largest header or record accepted: a corrupt length cannot make a reader allocate more.
 pub const MAX_RECORD_BYTES: usize = 16 << 20;
 /// The entity id the header's `Welcome` names as the viewer's player: no entity.
-pub const NOBODY: EntityId = EntityId::new(u32::MAX, u32::MAX);
+pub const NOBODY: EntityId = EntityId::NOBODY;
 
 /// What the recording is of.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

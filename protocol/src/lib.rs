@@ -20,6 +20,9 @@ pub struct EntityId {
 }
 
 impl EntityId {
+    /// No entity: what a spectator's or a demo's `Welcome` names as its player.
+    pub const NOBODY: EntityId = EntityId::new(u32::MAX, u32::MAX);
+
     pub const fn new(index: u32, generation: u32) -> Self {
         Self { index, generation }
     }

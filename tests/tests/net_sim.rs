@@ -713,3 +713,143 @@ fn an_unchanged_world_costs_only_snapshot_headers() {
     );
     assert_eq!(net.clients[c].session.stats().snapshot_errors, 0);
 }
+
+/// A spectator's session: `Spectate` instead of `Hello`.
+fn spectator(name: &str) -> SessionConfig {
+    SessionConfig {
+        name: name.into(),
+        spectate: true,
+        ..SessionConfig::default()
+    }
+}
+
+#[test]
+fn a_spectator_follows_a_bot_sees_every_bot_and_moves_nothing() {
+    let config = HostConfig {
+        bots: 8,
+        ..HostConfig::default()
+    };
+    let mut net = Net::new(host(config.clone(), false), 31);
+    // The same match with nobody watching, stepped on the same virtual clock.
+    let mut twin = Net::new(host(config, false), 31);
+    let bots: Vec<EntityId> = (0..8)
+        .map(|c| net.host.world().controlled_by(c).unwrap())
+        .collect();
+    let followed = bots[3];
+    let start = net
+        .host
+        .world()
+        .scene()
+        .get(followed)
+        .and_then(|e| e.physics.as_ref())
+        .map(|p| p.position().as_vec3())
+        .unwrap();
+    let w = net.connect(
+        spectator("watcher"),
+        LinkConfig::perfect(20),
+        LinkConfig::perfect(20),
+    );
+    // The spectator's loop: the camera on the followed bot (where it was at first, until its
+    // state arrives), and, every tick, the commands a player would send — which must move
+    // nothing.
+    let mut next = Duration::ZERO;
+    net.clients[w].driver = Some(netsim::Driver(Box::new(move |now, session| {
+        if now < next {
+            return;
+        }
+        next = now + s(16);
+        let camera = session
+            .entity(now, followed)
+            .map_or(start, |e| e.position + Vec3::new(0.0, 2.0, -4.0));
+        session.send_camera(camera);
+        session.send_input(now, &forward());
+    })));
+    net.run(s(6000), |_, _| {});
+    twin.run(s(6000), |_, _| {});
+
+    let c = &net.clients[w].session;
+    assert_eq!(c.phase(), Phase::InGame);
+    assert_eq!(c.player(), Some(EntityId::NOBODY));
+    assert!(c.stats().cameras > 300, "{:?}", c.stats());
+    let known: Vec<EntityId> = c.known().map(|(id, ..)| id).collect();
+    for b in &bots {
+        assert!(known.contains(b), "the spectator sees bot {b}: {known:?}");
+    }
+    // It follows: the bot drawn where the server has it (the interpolation delay behind).
+    assert!(c.entity(net.now, followed).is_some_and(|e| !e.stale));
+    let stats = net.host.stats();
+    assert_eq!(stats.spectator_joins, 1);
+    assert!(
+        stats.spectator_inputs_rejected > 300,
+        "its inputs are dropped and counted: {stats:?}"
+    );
+    assert_eq!(net.host.players(), 0, "a spectator is not a player");
+    assert_eq!(net.host.spectators(), 1);
+    assert_eq!(
+        net.host.world().state_hash(),
+        twin.host.world().state_hash(),
+        "the watched world is the world nobody watched"
+    );
+}
+
+#[test]
+fn spectators_have_their_own_slots_and_cannot_steer_players_cameras() {
+    let config = HostConfig {
+        max_clients: 1,
+        max_spectators: 1,
+        ..HostConfig::default()
+    };
+    let mut net = Net::new(host(config, false), 32);
+    let a = net.connect(
+        spectator("one"),
+        LinkConfig::perfect(10),
+        LinkConfig::perfect(10),
+    );
+    net.run(s(200), |_, _| {});
+    let b = net.connect(
+        spectator("two"),
+        LinkConfig::perfect(10),
+        LinkConfig::perfect(10),
+    );
+    // Spectators do not take player slots: a player still joins.
+    let p = net.connect(
+        session("player"),
+        LinkConfig::perfect(10),
+        LinkConfig::perfect(10),
+    );
+    net.run(s(300), |_, _| {});
+    assert_eq!(net.clients[a].session.phase(), Phase::InGame);
+    assert_eq!(net.clients[p].session.phase(), Phase::InGame);
+    let reason = net.clients[b].session.close_reason().cloned();
+    assert_eq!(
+        reason,
+        Some(DisconnectReason::SpectatorsFull { max_spectators: 1 })
+    );
+    assert!(reason.unwrap().to_string().contains("spectator"));
+    assert_eq!(net.host.stats().refused_spectators_full, 1);
+    assert_eq!((net.host.players(), net.host.spectators()), (1, 1));
+    // A player's camera datagram is dropped and counted; its session never sends one.
+    net.clients[p].session.send_camera(Vec3::ZERO);
+    assert_eq!(net.clients[p].session.stats().cameras, 0);
+    let conn = net.clients[p].conn;
+    let d = engine_protocol::messages::ClientDatagram::Camera {
+        position: [1.0, 2.0, 3.0],
+    };
+    let now = net.now;
+    net.host.handle_datagram(conn, now, &d.encode().unwrap());
+    assert_eq!(net.host.stats().cameras_from_players, 1);
+    // A non-finite camera does not verify: counted as malformed by the session, never used.
+    let bad = engine_protocol::messages::ClientDatagram::Camera {
+        position: [f32::NAN, 0.0, 0.0],
+    };
+    let sconn = net.clients[a].conn;
+    net.host.handle_datagram(sconn, now, &bad.encode().unwrap());
+    let info = net
+        .host
+        .clients()
+        .into_iter()
+        .find(|c| c.conn == sconn)
+        .unwrap();
+    assert!(info.spectator);
+    assert_eq!(info.session.datagrams_malformed, 1);
+}

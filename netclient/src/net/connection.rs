@@ -247,6 +247,11 @@ impl NetClient {
         self.with_session(|s| s.send_input(now, commands))
     }
 
+    /// A spectator's camera position (see `ClientSession::send_camera`).
+    pub fn send_camera(&self, position: glam::Vec3) {
+        self.with_session(|s| s.send_camera(position));
+    }
+
     /// The player's newest exact state since the last call (prediction).
     pub fn take_own_state(&self) -> Option<engine_protocol::messages::OwnState> {
         self.with_session(|s| s.take_own_state())

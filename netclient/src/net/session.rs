@@ -40,6 +40,9 @@ pub struct SessionConfig {
     pub interp: InterpConfig,
     /// Emit `ClientEvent::Frame` for every applied frame (bots and tests record them).
     pub emit_frames: bool,
+    /// Join as a spectator (`Spectate` instead of `Hello`): no body; report the camera with
+    /// `send_camera`.
+    pub spectate: bool,
     /// Demo playback: the player sets the render tick (`entities_at`), so arriving data never
     /// retires entities by the clock's estimate.
     pub playback: bool,
@@ -57,6 +60,7 @@ impl Default for SessionConfig {
             max_pending_frames: 16,
             interp: InterpConfig::default(),
             emit_frames: false,
+            spectate: false,
             playback: false,
         }
     }
@@ -109,6 +113,8 @@ pub enum ClientEvent {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ClientStats {
     pub messages: u64,
+    /// Camera datagrams sent (spectators).
+    pub cameras: u64,
     pub messages_rejected: u64,
     pub datagrams: u64,
     /// Datagrams with an unknown first byte or a bad pong.
@@ -211,9 +217,11 @@ impl ClientSession {
             stats: ClientStats::default(),
             config,
         };
-        let hello = ClientMsg::Hello {
-            version: s.config.version,
-            name: s.config.name.clone(),
+        let (version, name) = (s.config.version, s.config.name.clone());
+        let hello = if s.config.spectate {
+            ClientMsg::Spectate { version, name }
+        } else {
+            ClientMsg::Hello { version, name }
         };
         let _ = encode_frame(&hello, MAX_CLIENT_MESSAGE, &mut s.stream_out);
         s
@@ -612,6 +620,26 @@ impl ClientSession {
             frames.pop();
         }
         Some(self.input_seq)
+    }
+
+    /// A spectator's camera (the centre of what the server sends it); call once per tick or
+    /// so. Nothing when not in game, not spectating or not finite.
+    pub fn send_camera(&mut self, position: Vec3) {
+        if self.state != State::InGame || !self.config.spectate || !position.is_finite() {
+            return;
+        }
+        let d = ClientDatagram::Camera {
+            position: position.to_array(),
+        };
+        if let Ok(b) = d.encode() {
+            self.stats.cameras += 1;
+            self.datagrams_out.push_back(b);
+        }
+    }
+
+    /// Whether this session joined as a spectator.
+    pub fn spectating(&self) -> bool {
+        self.config.spectate
     }
 
     /// Sequence number of the last input frame sent.

@@ -77,17 +77,29 @@ pub struct InputPacket {
 /// Messages a client sends on its control stream.
 ///
 /// Compatibility: `Hello` is variant 0 and its first field is the version, in every version of
-/// the protocol (see `peek_hello_version`).
+/// the protocol (see `peek_hello_version`); `Spectate` (variant 2, added in version 7) starts
+/// the same way.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ClientMsg {
-    Hello { version: u32, name: String },
-    Bye { reason: DisconnectReason },
+    Hello {
+        version: u32,
+        name: String,
+    },
+    Bye {
+        reason: DisconnectReason,
+    },
+    /// Join as a spectator: no body, no commands; the view follows the camera the client
+    /// reports (`ClientDatagram::Camera`). Added in version 7.
+    Spectate {
+        version: u32,
+        name: String,
+    },
 }
 
 impl ClientMsg {
     pub fn verify(&self, phase: Phase) -> Result<(), VerifyError> {
         match self {
-            ClientMsg::Hello { name, .. } => {
+            ClientMsg::Hello { name, .. } | ClientMsg::Spectate { name, .. } => {
                 if phase != Phase::Handshake {
                     return Err(VerifyError::WrongPhase {
                         message: "Hello",
@@ -114,6 +126,10 @@ pub enum ClientDatagram {
         nonce: u32,
         client_time_us: u64,
     },
+    /// A spectator's camera position: the centre of its area of interest. Added in version 7.
+    Camera {
+        position: [f32; 3],
+    },
 }
 
 impl ClientDatagram {
@@ -123,6 +139,11 @@ impl ClientDatagram {
                 message: "datagram",
                 phase,
             });
+        }
+        if let ClientDatagram::Camera { position } = self
+            && !position.iter().all(|v| v.is_finite())
+        {
+            return Err(VerifyError::Invalid("camera position is not finite"));
         }
         if let ClientDatagram::Input(p) = self {
             if p.frames.is_empty() {

@@ -101,7 +101,8 @@ pub fn encode_frame<T: Serialize>(
 pub fn peek_hello_version(stream: &[u8]) -> Option<u32> {
     let body = stream.get(FRAME_PREFIX..)?;
     let (&variant, rest) = body.split_first()?;
-    if variant != 0 {
+    // `Hello` (0) and `Spectate` (2) both lead with the version.
+    if variant != 0 && variant != 2 {
         return None;
     }
     let mut v: u64 = 0;

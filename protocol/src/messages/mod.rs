@@ -27,7 +27,9 @@ pub use server::*;
 /// in-band with a clear reason instead of as an opaque TLS alert.
 pub const ALPN: &[u8] = b"deferred-engine";
 /// Version of everything in this crate that goes on the wire (messages and snapshot codec).
-pub const PROTOCOL_VERSION: u32 = 6;
+/// 7: spectators (`ClientMsg::Spectate`, `ClientDatagram::Camera`,
+/// `DisconnectReason::SpectatorsFull`, a spectator's `Welcome` names `EntityId::NOBODY`).
+pub const PROTOCOL_VERSION: u32 = 7;
 /// Default UDP port of the dedicated server.
 pub const DEFAULT_PORT: u16 = 4433;
 
@@ -65,6 +67,8 @@ pub enum DisconnectReason {
     Kicked { detail: String },
     /// The server switched to another map: reconnect to play on it (clients do so on their own).
     MapChange { map: String },
+    /// Every spectator slot is taken. Added in version 7.
+    SpectatorsFull { max_spectators: u32 },
 }
 
 impl DisconnectReason {
@@ -80,6 +84,7 @@ impl DisconnectReason {
             DisconnectReason::ProtocolViolation { .. } => 6,
             DisconnectReason::Kicked { .. } => 7,
             DisconnectReason::MapChange { .. } => 8,
+            DisconnectReason::SpectatorsFull { .. } => 9,
         }
     }
 
@@ -92,6 +97,7 @@ impl DisconnectReason {
                 | DisconnectReason::IdleTimeout
                 | DisconnectReason::HandshakeTimeout
                 | DisconnectReason::MapChange { .. }
+                | DisconnectReason::SpectatorsFull { .. }
         )
     }
 
@@ -113,6 +119,7 @@ impl DisconnectReason {
             8 => DisconnectReason::MapChange {
                 map: reason.to_string(),
             },
+            9 => DisconnectReason::SpectatorsFull { max_spectators: 0 },
             _ => DisconnectReason::ProtocolViolation {
                 detail: reason.to_string(),
             },
@@ -141,6 +148,12 @@ impl std::fmt::Display for DisconnectReason {
             DisconnectReason::Kicked { detail } => write!(f, "kicked: {detail}"),
             DisconnectReason::MapChange { map } => {
                 write!(f, "server changed map to {map}; reconnect to play on it")
+            }
+            DisconnectReason::SpectatorsFull { max_spectators } => {
+                write!(
+                    f,
+                    "no spectator slot free ({max_spectators} spectators); try again later"
+                )
             }
         }
     }

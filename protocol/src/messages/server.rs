@@ -229,7 +229,7 @@ pub struct Welcome {
     pub version: u32,
     /// This connection's client id on the server.
     pub client: u32,
-    /// The entity this client controls.
+    /// The entity this client controls (`EntityId::NOBODY` for a spectator).
     pub player: EntityId,
     pub tick_rate: u32,
     pub snapshot_rate: u32,

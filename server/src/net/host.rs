@@ -44,6 +44,8 @@ pub const FIRST_NET_CLIENT: ClientId = 1 << 16;
 pub struct HostConfig {
     /// Most network players at once; more are refused with `ServerFull`.
     pub max_clients: u32,
+    /// Most spectators at once (their own slots); more are refused with `SpectatorsFull`.
+    pub max_spectators: u32,
     pub session: SessionConfig,
     pub replication: ReplicationConfig,
     /// Local bot players.
@@ -62,6 +64,7 @@ impl Default for HostConfig {
     fn default() -> Self {
         Self {
             max_clients: 16,
+            max_spectators: 8,
             session: SessionConfig::default(),
             replication: ReplicationConfig::default(),
             bots: 0,
@@ -106,6 +109,12 @@ pub struct HostStats {
     pub map_changes: u64,
     /// Connections closed before they joined (refused, protocol violation, handshake timeout).
     pub handshakes_abandoned: u64,
+    pub spectator_joins: u64,
+    pub refused_spectators_full: u64,
+    /// Input datagrams from spectators (who control nothing): dropped.
+    pub spectator_inputs_rejected: u64,
+    /// Camera datagrams from players (only spectators steer a camera): dropped.
+    pub cameras_from_players: u64,
     /// Demo recordings started, and those stopped by a failing sink (disk full, too slow).
     pub recordings: u64,
     pub recordings_failed: u64,
@@ -169,10 +178,13 @@ pub struct ClientInfo {
     pub session: SessionStats,
     pub input: InputStats,
     pub replication: Option<ReplicationStats>,
+    pub spectator: bool,
 }
 
 #[derive(Debug)]
 struct Conn {
+    /// Joined as a spectator (no body, no commands).
+    spectator: bool,
     session: Session,
     client: Option<ClientId>,
     player: Option<EntityId>,
@@ -444,7 +456,15 @@ impl Host {
     pub fn players(&self) -> usize {
         self.conns
             .values()
-            .filter(|c| c.session.phase() == Phase::InGame)
+            .filter(|c| c.session.phase() == Phase::InGame && !c.spectator)
+            .count()
+    }
+
+    /// Spectators in game now.
+    pub fn spectators(&self) -> usize {
+        self.conns
+            .values()
+            .filter(|c| c.session.phase() == Phase::InGame && c.spectator)
             .count()
     }
 
@@ -461,6 +481,7 @@ impl Host {
                 session: c.session.stats(),
                 input: c.input.stats(),
                 replication: c.view.as_ref().map(ClientView::stats),
+                spectator: c.spectator,
             })
             .collect()
     }
@@ -483,6 +504,7 @@ impl Host {
                 input: InputValidator::new(InputLimits::new(tick_rate)),
                 view: None,
                 max_datagram: self.config.default_max_datagram,
+                spectator: false,
             },
         );
     }
@@ -586,7 +608,13 @@ impl Host {
                 break;
             };
             match event {
-                SessionEvent::JoinRequest { name } => self.join(conn, now, name),
+                SessionEvent::JoinRequest { name, spectate } => {
+                    if spectate {
+                        self.join_spectator(conn, now, name);
+                    } else {
+                        self.join(conn, now, name);
+                    }
+                }
                 SessionEvent::Datagram(d) => self.datagram(conn, now, d),
                 SessionEvent::Closed { .. } => self.leave(conn),
             }
@@ -635,6 +663,39 @@ impl Host {
         c.view = Some(ClientView::new(client, Some(player), &config));
         self.stats.joins += 1;
         tracing::info!(conn, client, %player, name = %name, "player joined");
+    }
+
+    /// A spectator joins: its own slot limit, no body, a view around the camera it reports.
+    fn join_spectator(&mut self, conn: ConnId, now: Duration, name: String) {
+        let max = self.config.max_spectators;
+        if self.spectators() as u32 >= max {
+            self.stats.refused_spectators_full += 1;
+            if let Some(c) = self.conns.get_mut(&conn) {
+                c.session.refuse(
+                    now,
+                    DisconnectReason::SpectatorsFull {
+                        max_spectators: max,
+                    },
+                );
+            }
+            return;
+        }
+        let client = self.next_client;
+        self.next_client = self.next_client.wrapping_add(1).max(FIRST_NET_CLIENT);
+        let welcome = self.welcome(client, EntityId::NOBODY);
+        let config = self.replicator.config;
+        let Some(c) = self.conns.get_mut(&conn) else {
+            return;
+        };
+        c.session.accept(now, welcome);
+        c.client = Some(client);
+        c.player = None;
+        c.spectator = true;
+        let mut view = ClientView::new(client, None, &config);
+        view.audience = crate::replication::Audience::Spectator { camera: None };
+        c.view = Some(view);
+        self.stats.spectator_joins += 1;
+        tracing::info!(conn, client, name = %name, "spectator joined");
     }
 
     /// The welcome of a client joining now.
@@ -775,7 +836,18 @@ impl Host {
             return;
         };
         match d {
+            ClientDatagram::Input(_) if c.spectator => self.stats.spectator_inputs_rejected += 1,
             ClientDatagram::Input(p) => c.input.handle_packet(now, &p),
+            ClientDatagram::Camera { position } => match c.view.as_mut() {
+                Some(v) if c.spectator => {
+                    // Finite (verified); kept within reach of the map so the grid stays sane.
+                    let (lo, hi) = self.bounds;
+                    let margin = Vec3::splat(1000.0);
+                    let p = Vec3::from_array(position).clamp(lo - margin, hi + margin);
+                    v.set_camera(p);
+                }
+                _ => self.stats.cameras_from_players += 1,
+            },
             ClientDatagram::Ack { tick } => {
                 if let Some(v) = c.view.as_mut() {
                     v.handle_ack(tick);

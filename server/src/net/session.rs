@@ -50,8 +50,9 @@ impl Default for SessionConfig {
 /// What the host must decide or act on.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SessionEvent {
-    /// A `Hello` with our version: accept (`Session::accept`) or refuse (`Session::refuse`).
-    JoinRequest { name: String },
+    /// A `Hello` (or, `spectate`, a `Spectate`) with our version: accept (`Session::accept`)
+    /// or refuse (`Session::refuse`).
+    JoinRequest { name: String, spectate: bool },
     /// A verified in-game datagram.
     Datagram(ClientDatagram),
     /// The session ended; the host removes the player. `by_peer` tells who ended it.
@@ -212,8 +213,9 @@ impl Session {
             self.stats.messages_rejected += 1;
             return self.violation(now, e.to_string());
         }
+        let spectate = matches!(msg, ClientMsg::Spectate { .. });
         match msg {
-            ClientMsg::Hello { version, name } => {
+            ClientMsg::Hello { version, name } | ClientMsg::Spectate { version, name } => {
                 if version != PROTOCOL_VERSION {
                     return self.refuse(
                         now,
@@ -227,7 +229,8 @@ impl Session {
                     self.state = State::Handshake { since, asked: true };
                 }
                 self.name = name.clone();
-                self.events.push_back(SessionEvent::JoinRequest { name });
+                self.events
+                    .push_back(SessionEvent::JoinRequest { name, spectate });
             }
             ClientMsg::Bye { reason } => {
                 self.state = State::Closed;
@@ -517,7 +520,8 @@ mod tests {
         assert_eq!(
             s.poll_event(),
             Some(SessionEvent::JoinRequest {
-                name: "tester".into()
+                name: "tester".into(),
+                spectate: false,
             })
         );
         s.accept(ms(3), welcome());

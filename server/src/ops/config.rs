@@ -34,6 +34,8 @@ pub struct ServerConfig {
     /// UDP address the QUIC endpoint binds.
     pub bind: SocketAddr,
     pub max_players: u32,
+    /// Spectators allowed at once (their own slots; 0: none).
+    pub max_spectators: u32,
     /// Simulation ticks per second.
     pub tick_rate: u32,
     /// Snapshots per second sent to each client.
@@ -105,6 +107,7 @@ impl Default for ServerConfig {
         Self {
             bind: "0.0.0.0:4433".parse().expect("valid literal"),
             max_players: 16,
+            max_spectators: 8,
             tick_rate: 60,
             snapshot_rate: 30,
             max_unlag_ms: 250,
@@ -188,6 +191,9 @@ pub struct ConfigFlags {
     /// Players allowed at once.
     #[arg(long, alias = "max-clients")]
     pub max_players: Option<u32>,
+    /// Spectators allowed at once (0: none).
+    #[arg(long)]
+    pub max_spectators: Option<u32>,
     /// Simulation ticks per second.
     #[arg(long)]
     pub tick_rate: Option<u32>,
@@ -334,6 +340,7 @@ impl ServerConfig {
         }
         take!(
             max_players,
+            max_spectators,
             tick_rate,
             snapshot_rate,
             bandwidth_cap,
@@ -387,6 +394,12 @@ impl ServerConfig {
             return Err(invalid(
                 "max_players",
                 format!("{} is outside 1..=1024", self.max_players),
+            ));
+        }
+        if self.max_spectators > 1024 {
+            return Err(invalid(
+                "max_spectators",
+                format!("{} is outside 0..=1024", self.max_spectators),
             ));
         }
         if !(1..=1000).contains(&self.tick_rate) {
@@ -576,6 +589,8 @@ pub fn default_config_toml() -> String {
 bind = "{bind}"
 # Players allowed at once; further clients are refused with a reason.
 max_players = {max_players}
+# Spectators allowed at once (0..=1024), on their own slots: no body, no commands.
+max_spectators = {max_spectators}
 # Simulation ticks per second (1..=1000).
 tick_rate = {tick_rate}
 # Snapshots per second per client; must divide tick_rate (30 default, 60 supported).
@@ -637,6 +652,7 @@ max_datagram_bytes = {max_dgram}
 "#,
         bind = d.bind,
         max_players = d.max_players,
+        max_spectators = d.max_spectators,
         tick_rate = d.tick_rate,
         max_unlag_ms = d.max_unlag_ms,
         snapshot_rate = d.snapshot_rate,
@@ -693,6 +709,7 @@ mod tests {
         assert_eq!(bad(|c| c.snapshot_rate = 120), "snapshot_rate");
         assert_eq!(bad(|c| c.snapshot_rate = 25), "snapshot_rate");
         assert_eq!(bad(|c| c.max_players = 0), "max_players");
+        assert_eq!(bad(|c| c.max_spectators = 5000), "max_spectators");
         assert_eq!(bad(|c| c.sim_threads = 300), "sim_threads");
         assert_eq!(bad(|c| c.bandwidth_cap = 100), "bandwidth_cap");
         assert_eq!(

@@ -113,6 +113,7 @@ pub fn world_and_host(config: &ServerConfig) -> (WorldConfig, HostConfig) {
     };
     let host = HostConfig {
         max_clients: config.max_players,
+        max_spectators: config.max_spectators,
         session: SessionConfig {
             idle_timeout: Duration::from_secs(u64::from(config.idle_timeout_s)),
             max_message: config.max_message_bytes as usize,
@@ -242,6 +243,7 @@ pub fn reason_label(reason: &DisconnectReason) -> &'static str {
         DisconnectReason::ProtocolViolation { .. } => "protocol_violation",
         DisconnectReason::Kicked { .. } => "kicked",
         DisconnectReason::MapChange { .. } => "map_change",
+        DisconnectReason::SpectatorsFull { .. } => "spectators_full",
     }
 }
 

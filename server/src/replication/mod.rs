@@ -120,11 +120,14 @@ pub struct Replicated {
 }
 
 /// Who a view is for: what it is shown and what it is charged.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Audience {
     /// A player: its area of interest around its body, its byte budget.
     #[default]
     Player,
+    /// A spectator: no body; its area of interest is around the camera it reports (nothing
+    /// but the always-relevant entities until it reports one), under its byte budget.
+    Spectator { camera: Option<Vec3> },
     /// A recording (demo): every replicated entity, every event and every state change, with
     /// no byte budget (it is written to a file, not sent).
     Everything,
@@ -193,6 +196,13 @@ impl ClientView {
         self.stats.acks += 1;
         if !self.history.ack(tick) {
             self.stats.acks_ignored += 1;
+        }
+    }
+
+    /// A spectator's camera moved (finite, checked by the caller): its interest follows.
+    pub fn set_camera(&mut self, position: Vec3) {
+        if let Audience::Spectator { camera } = &mut self.audience {
+            *camera = Some(position);
         }
     }
 
@@ -490,11 +500,8 @@ impl Replicator {
     /// The event message for this client, if it concerns it.
     fn event_for(&self, view: &mut ClientView, tick: u32, event: &Event) -> Option<ServerMsg> {
         let (event, about) = wire::wire_event(event)?;
+        let viewer = self.viewer(view);
         let near = |p: [f32; 3]| {
-            let viewer = view
-                .player
-                .and_then(|id| self.entity(id.index))
-                .map(|r| r.state.position);
             viewer.is_some_and(|v| {
                 v.distance(Vec3::from_array(p)) <= self.config.interest.leave_radius
             })
@@ -516,7 +523,7 @@ impl Replicator {
         if !relevant {
             return None;
         }
-        if view.audience == Audience::Player
+        if view.audience != Audience::Everything
             && view.tokens <= 0.0
             && !essential(&event, view.player)
         {
@@ -529,6 +536,17 @@ impl Replicator {
 
     fn position(&self, i: u32) -> Option<Vec3> {
         self.entity(i).map(|r| r.state.position)
+    }
+
+    /// Where a view looks from: its player's body, or a spectator's camera.
+    fn viewer(&self, view: &ClientView) -> Option<Vec3> {
+        match view.audience {
+            Audience::Spectator { camera } => camera,
+            _ => view
+                .player
+                .and_then(|p| self.entity(p.index))
+                .map(|r| r.state.position),
+        }
     }
 
     /// One client's update on a snapshot tick, everything it is sent written to `out` (cleared
@@ -601,7 +619,10 @@ impl Replicator {
         let player = view
             .player
             .filter(|p| self.entity(p.index).is_some_and(|r| r.state.id == *p));
-        let centre = player.and_then(|p| self.position(p.index));
+        let centre = match view.audience {
+            Audience::Spectator { camera } => camera,
+            _ => player.and_then(|p| self.position(p.index)),
+        };
         let mut always = std::mem::take(&mut self.scratch_always);
         always.clear();
         always.extend_from_slice(&self.always);
@@ -609,7 +630,7 @@ impl Replicator {
         let mut in_view = std::mem::take(&mut view.in_view);
         let mut scratch = std::mem::take(&mut self.scratch_interest);
         match view.audience {
-            Audience::Player => update_interest(
+            Audience::Player | Audience::Spectator { .. } => update_interest(
                 &self.config.interest,
                 &self.grid,
                 centre,
@@ -723,10 +744,7 @@ impl Replicator {
         let base = view.history.baseline();
         let base_tick = base.map(|b| b.tick);
         let prev = view.history.latest();
-        let viewer = view
-            .player
-            .and_then(|p| self.entity(p.index))
-            .map(|r| r.state.position);
+        let viewer = self.viewer(view);
         let plan = &mut self.scratch_plan;
         let candidates = &mut self.scratch_candidates;
         let fresh = &mut self.scratch_fresh;
@@ -772,7 +790,9 @@ impl Replicator {
         let overhead =
             parts_estimate * (engine_protocol::snapshot::HEADER_LEN + cfg.datagram_overhead);
         let budget = match view.audience {
-            Audience::Player => ((spendable - overhead as f64) * 8.0) as i64 - carried_bits,
+            Audience::Player | Audience::Spectator { .. } => {
+                ((spendable - overhead as f64) * 8.0) as i64 - carried_bits
+            }
             // Unbounded, with room for negative extra costs.
             Audience::Everything => i64::MAX / 4,
         };
