@@ -85,6 +85,7 @@ fn measure(
             map: None,
             reconnect: false,
             predict,
+            spectate: false,
         },
         size,
     )?;

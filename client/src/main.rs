@@ -62,6 +62,10 @@ struct PlayArgs {
     /// comparison; overrides `net.predict` in the settings file).
     #[arg(long)]
     no_predict: bool,
+    /// Join as a spectator: no body, the camera follows any player (Tab) or flies (F); on the
+    /// server's spectator slots (`max_spectators`).
+    #[arg(long)]
+    spectate: bool,
     /// Play a demo file (recorded by `server --record` or the console's `record start`)
     /// instead of joining a server.
     #[arg(long, value_name = "FILE", conflicts_with = "connect")]
@@ -194,7 +198,8 @@ fn game_options(
         name,
         map,
         reconnect: !play.no_reconnect,
-        predict: predict && !play.no_predict,
+        predict: predict && !play.no_predict && !play.spectate,
+        spectate: play.spectate,
     })
 }
 

@@ -30,6 +30,7 @@ fn options(server: &engine_server::net::run::RunningServer, name: &str) -> GameO
         map: None,
         reconnect: true,
         predict: true,
+        spectate: false,
     }
 }
 
@@ -395,5 +396,59 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
     g.game.input.action(Action::Fire, false);
     g.game.close();
     drop(relay);
+    server.shutdown();
+}
+
+/// `client --spectate` over real QUIC: joins on a spectator slot with no body, follows a bot
+/// (its camera behind and above it), cycles to another, and the server counts a spectator and
+/// no player.
+#[test]
+fn a_spectating_client_follows_the_bots_without_a_body() {
+    let dir = state_dir("client-live-spectate");
+    let config = HostConfig {
+        bots: 3,
+        ..HostConfig::default()
+    };
+    let server = start(&dir, config, false);
+    let mut opts = options(&server, "watcher");
+    opts.spectate = true;
+    let mut g = engine_client::app::headless_live::HeadlessGame::connect(opts, (256, 144))
+        .expect("headless client");
+    let first = g.until_in_game(Duration::from_secs(30)).unwrap();
+    assert!(first.in_game, "{:?}", g.game.screen());
+    assert!(g.game.spectating() && g.game.player().is_none());
+    // Frames until the bots are in view (the camera has been reported), then follow one.
+    let start = Instant::now();
+    while g.game.watchable().len() < 3 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the bots never came into view"
+        );
+        g.frame().unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut followed = Vec::new();
+    for _ in 0..3 {
+        g.game.cycle_follow(true);
+        let report = g.frame().unwrap();
+        let id = g.game.watch.as_ref().and_then(|w| w.followed()).unwrap();
+        let eye = report.eye.unwrap();
+        let mut out = Vec::new();
+        g.game.net().entities(&mut out);
+        let body = out.iter().find(|e| e.id == id).unwrap().position;
+        let d = (eye - body).length();
+        assert!(
+            (3.0..8.0).contains(&d),
+            "camera {d} m from the followed body"
+        );
+        followed.push(id);
+    }
+    followed.sort();
+    followed.dedup();
+    assert_eq!(followed.len(), 3, "cycling visits every bot");
+    let host = server.host();
+    assert_eq!((host.players(), host.spectators()), (0, 1));
+    drop(host);
+    g.game.close();
     server.shutdown();
 }

@@ -15,20 +15,12 @@ use std::time::Duration;
 use engine_netclient::demo::DemoPlayer;
 use engine_protocol::EntityId;
 use engine_protocol::demo::Demo;
-use engine_protocol::messages::EntityKind;
-use glam::Vec3;
 
 use super::hud::{self, DemoLine};
-use super::input::yaw_of;
-use super::world::{EYE_HEIGHT, WorldView, resolve_map};
+use super::watch::{WatchCamera, watchable};
+use super::world::{WorldView, resolve_map};
 use crate::net::{ClientEvent, InterpolatedEntity};
 use crate::render::{Camera, Features, FrameDesc, FrameEnv, FrameStats, HudLayer, Renderer};
-
-/// Behind and above a followed body (metres).
-const FOLLOW_BACK: f32 = 4.5;
-const FOLLOW_UP: f32 = 1.6;
-/// Free-fly speed (m/s).
-const FLY_SPEED: f32 = 8.0;
 
 /// Why a demo cannot be shown.
 #[derive(Debug, thiserror::Error)]
@@ -75,30 +67,6 @@ pub fn load_demo(path: &Path) -> Result<Demo, DemoViewError> {
     Ok(demo)
 }
 
-/// Where the demo camera is.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum DemoCamera {
-    /// Behind the entity, looking where it looks.
-    Follow(EntityId),
-    /// Flying freely.
-    Free {
-        position: Vec3,
-        yaw: f32,
-        pitch: f32,
-    },
-}
-
-/// Keys held for free flight.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct FlyKeys {
-    pub forward: bool,
-    pub back: bool,
-    pub left: bool,
-    pub right: bool,
-    pub up: bool,
-    pub down: bool,
-}
-
 /// A demo being shown.
 #[derive(Debug)]
 pub struct DemoViewer {
@@ -106,15 +74,12 @@ pub struct DemoViewer {
     world: WorldView,
     names: BTreeMap<EntityId, String>,
     view: Vec<InterpolatedEntity>,
-    pub camera: DemoCamera,
-    pub fly: FlyKeys,
+    pub camera: WatchCamera,
     layer: HudLayer,
     env: FrameEnv,
     pub features: Features,
     pub debug: bool,
     source: PathBuf,
-    /// The camera of the last frame (the free-fly camera starts there).
-    last_camera: Camera,
 }
 
 impl DemoViewer {
@@ -140,102 +105,63 @@ impl DemoViewer {
             path: path.to_path_buf(),
             error,
         })?;
-        let start = Camera::new(Vec3::new(0.0, 10.0, -20.0), 0.0, -0.3);
         let mut v = Self {
-            camera: DemoCamera::Free {
-                position: start.position,
-                yaw: start.yaw,
-                pitch: start.pitch,
-            },
+            camera: WatchCamera::default(),
             player,
             world,
             names: BTreeMap::new(),
             view: Vec::new(),
-            fly: FlyKeys::default(),
             layer: HudLayer::new(),
             env: FrameEnv::default(),
             features: Features::default(),
             debug: false,
             source: path.to_path_buf(),
-            last_camera: start,
         };
         v.take_events();
         v.follow_default();
         Ok(v)
     }
 
-    /// Follows the marked body, or else the first player, when there is one.
-    fn follow_default(&mut self) {
-        let target = self
-            .player
+    /// The marked body when it is there, else the first player.
+    fn default_target(&self) -> Option<EntityId> {
+        self.player
             .marked()
             .filter(|&m| self.player.entity(m).is_some())
-            .or_else(|| self.players().first().copied());
-        if let Some(t) = target {
-            self.camera = DemoCamera::Follow(t);
-        }
+            .or_else(|| self.players().first().copied())
+    }
+
+    /// Follows the marked body, or else the first player, when there is one.
+    fn follow_default(&mut self) {
+        let t = self.default_target();
+        self.camera.follow(t);
     }
 
     /// Players, then soldiers, present at the shown tick, by id.
     pub fn players(&self) -> Vec<EntityId> {
-        let of = |k: EntityKind| {
-            self.player
-                .session()
-                .known()
-                .filter(move |(_, kind, _, _)| *kind == k)
-                .map(|(id, ..)| id)
-        };
-        of(EntityKind::Player)
-            .chain(of(EntityKind::Soldier))
-            .collect()
+        let known: Vec<_> = self
+            .player
+            .session()
+            .known()
+            .map(|(id, kind, ..)| (id, kind))
+            .collect();
+        watchable(known.into_iter())
     }
 
     /// Follows the next (`forward`) or previous player after the one followed.
     pub fn cycle_follow(&mut self, forward: bool) {
         let players = self.players();
-        if players.is_empty() {
-            return;
-        }
-        let current = match self.camera {
-            DemoCamera::Follow(id) => players.iter().position(|&p| p == id),
-            DemoCamera::Free { .. } => None,
-        };
-        let n = players.len();
-        let next = match (current, forward) {
-            (Some(i), true) => (i + 1) % n,
-            (Some(i), false) => (i + n - 1) % n,
-            (None, true) => 0,
-            (None, false) => n - 1,
-        };
-        self.camera = DemoCamera::Follow(players[next]);
+        self.camera.cycle(&players, forward);
     }
 
     /// Switches between free flight (from where the camera is) and following.
     pub fn toggle_free(&mut self) {
-        match self.camera {
-            DemoCamera::Follow(_) => {
-                let c = self.last_camera;
-                self.camera = DemoCamera::Free {
-                    position: c.position,
-                    yaw: c.yaw,
-                    pitch: c.pitch,
-                };
-            }
-            DemoCamera::Free { .. } => {
-                self.follow_default();
-                if matches!(self.camera, DemoCamera::Free { .. }) {
-                    self.cycle_follow(true);
-                }
-            }
-        }
+        let (t, players) = (self.default_target(), self.players());
+        self.camera.toggle_free(t, &players);
     }
 
     /// Mouse look in free flight (radians).
     pub fn look(&mut self, dyaw: f32, dpitch: f32) {
-        if let DemoCamera::Free { yaw, pitch, .. } = &mut self.camera {
-            *yaw += dyaw;
-            *pitch = (*pitch + dpitch).clamp(-1.5, 1.5);
-        }
+        self.camera.look(dyaw, dpitch);
     }
 
     /// Keeps the names of spawned entities and plays the events' effects.
@@ -255,44 +181,6 @@ impl DemoViewer {
         }
     }
 
-    /// The camera at the shown tick.
-    pub fn camera(&mut self, dt: f32) -> Camera {
-        match &mut self.camera {
-            DemoCamera::Follow(id) => {
-                let id = *id;
-                match self.view.iter().find(|e| e.id == id) {
-                    Some(e) => {
-                        let yaw = yaw_of(e.rotation);
-                        let back = Vec3::new(yaw.sin(), 0.0, yaw.cos()) * FOLLOW_BACK;
-                        let target = e.position + Vec3::Y * EYE_HEIGHT;
-                        let eye = target - back + Vec3::Y * FOLLOW_UP;
-                        let to = target - eye;
-                        let pitch = to.y.atan2(Vec3::new(to.x, 0.0, to.z).length());
-                        Camera::new(eye, yaw, pitch)
-                    }
-                    // Not there (dead, not yet spawned): hold the last view.
-                    None => self.last_camera,
-                }
-            }
-            DemoCamera::Free {
-                position,
-                yaw,
-                pitch,
-            } => {
-                let c = Camera::new(*position, *yaw, *pitch);
-                let f = c.forward();
-                let right = Vec3::new(yaw.cos(), 0.0, -yaw.sin());
-                let k = &self.fly;
-                let axis = |a: bool, b: bool| f32::from(u8::from(a)) - f32::from(u8::from(b));
-                let motion = f * axis(k.forward, k.back)
-                    + right * axis(k.right, k.left)
-                    + Vec3::Y * axis(k.up, k.down);
-                *position += motion * FLY_SPEED * dt;
-                Camera::new(*position, *yaw, *pitch)
-            }
-        }
-    }
-
     /// Advances playback by `dt` of wall time and renders the shown tick.
     pub fn frame(
         &mut self,
@@ -305,13 +193,9 @@ impl DemoViewer {
         let dts = dt.as_secs_f32();
         self.world
             .advance(dts * self.player.speed() as f32 * f32::from(u8::from(!self.player.paused())));
-        let camera = self.camera(dts);
-        self.last_camera = camera;
+        let camera = self.camera.camera(&self.view, dts);
         let marked = self.player.marked();
-        let followed = match self.camera {
-            DemoCamera::Follow(id) => Some(id),
-            DemoCamera::Free { .. } => None,
-        };
+        let followed = self.camera.followed();
         self.world
             .build(&self.view, &self.names, None, camera.position);
         if let Some(m) = marked.and_then(|m| self.view.iter().find(|e| e.id == m)) {
@@ -371,7 +255,7 @@ impl DemoViewer {
 
     /// The camera of the last frame.
     pub fn last_camera(&self) -> Camera {
-        self.last_camera
+        self.camera.last()
     }
 }
 
@@ -396,7 +280,7 @@ pub struct DemoShotReport {
     pub camera: Camera,
     pub marked: Option<EntityId>,
     /// Where the marked body was drawn, when it is there.
-    pub marked_at: Option<Vec3>,
+    pub marked_at: Option<glam::Vec3>,
 }
 
 /// Renders the demo at one tick offscreen and writes the PNG.
@@ -411,11 +295,7 @@ pub fn screenshot(shot: &DemoShot) -> anyhow::Result<DemoShotReport> {
     v.player.entities(&mut v.view);
     v.take_events();
     if let Some(c) = shot.camera {
-        v.camera = DemoCamera::Free {
-            position: c.position,
-            yaw: c.yaw,
-            pitch: c.pitch,
-        };
+        v.camera.place(c);
     } else {
         v.follow_default();
     }
@@ -428,7 +308,7 @@ pub fn screenshot(shot: &DemoShot) -> anyhow::Result<DemoShotReport> {
     Ok(DemoShotReport {
         tick: v.player.tick(),
         entities: v.view.len(),
-        camera: v.last_camera,
+        camera: v.camera.last(),
         marked,
         marked_at: marked.and_then(|m| v.view.iter().find(|e| e.id == m).map(|e| e.position)),
     })

@@ -22,6 +22,7 @@ use glam::Vec3;
 
 use super::hud::{self, DebugStats, HudState, PredictionLine, Screen};
 use super::input::{InputState, yaw_of};
+use super::watch::{WatchCamera, watchable};
 use super::world::{EYE_HEIGHT, WorldView, resolve_map};
 use crate::net::{ClientEvent, ConnectConfig, ConnectionStatus, InterpolatedEntity, NetClient};
 use crate::render::{
@@ -49,6 +50,8 @@ pub struct GameOptions {
     pub reconnect: bool,
     /// Predict the own player (client-side prediction with reconciliation).
     pub predict: bool,
+    /// Join as a spectator: no body; the camera follows any player or flies (`app::watch`).
+    pub spectate: bool,
 }
 
 /// What went wrong before the game could start.
@@ -144,6 +147,10 @@ pub struct GameClient {
     layer: HudLayer,
     env: FrameEnv,
     pub counters: GameCounters,
+    /// A spectator's camera (`None` when playing).
+    pub watch: Option<WatchCamera>,
+    /// When the spectator's camera was last reported.
+    camera_sent: Duration,
 }
 
 impl GameClient {
@@ -159,6 +166,10 @@ impl GameClient {
         config.fingerprint = options.fingerprint;
         config.session.name = options.name.clone();
         config.reconnect = options.reconnect;
+        config.session.spectate = options.spectate;
+        let mut options = options;
+        options.predict &= !options.spectate;
+        let watch = options.spectate.then(WatchCamera::default);
         let net = {
             let _guard = runtime.enter();
             NetClient::start(config)?
@@ -195,7 +206,50 @@ impl GameClient {
             layer: HudLayer::new(),
             env: FrameEnv::default(),
             counters: GameCounters::default(),
+            watch,
+            camera_sent: Duration::ZERO,
         })
+    }
+
+    /// Whether this client watches as a spectator.
+    pub fn spectating(&self) -> bool {
+        self.watch.is_some()
+    }
+
+    /// Players, then soldiers, in view (a spectator cycles through them).
+    pub fn watchable(&self) -> Vec<EntityId> {
+        let known: Vec<_> = self.view.iter().map(|e| (e.id, e.kind)).collect();
+        watchable(known.into_iter())
+    }
+
+    /// A spectator follows the next (`forward`) or previous player.
+    pub fn cycle_follow(&mut self, forward: bool) {
+        let players = self.watchable();
+        if let Some(w) = &mut self.watch {
+            w.cycle(&players, forward);
+        }
+    }
+
+    /// A spectator switches between following and free flight.
+    pub fn toggle_free(&mut self) {
+        let players = self.watchable();
+        if let Some(w) = &mut self.watch {
+            w.toggle_free(None, &players);
+        }
+    }
+
+    /// A spectator reports its camera to the server once per tick: what it is sent is what
+    /// is around it.
+    fn send_camera(&mut self, now: Duration) {
+        let Some(w) = &self.watch else { return };
+        let period = Duration::from_secs_f64(1.0 / f64::from(self.tick_rate.max(1)));
+        if self.net.status() != ConnectionStatus::Connected
+            || now.saturating_sub(self.camera_sent) < period
+        {
+            return;
+        }
+        self.camera_sent = now;
+        self.net.send_camera(w.last().position);
     }
 
     /// The connection.
@@ -240,7 +294,7 @@ impl GameClient {
                     .unwrap_or_default();
                 if self.world.is_none() {
                     Screen::Loading { map, stage: 2 }
-                } else if self.player_entity().is_none() {
+                } else if self.watch.is_none() && self.player_entity().is_none() {
                     Screen::Loading { map, stage: 3 }
                 } else {
                     Screen::InGame
@@ -286,13 +340,13 @@ impl GameClient {
         for event in self.net.take_events() {
             match event {
                 ClientEvent::Joined(w) => {
-                    self.player = Some(w.player);
+                    self.player = (w.player != EntityId::NOBODY).then_some(w.player);
                     self.look_from = None;
                     self.tick_rate = w.tick_rate.max(1);
                     // A new session: new sequence numbers, a new player entity.
                     self.clock = None;
                     self.predictor = None;
-                    self.hud.health = Some((100.0, 100.0));
+                    self.hud.health = self.player.map(|_| (100.0, 100.0));
                     self.hud.alive = true;
                     let reload = self
                         .world
@@ -596,6 +650,7 @@ impl GameClient {
         }
         self.replayed_this_frame = 0;
         self.send_input(now);
+        self.send_camera(now);
         if let Some(p) = &mut self.predictor {
             p.decay(Duration::from_secs_f64(dt));
         }
@@ -612,7 +667,9 @@ impl GameClient {
         };
         let me = self.player_entity().copied();
         let debug = self.debug.then(|| self.debug_stats(renderer));
-        let in_game = screen == Screen::InGame && self.world.is_some() && me.is_some();
+        let watching = self.watch.is_some();
+        let in_game =
+            screen == Screen::InGame && self.world.is_some() && (me.is_some() || watching);
         if in_game != self.was_in_game {
             self.was_in_game = in_game;
             if in_game {
@@ -621,22 +678,44 @@ impl GameClient {
                 tracing::info!(?screen, "left the game view");
             }
         }
-        let (Screen::InGame, Some(world), Some(me)) = (&screen, self.world.as_mut(), me) else {
+        let (Screen::InGame, Some(world), true) = (&screen, self.world.as_mut(), in_game) else {
             hud::screen(&mut self.layer, size, &screen);
             renderer.render_overlay(&self.layer, SCREEN_BACKGROUND)?;
             return Ok(report);
         };
-        let predicted = self
-            .predictor
-            .as_ref()
-            .filter(|p| p.is_ready() && p.alive())
-            .zip(self.clock.as_ref())
-            .and_then(|(p, clock)| p.display_position(clock.alpha(now)));
-        let body = predicted.map_or(me.position, |p| p.as_vec3());
-        let eye = body + Vec3::Y * EYE_HEIGHT;
-        let camera = Camera::new(eye, self.input.yaw, self.input.pitch + self.recoil);
+        let (camera, hide) = match (&mut self.watch, me) {
+            (Some(w), _) => {
+                let camera = w.camera(&self.view, dt as f32);
+                let following = w.followed().map(|id| {
+                    self.names
+                        .get(&id)
+                        .cloned()
+                        .unwrap_or_else(|| format!("#{}", id.index))
+                });
+                hud::spectating(&mut self.layer, size, following.as_deref());
+                (camera, None)
+            }
+            (None, Some(me)) => {
+                let predicted = self
+                    .predictor
+                    .as_ref()
+                    .filter(|p| p.is_ready() && p.alive())
+                    .zip(self.clock.as_ref())
+                    .and_then(|(p, clock)| p.display_position(clock.alpha(now)));
+                let body = predicted.map_or(me.position, |p| p.as_vec3());
+                let eye = body + Vec3::Y * EYE_HEIGHT;
+                let camera = Camera::new(eye, self.input.yaw, self.input.pitch + self.recoil);
+                (camera, Some(me.id))
+            }
+            (None, None) => {
+                hud::screen(&mut self.layer, size, &screen);
+                renderer.render_overlay(&self.layer, SCREEN_BACKGROUND)?;
+                return Ok(report);
+            }
+        };
+        let eye = camera.position;
         hud::in_game(&mut self.layer, size, &self.hud, debug.as_ref());
-        world.build(&self.view, &self.names, Some(me.id), eye);
+        world.build(&self.view, &self.names, hide, eye);
         renderer.set_particles(world.particle_instances());
         self.env.time = now_s as f32;
         let desc = FrameDesc {

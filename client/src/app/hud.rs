@@ -613,3 +613,30 @@ pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine) {
         "SPACE pause  BRACKETS speed  LEFT RIGHT 10 s  PGUP PGDN keyframe  TAB follow  F free",
     );
 }
+
+/// A spectator's line: who is followed (or the free camera) and the keys.
+pub fn spectating(layer: &mut HudLayer, size: (u32, u32), following: Option<&str>) {
+    let (w, _) = (size.0 as f32, size.1 as f32);
+    let k = scale_for(w);
+    let who = match following {
+        Some(n) => format!("SPECTATING - following {n}"),
+        None => "SPECTATING - free camera".to_string(),
+    };
+    let tw = HudLayer::text_width(&who, k);
+    layer.rect(
+        w * 0.5 - tw * 0.5 - 6.0 * k,
+        40.0 * k,
+        tw + 12.0 * k,
+        18.0 * k,
+        PANEL,
+    );
+    centred(layer, w, 43.0 * k, k, ACCENT, &who);
+    centred(
+        layer,
+        w,
+        62.0 * k,
+        k,
+        DIM,
+        "TAB next player  F free camera  WASD E Q fly  click to look",
+    );
+}

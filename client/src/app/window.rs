@@ -397,6 +397,9 @@ impl ApplicationHandler for App {
                     KeyCode::F11 if down && !event.repeat => r.toggle_fullscreen(),
                     KeyCode::F12 if down && !event.repeat => r.screenshot_pending = true,
                     _ => match &mut r.show {
+                        Show::Game(game) if game.spectating() => {
+                            spectator_key(game, code, down, event.repeat);
+                        }
                         Show::Game(game) => {
                             if game.input.button(Binding::Key(code), down).is_some() {
                                 game.input_changed();
@@ -444,10 +447,15 @@ impl ApplicationHandler for App {
         if let (Some(r), DeviceEvent::MouseMotion { delta }) = (self.running.as_mut(), event)
             && r.captured
         {
+            let k = r.sensitivity.to_radians();
             match &mut r.show {
+                Show::Game(game) if game.spectating() => {
+                    if let Some(w) = &mut game.watch {
+                        w.look(delta.0 as f32 * k, -delta.1 as f32 * k);
+                    }
+                }
                 Show::Game(game) => game.input.mouse_motion(delta.0, delta.1),
                 Show::Demo { viewer, .. } => {
-                    let k = r.sensitivity.to_radians();
                     viewer.look(delta.0 as f32 * k, -delta.1 as f32 * k);
                 }
             }
@@ -463,7 +471,7 @@ impl ApplicationHandler for App {
 
 /// A key in demo playback (the keys are listed in `app::demo`).
 fn demo_key(viewer: &mut DemoViewer, shift: &mut bool, code: KeyCode, down: bool, repeat: bool) {
-    let fly = &mut viewer.fly;
+    let fly = &mut viewer.camera.fly;
     match code {
         KeyCode::ShiftLeft | KeyCode::ShiftRight => *shift = down,
         KeyCode::KeyW => fly.forward = down,
@@ -486,6 +494,30 @@ fn demo_key(viewer: &mut DemoViewer, shift: &mut bool, code: KeyCode, down: bool
         KeyCode::PageDown => viewer.player.seek_keyframe(true),
         KeyCode::Tab => viewer.cycle_follow(!*shift),
         KeyCode::KeyF => viewer.toggle_free(),
+        _ => {}
+    }
+}
+
+/// A key of a live spectator: follow the next player, free flight, fly.
+fn spectator_key(game: &mut GameClient, code: KeyCode, down: bool, repeat: bool) {
+    if let Some(w) = &mut game.watch {
+        let fly = &mut w.fly;
+        match code {
+            KeyCode::KeyW => fly.forward = down,
+            KeyCode::KeyS => fly.back = down,
+            KeyCode::KeyA => fly.left = down,
+            KeyCode::KeyD => fly.right = down,
+            KeyCode::KeyE => fly.up = down,
+            KeyCode::KeyQ | KeyCode::KeyC => fly.down = down,
+            _ => {}
+        }
+    }
+    if !down || repeat {
+        return;
+    }
+    match code {
+        KeyCode::Tab => game.cycle_follow(true),
+        KeyCode::KeyF => game.toggle_free(),
         _ => {}
     }
 }
