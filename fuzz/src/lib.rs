@@ -1,8 +1,8 @@
 //! Fuzz harnesses for every surface that reads bytes someone else wrote: the control-stream and
 //! datagram decoders in both directions (with the server's and the client's sans-I/O sessions
 //! behind them), the snapshot decoder and frame assembler, client inputs through the server's
-//! validator into `World::step`, the server config parser, the server's checkpoint reader and
-//! the glTF map loader.
+//! validator into `World::step`, the server config parser, the server's checkpoint reader, demo
+//! files through the client's playback, and the glTF map loader.
 //!
 //! Each module's `run` is one fuzz target's body (`fuzz_targets/*.rs` only call it), so a crash
 //! input replays from a plain test as well as from `cargo fuzz run`. `seeds` builds the
@@ -13,6 +13,7 @@
 
 pub mod checkpoint;
 pub mod client_msg;
+pub mod demo;
 pub mod gltf_map;
 pub mod records;
 pub mod seeds;

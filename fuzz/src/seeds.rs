@@ -468,6 +468,76 @@ pub fn checkpoint() -> Vec<Seed> {
     ]
 }
 
+/// The demo header the `demo` harness puts in front of records it frames itself: an
+/// all-seeing viewer's `Welcome` of the arena.
+pub fn demo_header() -> Vec<u8> {
+    use engine_server::net::host::{Host, HostConfig};
+    let map = engine_content::default_map_ref();
+    let mut host = Host::new(
+        map,
+        engine_sim::world::WorldConfig::default(),
+        HostConfig::default(),
+    )
+    .expect("the arena loads");
+    let sink = MemSink::default();
+    let bytes = sink.0.clone();
+    host.start_recording(Box::new(sink), "seed", None, "fuzz".into(), 0)
+        .expect("recording starts");
+    let header = bytes.lock().map(|b| b.clone()).unwrap_or_default();
+    header
+}
+
+/// A demo sink in memory.
+#[derive(Debug, Default)]
+struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl engine_server::replication::demo::DemoSink for MemSink {
+    fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
+        if let Ok(mut b) = self.0.lock() {
+            b.extend_from_slice(&bytes);
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// Demos the server records: three seconds of two bots on the arena with a keyframe every
+/// second (spawns, despawns, events, deltas and keyframes), that demo cut in the middle of a
+/// record, and its records' payloads alone for the framing mode (odd first byte).
+pub fn demo() -> Vec<Seed> {
+    use engine_server::net::host::{Host, HostConfig};
+    let map = engine_content::default_map_ref();
+    let config = HostConfig {
+        bots: 2,
+        ..HostConfig::default()
+    };
+    let mut host =
+        Host::new(map, engine_sim::world::WorldConfig::default(), config).expect("the arena loads");
+    let sink = MemSink::default();
+    let bytes = sink.0.clone();
+    host.start_recording(Box::new(sink), "seed", None, "fuzz".into(), 60)
+        .expect("recording starts");
+    for t in 1..=180u32 {
+        host.step(std::time::Duration::from_micros(16_667) * t);
+    }
+    host.stop_recording();
+    let whole = bytes.lock().map(|b| b.clone()).unwrap_or_default();
+    let parsed = engine_protocol::demo::Demo::parse(&whole).expect("the recording parses");
+    let mut framed = vec![1u8];
+    for r in parsed.records.iter().take(12) {
+        let payload = postcard::to_allocvec(r).expect("a record serialises");
+        crate::records::push(&mut framed, 0, &payload);
+    }
+    let torn = whole[..whole.len() * 2 / 3].to_vec();
+    vec![
+        ("arena-3s.edemo", whole),
+        ("torn.edemo", torn),
+        ("records", framed),
+    ]
+}
+
 /// Every target's seeds, by target name.
 pub fn all() -> Vec<(&'static str, Vec<Seed>)> {
     vec![
@@ -478,6 +548,7 @@ pub fn all() -> Vec<(&'static str, Vec<Seed>)> {
         ("server_config", server_config()),
         ("gltf_map", gltf_map()),
         ("checkpoint", checkpoint()),
+        ("demo", demo()),
     ]
 }
 
@@ -516,6 +587,7 @@ mod tests {
                 "server_config" => crate::server_config::run,
                 "gltf_map" => crate::gltf_map::run,
                 "checkpoint" => crate::checkpoint::run,
+                "demo" => crate::demo::run,
                 other => panic!("no harness for {other}"),
             };
             for (_, bytes) in seeds {
@@ -590,6 +662,25 @@ mod tests {
         assert_eq!((tick, digest), (120, map.digest_hex()));
         let world = World::load_state(map, WorldConfig::default(), &payload).unwrap();
         assert_eq!(world.tick(), 120);
+    }
+
+    #[test]
+    fn the_demo_seeds_play_and_the_torn_one_keeps_its_prefix() {
+        use engine_protocol::demo::Demo;
+        let whole = Demo::parse(&seed(demo(), "arena-3s.edemo")).unwrap();
+        assert_eq!(whole.damage, None);
+        assert!(whole.records.len() >= 80 && whole.keyframes().count() >= 3);
+        let torn = Demo::parse(&seed(demo(), "torn.edemo")).unwrap();
+        assert!(torn.damage.is_some() && torn.records.len() > 40);
+        let mut p = engine_netclient::demo::DemoPlayer::new(torn).unwrap();
+        p.seek(f64::from(p.span().1));
+        let mut out = Vec::new();
+        p.entities(&mut out);
+        assert!(out.len() >= 2, "the bots are shown");
+        let framed =
+            Demo::parse(&crate::demo::wrap_for_test(&seed(demo(), "records")[1..])).unwrap();
+        assert_eq!(framed.records.len(), 12);
+        assert_eq!(framed.records[..], whole.records[..12]);
     }
 
     #[test]

@@ -680,3 +680,63 @@ fn a_ten_second_stall_is_caught_up_within_its_bound_and_the_player_stays() {
     p.term();
     assert_eq!(p.wait(T), 0);
 }
+
+/// Demos as an operator records them: `--record FILE` from the start, `record` status,
+/// `record stop`, `record start` into the state directory with a notice in it, `record stop`;
+/// an existing file is refused, and both files are whole demos a client plays.
+#[test]
+fn the_operator_records_demos_from_the_flag_and_the_console() {
+    let dir = temp_dir("record");
+    let boot = dir.join("boot.edemo");
+    let mut p = start(&dir, &["--bots", "2", "--record", boot.to_str().unwrap()]);
+    p.ready();
+    std::thread::sleep(Duration::from_millis(700));
+    p.send("record");
+    let s = p.line(|l| l.starts_with("recording "), "record status");
+    assert!(s.contains("boot.edemo") && s.contains("records"), "{s}");
+    p.send("record start");
+    p.line(|l| l.contains("not recording: already recording"), "refused");
+    p.send("record stop");
+    let s = p.line(|l| l.starts_with("stopped recording"), "stop reply");
+    assert!(s.contains("boot.edemo"), "{s}");
+    p.send(&format!("record start {}", boot.display()));
+    p.line(|l| l.contains("not recording: cannot create demo"), "exists");
+    p.send("record start");
+    let s = p.line(|l| l.starts_with("recording a demo to"), "start reply");
+    let second = PathBuf::from(s.trim_start_matches("recording a demo to ").trim());
+    assert!(second.starts_with(dir.join("state")), "{second:?}");
+    std::thread::sleep(Duration::from_millis(300));
+    p.send("say recorded notice");
+    p.line(|l| l.contains("said to"), "say reply");
+    std::thread::sleep(Duration::from_millis(300));
+    p.send("shutdown 0 done");
+    assert_eq!(p.wait(T), 0);
+    for (file, notice) in [(&boot, false), (&second, true)] {
+        let bytes = std::fs::read(file).unwrap();
+        let demo = engine_protocol::demo::Demo::parse(&bytes).unwrap();
+        assert_eq!(demo.damage, None, "{file:?}");
+        assert!(demo.records.len() >= 5, "{file:?}: {}", demo.records.len());
+        assert!(demo.records[0].keyframe);
+        let mut reader =
+            engine_protocol::messages::FrameReader::new(engine_protocol::messages::MAX_SERVER_MESSAGE);
+        for r in &demo.records {
+            reader.push(&r.stream);
+        }
+        let mut notices = Vec::new();
+        while let Ok(Some(m)) = reader.next_message::<engine_protocol::messages::ServerMsg>() {
+            if let engine_protocol::messages::ServerMsg::Notice { text, .. } = m {
+                notices.push(text);
+            }
+        }
+        assert_eq!(
+            notices.iter().any(|t| t == "recorded notice"),
+            notice,
+            "{file:?}: {notices:?}"
+        );
+        let mut player = engine_netclient::demo::DemoPlayer::new(demo).unwrap();
+        player.seek(f64::from(player.span().1));
+        let mut out = Vec::new();
+        player.entities(&mut out);
+        assert!(out.len() >= 2, "the bots are in it: {out:?}");
+    }
+}

@@ -313,3 +313,26 @@ pub fn screenshot(shot: &DemoShot) -> anyhow::Result<DemoShotReport> {
         marked_at: marked.and_then(|m| v.view.iter().find(|e| e.id == m).map(|e| e.position)),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_demo_files_are_errors_naming_the_file_and_the_byte() {
+        let dir = std::env::temp_dir().join(format!("client-demo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let missing = dir.join("missing.edemo");
+        let e = load_demo(&missing).unwrap_err().to_string();
+        assert!(e.contains("missing.edemo"), "{e}");
+        let junk = dir.join("junk.edemo");
+        std::fs::write(&junk, b"glTF this is not a demo").unwrap();
+        let e = load_demo(&junk).unwrap_err().to_string();
+        assert!(e.contains("junk.edemo") && e.contains("not a demo"), "{e}");
+        let torn = dir.join("torn.edemo");
+        std::fs::write(&torn, b"ENGDEMO\0\x01\0\0\0\x40\0\0\0\0\0\0\0abc").unwrap();
+        let e = load_demo(&torn).unwrap_err().to_string();
+        assert!(e.contains("torn.edemo") && e.contains("byte 12"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

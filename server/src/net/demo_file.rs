@@ -243,9 +243,11 @@ mod tests {
         assert!(f.wait_closed(Duration::from_secs(10)));
         assert_eq!(f.written(), expect.len() as u64);
         assert_eq!(std::fs::read(&path).unwrap(), expect);
-        // Never overwrites.
+        // Never overwrites, and a place that cannot hold a file is an error naming it.
         let e = DemoFile::create(&path).unwrap_err();
         assert!(e.contains("a.edemo"), "{e}");
+        let e = DemoFile::create(Path::new("/proc/self/demo.edemo")).unwrap_err();
+        assert!(e.contains("/proc/self/demo.edemo"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
