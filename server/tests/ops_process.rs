@@ -695,12 +695,18 @@ fn the_operator_records_demos_from_the_flag_and_the_console() {
     let s = p.line(|l| l.starts_with("recording "), "record status");
     assert!(s.contains("boot.edemo") && s.contains("records"), "{s}");
     p.send("record start");
-    p.line(|l| l.contains("not recording: already recording"), "refused");
+    p.line(
+        |l| l.contains("not recording: already recording"),
+        "refused",
+    );
     p.send("record stop");
     let s = p.line(|l| l.starts_with("stopped recording"), "stop reply");
     assert!(s.contains("boot.edemo"), "{s}");
     p.send(&format!("record start {}", boot.display()));
-    p.line(|l| l.contains("not recording: cannot create demo"), "exists");
+    p.line(
+        |l| l.contains("not recording: cannot create demo"),
+        "exists",
+    );
     p.send("record start");
     let s = p.line(|l| l.starts_with("recording a demo to"), "start reply");
     let second = PathBuf::from(s.trim_start_matches("recording a demo to ").trim());
@@ -717,8 +723,9 @@ fn the_operator_records_demos_from_the_flag_and_the_console() {
         assert_eq!(demo.damage, None, "{file:?}");
         assert!(demo.records.len() >= 5, "{file:?}: {}", demo.records.len());
         assert!(demo.records[0].keyframe);
-        let mut reader =
-            engine_protocol::messages::FrameReader::new(engine_protocol::messages::MAX_SERVER_MESSAGE);
+        let mut reader = engine_protocol::messages::FrameReader::new(
+            engine_protocol::messages::MAX_SERVER_MESSAGE,
+        );
         for r in &demo.records {
             reader.push(&r.stream);
         }
