@@ -376,3 +376,87 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
     server.shutdown();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `client --demo FILE` in the window, driven by keys: F12 screenshots while paused (Space)
+/// are the same frame, Right skips 10 s (the timeline and the world change), closing the window
+/// exits 0.
+#[test]
+fn the_window_plays_a_demo_with_its_keys() {
+    let display = xvfb();
+    let dir = temp_dir("demo");
+    // Twenty seconds of four bots, recorded by the server's own file writer.
+    let file = dir.join("match.edemo");
+    {
+        let map = engine_content::default_map();
+        let config = HostConfig {
+            bots: 4,
+            ..HostConfig::default()
+        };
+        let mut host =
+            engine_server::net::host::Host::new(&map, WorldConfig::default(), config).unwrap();
+        let sink = engine_server::net::demo_file::DemoFile::create(&file).unwrap();
+        host.start_recording(Box::new(sink), "match", None, String::new(), 0)
+            .unwrap();
+        for t in 1..=1200u32 {
+            host.step(Duration::from_micros(16_667) * t);
+        }
+        host.stop_recording().unwrap();
+        assert_eq!(
+            engine_server::net::demo_file::wait_for_writers(Duration::from_secs(20)),
+            0
+        );
+    }
+    let config = dir.join("client.toml");
+    std::fs::write(&config, format!("[window]\nwidth = {W}\nheight = {H}\n")).unwrap();
+    let shots = dir.join("shots");
+    let mut client = Command::new(CLIENT)
+        .arg("--demo")
+        .arg(&file)
+        .arg("--config")
+        .arg(&config)
+        .arg("--screenshot-dir")
+        .arg(&shots)
+        .args(["--seconds", "120"])
+        .env("DISPLAY", &display.name)
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("client starts");
+    let window = wait_for(Duration::from_secs(60), "the window", || {
+        let id = xdotool(&display, &["search", "--name", "Deferred engine"]);
+        id.lines().next().map(str::to_string)
+    });
+    xdotool(&display, &["windowfocus", &window]);
+    std::thread::sleep(Duration::from_secs(1));
+    let shot = |n: usize| {
+        xdotool(&display, &["key", "--window", &window, "F12"]);
+        let path = wait_for(Duration::from_secs(20), "a screenshot", || {
+            screenshots(&shots).into_iter().nth(n)
+        });
+        std::thread::sleep(Duration::from_millis(300));
+        image::open(&path).expect("a PNG").to_rgb8()
+    };
+    xdotool(&display, &["key", "--window", &window, "space"]);
+    std::thread::sleep(Duration::from_millis(800));
+    let a = shot(0);
+    std::thread::sleep(Duration::from_millis(800));
+    let b = shot(1);
+    assert_eq!((a.width(), a.height()), (W, H));
+    let (mean, _) = flip(&a, &b);
+    assert!(mean < 1e-4, "paused frames differ (FLIP mean {mean})");
+    xdotool(&display, &["key", "--window", &window, "Right"]);
+    std::thread::sleep(Duration::from_millis(800));
+    let c = shot(2);
+    let (mean, _) = flip(&b, &c);
+    assert!(
+        mean > 1e-3,
+        "skipping 10 s changed nothing (FLIP mean {mean})"
+    );
+    xdotool(&display, &["windowclose", &window]);
+    let status = wait_for(Duration::from_secs(20), "the client to exit", || {
+        client.try_wait().unwrap()
+    });
+    assert!(status.success(), "client exit status {status}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
