@@ -105,7 +105,7 @@ impl Renderer {
     /// A renderer on `gpu` rendering `width × height` frames.
     pub fn new(gpu: Gpu, width: u32, height: u32) -> Result<Self, RenderError> {
         gpu.check_size(width, height)?;
-        let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let guard = gpu.guard("building the renderer's pipelines and targets");
         let device = &gpu.device;
         let layouts = SharedLayouts::new(device);
         let targets = Targets::new(device, &layouts, width, height);
@@ -175,9 +175,7 @@ impl Renderer {
             last_lights: LightSet::default(),
             gpu,
         };
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Validation(e.to_string()));
-        }
+        guard.finish(&renderer.gpu)?;
         Ok(renderer)
     }
 
@@ -246,15 +244,10 @@ impl Renderer {
 
     /// Encodes and submits one frame.
     pub fn render(&mut self, desc: &FrameDesc) -> Result<FrameStats, RenderError> {
-        let scope = self
-            .gpu
-            .device
-            .push_error_scope(wgpu::ErrorFilter::Validation);
+        let guard = self.gpu.guard("rendering a frame");
         let (commands, stats) = self.encode(desc);
         self.gpu.queue.submit([commands]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Validation(e.to_string()));
-        }
+        guard.finish(&self.gpu)?;
         Ok(stats)
     }
 
@@ -472,10 +465,7 @@ impl Renderer {
         hud: &HudLayer,
         background: wgpu::Color,
     ) -> Result<(), RenderError> {
-        let scope = self
-            .gpu
-            .device
-            .push_error_scope(wgpu::ErrorFilter::Validation);
+        let guard = self.gpu.guard("drawing the overlay");
         let size = self.targets.size();
         self.uniforms = FrameUniforms::new(
             &Camera::new(Vec3::ZERO, 0.0, 0.0),
@@ -498,10 +488,7 @@ impl Renderer {
         let ctx = self.frame_ctx(false);
         self.hud.encode(&mut encoder, &ctx);
         self.gpu.queue.submit([encoder.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Validation(e.to_string()));
-        }
-        Ok(())
+        guard.finish(&self.gpu)
     }
 
     /// Reads the final frame back as RGBA8 (sRGB).

@@ -1,5 +1,13 @@
 //! Device and queue creation, offscreen or for a window's surface, and the renderer's error
 //! type. With no usable adapter the error names the backends tried and every adapter found.
+//!
+//! No GPU error panics. Work that can fail (building the pipelines, a frame) runs inside an
+//! [`ErrorGuard`] (validation, out-of-memory and internal error scopes), whose error names what
+//! was being done, the adapter and the backend. Anything outside a scope reaches the device's
+//! uncaptured-error handler, which keeps the first such error instead of wgpu's default panic,
+//! and a lost device is kept the same way; the next guarded step reports either as its error.
+
+use std::sync::{Arc, Mutex};
 
 use thiserror::Error;
 
@@ -31,9 +39,56 @@ pub enum RenderError {
     /// The window's surface could not be created or configured.
     #[error("cannot present to the window: {0}")]
     Surface(String),
-    /// A wgpu validation error caught while recording or submitting.
-    #[error("GPU validation error: {0}")]
-    Validation(String),
+    /// The GPU layer refused something (a validation, out-of-memory or internal error): a
+    /// pipeline its backend cannot build, a resource over a limit.
+    #[error("GPU error while {what} on {adapter} ({backend}): {detail}")]
+    Gpu {
+        what: String,
+        adapter: String,
+        backend: String,
+        detail: String,
+    },
+    /// The device went away (driver reset, GPU removed, out of memory).
+    #[error("the GPU device {adapter} ({backend}) was lost: {reason}")]
+    DeviceLost {
+        adapter: String,
+        backend: String,
+        reason: String,
+    },
+}
+
+/// Errors no scope caught, and a device loss, kept for the next guarded step.
+#[derive(Debug, Default)]
+struct Faults {
+    /// The first uncaught error and how many there were.
+    uncaptured: Mutex<(Option<String>, u64)>,
+    lost: Mutex<Option<String>>,
+}
+
+/// Scopes catching every GPU error of a piece of work ([`Gpu::guard`]).
+#[derive(Debug)]
+#[must_use = "finish the guard to learn whether the work failed"]
+pub struct ErrorGuard {
+    what: String,
+    /// Pushed validation, out-of-memory, internal: popped the other way round.
+    scopes: Vec<wgpu::ErrorScopeGuard>,
+}
+
+impl ErrorGuard {
+    /// Pops the scopes: the first error caught, or one kept from outside any scope, or a lost
+    /// device, as a typed error naming the work, the adapter and the backend.
+    pub fn finish(mut self, gpu: &Gpu) -> Result<(), RenderError> {
+        let mut first = None;
+        while let Some(scope) = self.scopes.pop() {
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                first.get_or_insert(e.to_string());
+            }
+        }
+        match first {
+            Some(detail) => Err(gpu.error(&self.what, detail)),
+            None => gpu.check(&self.what),
+        }
+    }
 }
 
 /// The device, its queue and what was chosen.
@@ -47,6 +102,7 @@ pub struct Gpu {
     pub info: wgpu::AdapterInfo,
     /// True when GPU timestamp queries are available (per-pass timings).
     pub timestamps: bool,
+    faults: Arc<Faults>,
 }
 
 impl Gpu {
@@ -150,6 +206,24 @@ impl Gpu {
             timestamps,
             "renderer device ready"
         );
+        let faults = Arc::new(Faults::default());
+        let f = faults.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            let text = e.to_string();
+            tracing::error!(error = %text, "GPU error outside any error scope");
+            if let Ok(mut u) = f.uncaptured.lock() {
+                u.0.get_or_insert(text);
+                u.1 += 1;
+            }
+        }));
+        let f = faults.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            let text = format!("{reason:?}: {message}");
+            tracing::error!(reason = %text, "GPU device lost");
+            if let Ok(mut l) = f.lost.lock() {
+                l.get_or_insert(text);
+            }
+        });
         Ok(Self {
             instance,
             adapter,
@@ -157,7 +231,56 @@ impl Gpu {
             queue,
             info,
             timestamps,
+            faults,
         })
+    }
+
+    /// Starts catching every GPU error of `what` (finish with [`ErrorGuard::finish`]).
+    pub fn guard(&self, what: &str) -> ErrorGuard {
+        ErrorGuard {
+            what: what.to_string(),
+            scopes: vec![
+                self.device.push_error_scope(wgpu::ErrorFilter::Validation),
+                self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory),
+                self.device.push_error_scope(wgpu::ErrorFilter::Internal),
+            ],
+        }
+    }
+
+    /// The error of `what` with this device's adapter and backend named.
+    fn error(&self, what: &str, detail: String) -> RenderError {
+        RenderError::Gpu {
+            what: what.to_string(),
+            adapter: self.info.name.clone(),
+            backend: format!("{:?}", self.info.backend),
+            detail,
+        }
+    }
+
+    /// A lost device, or the first error no scope caught (reported once), as `what`'s error.
+    pub fn check(&self, what: &str) -> Result<(), RenderError> {
+        if let Some(reason) = self.faults.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(RenderError::DeviceLost {
+                adapter: self.info.name.clone(),
+                backend: format!("{:?}", self.info.backend),
+                reason,
+            });
+        }
+        let taken = self
+            .faults
+            .uncaptured
+            .lock()
+            .ok()
+            .and_then(|mut u| u.0.take());
+        match taken {
+            Some(detail) => Err(self.error(what, format!("{detail} (outside any error scope)"))),
+            None => Ok(()),
+        }
+    }
+
+    /// GPU errors no scope caught so far (each was logged).
+    pub fn uncaptured_errors(&self) -> u64 {
+        self.faults.uncaptured.lock().map_or(0, |u| u.1)
     }
 
     /// Checks a frame size against the device limits.
