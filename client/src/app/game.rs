@@ -692,7 +692,10 @@ impl GameClient {
                         .cloned()
                         .unwrap_or_else(|| format!("#{}", id.index))
                 });
-                hud::spectating(&mut self.layer, size, following.as_deref());
+                self.hud.spectating = Some(format!(
+                    "SPECTATING - {}  TAB next player  F free camera  WASD E Q fly",
+                    following.map_or("free camera".to_string(), |n| format!("following {n}"))
+                ));
                 (camera, None)
             }
             (None, Some(me)) => {

@@ -8,6 +8,7 @@
 use std::time::Duration;
 
 use crate::render::HudLayer;
+use crate::render::font;
 
 const WHITE: [f32; 4] = [1.0, 1.0, 1.0, 1.0];
 const DIM: [f32; 4] = [0.75, 0.78, 0.82, 1.0];
@@ -68,6 +69,8 @@ pub struct HudState {
     pub warning: Option<String>,
     /// Whether the mouse is captured (else a hint to click).
     pub mouse_captured: bool,
+    /// A spectator's line (who it follows and its keys), in the bottom band.
+    pub spectating: Option<String>,
 }
 
 /// How long a message stays on screen.
@@ -128,6 +131,12 @@ fn centred(layer: &mut HudLayer, w: f32, y: f32, scale: f32, color: [f32; 4], te
 
 fn scale_for(width: f32) -> f32 {
     (width / 640.0).clamp(1.0, 4.0).floor()
+}
+
+/// The HUD's pixel scale: 640x360 at 1, growing with the smaller of the two ratios, so a
+/// wide window does not scale the HUD past its height.
+fn scale_for_size(width: f32, height: f32) -> f32 {
+    (width / 640.0).min(height / 360.0).clamp(1.0, 4.0).floor()
 }
 
 /// Lays out a connection-state screen over a dark background.
@@ -232,8 +241,30 @@ pub fn wrap(text: &str, width: usize) -> Vec<String> {
 /// Lays out the in-game HUD and, when `debug` is given, the debug overlay.
 pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Option<&DebugStats>) {
     let (w, h) = (size.0 as f32, size.1 as f32);
-    let k = scale_for(w);
+    let k = scale_for_size(w, h);
+    // The layout, which holds at every size from 640x360 up (k grows with the smaller of the
+    // two): the bottom band (health, armour, ammo or the spectator's line), the debug overlay
+    // on the left above it, and everything else in the span right of the overlay: the match
+    // line top centre, messages top right, the death notice below them, the warning above the
+    // band. Texts too long for their box are cut with "...".
+    let band_top = h - 34.0 * k;
+    let left = match debug {
+        Some(d) => {
+            layer.begin("overlay");
+            overlay(
+                layer,
+                k,
+                d,
+                (w * 0.5 - 14.0 * k).max(60.0 * k),
+                band_top - 6.0 * k,
+            ) + 8.0 * k
+        }
+        None => 0.0,
+    };
+    let span = (left, w);
+    let span_w = w - left;
     // Crosshair.
+    layer.begin("crosshair");
     let (cx, cy) = ((w * 0.5).floor(), (h * 0.5).floor());
     let (gap, len, t) = (3.0 * k, 7.0 * k, k.max(1.0));
     for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
@@ -247,6 +278,7 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
     // Health and ammunition, bottom left and bottom right.
     let bottom = h - 28.0 * k;
     if let Some((health, max)) = hud.health {
+        layer.begin("health");
         let frac = if max > 0.0 {
             (health / max).clamp(0.0, 1.0)
         } else {
@@ -270,6 +302,7 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
         );
     }
     if let Some(armour) = hud.armour.filter(|a| *a >= 0.5) {
+        layer.begin("armour");
         layer.rect(166.0 * k, bottom - 4.0 * k, 110.0 * k, 24.0 * k, PANEL);
         layer.text(
             170.0 * k,
@@ -280,6 +313,7 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
         );
     }
     if let Some((ammo, max)) = hud.ammo {
+        layer.begin("ammo");
         let text = format!("AMMO {ammo}/{max}");
         let tw = HudLayer::text_width(&text, 1.5 * k);
         layer.rect(
@@ -292,26 +326,26 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
         let colour = if ammo == 0 { WARN } else { WHITE };
         layer.text(w - tw - 15.0 * k, bottom + 1.0 * k, 1.5 * k, colour, &text);
     }
-    if !hud.alive && hud.health.is_some() {
-        centred(layer, w, h * 0.3, 2.0 * k, WARN, "You are dead");
-        centred(layer, w, h * 0.3 + 24.0 * k, k, WHITE, "Press respawn (R)");
+    if let Some(line) = &hud.spectating {
+        layer.begin("spectating");
+        let line = fit(line, w - 300.0 * k, k);
+        centred(layer, w, bottom + 2.0 * k, k, ACCENT, &line);
     }
-    // Match state, top centre.
+    // Match state, top centre of the span.
     if let Some(line) = &hud.match_line {
-        let tw = HudLayer::text_width(line, k);
-        layer.rect(
-            (w - tw) * 0.5 - 6.0 * k,
-            6.0 * k,
-            tw + 12.0 * k,
-            16.0 * k,
-            PANEL,
-        );
-        centred(layer, w, 10.0 * k, k, WHITE, line);
+        layer.begin("match");
+        let line = fit(line, span_w - 24.0 * k, k);
+        let tw = HudLayer::text_width(&line, k);
+        let x = left + (span_w - tw) * 0.5;
+        layer.rect(x - 6.0 * k, 6.0 * k, tw + 12.0 * k, 16.0 * k, PANEL);
+        layer.text(x, 10.0 * k, k, WHITE, &line);
     }
-    // Messages, top right, newest last.
+    // Messages, top right, newest last, at most 45 % of the span wide.
     let mut y = 30.0 * k;
     for (_, text) in &hud.messages {
-        let tw = HudLayer::text_width(text, k);
+        layer.begin("message");
+        let text = fit(text, span_w * 0.45, k);
+        let tw = HudLayer::text_width(&text, k);
         layer.rect(
             w - tw - 16.0 * k,
             y - 3.0 * k,
@@ -319,30 +353,69 @@ pub fn in_game(layer: &mut HudLayer, size: (u32, u32), hud: &HudState, debug: Op
             14.0 * k,
             PANEL,
         );
-        layer.text(w - tw - 11.0 * k, y, k, WHITE, text);
+        layer.text(w - tw - 11.0 * k, y, k, WHITE, &text);
         y += 16.0 * k;
     }
+    // Below the messages' six rows.
+    if !hud.alive && hud.health.is_some() {
+        layer.begin("dead");
+        let y = 30.0 * k + 16.0 * k * MAX_MESSAGES as f32 + 8.0 * k;
+        centred_in(layer, span, y, 2.0 * k, WARN, "You are dead");
+        centred_in(layer, span, y + 24.0 * k, k, WHITE, "Press respawn (R)");
+    }
     if let Some(warning) = &hud.warning {
-        let line = wrap(warning, ((w / (6.0 * k)) as usize).clamp(20, 160));
-        let mut y = h - 70.0 * k - 14.0 * k * line.len() as f32;
-        for l in line {
-            centred(layer, w, y, k, WARN, &l);
+        layer.begin("warning");
+        let cols = ((span_w - 16.0 * k) / (6.0 * k)).max(8.0) as usize;
+        let lines = wrap(warning, cols.min(160));
+        let lines = &lines[..lines.len().min(3)];
+        let mut y = band_top - 8.0 * k - 14.0 * k * lines.len() as f32;
+        for l in lines {
+            centred_in(layer, span, y, k, WARN, l);
             y += 14.0 * k;
         }
     }
     if !hud.mouse_captured {
-        centred(
-            layer,
-            w,
-            h * 0.62,
-            k,
-            DIM,
+        layer.begin("capture hint");
+        let hint = fit(
             "Click to capture the mouse (Esc releases it)",
+            span_w - 16.0 * k,
+            k,
         );
+        centred_in(layer, span, h * 0.62, k, DIM, &hint);
     }
-    if let Some(d) = debug {
-        overlay(layer, k, d);
+}
+
+/// `text` cut with "..." to fit `max_px` at `scale`.
+fn fit(text: &str, max_px: f32, scale: f32) -> String {
+    let cell = font::CELL_W as f32 * scale;
+    let room = (max_px / cell).floor().max(0.0) as usize;
+    let n = text.chars().count();
+    if n <= room {
+        return text.to_string();
     }
+    let keep = room.saturating_sub(3);
+    let mut out: String = text.chars().take(keep).collect();
+    out.push_str(&"..."[..room.min(3)]);
+    out
+}
+
+/// `text` centred between `x0` and `x1`.
+fn centred_in(
+    layer: &mut HudLayer,
+    (x0, x1): (f32, f32),
+    y: f32,
+    scale: f32,
+    color: [f32; 4],
+    text: &str,
+) {
+    let tw = HudLayer::text_width(text, scale);
+    layer.text(
+        (x0 + (x1 - x0 - tw) * 0.5).max(x0 + 4.0),
+        y,
+        scale,
+        color,
+        text,
+    );
 }
 
 /// The debug overlay's lines.
@@ -389,8 +462,20 @@ pub fn overlay_lines(d: &DebugStats) -> Vec<String> {
     lines
 }
 
-fn overlay(layer: &mut HudLayer, k: f32, d: &DebugStats) {
-    let lines = overlay_lines(d);
+/// Draws the overlay from the top left to at most `max_right` and `max_y` (longer lines cut,
+/// lines past the bottom summed up in a last one); its right edge.
+fn overlay(layer: &mut HudLayer, k: f32, d: &DebugStats, max_right: f32, max_y: f32) -> f32 {
+    let mut lines = overlay_lines(d);
+    let rows = (((max_y - 18.0 * k) / (12.0 * k)).floor().max(1.0)) as usize;
+    if lines.len() > rows {
+        let hidden = lines.len() + 1 - rows;
+        lines.truncate(rows - 1);
+        lines.push(format!("(+{hidden} lines: a larger window shows them)"));
+    }
+    let lines: Vec<String> = lines
+        .iter()
+        .map(|l| fit(l, max_right - 18.0 * k, k))
+        .collect();
     let width = lines
         .iter()
         .map(|l| HudLayer::text_width(l, k))
@@ -407,11 +492,150 @@ fn overlay(layer: &mut HudLayer, k: f32, d: &DebugStats) {
         layer.text(12.0 * k, y, k, ACCENT, l);
         y += 12.0 * k;
     }
+    6.0 * k + width + 12.0 * k
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fullest HUD: every panel, six long messages, a long warning, dead, the mouse free,
+    /// and an overlay with twenty GPU passes.
+    fn crowded() -> (HudState, DebugStats) {
+        let hud = HudState {
+            health: Some((12.0, 100.0)),
+            armour: Some(75.0),
+            ammo: Some((0, 200)),
+            alive: false,
+            match_line: Some(
+                "first to 30 frags - you 12, leader 29 (a_very_long_player_name_indeed)".into(),
+            ),
+            messages: (0..6)
+                .map(|i| {
+                    (
+                        0.0,
+                        format!("message {i}: somebody_with_a_long_name killed another_long_name"),
+                    )
+                })
+                .collect(),
+            warning: Some(
+                "client.toml line 12: unknown key `fulscreen`; using the default settings for \
+                 everything in that file until it is fixed"
+                    .into(),
+            ),
+            mouse_captured: false,
+            spectating: None,
+        };
+        let debug = DebugStats {
+            fps: 59.9,
+            frame_ms: 16.7,
+            ping_ms: Some(123.4),
+            loss_percent: 2.5,
+            snapshots_per_s: 30.0,
+            interp_ms: 80.0,
+            entities: 1234,
+            stale: 12,
+            particles: 5000,
+            adapter: "llvmpipe (LLVM 15.0.6, 256 bits) Vulkan 1.3 on a long driver name".into(),
+            server_tick: Some(123456.0),
+            prediction: Some(PredictionLine {
+                error_mm: 12.5,
+                corrections_per_s: 3.0,
+                replayed: 12,
+                offset_mm: 40.0,
+            }),
+            gpu_passes: (0..20)
+                .map(|i| (PASS_NAMES[i % PASS_NAMES.len()], 1.25))
+                .collect(),
+            ..DebugStats::default()
+        };
+        (hud, debug)
+    }
+
+    const PASS_NAMES: [&str; 5] = ["gbuffer", "shadows", "light", "ssao", "bloom"];
+
+    fn overlapping(layer: &HudLayer, size: (u32, u32)) -> Vec<String> {
+        let (w, h) = (size.0 as f32, size.1 as f32);
+        let b = layer.element_bounds();
+        let mut bad = Vec::new();
+        for (i, (na, a)) in b.iter().enumerate() {
+            if a[0] < -0.5 || a[1] < -0.5 || a[2] > w + 0.5 || a[3] > h + 0.5 {
+                bad.push(format!("{na} {a:?} leaves the {w}x{h} screen"));
+            }
+            for (nb, c) in &b[i + 1..] {
+                let apart = a[2] <= c[0] || c[2] <= a[0] || a[3] <= c[1] || c[3] <= a[1];
+                if !apart {
+                    bad.push(format!("{na} {a:?} overlaps {nb} {c:?}"));
+                }
+            }
+        }
+        bad
+    }
+
+    #[test]
+    fn the_in_game_hud_never_overlaps_itself_at_any_size() {
+        let (hud, debug) = crowded();
+        let mut sizes = vec![
+            (640, 360),
+            (800, 600),
+            (1024, 768),
+            (1280, 720),
+            (1366, 768),
+        ];
+        sizes.extend([
+            (1920, 1080),
+            (2560, 1080),
+            (2560, 1440),
+            (3440, 1440),
+            (3840, 2160),
+        ]);
+        sizes.extend([
+            (640, 1000),
+            (5120, 1440),
+            (700, 400),
+            (1279, 719),
+            (1281, 721),
+        ]);
+        for w in (640..=2000).step_by(97) {
+            for h in (360..=1200).step_by(89) {
+                sizes.push((w, h));
+            }
+        }
+        let mut layer = HudLayer::new();
+        for size in sizes {
+            for with_debug in [false, true] {
+                for spectator in [false, true] {
+                    let mut hud = hud.clone();
+                    if spectator {
+                        hud.health = None;
+                        hud.armour = None;
+                        hud.ammo = None;
+                        hud.spectating = Some(
+                            "SPECTATING - following a_long_name  TAB next player  F free camera"
+                                .into(),
+                        );
+                    }
+                    layer.clear();
+                    in_game(&mut layer, size, &hud, with_debug.then_some(&debug));
+                    let bad = overlapping(&layer, size);
+                    assert!(bad.is_empty(), "{size:?} debug {with_debug}: {bad:#?}");
+                    let names: Vec<&str> = layer.element_bounds().iter().map(|(n, _)| *n).collect();
+                    assert!(names.contains(&"crosshair") && names.contains(&"message"));
+                    assert_eq!(names.contains(&"overlay"), with_debug);
+                    assert_eq!(names.contains(&"dead"), !spectator);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn long_texts_are_cut_to_fit() {
+        assert_eq!(fit("short", 100.0, 1.0), "short");
+        let cut = fit("a line far too long for its box", 60.0, 1.0);
+        assert_eq!(cut.chars().count(), 10);
+        assert!(cut.ends_with("..."));
+        assert_eq!(fit("abc", 0.0, 1.0), "");
+    }
 
     #[test]
     fn every_screen_draws_something_and_in_game_draws_no_screen() {
@@ -611,32 +835,5 @@ pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine) {
         k,
         DIM,
         "SPACE pause  BRACKETS speed  LEFT RIGHT 10 s  PGUP PGDN keyframe  TAB follow  F free",
-    );
-}
-
-/// A spectator's line: who is followed (or the free camera) and the keys.
-pub fn spectating(layer: &mut HudLayer, size: (u32, u32), following: Option<&str>) {
-    let (w, _) = (size.0 as f32, size.1 as f32);
-    let k = scale_for(w);
-    let who = match following {
-        Some(n) => format!("SPECTATING - following {n}"),
-        None => "SPECTATING - free camera".to_string(),
-    };
-    let tw = HudLayer::text_width(&who, k);
-    layer.rect(
-        w * 0.5 - tw * 0.5 - 6.0 * k,
-        40.0 * k,
-        tw + 12.0 * k,
-        18.0 * k,
-        PANEL,
-    );
-    centred(layer, w, 43.0 * k, k, ACCENT, &who);
-    centred(
-        layer,
-        w,
-        62.0 * k,
-        k,
-        DIM,
-        "TAB next player  F free camera  WASD E Q fly  click to look",
     );
 }

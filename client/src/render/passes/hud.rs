@@ -28,6 +28,9 @@ pub struct HudQuad {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct HudLayer {
     quads: Vec<HudQuad>,
+    /// Named elements (a panel and its text) and the first quad of each, in drawing order:
+    /// the layout's boxes, which tests hold apart.
+    elements: Vec<(&'static str, usize)>,
 }
 
 fn cell_uv(cell: u32, inset: bool) -> ([f32; 2], [f32; 2]) {
@@ -51,6 +54,35 @@ impl HudLayer {
 
     pub fn clear(&mut self) {
         self.quads.clear();
+        self.elements.clear();
+    }
+
+    /// Starts the element `name`: the quads drawn until the next `begin` belong to it.
+    pub fn begin(&mut self, name: &'static str) {
+        self.elements.push((name, self.quads.len()));
+    }
+
+    /// Each element's bounding box `[x0, y0, x1, y1]` (elements without quads left out).
+    pub fn element_bounds(&self) -> Vec<(&'static str, [f32; 4])> {
+        let mut out = Vec::new();
+        for (i, &(name, start)) in self.elements.iter().enumerate() {
+            let end = self
+                .elements
+                .get(i + 1)
+                .map_or(self.quads.len(), |&(_, s)| s);
+            let mut b = [f32::MAX, f32::MAX, f32::MIN, f32::MIN];
+            for q in &self.quads[start..end] {
+                for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
+                    let x = q.origin[0] + q.axis_x[0] * dx + q.axis_y[0] * dy;
+                    let y = q.origin[1] + q.axis_x[1] * dx + q.axis_y[1] * dy;
+                    b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+                }
+            }
+            if end > start {
+                out.push((name, b));
+            }
+        }
+        out
     }
 
     pub fn is_empty(&self) -> bool {
