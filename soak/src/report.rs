@@ -171,6 +171,13 @@ pub struct SoakReport {
     pub connects: u64,
     pub disconnects: u64,
     pub unexpected_disconnects: u64,
+    /// The server's player slots, the most players it had in game at once, the joins it
+    /// refused as full, and the refusals the bots heard (an overload soak has more bots than
+    /// slots).
+    pub max_players: u32,
+    pub players_max: u64,
+    pub refused_full: u64,
+    pub refusals_seen_by_bots: u64,
     pub inputs_sent: u64,
     pub inputs_dropped_by_server: u64,
     pub snapshots_received: u64,
@@ -257,6 +264,12 @@ impl SoakReport {
             f.push(format!(
                 "per-client outbound p99 {:.0} B/s is above {:.0} B/s",
                 self.client_out_bytes_per_s_p99, cap
+            ));
+        }
+        if self.max_players > 0 && self.players_max > u64::from(self.max_players) {
+            f.push(format!(
+                "{} players in game at once, over the {} slots",
+                self.players_max, self.max_players
             ));
         }
         if self.violations.len() > t.violations {
@@ -374,6 +387,11 @@ impl SoakReport {
         );
         let _ = writeln!(
             s,
+            "  admission {} slots, at most {} players at once; {} joins refused as full ({} heard by the bots)",
+            self.max_players, self.players_max, self.refused_full, self.refusals_seen_by_bots
+        );
+        let _ = writeln!(
+            s,
             "  physics   {} character checks, {} violations, {} falls out of the world ({} off \
              the map's outer edges)",
             self.invariant_checks,
@@ -438,6 +456,21 @@ mod tests {
         assert_eq!(failures.len(), 2, "{failures:?}");
         assert!(r.summary().contains("FAILED"));
         assert!(r.to_json().contains("\"tick_p99_ms\": 9.0"));
+        // Overload: more players in game than slots fails; refusals alone do not.
+        r.tick_p99_ms = 4.0;
+        r.memory_samples.pop();
+        r.fit_memory();
+        r.max_players = 16;
+        r.players_max = 16;
+        r.refused_full = 5000;
+        assert!(r.evaluate(Thresholds::default()).is_empty());
+        assert!(r.summary().contains("5000 joins refused as full"));
+        r.players_max = 17;
+        let failures = r.evaluate(Thresholds::default()).to_vec();
+        assert_eq!(
+            failures,
+            vec!["17 players in game at once, over the 16 slots"]
+        );
     }
 
     #[test]

@@ -53,6 +53,11 @@ pub struct SoakArgs {
     /// Headless bots (real QUIC clients).
     #[arg(long, default_value_t = 8)]
     pub bots: u32,
+    /// The server's player slots (default: one per bot and 8 spare). Fewer than `--bots` is an
+    /// overload soak: the extra bots are refused (`ServerFull`) and keep retrying with backoff,
+    /// churn frees slots for them, and the run fails if the server ever admits more.
+    #[arg(long)]
+    pub max_players: Option<u32>,
     /// How long to run: 90s, 2m, 3h.
     #[arg(long, default_value = "60s", value_parser = duration_arg)]
     pub duration: Duration,
@@ -170,6 +175,9 @@ struct Live {
     tick: u64,
     tick_p99_window_ms: f64,
     players: usize,
+    /// The most players in game at once.
+    players_max: usize,
+    refused_full: u64,
     out_bytes_per_s: f64,
     /// Filled when the server stops.
     ticks_judged: Vec<f32>,
@@ -298,6 +306,8 @@ impl SoakHook {
         let mut live = self.live.lock().unwrap_or_else(|p| p.into_inner());
         live.tick = host.tick();
         live.players = host.players();
+        live.players_max = live.players_max.max(live.players);
+        live.refused_full = host.stats().refused_full;
         let w: Vec<f64> = self.window.iter().map(|&v| f64::from(v)).collect();
         live.tick_p99_window_ms = percentile(&w, 99.0);
         live.checks = self.checker.checks;
@@ -544,8 +554,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         seed: args.seed,
         ..WorldConfig::default()
     };
+    let max_players = args.max_players.unwrap_or(args.bots + 8).max(1);
     let host_config = HostConfig {
-        max_clients: args.bots + 8,
+        max_clients: max_players,
         replication: ReplicationConfig {
             snapshot_rate: args.snapshot_rate,
             bytes_per_second: args.bandwidth_cap,
@@ -712,7 +723,13 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             break;
         }
         let live_now = live.lock().unwrap_or_else(|p| p.into_inner());
-        let line = progress_line(elapsed.as_secs_f64(), total, &live_now, args.bots, 24);
+        let line = progress_line(
+            elapsed.as_secs_f64(),
+            total,
+            &live_now,
+            max_players.min(args.bots),
+            24,
+        );
         drop(live_now);
         if tty {
             eprint!("\r{line}");
@@ -730,6 +747,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let mut connects = 0u64;
     let mut disconnects = 0u64;
     let mut unexpected = 0u64;
+    let mut refusals_seen = 0u64;
     let mut inputs_sent = 0u64;
     let mut snapshots = 0u64;
     let records = runtime.block_on(async {
@@ -739,8 +757,11 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             connects += u64::from(c.connections());
             for d in c.drops() {
                 disconnects += 1;
-                if !matches!(d, DisconnectReason::ClientQuit) {
-                    unexpected += 1;
+                match d {
+                    DisconnectReason::ClientQuit => {}
+                    // Refused while the server was full: an overload soak's expected answer.
+                    DisconnectReason::ServerFull { .. } => refusals_seen += 1,
+                    _ => unexpected += 1,
                 }
             }
             snapshots += s.frames_total + s.frames_last;
@@ -816,6 +837,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         connects,
         disconnects,
         unexpected_disconnects: unexpected,
+        max_players,
+        players_max: live.players_max as u64,
+        refused_full: live.refused_full,
+        refusals_seen_by_bots: refusals_seen,
         inputs_sent,
         inputs_dropped_by_server: live.inputs_dropped,
         snapshots_received: snapshots,

@@ -547,7 +547,6 @@ mod tests {
             gpu_passes: (0..20)
                 .map(|i| (PASS_NAMES[i % PASS_NAMES.len()], 1.25))
                 .collect(),
-            ..DebugStats::default()
         };
         (hud, debug)
     }
