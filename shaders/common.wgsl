@@ -25,7 +25,18 @@ struct Frame {
     ambient: vec4<f32>,
     // near, far, exposure, debug scale
     params: vec4<f32>,
+    // hemisphere ambient from below (rgb); `ambient` is the colour from above. Equal: flat.
+    ambient_ground: vec4<f32>,
 };
+
+// The hemisphere ambient for a view-space normal: the sky colour facing up, the ground colour
+// facing down, blended between (exactly `frame.ambient` when the two are equal).
+fn hemisphere_ambient(n_view: vec3<f32>) -> vec3<f32> {
+    let up = (frame.inv_view * vec4<f32>(n_view, 0.0)).y;
+    let t = clamp(up * 0.5 + 0.5, 0.0, 1.0);
+    let ground = frame.ambient_ground.rgb;
+    return ground + (frame.ambient.rgb - ground) * t;
+}
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 

@@ -127,7 +127,7 @@ fn directional_light(s: ForwardSurface, l: Light) -> vec4<f32> {
 // The material pass's composition with no ambient occlusion (ao = 1):
 // albedo × (light + ambient + emissive · 2) + specular.
 fn compose(s: ForwardSurface, sum: vec4<f32>) -> vec3<f32> {
-    return s.albedo * (sum.rgb + frame.ambient.rgb + vec3<f32>(s.emissive * 2.0)) + vec3<f32>(sum.a);
+    return s.albedo * (sum.rgb + hemisphere_ambient(s.n) + vec3<f32>(s.emissive * 2.0)) + vec3<f32>(sum.a);
 }
 
 @fragment

@@ -31,7 +31,8 @@ fn fs_main(in: FullscreenOut) -> @location(0) vec4<f32> {
     let ae = textureLoad(g_albedo, coord, 0);
     let light = textureLoad(light_buffer, coord, 0);
     let direct_att = (7.0 * ao + 3.0) * 0.1;
-    let color = ae.rgb * (light.rgb * direct_att + frame.ambient.rgb * ao + vec3<f32>(ae.a * 2.0))
+    let n = oct_decode(textureLoad(g_normals, coord, 0).rg);
+    let color = ae.rgb * (light.rgb * direct_att + hemisphere_ambient(n) * ao + vec3<f32>(ae.a * 2.0))
         + vec3<f32>(light.a * direct_att);
     return vec4<f32>(color, 1.0);
 }

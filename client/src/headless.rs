@@ -91,7 +91,11 @@ pub struct HeadlessRenderer {
 
 impl HeadlessRenderer {
     /// Opens the headless device and uploads `scene`.
-    pub fn new(scene: RenderScene, width: u32, height: u32) -> Result<Self, HeadlessError> {
+    pub fn new(mut scene: RenderScene, width: u32, height: u32) -> Result<Self, HeadlessError> {
+        // Drawn as a world: the map's default sun, when it gets one, lights it.
+        if let Some(sun) = scene.environment.sun.take() {
+            scene.lights.push(sun);
+        }
         let renderer = Renderer::new_headless(width, height)?;
         let gpu_scene = GpuScene::from_render_scene(
             &renderer.gpu.device,
@@ -99,12 +103,17 @@ impl HeadlessRenderer {
             &renderer.gbuffer.material_layout,
             &scene,
         );
+        let env = FrameEnv {
+            ambient: scene.environment.sky,
+            ambient_ground: scene.environment.ground,
+            ..FrameEnv::default()
+        };
         Ok(Self {
             renderer,
             scene,
             gpu_scene,
             features: Features::default(),
-            env: FrameEnv::default(),
+            env,
         })
     }
 

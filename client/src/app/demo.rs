@@ -232,6 +232,8 @@ impl DemoViewer {
         };
         hud::demo(&mut self.layer, size, &line);
         self.env.time = self.player.tick() as f32 / line.tick_rate.max(1) as f32;
+        self.env.ambient = self.world.map.environment.sky;
+        self.env.ambient_ground = self.world.map.environment.ground;
         let desc = FrameDesc {
             camera,
             env: self.env,

@@ -721,6 +721,8 @@ impl GameClient {
         world.build(&self.view, &self.names, hide, eye);
         renderer.set_particles(world.particle_instances());
         self.env.time = now_s as f32;
+        self.env.ambient = world.map.environment.sky;
+        self.env.ambient_ground = world.map.environment.ground;
         let desc = FrameDesc {
             camera,
             env: self.env,

@@ -178,7 +178,11 @@ fn is_pickup(model: ModelKind) -> bool {
 
 impl WorldView {
     /// Uploads `map` and the built-in models.
-    pub fn new(renderer: &Renderer, map: RenderScene) -> Result<Self, SceneError> {
+    pub fn new(renderer: &Renderer, mut map: RenderScene) -> Result<Self, SceneError> {
+        // The map's default sun, when it gets one, is one of its lights from now on.
+        if let Some(sun) = map.environment.sun.take() {
+            map.lights.push(sun);
+        }
         let device = &renderer.gpu.device;
         let mut meshes = vec![crate::render::gpu_scene::upload_mesh(
             device,

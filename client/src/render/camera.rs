@@ -68,8 +68,11 @@ pub struct FrameEnv {
     pub time: f32,
     /// Frame counter.
     pub frame: u32,
-    /// Ambient light colour `A` of the shading model (linear RGB).
+    /// Ambient light colour `A` of the shading model (linear RGB): from above, when
+    /// `ambient_ground` differs (a hemisphere ambient), else everywhere.
     pub ambient: Vec3,
+    /// Ambient light from below (linear RGB); the same as `ambient` for a flat ambient.
+    pub ambient_ground: Vec3,
     /// Exposure multiplier applied before tonemapping.
     pub exposure: f32,
 }
@@ -80,6 +83,7 @@ impl Default for FrameEnv {
             time: 0.0,
             frame: 0,
             ambient: Vec3::new(0.10, 0.11, 0.13),
+            ambient_ground: Vec3::new(0.10, 0.11, 0.13),
             exposure: 0.6,
         }
     }
@@ -106,6 +110,8 @@ pub struct FrameUniforms {
     pub ambient: [f32; 4],
     /// `(near, far, exposure, debug scale)`.
     pub params: [f32; 4],
+    /// Hemisphere ambient from below (rgb).
+    pub ambient_ground: [f32; 4],
 }
 
 impl FrameUniforms {
@@ -120,6 +126,7 @@ impl FrameUniforms {
             time,
             frame,
             ambient,
+            ambient_ground,
             exposure,
         } = *env;
         let aspect = width as f32 / height as f32;
@@ -153,6 +160,7 @@ impl FrameUniforms {
             ],
             ambient: [ambient.x, ambient.y, ambient.z, frame as f32],
             params: [camera.near, camera.far, exposure, 1.0],
+            ambient_ground: [ambient_ground.x, ambient_ground.y, ambient_ground.z, 0.0],
         }
     }
 

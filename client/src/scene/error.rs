@@ -34,6 +34,9 @@ pub enum SceneError {
         name: String,
         problem: String,
     },
+    /// The scene's `extras` hold a bad environment value (ambient colours, the sun).
+    #[error("{file}: scene extras: {problem}")]
+    SceneExtras { file: String, problem: String },
     /// A material has a bad field or `extras` value.
     #[error("{file}: material {material} '{name}': {problem}")]
     Material {

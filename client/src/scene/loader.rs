@@ -52,6 +52,14 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         file: l.file.to_owned(),
     })?;
     walk(doc, &scene, (Owner::Static, Mat4::IDENTITY), &mut l)?;
+    let extras_err = |problem: String| SceneError::SceneExtras {
+        file: l.file.to_owned(),
+        problem,
+    };
+    let raw = scene.extras().as_ref().map(|r| r.get());
+    let extras = super::environment::extras_object(raw).map_err(extras_err)?;
+    let environment =
+        super::environment::environment(extras.as_ref(), &l.lights).map_err(extras_err)?;
     if let Some(i) = l.default_material {
         debug_assert_eq!(i as usize, l.materials.len());
         l.materials.push(Material::default_material());
@@ -104,6 +112,7 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         textures,
         lights,
         bounds,
+        environment,
     })
 }
 

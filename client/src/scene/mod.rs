@@ -7,6 +7,7 @@
 //! so a broken file fails the same way for the physics and the render side, with a
 //! [`SceneError`] naming the file and the glTF object at fault.
 
+pub mod environment;
 mod error;
 mod frustum;
 mod loader;
@@ -21,6 +22,7 @@ use std::path::Path;
 use glam::Mat4;
 
 pub use engine_content::{Light, LightKind};
+pub use environment::Environment;
 pub use error::SceneError;
 pub use frustum::{
     Frustum, LIGHT_CUTOFF, light_bounding_sphere, light_range, light_visible, visible_lights,
@@ -150,9 +152,12 @@ pub struct RenderScene {
     pub materials: Vec<Material>,
     /// Each used glTF texture decoded once per [`TextureUsage`].
     pub textures: Vec<Texture>,
+    /// The file's lights (a world drawing the map adds `environment.sun`).
     pub lights: Vec<Light>,
     /// Bounds of the static mesh and every entity mesh in scene space.
     pub bounds: Bounds,
+    /// The ambient light (a hemisphere when the map has no sun of its own) and the sun to add.
+    pub environment: Environment,
 }
 
 impl RenderScene {

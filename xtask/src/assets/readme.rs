@@ -66,6 +66,14 @@ Every node of the default scene is one of:
   y = -18 (the pit's kill volume catches a fall long before). A map of platforms over a void sets it just under its lowest platform, e.g.
   `"scenes": [{"nodes": [0, 1, 2], "extras": {"kill_height": -4.0}}]`. A value that is not a
   finite number refuses the map with an error naming the scene.
+- Light besides the map's own (the client's `scene/environment.rs`): a map with no
+  directional light gets a default sun (colour (1, 0.95, 0.86), 1.5 lux, shining along
+  (-0.35, -0.85, -0.40)) and a hemisphere ambient (sky (0.20, 0.23, 0.28) from above, ground
+  (0.07, 0.065, 0.06) from below), so an unlit third-party map keeps the contrast between its
+  faces; a map with a sun keeps the flat ambient (0.10, 0.11, 0.13). `ambient_sky` and
+  `ambient_ground` (three numbers in 0..=16, linear RGB) override the ambient; `sun` is
+  `false` (none), `true` (the default) or `{"direction": [x, y, z], "color": [r, g, b],
+  "intensity": lux}`. A bad value is an error naming the key.
 
 ### Contract geometry
 
