@@ -1,5 +1,6 @@
 // present.wgsl — the finished frame onto the window (client/src/render/passes/present.rs): a
-// pixel-exact copy of the sRGB output frame (HUD included) into the swapchain image, whose
+// pixel-exact copy of the sRGB output frame (HUD included) into the swapchain image (scaled up,
+// nearest texel, when the frame is smaller: the low graphics preset), whose
 // format the platform picks (BGRA or RGBA). The swapchain is viewed through its sRGB format, so
 // the value read (decoded to linear) is encoded again on write: the window shows exactly the
 // bytes a screenshot reads back.
@@ -16,5 +17,7 @@ fn vs_main(@builtin(vertex_index) vi: u32) -> FullscreenOut {
 
 @fragment
 fn fs_main(in: FullscreenOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(textureLoad(frame_image, vec2<i32>(in.position.xy), 0).rgb, 1.0);
+    let size = vec2<i32>(textureDimensions(frame_image));
+    let texel = min(vec2<i32>(in.uv * vec2<f32>(size)), size - vec2<i32>(1));
+    return vec4<f32>(textureLoad(frame_image, texel, 0).rgb, 1.0);
 }

@@ -192,16 +192,60 @@ fn verdict(ok: bool) -> &'static str {
     clippy::print_stdout,
     reason = "bench results are this binary's output"
 )]
+/// Frames per second of the whole frame (wall time, CPU encode to GPU done) at 1280x720 for
+/// each graphics preset, the presets interleaved frame by frame: `-- --presets`.
+fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
+    use engine_client::headless::HeadlessRenderer;
+    use engine_client::render::Quality;
+    let camera = engine_client::headless::parse_camera("0,1.7,-20,0,0")?;
+    let mut runs = Vec::new();
+    for q in Quality::ALL {
+        let (w, h) = q.frame_size(1280, 720);
+        let mut r = HeadlessRenderer::new(scene::default_map_scene()?, w, h)?;
+        r.features = q.features();
+        r.render(camera, WARMUP as u32, None)?;
+        runs.push((q, r, Vec::new()));
+    }
+    println!(
+        "# presets at 1280x720 on {}",
+        runs[0].1.renderer.gpu.info.name
+    );
+    for _ in 0..frames {
+        for (_, r, times) in &mut runs {
+            let t = Instant::now();
+            r.render(camera, 1, None)?;
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    for (q, _, mut times) in runs {
+        times.sort_by(f64::total_cmp);
+        let median = times[times.len() / 2];
+        println!("RESULT preset_{}_fps_720p {:.2}", q.name(), 1.0 / median);
+        println!(
+            "RESULT preset_{}_frame_ms_720p {:.1}",
+            q.name(),
+            median * 1e3
+        );
+    }
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut frames = 31usize;
     let mut only_frame = false;
+    let mut only_presets = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         if a == "--frames" {
             frames = args.next().and_then(|v| v.parse().ok()).unwrap_or(frames);
         } else if a == "--frame-only" {
             only_frame = true;
+        } else if a == "--presets" {
+            only_presets = true;
         }
+    }
+    if only_presets {
+        return presets(frames.min(15));
     }
     let arena = scene::default_map_scene()?;
     let mut renderer = Renderer::new_headless(WIDTH, HEIGHT)?;

@@ -418,15 +418,30 @@ fn the_window_plays_a_demo_with_its_keys() {
         .arg(&shots)
         .args(["--seconds", "120"])
         .env("DISPLAY", &display.name)
+        .env("RUST_LOG", "engine_client=info")
         .env_remove("WAYLAND_DISPLAY")
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .expect("client starts");
-    let window = wait_for(Duration::from_secs(60), "the window", || {
+    let log = lines(client.stderr.take().unwrap());
+    let deadline = Instant::now() + Duration::from_secs(90);
+    let window = loop {
         let id = xdotool(&display, &["search", "--name", "Deferred engine"]);
-        id.lines().next().map(str::to_string)
-    });
+        if let Some(w) = id.lines().next() {
+            break w.to_string();
+        }
+        let exited = client.try_wait().unwrap();
+        if exited.is_some() || Instant::now() > deadline {
+            std::thread::sleep(Duration::from_millis(300));
+            let said: Vec<String> = log.try_iter().collect();
+            panic!(
+                "no demo window (client {exited:?}); it said:\n{}",
+                said.join("\n")
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
     xdotool(&display, &["windowfocus", &window]);
     std::thread::sleep(Duration::from_secs(1));
     let shot = |n: usize| {

@@ -27,6 +27,8 @@ pub struct ClientConfig {
     pub name: String,
     /// Predict the own player's movement (client-side prediction with reconciliation).
     pub predict: bool,
+    /// The graphics preset.
+    pub quality: crate::render::Quality,
     pub bindings: Bindings,
 }
 
@@ -41,6 +43,7 @@ impl Default for ClientConfig {
             invert_y: false,
             name: "player".into(),
             predict: true,
+            quality: crate::render::Quality::High,
             bindings: Bindings::default(),
         }
     }
@@ -57,6 +60,11 @@ height = 720
 vsync = true
 # Start fullscreen (F11 toggles while playing).
 fullscreen = false
+
+[graphics]
+# "high" runs every pass; "medium" drops depth of field and motion blur; "low" also drops SSAO
+# and renders at half width and height, scaled up to the window (for slow or software GPUs).
+quality = "high"
 
 [mouse]
 # Degrees of turn per pixel of mouse motion (0 < sensitivity <= 10).
@@ -106,6 +114,7 @@ pub enum ConfigError {
 #[serde(default, deny_unknown_fields)]
 struct FileConfig {
     window: FileWindow,
+    graphics: FileGraphics,
     mouse: FileMouse,
     player: FilePlayer,
     net: FileNet,
@@ -125,6 +134,12 @@ struct FileWindow {
     height: Option<toml::Spanned<u32>>,
     vsync: Option<bool>,
     fullscreen: Option<bool>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct FileGraphics {
+    quality: Option<toml::Spanned<String>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -191,6 +206,17 @@ impl ClientConfig {
                 ));
             }
             c.sensitivity = v;
+        }
+        if let Some(q) = &file.graphics.quality {
+            c.quality = crate::render::Quality::parse(q.get_ref().trim()).ok_or_else(|| {
+                invalid(
+                    q.span().start,
+                    format!(
+                        "graphics.quality = \"{}\" is not one of low, medium, high",
+                        q.get_ref()
+                    ),
+                )
+            })?;
         }
         if let Some(n) = &file.player.name {
             let name = n.get_ref().trim();
@@ -450,11 +476,12 @@ mod tests {
     #[test]
     fn settings_and_bindings_override_the_defaults() {
         let c = ClientConfig::from_toml(
-            "[mouse]\nsensitivity = 0.5\n[keys]\nforward = \"I\"\nfire = \"MouseRight, F\"\n",
+            "[mouse]\nsensitivity = 0.5\n[graphics]\nquality = \"low\"\n[keys]\nforward = \"I\"\nfire = \"MouseRight, F\"\n",
             "t",
         )
         .unwrap();
         assert_eq!(c.sensitivity, 0.5);
+        assert_eq!(c.quality, crate::render::Quality::Low);
         assert_eq!(
             c.bindings.action_of(Binding::Key(KeyCode::KeyI)),
             Some(Action::Forward)
@@ -481,6 +508,11 @@ mod tests {
             ("[colour]\nx = 1\n", 1, "unknown field"),
             ("[keys]\nfire = \"Space\"\n", 2, "both"),
             ("[window\n", 1, ""),
+            (
+                "[graphics]\n\nquality = \"ultra\"\n",
+                3,
+                "low, medium, high",
+            ),
         ];
         for (text, line, needle) in cases {
             match ClientConfig::from_toml(text, "client.toml") {

@@ -69,6 +69,8 @@ struct Running {
     show: Show,
     window: Arc<Window>,
     sensitivity: f32,
+    /// The graphics preset: the passes run and the frame's size against the window's.
+    quality: crate::render::Quality,
     captured: bool,
     screenshot_pending: bool,
 }
@@ -151,15 +153,17 @@ impl Running {
             view_formats: if view == format { vec![] } else { vec![view] },
         };
         surface.configure(&gpu.device, &surface_config);
-        let renderer = Renderer::new(gpu, w, h)?;
+        let quality = c.quality;
+        let (fw, fh) = quality.frame_size(w, h);
+        let renderer = Renderer::new(gpu, fw, fh)?;
         let present = PresentPass::new(&renderer.gpu, &renderer.targets, view);
         let show = match &options.demo {
             Some(path) => Show::Demo {
-                viewer: Box::new(DemoViewer::open(
-                    path,
-                    options.game.map.as_deref(),
-                    &renderer,
-                )?),
+                viewer: Box::new({
+                    let mut v = DemoViewer::open(path, options.game.map.as_deref(), &renderer)?;
+                    v.features = quality.features();
+                    v
+                }),
                 last_frame: None,
                 shift: false,
             },
@@ -167,6 +171,7 @@ impl Running {
                 let input = InputState::new(c.bindings.clone(), c.sensitivity, c.invert_y);
                 let mut game = GameClient::connect(options.game.clone(), input)?;
                 game.hud.warning = options.warning.clone();
+                game.features = quality.features();
                 Show::Game(Box::new(game))
             }
         };
@@ -186,6 +191,7 @@ impl Running {
             show,
             window,
             sensitivity: c.sensitivity,
+            quality,
             captured: false,
             screenshot_pending: false,
         })
@@ -199,7 +205,8 @@ impl Running {
         self.surface_config.height = size.height;
         self.surface
             .configure(&self.renderer.gpu.device, &self.surface_config);
-        if let Err(e) = self.renderer.resize(size.width, size.height) {
+        let (fw, fh) = self.quality.frame_size(size.width, size.height);
+        if let Err(e) = self.renderer.resize(fw, fh) {
             tracing::warn!(error = %e, "cannot resize the frame");
             return;
         }

@@ -67,7 +67,7 @@ pub mod targets;
 
 pub use camera::FrameEnv;
 pub use camera::{Camera, FrameUniforms};
-pub use features::{DebugView, Features};
+pub use features::{DebugView, Features, Quality};
 pub use frame::{FrameDesc, FrameStats, Renderer};
 pub use framework::FrameCtx;
 pub use gpu::{Gpu, RenderError};
