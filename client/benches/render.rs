@@ -188,12 +188,12 @@ fn verdict(ok: bool) -> &'static str {
     if ok { "met" } else { "MISSED" }
 }
 
+/// Frames per second of the whole frame (wall time, CPU encode to GPU done) at 1280x720 for
+/// each graphics preset, the presets interleaved frame by frame: `-- --presets`.
 #[allow(
     clippy::print_stdout,
     reason = "bench results are this binary's output"
 )]
-/// Frames per second of the whole frame (wall time, CPU encode to GPU done) at 1280x720 for
-/// each graphics preset, the presets interleaved frame by frame: `-- --presets`.
 fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
     use engine_client::headless::HeadlessRenderer;
     use engine_client::render::Quality;
@@ -230,6 +230,10 @@ fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
+#[allow(
+    clippy::print_stdout,
+    reason = "bench results are this binary's output"
+)]
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut frames = 31usize;
     let mut only_frame = false;
