@@ -479,28 +479,12 @@ pub fn demo_header() -> Vec<u8> {
         HostConfig::default(),
     )
     .expect("the arena loads");
-    let sink = MemSink::default();
-    let bytes = sink.0.clone();
+    let sink = engine_server::replication::demo::MemorySink::default();
+    let bytes = sink.bytes();
     host.start_recording(Box::new(sink), "seed", None, "fuzz".into(), 0)
         .expect("recording starts");
     let header = bytes.lock().map(|b| b.clone()).unwrap_or_default();
     header
-}
-
-/// A demo sink in memory.
-#[derive(Debug, Default)]
-struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
-
-impl engine_server::replication::demo::DemoSink for MemSink {
-    fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
-        if let Ok(mut b) = self.0.lock() {
-            b.extend_from_slice(&bytes);
-        }
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), String> {
-        Ok(())
-    }
 }
 
 /// Demos the server records: three seconds of two bots on the arena with a keyframe every
@@ -515,8 +499,8 @@ pub fn demo() -> Vec<Seed> {
     };
     let mut host =
         Host::new(map, engine_sim::world::WorldConfig::default(), config).expect("the arena loads");
-    let sink = MemSink::default();
-    let bytes = sink.0.clone();
+    let sink = engine_server::replication::demo::MemorySink::default();
+    let bytes = sink.bytes();
     host.start_recording(Box::new(sink), "seed", None, "fuzz".into(), 60)
         .expect("recording starts");
     for t in 1..=180u32 {

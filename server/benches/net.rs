@@ -463,23 +463,6 @@ fn bytes_256() {
     );
 }
 
-/// A demo sink that keeps the bytes in memory.
-#[derive(Debug, Default)]
-struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
-
-impl engine_server::replication::demo::DemoSink for MemSink {
-    fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
-        self.0
-            .lock()
-            .map_err(|_| "poisoned".to_string())?
-            .extend_from_slice(&bytes);
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), String> {
-        Ok(())
-    }
-}
-
 fn arena_host(bots: u32) -> Host {
     let config = HostConfig {
         bots,
@@ -503,8 +486,8 @@ fn demo_bytes() {
         let mut plain_clients = connect(&mut plain, 1, Duration::ZERO);
         run(&mut host, &mut clients, 0, 120);
         run(&mut plain, &mut plain_clients, 0, 120);
-        let sink = MemSink::default();
-        let bytes = sink.0.clone();
+        let sink = engine_server::replication::demo::MemorySink::default();
+        let bytes = sink.bytes();
         host.start_recording(Box::new(sink), "bench", None, String::new(), 0)
             .expect("recording starts");
         let before = host.clients()[0].replication.expect("in game");

@@ -345,8 +345,8 @@ mod tests {
 
         // As a demo: the same replay, every tick up to the violation's recorded, the body
         // marked, and where the demo shows it at the end is where the world had it.
-        let sink = MemSink::default();
-        let bytes = sink.0.clone();
+        let sink = engine_server::replication::demo::MemorySink::default();
+        let bytes = sink.bytes();
         let (again, stats) = replay_to_demo(&map, &back, Box::new(sink), "mem").unwrap();
         assert_eq!(again, outcome);
         let demo = engine_protocol::demo::Demo::parse(&bytes.lock().unwrap()).unwrap();
@@ -380,19 +380,5 @@ mod tests {
             .expect("the marked body is in the demo");
         let d = (shown.position.as_dvec3() - truth).abs().max_element();
         assert!(d < 0.01, "shown {} vs {truth}", shown.position);
-    }
-
-    /// A demo sink in memory.
-    #[derive(Debug, Default)]
-    struct MemSink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
-
-    impl DemoSink for MemSink {
-        fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
-            self.0.lock().unwrap().extend_from_slice(&bytes);
-            Ok(())
-        }
-        fn finish(&mut self) -> Result<(), String> {
-            Ok(())
-        }
     }
 }

@@ -698,7 +698,7 @@ fn hand_written_gltf_errors_and_generated_attributes() {
             buf.extend(i.to_le_bytes());
         }
         buf.extend([0, 0]);
-        let b64 = base64_encode(&buf);
+        let b64 = engine_tests::base64(&buf);
         format!(
             r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{node}],
             "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
@@ -765,22 +765,4 @@ fn hand_written_gltf_errors_and_generated_attributes() {
     assert!(matches!(e, SceneError::Node { .. }), "{e}");
     let cyclic = doc(tri, [0, 1, 2], r#"{"mesh":0,"children":[0]}"#);
     assert!(scene::load_scene_bytes("t.gltf", cyclic.as_bytes()).is_err());
-}
-
-fn base64_encode(data: &[u8]) -> String {
-    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut s = String::new();
-    for c in data.chunks(3) {
-        let n = u32::from(c[0]) << 16
-            | u32::from(*c.get(1).unwrap_or(&0)) << 8
-            | u32::from(*c.get(2).unwrap_or(&0));
-        for k in 0..4 {
-            if k <= c.len() {
-                s.push(T[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                s.push('=');
-            }
-        }
-    }
-    s
 }

@@ -15,24 +15,6 @@ use glam::{Vec3, Vec4};
 const W: u32 = 320;
 const H: u32 = 180;
 
-fn base64(data: &[u8]) -> String {
-    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut s = String::new();
-    for c in data.chunks(3) {
-        let n = u32::from(c[0]) << 16
-            | u32::from(*c.get(1).unwrap_or(&0)) << 8
-            | u32::from(*c.get(2).unwrap_or(&0));
-        for k in 0..4 {
-            s.push(if k <= c.len() {
-                T[(n >> (18 - 6 * k) & 63) as usize] as char
-            } else {
-                '='
-            });
-        }
-    }
-    s
-}
-
 /// A 40 m floor and a 2 m cube on it, counter-clockwise outward (the loader makes flat
 /// normals), no lights; `scene_extras` is the scene's `extras` JSON.
 fn unlit_map(scene_extras: &str) -> Vec<u8> {
@@ -94,7 +76,7 @@ fn unlit_map(scene_extras: &str) -> Vec<u8> {
         m = idx.len(),
         il = idx.len() * 2,
         bl = buf.len(),
-        b64 = base64(&buf),
+        b64 = engine_tests::base64(&buf),
     )
     .into_bytes()
 }

@@ -478,15 +478,11 @@ impl ApplicationHandler for App {
 
 /// A key in demo playback (the keys are listed in `app::demo`).
 fn demo_key(viewer: &mut DemoViewer, shift: &mut bool, code: KeyCode, down: bool, repeat: bool) {
-    let fly = &mut viewer.camera.fly;
+    if fly_key(&mut viewer.camera.fly, code, down) {
+        return;
+    }
     match code {
         KeyCode::ShiftLeft | KeyCode::ShiftRight => *shift = down,
-        KeyCode::KeyW => fly.forward = down,
-        KeyCode::KeyS => fly.back = down,
-        KeyCode::KeyA => fly.left = down,
-        KeyCode::KeyD => fly.right = down,
-        KeyCode::KeyE => fly.up = down,
-        KeyCode::KeyQ | KeyCode::KeyC => fly.down = down,
         // The rest act on a press; only the ±10 s skips repeat while held.
         _ if !down || (repeat && !matches!(code, KeyCode::ArrowLeft | KeyCode::ArrowRight)) => {}
         KeyCode::Space => {
@@ -507,17 +503,10 @@ fn demo_key(viewer: &mut DemoViewer, shift: &mut bool, code: KeyCode, down: bool
 
 /// A key of a live spectator: follow the next player, free flight, fly.
 fn spectator_key(game: &mut GameClient, code: KeyCode, down: bool, repeat: bool) {
-    if let Some(w) = &mut game.watch {
-        let fly = &mut w.fly;
-        match code {
-            KeyCode::KeyW => fly.forward = down,
-            KeyCode::KeyS => fly.back = down,
-            KeyCode::KeyA => fly.left = down,
-            KeyCode::KeyD => fly.right = down,
-            KeyCode::KeyE => fly.up = down,
-            KeyCode::KeyQ | KeyCode::KeyC => fly.down = down,
-            _ => {}
-        }
+    if let Some(w) = &mut game.watch
+        && fly_key(&mut w.fly, code, down)
+    {
+        return;
     }
     if !down || repeat {
         return;
@@ -527,4 +516,19 @@ fn spectator_key(game: &mut GameClient, code: KeyCode, down: bool, repeat: bool)
         KeyCode::KeyF => game.toggle_free(),
         _ => {}
     }
+}
+
+/// The free-fly keys of a watcher's camera (W A S D, E up, Q or C down); whether `code` is one.
+fn fly_key(fly: &mut super::watch::FlyKeys, code: KeyCode, down: bool) -> bool {
+    let held = match code {
+        KeyCode::KeyW => &mut fly.forward,
+        KeyCode::KeyS => &mut fly.back,
+        KeyCode::KeyA => &mut fly.left,
+        KeyCode::KeyD => &mut fly.right,
+        KeyCode::KeyE => &mut fly.up,
+        KeyCode::KeyQ | KeyCode::KeyC => &mut fly.down,
+        _ => return false,
+    };
+    *held = down;
+    true
 }

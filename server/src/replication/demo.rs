@@ -26,6 +26,36 @@ pub trait DemoSink: Send + std::fmt::Debug {
     fn finish(&mut self) -> Result<(), String>;
 }
 
+/// A demo kept in memory (tools that replay into a demo and hand it on, benchmarks, tests):
+/// the bytes are shared with the handle `bytes` returns.
+#[derive(Debug, Clone, Default)]
+pub struct MemorySink(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl MemorySink {
+    /// A handle on the bytes written so far (also after the sink went to the host).
+    pub fn bytes(&self) -> std::sync::Arc<std::sync::Mutex<Vec<u8>>> {
+        self.0.clone()
+    }
+
+    /// A copy of the bytes written so far.
+    pub fn contents(&self) -> Vec<u8> {
+        self.0.lock().map(|b| b.clone()).unwrap_or_default()
+    }
+}
+
+impl DemoSink for MemorySink {
+    fn write(&mut self, bytes: Vec<u8>) -> Result<(), String> {
+        self.0
+            .lock()
+            .map_err(|_| "the demo buffer's lock is poisoned".to_string())?
+            .extend_from_slice(&bytes);
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
 /// Keyframe spacing when none is configured: five seconds.
 pub const DEFAULT_KEYFRAME_SECONDS: u32 = 5;
 
