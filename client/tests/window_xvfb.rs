@@ -175,6 +175,25 @@ fn flip(reference: &image::RgbImage, test: &image::RgbImage) -> (f32, f32) {
     (pool.mean(), pool.get_percentile(0.99, false))
 }
 
+/// The client binary in `display`'s window with settings `config`, screenshots into `shots`,
+/// at most two minutes, its log on a pipe; `args` say what to show.
+fn client(display: &Display, config: &Path, shots: &Path, args: &[&str]) -> Child {
+    Command::new(CLIENT)
+        .args(args)
+        .arg("--config")
+        .arg(config)
+        .arg("--screenshot-dir")
+        .arg(shots)
+        .args(["--seconds", "120"])
+        .env("DISPLAY", &display.name)
+        .env("RUST_LOG", "engine_client=info")
+        .env_remove("WAYLAND_DISPLAY")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("client starts")
+}
+
 fn screenshots(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
@@ -196,23 +215,17 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
     )
     .unwrap();
     let shots = dir.join("shots");
-    let mut client = Command::new(CLIENT)
-        .arg("--connect")
-        .arg(server.addr().to_string())
-        .arg("--cert-hash")
-        .arg(server.fingerprint().to_string())
-        .arg("--config")
-        .arg(&config)
-        .arg("--screenshot-dir")
-        .arg(&shots)
-        .args(["--seconds", "120"])
-        .env("DISPLAY", &display.name)
-        .env("RUST_LOG", "engine_client=info")
-        .env_remove("WAYLAND_DISPLAY")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("client starts");
+    let mut client = client(
+        &display,
+        &config,
+        &shots,
+        &[
+            "--connect",
+            &server.addr().to_string(),
+            "--cert-hash",
+            &server.fingerprint().to_string(),
+        ],
+    );
     let log = lines(client.stderr.take().unwrap());
     let mut seen = Vec::new();
     let mut wait_log = |needle: &str, timeout: Duration| {
@@ -409,21 +422,12 @@ fn the_window_plays_a_demo_with_its_keys() {
     let config = dir.join("client.toml");
     std::fs::write(&config, format!("[window]\nwidth = {W}\nheight = {H}\n")).unwrap();
     let shots = dir.join("shots");
-    let mut client = Command::new(CLIENT)
-        .arg("--demo")
-        .arg(&file)
-        .arg("--config")
-        .arg(&config)
-        .arg("--screenshot-dir")
-        .arg(&shots)
-        .args(["--seconds", "120"])
-        .env("DISPLAY", &display.name)
-        .env("RUST_LOG", "engine_client=info")
-        .env_remove("WAYLAND_DISPLAY")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("client starts");
+    let mut client = client(
+        &display,
+        &config,
+        &shots,
+        &["--demo", file.to_str().unwrap()],
+    );
     let log = lines(client.stderr.take().unwrap());
     let deadline = Instant::now() + Duration::from_secs(90);
     let window = loop {

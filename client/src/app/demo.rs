@@ -80,6 +80,8 @@ pub struct DemoViewer {
     pub features: Features,
     pub debug: bool,
     source: PathBuf,
+    /// The keyframe ticks (the timeline's marks), read once.
+    keyframe_ticks: Vec<u32>,
 }
 
 impl DemoViewer {
@@ -116,7 +118,14 @@ impl DemoViewer {
             features: Features::default(),
             debug: false,
             source: path.to_path_buf(),
+            keyframe_ticks: Vec::new(),
         };
+        v.keyframe_ticks = v
+            .player
+            .demo()
+            .keyframes()
+            .map(|i| v.player.demo().records[i].tick)
+            .collect();
         v.take_events();
         v.follow_default();
         Ok(v)
@@ -205,12 +214,6 @@ impl DemoViewer {
         let size = renderer.targets.size();
         self.layer.clear();
         let (first, last) = self.player.span();
-        let keyframes: Vec<u32> = self
-            .player
-            .demo()
-            .keyframes()
-            .map(|i| self.player.demo().records[i].tick)
-            .collect();
         let name = |id: EntityId| {
             self.names
                 .get(&id)
@@ -223,7 +226,7 @@ impl DemoViewer {
             first,
             last,
             tick_rate: self.player.header().welcome.tick_rate,
-            keyframes,
+            keyframes: &self.keyframe_ticks,
             speed: self.player.speed(),
             paused: self.player.paused(),
             following: followed.map(name),

@@ -749,13 +749,13 @@ mod tests {
 
 /// What the demo timeline shows.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DemoLine {
+pub struct DemoLine<'a> {
     pub source: String,
     pub tick: f64,
     pub first: u32,
     pub last: u32,
     pub tick_rate: u32,
-    pub keyframes: Vec<u32>,
+    pub keyframes: &'a [u32],
     pub speed: f64,
     pub paused: bool,
     pub following: Option<String>,
@@ -765,7 +765,7 @@ pub struct DemoLine {
 
 /// Demo playback's HUD: the timeline (played part, keyframe ticks, the cursor), the time and
 /// speed, who is followed, the marked body, and the keys.
-pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine) {
+pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine<'_>) {
     let (w, h) = (size.0 as f32, size.1 as f32);
     let k = scale_for(w);
     let rate = f64::from(d.tick_rate.max(1));
@@ -782,7 +782,7 @@ pub fn demo(layer: &mut HudLayer, size: (u32, u32), d: &DemoLine) {
     );
     layer.rect(x0, y, bar_w, 4.0 * k, DIM);
     layer.rect(x0, y, bar_w * frac, 4.0 * k, ACCENT);
-    for &kf in &d.keyframes {
+    for &kf in d.keyframes {
         let f = ((f64::from(kf) - f64::from(d.first)) / span).clamp(0.0, 1.0) as f32;
         layer.rect(
             x0 + bar_w * f - 0.5 * k,

@@ -56,6 +56,9 @@ impl DemoSink for MemorySink {
     }
 }
 
+/// The largest datagram a record carries: what every QUIC path takes (a player's default).
+const DEMO_DATAGRAM: usize = 1200;
+
 /// Keyframe spacing when none is configured: five seconds.
 pub const DEFAULT_KEYFRAME_SECONDS: u32 = 5;
 
@@ -166,7 +169,7 @@ impl DemoRecorder {
             world,
             events,
             InputPosition::default(),
-            engine_protocol::messages::MAX_SERVER_MESSAGE.min(1200),
+            DEMO_DATAGRAM,
             out,
         );
         self.stats.unsendable += out.unsendable;
