@@ -9,6 +9,9 @@ need_apt=()
 # CPU Vulkan (lavapipe) and a virtual X display for the renderer and window tests.
 [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ] || [ -e /usr/share/vulkan/icd.d/lvp_icd.json ] || need_apt+=(mesa-vulkan-drivers libvulkan1)
 command -v Xvfb >/dev/null 2>&1 || need_apt+=(xvfb)
+# GL through EGL on Mesa's llvmpipe: the renderer's GL backend renders the same goldens.
+{ [ -e /usr/lib/x86_64-linux-gnu/libEGL.so.1 ] || [ -e /usr/lib/aarch64-linux-gnu/libEGL.so.1 ]; } || need_apt+=(libegl1)
+ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 || need_apt+=(libgl1-mesa-dri)
 # Synthetic keyboard and mouse input for the window test (client/tests/window_xvfb.rs).
 command -v xdotool >/dev/null 2>&1 || need_apt+=(xdotool)
 if [ ${#need_apt[@]} -gt 0 ]; then

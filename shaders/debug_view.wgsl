@@ -40,7 +40,7 @@ fn display(c: vec3<f32>) -> vec3<f32> {
 @fragment
 fn fs_main(in: FullscreenOut) -> @location(0) vec4<f32> {
     let coord = vec2<i32>(in.position.xy);
-    let depth = textureLoad(g_depth, coord, 0);
+    let depth = textureLoad(g_depth, coord, 0).r;
     var c = vec3<f32>(0.0);
     switch debug.mode {
         case 0u: {

@@ -85,7 +85,7 @@ fn fs_blur_v(in: DofVsOut) -> @location(0) vec4<f32> {
 }
 
 fn view_distance(coord: vec2<i32>) -> f32 {
-    let d = textureLoad(g_depth, coord, 0);
+    let d = textureLoad(g_depth, coord, 0).r;
     if d >= 1.0 {
         return 1e9;
     }

@@ -7,12 +7,12 @@
 // Tonemapping is folded in: the pass reads the HDR frame and puts every texel it uses through
 // the display transform (`filmic_tonemap`), so the frame is not written and read again as a
 // separate tonemapped target; the blend happens in display-linear space as before, and the
-// sRGB output target encodes. The whole test reads only the depth cross, with two gathers.
+// sRGB output target encodes. The whole test reads only the depth cross: five loads (no gather,
+// which GLES 3.0 lacks).
 //
 // group 0: Frame
 // group 1: G-buffer (common_gbuffer.wgsl)
-// group 2: binding 0 EdgeParams, binding 1 HDR frame (unfilterable, read with textureLoad),
-//          binding 2 nearest clamp (non-filtering, for the depth gathers)
+// group 2: binding 0 EdgeParams, binding 1 HDR frame (unfilterable, read with textureLoad)
 // output: Rgba8UnormSrgb
 
 struct EdgeParams {
@@ -27,34 +27,41 @@ struct EdgeParams {
 fn display(p: vec2<i32>) -> vec4<f32> {
     return vec4<f32>(filmic_tonemap(textureLoad(hdr, p, 0).rgb), 1.0);
 }
-@group(2) @binding(2) var nearest_clamp: sampler;
 
 @vertex
 fn vs_main(@builtin(vertex_index) vi: u32) -> FullscreenOut {
     return fullscreen(vi);
 }
 
-// The 4-neighbourhood of pixel p from two gathers: the 2×2 quads whose shared texel is p
-// (gather order x (−u,+v), y (+u,+v), z (+u,−v), w (−u,−v)); returns (+x, −x, +y, −y) and the
-// centre in `centre`. Clamp-to-edge addressing repeats the border, which is never an edge.
+// The 4-neighbourhood of pixel p: (+x, −x, +y, −y) in `n` and the centre in `centre`. Reads
+// outside the frame repeat the border, which is never an edge.
 struct Cross {
     n: vec4<f32>,
     centre: f32,
 };
 
-fn depth_cross(p: vec2<f32>) -> Cross {
-    let texel = frame.screen.zw;
-    let hi = textureGather(g_depth, nearest_clamp, (p + vec2<f32>(1.0)) * texel);
-    let lo = textureGather(g_depth, nearest_clamp, p * texel);
-    return Cross(vec4<f32>(hi.z, lo.x, hi.x, lo.z), hi.w);
+fn depth_at(p: vec2<i32>) -> f32 {
+    let last = vec2<i32>(textureDimensions(g_depth)) - vec2<i32>(1);
+    return textureLoad(g_depth, clamp(p, vec2<i32>(0), last), 0).r;
+}
+
+fn depth_cross(p: vec2<i32>) -> Cross {
+    return Cross(
+        vec4<f32>(
+            depth_at(p + vec2<i32>(1, 0)),
+            depth_at(p - vec2<i32>(1, 0)),
+            depth_at(p + vec2<i32>(0, 1)),
+            depth_at(p - vec2<i32>(0, 1)),
+        ),
+        depth_at(p),
+    );
 }
 
 @fragment
 fn fs_main(in: FullscreenOut) -> @location(0) vec4<f32> {
     let p = vec2<i32>(in.position.xy);
     let c = display(p);
-    let corner = floor(in.position.xy);
-    let d = depth_cross(corner);
+    let d = depth_cross(p);
     let dc = d.centre;
     // Sky against geometry is an edge; sky against sky is not.
     let sky_q = d.n >= vec4<f32>(1.0);

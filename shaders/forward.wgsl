@@ -37,7 +37,7 @@ struct NearLights {
 @group(3) @binding(0) var<storage, read> all_lights: array<Light>;
 @group(3) @binding(1) var<uniform> all_counts: AllCounts;
 @group(3) @binding(2) var<uniform> near: NearLights;
-@group(3) @binding(3) var g_depth: texture_depth_2d;
+@group(3) @binding(3) var g_depth: texture_2d<f32>;
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
@@ -148,7 +148,7 @@ fn fs_transparent(in: VsOut, @builtin(front_facing) front: bool) -> @location(0)
     // The G-buffer depth behind this fragment: the depth test (also done by the read-only depth
     // attachment where the adapter has one) and the soft fade over the last `near.params.x`
     // metres before the opaque surface.
-    let scene_depth = textureLoad(g_depth, vec2<i32>(in.clip.xy), 0);
+    let scene_depth = textureLoad(g_depth, vec2<i32>(in.clip.xy), 0).r;
     var fade = 1.0;
     if scene_depth < 1.0 {
         let gap = in.view_pos.z - view_z_from_depth(scene_depth);

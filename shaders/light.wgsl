@@ -72,7 +72,7 @@ struct Surface {
 
 // The view-space position of a pixel, or None (w = 0) for sky.
 fn load_position(pixel: vec2<f32>) -> vec4<f32> {
-    let depth = textureLoad(g_depth, vec2<i32>(pixel), 0);
+    let depth = textureLoad(g_depth, vec2<i32>(pixel), 0).r;
     return vec4<f32>(view_pos_from_depth(pixel * frame.screen.zw, depth), select(0.0, 1.0, depth < 1.0));
 }
 

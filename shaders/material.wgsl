@@ -24,7 +24,7 @@ fn vs_main(@builtin(vertex_index) vi: u32) -> FullscreenOut {
 fn fs_main(in: FullscreenOut) -> @location(0) vec4<f32> {
     let coord = vec2<i32>(in.position.xy);
     let ao = textureSampleLevel(ssao_map, linear_clamp, in.uv, 0.0).r;
-    let depth = textureLoad(g_depth, coord, 0);
+    let depth = textureLoad(g_depth, coord, 0).r;
     if depth >= 1.0 {
         return vec4<f32>(0.0, 0.0, 0.0, 1.0);
     }

@@ -52,7 +52,7 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
         discard;
     }
     let shape = (1.0 - r2) * (1.0 - r2);
-    let d = textureLoad(g_depth, vec2<i32>(in.position.xy), 0);
+    let d = textureLoad(g_depth, vec2<i32>(in.position.xy), 0).r;
     var fade = 1.0;
     if d < 1.0 {
         // Positive while the particle is in front of the surface.

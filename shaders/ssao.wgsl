@@ -79,7 +79,7 @@ fn ray(p: vec3<f32>, n: vec3<f32>, rvec: vec3<f32>, k: vec3<f32>) -> vec2<f32> {
     let valid = f32(all(suv >= vec2<f32>(0.0)) && all(suv < vec2<f32>(1.0)) && -q.z > 1e-3);
     let size = vec2<i32>(frame.screen.xy);
     let spx = clamp(vec2<i32>(suv * frame.screen.xy), vec2<i32>(0), size - vec2<i32>(1));
-    let sz = view_z_from_depth(textureLoad(g_depth, spx, 0));
+    let sz = view_z_from_depth(textureLoad(g_depth, spx, 0).r);
     let diff = sz - q.z;
     // The sampled surface (on q's view ray at depth sz) must also rise above the fragment's
     // tangent plane: on a flat surface seen at a grazing angle the depth difference alone is
@@ -96,7 +96,7 @@ fn fs_ao(in: FullscreenOut) -> @location(0) vec4<f32> {
     let half_px = vec2<u32>(in.position.xy);
     let size = vec2<i32>(frame.screen.xy);
     let coord = min(vec2<i32>(half_px) * 2, size - vec2<i32>(1));
-    let d = textureLoad(g_depth, coord, 0);
+    let d = textureLoad(g_depth, coord, 0).r;
     if d >= 1.0 {
         return vec4<f32>(1.0, -frame.params.y, 0.0, 1.0);
     }

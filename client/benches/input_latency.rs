@@ -87,6 +87,7 @@ fn measure(
             predict,
             spectate: false,
         },
+        engine_client::render::Backend::Auto,
         size,
     )?;
     let first = g.until_in_game(Duration::from_secs(30))?;

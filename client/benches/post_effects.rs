@@ -26,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let arena = scene::default_map_scene()?;
-    let mut renderer = Renderer::new_headless(WIDTH, HEIGHT)?;
+    let mut renderer = Renderer::new_headless(engine_client::render::Backend::Auto, WIDTH, HEIGHT)?;
     if !renderer.gpu.timestamps {
         println!(
             "RESULT post_effects_skipped 1 (adapter {} has no timestamp queries)",

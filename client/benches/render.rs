@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use engine_client::render::{
-    Camera, DrawCmd, Features, FrameDesc, FrameEnv, GpuScene, ObjectTransform, Renderer,
+    Backend, Camera, DrawCmd, Features, FrameDesc, FrameEnv, GpuScene, ObjectTransform, Renderer,
 };
 use engine_client::scene::{self, Light, LightKind, RenderScene};
 use glam::{Mat4, Vec3};
@@ -201,7 +201,7 @@ fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
     let mut runs = Vec::new();
     for q in Quality::ALL {
         let (w, h) = q.frame_size(1280, 720);
-        let mut r = HeadlessRenderer::new(scene::default_map_scene()?, w, h)?;
+        let mut r = HeadlessRenderer::new(scene::default_map_scene()?, Backend::Auto, w, h)?;
         r.features = q.features();
         r.render(camera, WARMUP as u32, None)?;
         runs.push((q, r, Vec::new()));
@@ -252,7 +252,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return presets(frames.min(15));
     }
     let arena = scene::default_map_scene()?;
-    let mut renderer = Renderer::new_headless(WIDTH, HEIGHT)?;
+    let mut renderer = Renderer::new_headless(Backend::Auto, WIDTH, HEIGHT)?;
     println!(
         "# adapter: {} ({:?}), {WIDTH}x{HEIGHT}, {frames} frames per measurement",
         renderer.gpu.info.name, renderer.gpu.info.backend

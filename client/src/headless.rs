@@ -9,8 +9,8 @@ use glam::Vec3;
 use thiserror::Error;
 
 use crate::render::{
-    Camera, DebugView, Features, FrameDesc, FrameEnv, FrameStats, GpuScene, HudLayer, RenderError,
-    Renderer,
+    Backend, Camera, DebugView, Features, FrameDesc, FrameEnv, FrameStats, GpuScene, HudLayer,
+    RenderError, Renderer,
 };
 use crate::scene::{RenderScene, SceneError};
 
@@ -90,13 +90,18 @@ pub struct HeadlessRenderer {
 }
 
 impl HeadlessRenderer {
-    /// Opens the headless device and uploads `scene`.
-    pub fn new(mut scene: RenderScene, width: u32, height: u32) -> Result<Self, HeadlessError> {
+    /// Opens the headless device of `backend` and uploads `scene`.
+    pub fn new(
+        mut scene: RenderScene,
+        backend: Backend,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, HeadlessError> {
         // Drawn as a world: the map's default sun, when it gets one, lights it.
         if let Some(sun) = scene.environment.sun.take() {
             scene.lights.push(sun);
         }
-        let renderer = Renderer::new_headless(width, height)?;
+        let renderer = Renderer::new_headless(backend, width, height)?;
         let gpu_scene = GpuScene::from_render_scene(
             &renderer.gpu.device,
             &renderer.gpu.queue,
@@ -118,12 +123,17 @@ impl HeadlessRenderer {
     }
 
     /// Loads the map at `path`, or the embedded default arena.
-    pub fn for_map(path: Option<&Path>, width: u32, height: u32) -> Result<Self, HeadlessError> {
+    pub fn for_map(
+        path: Option<&Path>,
+        backend: Backend,
+        width: u32,
+        height: u32,
+    ) -> Result<Self, HeadlessError> {
         let scene = match path {
             Some(p) => crate::scene::load_scene_file(p)?,
             None => crate::scene::default_map_scene()?,
         };
-        Self::new(scene, width, height)
+        Self::new(scene, backend, width, height)
     }
 
     /// Renders one frame of the static scene from `camera`.
@@ -187,12 +197,13 @@ pub struct HeadlessOptions {
     pub frames: u32,
     pub screenshot: PathBuf,
     pub debug_view: Option<DebugView>,
+    pub backend: Backend,
 }
 
 /// Renders as `options` say and writes the PNG; returns the last frame's statistics.
 pub fn run(options: &HeadlessOptions) -> Result<FrameStats, HeadlessError> {
     let (w, h) = options.size;
-    let mut r = HeadlessRenderer::for_map(options.map.as_deref(), w, h)?;
+    let mut r = HeadlessRenderer::for_map(options.map.as_deref(), options.backend, w, h)?;
     r.renderer.reset_history();
     let mut stats = FrameStats::default();
     for _ in 0..options.frames.max(1) {

@@ -15,6 +15,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args as ClapArgs, Parser, Subcommand};
 use engine_client::app::{config, demo, game::GameOptions, headless_live, window};
 use engine_client::headless::{self, HeadlessOptions};
+use engine_client::render::Backend;
 use engine_protocol::messages::Fingerprint;
 
 #[derive(Debug, Parser)]
@@ -26,6 +27,15 @@ struct Args {
     play: PlayArgs,
     #[command(flatten)]
     headless: HeadlessArgs,
+    /// GPU API: auto, vulkan, gl (OpenGL 3.3 / GLES 3), metal or dx12; overrides WGPU_BACKEND
+    /// and `graphics.backend` in the settings file.
+    #[arg(long, value_name = "vulkan|gl|auto", value_parser = parse_backend, global = true)]
+    backend: Option<Backend>,
+}
+
+fn parse_backend(text: &str) -> Result<Backend, String> {
+    Backend::parse(text)
+        .ok_or_else(|| format!("{text:?} is not one of auto, vulkan, gl, metal, dx12"))
 }
 
 #[derive(Debug, ClapArgs)]
@@ -161,14 +171,18 @@ fn main() -> Result<()> {
                 print!("{}", engine_client::map_report(&map));
             }
         }
-        None if args.headless.headless && args.play.demo.is_some() => {
-            run_headless_demo(&args.play, &args.headless)?;
+        None if args.headless.headless => {
+            // Offscreen runs read no settings file: the flag, else WGPU_BACKEND, else auto.
+            let backend = Backend::resolve(args.backend, Backend::Auto);
+            if args.play.demo.is_some() {
+                run_headless_demo(&args.play, &args.headless, backend)?;
+            } else if args.play.connect.is_some() {
+                run_headless_live(&args.play, &args.headless, backend)?;
+            } else {
+                run_headless(&args.headless, backend)?;
+            }
         }
-        None if args.headless.headless && args.play.connect.is_some() => {
-            run_headless_live(&args.play, &args.headless)?;
-        }
-        None if args.headless.headless => run_headless(&args.headless)?,
-        None => run_window(&args.play, &args.headless)?,
+        None => run_window(&args.play, &args.headless, args.backend)?,
     }
     Ok(())
 }
@@ -214,7 +228,7 @@ fn default_screenshot_dir() -> PathBuf {
         )
 }
 
-fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+fn run_window(play: &PlayArgs, h: &HeadlessArgs, backend: Option<Backend>) -> Result<()> {
     let loaded = config::load(play.config.as_deref());
     let warning = loaded
         .error
@@ -240,6 +254,7 @@ fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
         cfg.vsync = v == OnOff::On;
     }
     cfg.fullscreen |= play.fullscreen;
+    cfg.backend = Backend::resolve(backend, cfg.backend);
     let name = play.name.clone().unwrap_or_else(|| cfg.name.clone());
     let options = window::WindowOptions {
         game: game_options(play, h.map.clone(), name, cfg.predict)?,
@@ -257,7 +272,7 @@ fn run_window(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs, backend: Backend) -> Result<()> {
     let Some(screenshot) = h.screenshot.clone() else {
         bail!("--headless --connect needs --screenshot FILE.png");
     };
@@ -268,6 +283,7 @@ fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
         frames: h.frames,
         screenshot,
         timeout: Duration::from_secs_f64(play.seconds.unwrap_or(15.0)),
+        backend,
     };
     let report = headless_live::run(&options).context("headless game")?;
     #[allow(clippy::print_stdout, reason = "the summary is this command's output")]
@@ -286,7 +302,7 @@ fn run_headless_live(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
 /// The offscreen map render's camera when none is given.
 const DEFAULT_CAMERA: &str = "0,1.7,-20,0,0";
 
-fn run_headless_demo(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
+fn run_headless_demo(play: &PlayArgs, h: &HeadlessArgs, backend: Backend) -> Result<()> {
     let (Some(file), Some(screenshot)) = (play.demo.clone(), h.screenshot.clone()) else {
         bail!("--headless --demo FILE needs --screenshot FILE.png");
     };
@@ -301,6 +317,7 @@ fn run_headless_demo(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
             .transpose()?,
         size: headless::parse_size(&h.size)?,
         screenshot,
+        backend,
     };
     let report = demo::screenshot(&shot)?;
     #[allow(clippy::print_stdout, reason = "the summary is this command's output")]
@@ -318,7 +335,7 @@ fn run_headless_demo(play: &PlayArgs, h: &HeadlessArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_headless(a: &HeadlessArgs) -> Result<()> {
+fn run_headless(a: &HeadlessArgs, backend: Backend) -> Result<()> {
     let Some(screenshot) = a.screenshot.clone() else {
         bail!("--headless needs --screenshot FILE.png");
     };
@@ -333,6 +350,7 @@ fn run_headless(a: &HeadlessArgs) -> Result<()> {
             .as_deref()
             .map(headless::parse_debug_view)
             .transpose()?,
+        backend,
     };
     let stats = headless::run(&options).context("headless render")?;
     tracing::info!(?stats, path = %options.screenshot.display(), "frame written");

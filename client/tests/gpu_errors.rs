@@ -1,10 +1,10 @@
 //! No GPU error panics (issue 18): a pipeline the GPU refuses is an error naming the work,
 //! the adapter and the backend; an error outside any scope is kept (not wgpu's default panic)
 //! and reported by the next guarded step, once; a renderer's next frame reports it. On
-//! lavapipe (or any adapter wgpu finds).
+//! lavapipe (or any adapter wgpu finds), the refused pipeline on GL (llvmpipe) too.
 
 use engine_client::headless::{HeadlessError, HeadlessRenderer, parse_camera};
-use engine_client::render::{Gpu, RenderError};
+use engine_client::render::{Backend, Gpu, RenderError};
 
 const SHADER: &str = "@vertex fn vs() -> @builtin(position) vec4f { return vec4f(0.0); }\n\
                       @fragment fn fs() -> @location(0) vec4f { return vec4f(1.0); }";
@@ -40,7 +40,17 @@ fn broken_pipeline(device: &wgpu::Device) {
 
 #[test]
 fn a_pipeline_the_gpu_refuses_is_an_error_naming_it_not_a_panic() {
-    let gpu = Gpu::new_headless().expect("an adapter (lavapipe in CI)");
+    refused_pipeline_is_an_error(Backend::Vulkan);
+}
+
+#[test]
+fn a_pipeline_the_gl_backend_refuses_is_an_error_naming_it_not_a_panic() {
+    refused_pipeline_is_an_error(Backend::Gl);
+}
+
+fn refused_pipeline_is_an_error(backend: Backend) {
+    let gpu = Gpu::headless_on(backend).expect("an adapter (lavapipe and llvmpipe in CI)");
+    assert_eq!(gpu.backend(), Some(backend));
     let guard = gpu.guard("building the test pipeline");
     broken_pipeline(&gpu.device);
     match guard.finish(&gpu) {
@@ -90,7 +100,7 @@ fn an_error_outside_any_scope_is_kept_and_reported_once() {
 
 #[test]
 fn a_renderer_reports_a_stray_error_on_its_next_frame() {
-    let mut r = HeadlessRenderer::for_map(None, 64, 36).expect("the arena renders");
+    let mut r = HeadlessRenderer::for_map(None, Backend::Auto, 64, 36).expect("the arena renders");
     let camera = parse_camera("0,1.7,-20,0,0").unwrap();
     r.render(camera, 1, None).expect("a first frame");
     broken_pipeline(&r.renderer.gpu.device);

@@ -24,7 +24,8 @@ struct Rig {
 
 fn rig() -> Rig {
     let arena = scene::default_map_scene().expect("arena");
-    let renderer = Renderer::new_headless(W, H).expect("a wgpu adapter (lavapipe) is required");
+    let renderer = Renderer::new_headless(engine_client::render::Backend::Auto, W, H)
+        .expect("a wgpu adapter (lavapipe) is required");
     let scene = GpuScene::from_render_scene(
         &renderer.gpu.device,
         &renderer.gpu.queue,

@@ -72,7 +72,8 @@ struct Rig {
 }
 
 fn rig() -> Rig {
-    let renderer = Renderer::new_headless(W, H).expect("a wgpu adapter (lavapipe) is required");
+    let renderer = Renderer::new_headless(engine_client::render::Backend::Auto, W, H)
+        .expect("a wgpu adapter (lavapipe) is required");
     let meshes = [
         facing(10.0, (-9.0, 9.0), (-6.0, 6.0)),
         // The bright object, behind pane A.

@@ -194,6 +194,24 @@ fn client(display: &Display, config: &Path, shots: &Path, args: &[&str]) -> Chil
         .expect("client starts")
 }
 
+/// `line` without its terminal colour sequences (ESC [ … m).
+fn strip_ansi(line: &str) -> String {
+    let mut out = String::new();
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c == 'm' {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 fn screenshots(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
@@ -205,8 +223,21 @@ fn screenshots(dir: &Path) -> Vec<PathBuf> {
 
 #[test]
 fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
+    play_in_the_window("vulkan", "Vulkan");
+}
+
+/// The same session on the GL backend (EGL on Mesa's llvmpipe), held to the same golden.
+#[test]
+fn the_window_client_plays_on_the_gl_backend() {
+    play_in_the_window("gl", "Gl");
+}
+
+/// Joins a server in the window on `backend` (`--backend`; the log must name `wgpu_name`),
+/// screenshots the spawn against its golden, walks, turns, fires, resizes, shows the overlay
+/// and leaves.
+fn play_in_the_window(backend: &str, wgpu_name: &str) {
     let display = xvfb();
-    let dir = temp_dir("play");
+    let dir = temp_dir(&format!("play-{backend}"));
     let server = server(&dir.join("state"));
     let config = dir.join("client.toml");
     std::fs::write(
@@ -220,6 +251,8 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
         &config,
         &shots,
         &[
+            "--backend",
+            backend,
             "--connect",
             &server.addr().to_string(),
             "--cert-hash",
@@ -235,9 +268,9 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
             match log.recv_timeout(left) {
                 Ok(l) => {
                     let hit = l.contains(needle);
-                    seen.push(l);
+                    seen.push(l.clone());
                     if hit {
-                        return;
+                        return l;
                     }
                 }
                 Err(_) => panic!(
@@ -247,6 +280,11 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
             }
         }
     };
+    let ready = strip_ansi(&wait_log("renderer device ready", Duration::from_secs(60)));
+    assert!(
+        ready.contains(&format!("backend={wgpu_name} ")),
+        "not on {wgpu_name}: {ready}"
+    );
     wait_log("in game", Duration::from_secs(60));
     let (client_id, spawn, before) =
         wait_for(Duration::from_secs(10), "the player on the server", || {
@@ -380,7 +418,7 @@ fn the_window_client_moves_fires_screenshots_resizes_and_leaves_cleanly() {
     assert_eq!(left.reason, DisconnectReason::ClientQuit);
     assert!(status.success(), "client exit status {status}");
     eprintln!(
-        "window client: walked {moved:.2} m, turned {:.1} degrees, fired {fired} rounds, \
+        "window client on {backend}: walked {moved:.2} m, turned {:.1} degrees, fired {fired} rounds, \
          screenshots {} and {}",
         turned.to_degrees(),
         first.display(),

@@ -19,6 +19,7 @@ use engine_client::app::game::GameOptions;
 use engine_client::app::headless_live::HeadlessGame;
 use engine_client::app::hud::Screen;
 use engine_client::app::input::Action;
+use engine_client::render::Backend;
 use engine_server::net::host::HostConfig;
 use loopback::{start, start_on, state_dir};
 
@@ -49,7 +50,8 @@ fn headless_client_plays_renders_and_is_back_in_game_on_the_next_attempt_after_a
     let dir = state_dir("client-live");
     let server = start(&dir, HostConfig::default(), false);
     let addr = server.addr();
-    let mut g = HeadlessGame::connect(options(&server, "live"), (320, 180)).expect("client");
+    let mut g =
+        HeadlessGame::connect(options(&server, "live"), Backend::Auto, (320, 180)).expect("client");
     let first = g.until_in_game(Duration::from_secs(30)).expect("frames");
     assert!(first.in_game, "not in game: {:?}", g.game.screen());
     let mut last = first;
@@ -216,7 +218,7 @@ fn a_map_the_client_does_not_have_ends_the_session_with_its_name_and_digest() {
     std::fs::write(&other, &bytes).unwrap();
     let mut o = options(&server, "wrong-map");
     o.map = Some(other.clone());
-    let mut g = HeadlessGame::connect(o, (160, 90)).expect("client");
+    let mut g = HeadlessGame::connect(o, Backend::Auto, (160, 90)).expect("client");
     let start = Instant::now();
     let reason = loop {
         g.frame().expect("frame");
@@ -250,6 +252,7 @@ fn client_headless_connect_renders_frames_in_game_and_writes_the_screenshot() {
         frames: 5,
         screenshot: shot.clone(),
         timeout: Duration::from_secs(30),
+        backend: Backend::Auto,
     };
     let report = engine_client::app::headless_live::run(&options).expect("a live headless run");
     assert_eq!(report.frames_in_game, 5);
@@ -298,7 +301,7 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
         .expect("relay");
     let mut opts = options(&server, "predicted");
     opts.server = relay.addr;
-    let mut g = HeadlessGame::connect(opts, (160, 90)).expect("client");
+    let mut g = HeadlessGame::connect(opts, Backend::Auto, (160, 90)).expect("client");
     g.until_in_game(Duration::from_secs(30)).expect("in game");
     let id = g.game.player().expect("a player");
     let on_server = |server: &engine_server::net::run::RunningServer| {
@@ -412,8 +415,9 @@ fn a_spectating_client_follows_the_bots_without_a_body() {
     let server = start(&dir, config, false);
     let mut opts = options(&server, "watcher");
     opts.spectate = true;
-    let mut g = engine_client::app::headless_live::HeadlessGame::connect(opts, (256, 144))
-        .expect("headless client");
+    let mut g =
+        engine_client::app::headless_live::HeadlessGame::connect(opts, Backend::Auto, (256, 144))
+            .expect("headless client");
     let first = g.until_in_game(Duration::from_secs(30)).unwrap();
     assert!(first.in_game, "{:?}", g.game.screen());
     assert!(g.game.spectating() && g.game.player().is_none());

@@ -83,6 +83,7 @@ fn a_soak_failure_renders_with_its_body_in_view() {
         camera: None,
         size: (320, 180),
         screenshot: dir.join("violation.png"),
+        backend: engine_client::render::Backend::Auto,
     };
     let report = screenshot(&shot).unwrap();
     assert_eq!(report.tick, f64::from(at));

@@ -22,7 +22,12 @@ const H: u32 = 108;
 
 fn renderer() -> &'static Mutex<Renderer> {
     static R: OnceLock<Mutex<Renderer>> = OnceLock::new();
-    R.get_or_init(|| Mutex::new(Renderer::new_headless(W, H).expect("a headless adapter")))
+    R.get_or_init(|| {
+        Mutex::new(
+            Renderer::new_headless(engine_client::render::Backend::Auto, W, H)
+                .expect("a headless adapter"),
+        )
+    })
 }
 
 fn no_post() -> Features {

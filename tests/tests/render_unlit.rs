@@ -2,15 +2,16 @@
 //! hemisphere ambient and a sun — so surfaces facing different ways keep a visible contrast,
 //! where before the frame was one flat grey shaded only by SSAO. Its scene extras can turn the
 //! sun off and flatten the ambient, which brings the flat look back (the same frame as before
-//! the default existed). The frame is also held to a golden (`UPDATE_GOLDENS=1` rewrites it).
-//! On lavapipe (or any adapter wgpu finds).
-
-use std::path::PathBuf;
+//! the default existed). The frame is also held to a golden (`UPDATE_GOLDENS=1` rewrites it),
+//! on Vulkan and on GL (`common/golden.rs`).
 
 use engine_client::headless::HeadlessRenderer;
-use engine_client::render::Camera;
+use engine_client::render::{Backend, Camera};
 use engine_client::scene;
 use glam::{Vec3, Vec4};
+
+#[path = "common/golden.rs"]
+mod golden;
 
 const W: u32 = 320;
 const H: u32 = 180;
@@ -109,9 +110,9 @@ fn luma_at(img: &image::RgbaImage, cam: &Camera, world: Vec3) -> f32 {
 }
 
 /// Lumas of the cube's top, its -z face and its +x face.
-fn faces(extras: &str) -> ([f32; 3], image::RgbaImage) {
+fn faces(extras: &str, backend: Backend) -> ([f32; 3], image::RgbaImage) {
     let scene = scene::load_scene_bytes("unlit.gltf", &unlit_map(extras)).expect("the map loads");
-    let mut r = HeadlessRenderer::new(scene, W, H).expect("a renderer");
+    let mut r = HeadlessRenderer::new(scene, backend, W, H).expect("a renderer");
     let cam = camera();
     let img = r.render(cam, 2, None).expect("a frame");
     let points = [
@@ -128,13 +129,13 @@ fn spread(l: &[f32]) -> f32 {
     max - min
 }
 
-#[test]
-fn a_map_without_lights_keeps_contrast_between_its_faces() {
-    let (lit, img) = faces("{}");
+fn unlit_map_keeps_contrast(backend: Backend) {
+    let (lit, img) = faces("{}", backend);
     let (flat, _) = faces(
         r#"{"sun": false, "ambient_sky": [0.1, 0.11, 0.13], "ambient_ground": [0.1, 0.11, 0.13]}"#,
+        backend,
     );
-    eprintln!("default environment: {lit:?}; flat, no sun: {flat:?}");
+    eprintln!("{backend}: default environment: {lit:?}; flat, no sun: {flat:?}");
     // Every pair of the cube's faces differs by a visible step with the default.
     for i in 0..3 {
         for j in i + 1..3 {
@@ -149,23 +150,21 @@ fn a_map_without_lights_keeps_contrast_between_its_faces() {
         "{lit:?} vs {flat:?}"
     );
     // The golden of the default look.
-    let golden = std::env::var_os("CARGO_MANIFEST_DIR")
-        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
-        .join("goldens/unlit_map_final.png");
     let rgb = image::DynamicImage::ImageRgba8(img).to_rgb8();
-    if std::env::var("UPDATE_GOLDENS").is_ok_and(|v| v == "1") {
-        rgb.save(&golden).unwrap();
-        return;
+    match golden::check("unlit_map_final", &rgb, backend) {
+        Ok((mean, p99)) => eprintln!("golden on {backend}: FLIP mean {mean:.5}, p99 {p99:.5}"),
+        Err(e) => panic!("{e}"),
     }
-    let reference = image::open(&golden)
-        .expect("the golden (UPDATE_GOLDENS=1 writes it)")
-        .to_rgb8();
-    let r = nv_flip::FlipImageRgb8::with_data(reference.width(), reference.height(), &reference);
-    let t = nv_flip::FlipImageRgb8::with_data(rgb.width(), rgb.height(), &rgb);
-    let error = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
-    let mut pool = nv_flip::FlipPool::from_image(&error);
-    let (mean, p99) = (pool.mean(), pool.get_percentile(0.99, false));
-    assert!(mean <= 0.002 && p99 <= 0.05, "FLIP mean {mean}, p99 {p99}");
+}
+
+#[test]
+fn a_map_without_lights_keeps_contrast_between_its_faces() {
+    unlit_map_keeps_contrast(Backend::Vulkan);
+}
+
+#[test]
+fn a_map_without_lights_keeps_contrast_between_its_faces_gl() {
+    unlit_map_keeps_contrast(Backend::Gl);
 }
 
 #[test]

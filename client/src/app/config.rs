@@ -29,6 +29,8 @@ pub struct ClientConfig {
     pub predict: bool,
     /// The graphics preset.
     pub quality: crate::render::Quality,
+    /// The wgpu backend (`--backend` and `WGPU_BACKEND` override it).
+    pub backend: crate::render::Backend,
     pub bindings: Bindings,
 }
 
@@ -44,6 +46,7 @@ impl Default for ClientConfig {
             name: "player".into(),
             predict: true,
             quality: crate::render::Quality::High,
+            backend: crate::render::Backend::Auto,
             bindings: Bindings::default(),
         }
     }
@@ -65,6 +68,9 @@ fullscreen = false
 # "high" runs every pass; "medium" drops depth of field and motion blur; "low" also drops SSAO
 # and renders at half width and height, scaled up to the window (for slow or software GPUs).
 quality = "high"
+# The GPU API: "auto" (the best adapter of any), "vulkan", "gl" (OpenGL 3.3 / GLES 3), "metal"
+# or "dx12". `--backend` and the WGPU_BACKEND environment variable override it.
+backend = "auto"
 
 [mouse]
 # Degrees of turn per pixel of mouse motion (0 < sensitivity <= 10).
@@ -140,6 +146,7 @@ struct FileWindow {
 #[serde(default, deny_unknown_fields)]
 struct FileGraphics {
     quality: Option<toml::Spanned<String>>,
+    backend: Option<toml::Spanned<String>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -214,6 +221,17 @@ impl ClientConfig {
                     format!(
                         "graphics.quality = \"{}\" is not one of low, medium, high",
                         q.get_ref()
+                    ),
+                )
+            })?;
+        }
+        if let Some(b) = &file.graphics.backend {
+            c.backend = crate::render::Backend::parse(b.get_ref()).ok_or_else(|| {
+                invalid(
+                    b.span().start,
+                    format!(
+                        "graphics.backend = \"{}\" is not one of auto, vulkan, gl, metal, dx12",
+                        b.get_ref()
                     ),
                 )
             })?;
@@ -476,12 +494,13 @@ mod tests {
     #[test]
     fn settings_and_bindings_override_the_defaults() {
         let c = ClientConfig::from_toml(
-            "[mouse]\nsensitivity = 0.5\n[graphics]\nquality = \"low\"\n[keys]\nforward = \"I\"\nfire = \"MouseRight, F\"\n",
+            "[mouse]\nsensitivity = 0.5\n[graphics]\nquality = \"low\"\nbackend = \"GL\"\n[keys]\nforward = \"I\"\nfire = \"MouseRight, F\"\n",
             "t",
         )
         .unwrap();
         assert_eq!(c.sensitivity, 0.5);
         assert_eq!(c.quality, crate::render::Quality::Low);
+        assert_eq!(c.backend, crate::render::Backend::Gl);
         assert_eq!(
             c.bindings.action_of(Binding::Key(KeyCode::KeyI)),
             Some(Action::Forward)
@@ -512,6 +531,11 @@ mod tests {
                 "[graphics]\n\nquality = \"ultra\"\n",
                 3,
                 "low, medium, high",
+            ),
+            (
+                "[graphics]\nbackend = \"directx9\"\n",
+                2,
+                "auto, vulkan, gl, metal, dx12",
             ),
         ];
         for (text, line, needle) in cases {

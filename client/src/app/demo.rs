@@ -275,6 +275,7 @@ pub struct DemoShot {
     pub camera: Option<Camera>,
     pub size: (u32, u32),
     pub screenshot: PathBuf,
+    pub backend: crate::render::Backend,
 }
 
 /// What a headless demo frame showed.
@@ -290,7 +291,7 @@ pub struct DemoShotReport {
 
 /// Renders the demo at one tick offscreen and writes the PNG.
 pub fn screenshot(shot: &DemoShot) -> anyhow::Result<DemoShotReport> {
-    let mut renderer = Renderer::new_headless(shot.size.0, shot.size.1)?;
+    let mut renderer = Renderer::new_headless(shot.backend, shot.size.0, shot.size.1)?;
     let mut v = DemoViewer::open(&shot.demo, shot.map.as_deref(), &renderer)?;
     if let Some(t) = shot.at {
         v.player.seek(f64::from(t));

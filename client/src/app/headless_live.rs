@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use super::game::{FrameReport, GameClient, GameError, GameOptions};
 use super::input::{Bindings, InputState};
-use crate::render::Renderer;
+use crate::render::{Backend, Renderer};
 
 /// A game rendered offscreen.
 #[derive(Debug)]
@@ -18,9 +18,13 @@ pub struct HeadlessGame {
 }
 
 impl HeadlessGame {
-    /// Opens the headless device and starts connecting.
-    pub fn connect(options: GameOptions, size: (u32, u32)) -> Result<Self, GameError> {
-        let renderer = Renderer::new_headless(size.0, size.1)?;
+    /// Opens the headless device of `backend` and starts connecting.
+    pub fn connect(
+        options: GameOptions,
+        backend: Backend,
+        size: (u32, u32),
+    ) -> Result<Self, GameError> {
+        let renderer = Renderer::new_headless(backend, size.0, size.1)?;
         let input = InputState::new(Bindings::default(), 0.12, false);
         let mut game = GameClient::connect(options, input)?;
         // No mouse to capture: no hint to click.
@@ -55,6 +59,7 @@ pub struct LiveOptions {
     pub screenshot: PathBuf,
     /// Give up when not in game after this long.
     pub timeout: Duration,
+    pub backend: Backend,
 }
 
 /// What a live headless run did.
@@ -67,7 +72,7 @@ pub struct LiveReport {
 
 /// Joins, renders `frames` frames in game, writes the screenshot, leaves.
 pub fn run(options: &LiveOptions) -> anyhow::Result<LiveReport> {
-    let mut g = HeadlessGame::connect(options.game.clone(), options.size)?;
+    let mut g = HeadlessGame::connect(options.game.clone(), options.backend, options.size)?;
     let first = g.until_in_game(options.timeout)?;
     if !first.in_game {
         let screen = g.game.screen();

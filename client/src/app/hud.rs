@@ -448,7 +448,7 @@ pub fn overlay_lines(d: &DebugStats) -> Vec<String> {
         None => "predict off".into(),
     });
     if d.gpu_passes.is_empty() {
-        lines.push("gpu: no timestamps on this adapter".into());
+        lines.push("gpu n/a (no timestamp queries on this adapter)".into());
     } else {
         let total: f64 = d.gpu_passes.iter().map(|(_, ms)| ms).sum();
         lines.push(format!("gpu {total:.2} ms"));

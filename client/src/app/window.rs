@@ -132,7 +132,7 @@ impl Running {
             attributes = attributes.with_fullscreen(Some(Fullscreen::Borderless(None)));
         }
         let window = Arc::new(event_loop.create_window(attributes)?);
-        let (gpu, surface) = Gpu::for_window(window.clone())?;
+        let (gpu, surface) = Gpu::for_window(window.clone(), c.backend)?;
         let size = window.inner_size();
         let (w, h) = (size.width.max(1), size.height.max(1));
         let caps = surface.get_capabilities(&gpu.adapter);

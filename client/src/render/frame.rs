@@ -7,7 +7,7 @@ use glam::{Mat4, Vec3};
 use super::camera::{Camera, FrameEnv, FrameUniforms};
 use super::features::{DebugView, Features};
 use super::framework::{FrameCtx, MeshSource, clear_target};
-use super::gpu::{Gpu, RenderError};
+use super::gpu::{Backend, Gpu, RenderError};
 use super::gpu_scene::{DrawCmd, GpuScene, ObjectTransform, STATIC_MESH};
 use super::lights::LightSet;
 use super::passes::debug_view::DebugViewPass;
@@ -97,9 +97,10 @@ fn object_buffer(device: &wgpu::Device, count: usize) -> wgpu::Buffer {
 }
 
 impl Renderer {
-    /// A renderer on the default headless adapter.
-    pub fn new_headless(width: u32, height: u32) -> Result<Self, RenderError> {
-        Self::new(Gpu::new_headless()?, width, height)
+    /// A renderer on the best headless adapter of `backend` ([`Backend::Auto`] honours
+    /// `WGPU_BACKEND`).
+    pub fn new_headless(backend: Backend, width: u32, height: u32) -> Result<Self, RenderError> {
+        Self::new(Gpu::headless_on(backend)?, width, height)
     }
 
     /// A renderer on `gpu` rendering `width × height` frames.

@@ -13,14 +13,100 @@ use thiserror::Error;
 
 pub use wgpu::Backends;
 
+/// Which wgpu backend the renderer opens: `--backend` on the command line, then the
+/// `WGPU_BACKEND` environment variable, then `graphics.backend` in client.toml, then `auto`
+/// (every backend this build has, best adapter first). The renderer runs the same passes on each;
+/// where a backend lacks a feature (GL: no read-only depth attachment, no `textureLoad` of a
+/// depth texture) it takes a path that draws the same image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Backend {
+    #[default]
+    Auto,
+    Vulkan,
+    /// OpenGL 3.3+ / GLES 3 (EGL on Linux, WGL on Windows, WebGL2).
+    Gl,
+    Metal,
+    Dx12,
+}
+
+impl Backend {
+    pub const ALL: [Backend; 5] = [
+        Backend::Auto,
+        Backend::Vulkan,
+        Backend::Gl,
+        Backend::Metal,
+        Backend::Dx12,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Auto => "auto",
+            Backend::Vulkan => "vulkan",
+            Backend::Gl => "gl",
+            Backend::Metal => "metal",
+            Backend::Dx12 => "dx12",
+        }
+    }
+
+    /// `auto`, `vulkan`, `gl` (or `gles`, `opengl`), `metal`, `dx12`; any case.
+    pub fn parse(text: &str) -> Option<Self> {
+        match text.trim().to_ascii_lowercase().as_str() {
+            "gles" | "opengl" => Some(Backend::Gl),
+            t => Self::ALL.into_iter().find(|b| b.name() == t),
+        }
+    }
+
+    /// The choice in effect: `flag` (the command line) when given, else `auto` when
+    /// `WGPU_BACKEND` is set (so [`Backend::backends`] reads it), else `configured`.
+    pub fn resolve(flag: Option<Backend>, configured: Backend) -> Backend {
+        match flag {
+            Some(b) => b,
+            None if std::env::var_os("WGPU_BACKEND").is_some_and(|v| !v.is_empty()) => {
+                Backend::Auto
+            }
+            None => configured,
+        }
+    }
+
+    /// The backend `b` is, when it is one of these (not the no-op or browser backend).
+    pub fn of(b: wgpu::Backend) -> Option<Self> {
+        match b {
+            wgpu::Backend::Vulkan => Some(Backend::Vulkan),
+            wgpu::Backend::Gl => Some(Backend::Gl),
+            wgpu::Backend::Metal => Some(Backend::Metal),
+            wgpu::Backend::Dx12 => Some(Backend::Dx12),
+            _ => None,
+        }
+    }
+
+    /// The wgpu backends to try: one, or for `auto` those `WGPU_BACKEND` names, else all.
+    pub fn backends(self) -> wgpu::Backends {
+        match self {
+            Backend::Auto => wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all()),
+            Backend::Vulkan => wgpu::Backends::VULKAN,
+            Backend::Gl => wgpu::Backends::GL,
+            Backend::Metal => wgpu::Backends::METAL,
+            Backend::Dx12 => wgpu::Backends::DX12,
+        }
+    }
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// What can go wrong while setting up or using the renderer.
 #[derive(Debug, Error)]
 pub enum RenderError {
     /// No adapter satisfied the request.
     #[error(
-        "no usable GPU adapter: tried backends {backends} (set WGPU_BACKEND to choose others); \
-         adapters found: {found}. For headless rendering without a GPU install a software \
-         Vulkan driver such as lavapipe (mesa-vulkan-drivers). Cause: {cause}"
+        "no usable GPU adapter: tried backends {backends} (choose others with --backend \
+         vulkan|gl|auto or WGPU_BACKEND); \
+         adapters found: {found}. Without a GPU, install a software driver: lavapipe \
+         (mesa-vulkan-drivers) for Vulkan, or Mesa's llvmpipe through EGL (libegl1 \
+         libgl1-mesa-dri) for GL. Cause: {cause}"
     )]
     NoAdapter {
         backends: String,
@@ -112,6 +198,11 @@ impl Gpu {
         Self::with_instance(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
     }
 
+    /// Like [`Gpu::new_headless`] on `backend` ([`Backend::Auto`]: as `new_headless`).
+    pub fn headless_on(backend: Backend) -> Result<Self, RenderError> {
+        Self::with_backends(backend.backends())
+    }
+
     /// Like [`Gpu::new_headless`] restricted to `backends`.
     pub fn with_backends(backends: wgpu::Backends) -> Result<Self, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
@@ -123,12 +214,14 @@ impl Gpu {
     /// the same environment variables as [`Gpu::new_headless`].
     pub fn for_window<W>(
         window: std::sync::Arc<W>,
+        backend: Backend,
     ) -> Result<(Self, wgpu::Surface<'static>), RenderError>
     where
         W: wgpu::WindowHandle + wgpu::rwh::HasDisplayHandle + std::fmt::Debug + 'static,
     {
-        let desc =
+        let mut desc =
             wgpu::InstanceDescriptor::new_with_display_handle_from_env(Box::new(window.clone()));
+        desc.backends = backend.backends();
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
         let surface = instance
@@ -235,6 +328,21 @@ impl Gpu {
         })
     }
 
+    /// The backend the device runs on.
+    pub fn backend(&self) -> Option<Backend> {
+        Backend::of(self.info.backend)
+    }
+
+    /// Whether a pass may depth-test against a texture its shaders also read (a read-only depth
+    /// attachment). GL lacks it: there, passes that read the G-buffer depth drop the hardware
+    /// test and make the same test in the shader.
+    pub fn read_only_depth(&self) -> bool {
+        self.adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::READ_ONLY_DEPTH_STENCIL)
+    }
+
     /// Starts catching every GPU error of `what` (finish with [`ErrorGuard::finish`]).
     pub fn guard(&self, what: &str) -> ErrorGuard {
         ErrorGuard {
@@ -298,5 +406,38 @@ impl Gpu {
             .poll(wgpu::PollType::wait_indefinitely())
             .map(|_| ())
             .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backend_names_parse_back_and_map_to_one_wgpu_backend() {
+        for b in Backend::ALL {
+            assert_eq!(Backend::parse(b.name()), Some(b));
+            assert_eq!(Backend::parse(&b.name().to_uppercase()), Some(b));
+        }
+        assert_eq!(Backend::parse(" gles "), Some(Backend::Gl));
+        assert_eq!(Backend::parse("opengl"), Some(Backend::Gl));
+        assert_eq!(Backend::parse("directx9"), None);
+        assert_eq!(Backend::Vulkan.backends(), wgpu::Backends::VULKAN);
+        assert_eq!(Backend::Gl.backends(), wgpu::Backends::GL);
+        for b in [Backend::Vulkan, Backend::Gl, Backend::Metal, Backend::Dx12] {
+            let one = b.backends();
+            assert_eq!(one.bits().count_ones(), 1, "{b}");
+            let wgpu_backend = match b {
+                Backend::Vulkan => wgpu::Backend::Vulkan,
+                Backend::Gl => wgpu::Backend::Gl,
+                Backend::Metal => wgpu::Backend::Metal,
+                _ => wgpu::Backend::Dx12,
+            };
+            assert_eq!(Backend::of(wgpu_backend), Some(b));
+        }
+        assert_eq!(
+            Backend::resolve(Some(Backend::Gl), Backend::Vulkan),
+            Backend::Gl
+        );
     }
 }

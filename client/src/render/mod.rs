@@ -70,7 +70,7 @@ pub use camera::{Camera, FrameUniforms};
 pub use features::{DebugView, Features, Quality};
 pub use frame::{FrameDesc, FrameStats, Renderer};
 pub use framework::FrameCtx;
-pub use gpu::{Gpu, RenderError};
+pub use gpu::{Backend, Gpu, RenderError};
 pub use gpu_scene::{DrawCmd, GpuScene, ObjectTransform};
 pub use lights::LightSet;
 pub use passes::hud::HudLayer;

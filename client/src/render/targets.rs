@@ -3,7 +3,7 @@
 //! bind group layouts every pass shares (frame uniforms at group 0, the G-buffer for reading),
 //! and their recreation on resize.
 
-use super::framework::bind::{tex, texture_entry, unfilterable, uniform_entry};
+use super::framework::bind::{tex, unfilterable, uniform_entry};
 
 /// Albedo RGB (stored sRGB-encoded for precision in the darks) + emissive in alpha (linear).
 pub const ALBEDO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
@@ -121,7 +121,8 @@ impl SharedLayouts {
                 unfilterable(1),
                 unfilterable(2),
                 unfilterable(3),
-                texture_entry(4, wgpu::TextureSampleType::Depth),
+                // Depth as an unfilterable float: GLSL cannot texelFetch a depth sampler.
+                unfilterable(4),
             ],
         });
         Self { frame, gbuffer }

@@ -56,8 +56,8 @@ fn gpu_params(s: &EdgeAaSettings) -> [f32; 4] {
     ]
 }
 
-/// The edge AA pass: its parameters, the HDR frame and a nearest clamp-to-edge sampler (for
-/// the depth gathers).
+/// The edge AA pass: its parameters and the HDR frame (the depth cross is read from the
+/// G-buffer with plain loads).
 #[derive(Debug)]
 pub struct EdgeAaPass {
     filter: HdrFilter<EdgeAaSettings, 4>,
@@ -66,19 +66,8 @@ pub struct EdgeAaPass {
 impl EdgeAaPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts, targets: &Targets) -> Self {
         let device = &gpu.device;
-        let nearest = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("edge aa nearest clamp"),
-            ..Default::default()
-        });
         let settings = EdgeAaSettings::default();
-        let input = ParamsInput::new(
-            device,
-            "edge aa",
-            settings,
-            gpu_params,
-            false,
-            Some(nearest),
-        );
+        let input = ParamsInput::new(device, "edge aa", settings, gpu_params, false, None);
         let module = pass_shader!(device, "edge_aa", [GBUFFER_WGSL]);
         let filter = HdrFilter::new(
             device, shared, "edge aa", &module, LDR_FORMAT, input, targets,

@@ -9,7 +9,7 @@
 
 use glam::{Mat4, Vec3};
 
-use super::super::framework::bind::{self, storage_entry, texture_entry, uniform_entry};
+use super::super::framework::bind::{self, storage_entry, unfilterable, uniform_entry};
 use super::super::framework::pipeline::{self, color_target, depth_test};
 use super::super::framework::{
     FrameCtx, MESH_WGSL, MeshSource, Pipeline, color_attachment, depth_clear, depth_read_only,
@@ -161,11 +161,7 @@ impl ForwardPass {
         material_layout: &wgpu::BindGroupLayout,
     ) -> Self {
         let device = &gpu.device;
-        let read_only_depth = gpu
-            .adapter
-            .get_downlevel_capabilities()
-            .flags
-            .contains(wgpu::DownlevelFlags::READ_ONLY_DEPTH_STENCIL);
+        let read_only_depth = gpu.read_only_depth();
         let all_lights_layout = bind::layout(
             device,
             "forward all lights",
@@ -173,7 +169,8 @@ impl ForwardPass {
         );
         let near_entries = [
             uniform_entry(2),
-            texture_entry(3, wgpu::TextureSampleType::Depth),
+            // The scene depth as an unfilterable float (see `SharedLayouts::gbuffer`).
+            unfilterable(3),
         ];
         let near_layout = bind::layout(device, "forward near lights", &near_entries);
         let module = pass_shader!(device, "forward", [MESH_WGSL]);

@@ -148,6 +148,10 @@ pub struct LightPass {
     /// Linear depth-comparison sampler for the shadow maps (each tap is a 2×2 PCF).
     shadow_sampler: wgpu::Sampler,
     counts: (u32, u32, u32),
+    /// Whether the volumes are depth-tested in hardware (see [`Gpu::read_only_depth`]); without
+    /// it every shader already rejects sky and out-of-range pixels from the depth it reads, so
+    /// the image is the same and only the early rejection is lost.
+    depth_tested: bool,
 }
 
 fn storage(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
@@ -202,6 +206,7 @@ impl LightPass {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3],
         };
+        let depth_tested = gpu.read_only_depth();
         let make = |vs: &str, fs: &str, volume: bool| {
             let pipeline = Pipeline::new(fs, &module, &pipeline_layout).vertex_entry(vs);
             // Volumes: back faces (correct with the camera inside too), behind the scene
@@ -216,7 +221,7 @@ impl LightPass {
                 (pipeline, wgpu::CompareFunction::Greater)
             };
             pipeline
-                .depth(Some(depth_test(false, compare)))
+                .depth(depth_tested.then(|| depth_test(false, compare)))
                 .fragment(fs, &target)
                 .build(device)
         };
@@ -252,6 +257,7 @@ impl LightPass {
             shadow_view,
             shadow_sampler,
             counts: (0, 0, 0),
+            depth_tested,
         }
     }
 
@@ -319,7 +325,7 @@ impl LightPass {
         let t = ctx.targets;
         let out = color_attachment(&t.light.view, Some(wgpu::Color::TRANSPARENT));
         // Read-only depth: tested against, and sampled through the G-buffer group.
-        let depth = depth_read_only(&t.gbuffer.depth.view);
+        let depth = depth_read_only(&t.gbuffer.depth.view).filter(|_| self.depth_tested);
         let mut pass = ctx.pass(encoder, "light", &[out], depth);
         pass.set_bind_group(0, ctx.frame_bind_group, &[]);
         pass.set_bind_group(1, &t.gbuffer_bind_group, &[]);
