@@ -2,7 +2,8 @@
 //! datagram decoders in both directions (with the server's and the client's sans-I/O sessions
 //! behind them), the snapshot decoder and frame assembler, client inputs through the server's
 //! validator into `World::step`, the server config parser, the server's checkpoint reader, demo
-//! files through the client's playback, and the glTF map loader.
+//! files through the client's playback, the glTF map loader and the client's glTF render loader
+//! (textures included).
 //!
 //! Each module's `run` is one fuzz target's body (`fuzz_targets/*.rs` only call it), so a crash
 //! input replays from a plain test as well as from `cargo fuzz run`. `seeds` builds the
@@ -15,6 +16,7 @@ pub mod checkpoint;
 pub mod client_msg;
 pub mod demo;
 pub mod gltf_map;
+pub mod gltf_render;
 pub mod records;
 pub mod seeds;
 pub mod server_config;

@@ -442,6 +442,127 @@ pub fn gltf_map() -> Vec<Seed> {
     ]
 }
 
+/// A small image in `format` (8×8, a gradient with a stripe, so every mip level differs).
+fn tiny_image(format: image::ImageFormat) -> Vec<u8> {
+    let img = image::RgbaImage::from_fn(8, 8, |x, y| {
+        image::Rgba([
+            (x * 32) as u8,
+            (y * 32) as u8,
+            if x == y { 255 } else { 40 },
+            255,
+        ])
+    });
+    let mut out = std::io::Cursor::new(Vec::new());
+    match format {
+        image::ImageFormat::Jpeg => image::DynamicImage::ImageRgba8(img)
+            .to_rgb8()
+            .write_to(&mut out, format),
+        _ => img.write_to(&mut out, format),
+    }
+    .expect("the image encodes");
+    out.into_inner()
+}
+
+/// A textured quad for the render loader: positions, normals, UVs; a material with a PNG base
+/// colour and normal map and a JPEG emissive map in the binary chunk, a sampler, a second
+/// alpha-blended double-sided material, and a child node under a rotated, scaled parent.
+fn textured_quad() -> (serde_json::Value, Vec<u8>) {
+    let positions: [[f32; 3]; 4] = [
+        [-1.0, 0.0, -1.0],
+        [-1.0, 0.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 0.0, -1.0],
+    ];
+    let normals = [[0.0f32, 1.0, 0.0]; 4];
+    let uvs: [[f32; 2]; 4] = [[0.0, 0.0], [0.0, 2.0], [2.0, 2.0], [2.0, 0.0]];
+    let indices: [u16; 6] = [0, 1, 2, 0, 2, 3];
+    let mut bin = Vec::new();
+    let view = |bin: &mut Vec<u8>, bytes: &[u8]| {
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+        let at = bin.len();
+        bin.extend_from_slice(bytes);
+        json!({"buffer": 0, "byteOffset": at, "byteLength": bytes.len()})
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let views = vec![
+        view(&mut bin, &f32s(positions.as_flattened())),
+        view(&mut bin, &f32s(normals.as_flattened())),
+        view(&mut bin, &f32s(uvs.as_flattened())),
+        view(
+            &mut bin,
+            &indices
+                .iter()
+                .flat_map(|i| i.to_le_bytes())
+                .collect::<Vec<u8>>(),
+        ),
+        view(&mut bin, &tiny_image(image::ImageFormat::Png)),
+        view(&mut bin, &tiny_image(image::ImageFormat::Jpeg)),
+    ];
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [
+            {"name": "parent", "rotation": [0.0, 0.3826834, 0.0, 0.9238795], "scale": [2.0, 1.0, 2.0], "children": [1]},
+            {"name": "quad", "mesh": 0, "translation": [0.0, 1.0, 0.0]}
+        ],
+        "meshes": [{"primitives": [
+            {"attributes": {"POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2}, "indices": 3, "material": 0},
+            {"attributes": {"POSITION": 0, "TEXCOORD_0": 2}, "indices": 3, "material": 1}
+        ]}],
+        "materials": [
+            {"name": "painted", "pbrMetallicRoughness": {"baseColorTexture": {"index": 0}, "roughnessFactor": 0.4},
+             "normalTexture": {"index": 1, "scale": 0.8}, "emissiveTexture": {"index": 2}, "emissiveFactor": [1.0, 0.5, 0.2]},
+            {"name": "glass", "alphaMode": "BLEND", "doubleSided": true,
+             "pbrMetallicRoughness": {"baseColorFactor": [0.2, 0.4, 0.9, 0.3]}}
+        ],
+        "textures": [{"source": 0, "sampler": 0}, {"source": 0}, {"source": 1, "sampler": 0}],
+        "images": [{"bufferView": 4, "mimeType": "image/png"}, {"bufferView": 5, "mimeType": "image/jpeg"}],
+        "samplers": [{"magFilter": 9729, "minFilter": 9987, "wrapS": 33648, "wrapT": 10497}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+             "min": [-1.0, 0.0, -1.0], "max": [1.0, 0.0, 1.0]},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5126, "count": 4, "type": "VEC2"},
+            {"bufferView": 3, "componentType": 5123, "count": 6, "type": "SCALAR"}
+        ],
+        "bufferViews": views,
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    (doc, bin)
+}
+
+/// The render loader's seeds: the textured quad as GLB and as JSON glTF with everything in
+/// data: URIs (an image among them), the small map, and the client's own player model.
+pub fn gltf_render() -> Vec<Seed> {
+    let (doc, bin) = textured_quad();
+    let mut embedded = doc.clone();
+    let b64 = |bytes: &[u8]| base64::engine::general_purpose::STANDARD.encode(bytes);
+    embedded["buffers"][0]["uri"] = json!(format!(
+        "data:application/octet-stream;base64,{}",
+        b64(&bin)
+    ));
+    embedded["images"][1] = json!({"uri": format!("data:image/png;base64,{}", b64(&tiny_image(image::ImageFormat::Png)))});
+    let (map, map_bin) = small_map();
+    vec![
+        ("textured_quad.glb", glb(&doc, &bin)),
+        (
+            "textured_quad.gltf",
+            serde_json::to_vec(&embedded).expect("json serialises"),
+        ),
+        ("small_map.glb", glb(&map, &map_bin)),
+        (
+            "player.glb",
+            engine_client::scene::BuiltinModel::Player.glb().to_vec(),
+        ),
+    ]
+}
+
 /// A checkpoint of the arena two seconds into a game of two players (the bytes the server's
 /// store writes, from its own encoder), and one of another map.
 pub fn checkpoint() -> Vec<Seed> {
@@ -531,6 +652,7 @@ pub fn all() -> Vec<(&'static str, Vec<Seed>)> {
         ("sim_input", sim_input()),
         ("server_config", server_config()),
         ("gltf_map", gltf_map()),
+        ("gltf_render", gltf_render()),
         ("checkpoint", checkpoint()),
         ("demo", demo()),
     ]
@@ -570,6 +692,7 @@ mod tests {
                 "sim_input" => crate::sim_input::run,
                 "server_config" => crate::server_config::run,
                 "gltf_map" => crate::gltf_map::run,
+                "gltf_render" => crate::gltf_render::run,
                 "checkpoint" => crate::checkpoint::run,
                 "demo" => crate::demo::run,
                 other => panic!("no harness for {other}"),
@@ -665,6 +788,26 @@ mod tests {
             Demo::parse(&crate::demo::wrap_for_test(&seed(demo(), "records")[1..])).unwrap();
         assert_eq!(framed.records.len(), 12);
         assert_eq!(framed.records[..], whole.records[..12]);
+    }
+
+    #[test]
+    fn render_seeds_load_with_their_textures() {
+        for name in ["textured_quad.glb", "textured_quad.gltf"] {
+            let scene = engine_client::scene::load_scene_bytes(name, &seed(gltf_render(), name))
+                .expect("loads");
+            assert_eq!(scene.materials.len(), 2, "{name}");
+            assert!(
+                scene.textures.len() >= 3,
+                "{name}: {} textures",
+                scene.textures.len()
+            );
+            assert!(scene.textures.iter().all(|t| t.mips.len() == 4), "{name}");
+            assert_eq!(scene.static_mesh.indices.len(), 12, "{name}");
+            crate::gltf_render::check_scene(&scene);
+        }
+        let player = seed(gltf_render(), "player.glb");
+        let scene = engine_client::scene::load_scene_bytes("player.glb", &player).expect("loads");
+        assert!(!scene.static_mesh.vertices.is_empty());
     }
 
     #[test]

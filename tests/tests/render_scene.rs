@@ -766,3 +766,66 @@ fn hand_written_gltf_errors_and_generated_attributes() {
     let cyclic = doc(tri, [0, 1, 2], r#"{"mesh":0,"children":[0]}"#);
     assert!(scene::load_scene_bytes("t.gltf", cyclic.as_bytes()).is_err());
 }
+
+/// A model with a skin and a clip appended (the platform's first node as the joint, turned 90°
+/// about Y over 2 s): the render loader keeps the clip and the skin, and sampling them turns
+/// the joint; the same clip with its key times reversed is an error naming the file, the clip
+/// and the channel.
+#[test]
+fn skins_and_animations_load_and_broken_ones_are_named() {
+    let (json, mut bin) = glb_json(BuiltinModel::ElevatorPlatform.glb());
+    let with_clip = |times: [f32; 2], bin: &mut Vec<u8>| -> Vec<u8> {
+        let mut doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let at = bin.len();
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        for v in [times[0], times[1], 0.0, 0.0, 0.0, 1.0, 0.0, h, 0.0, h] {
+            bin.extend(v.to_le_bytes());
+        }
+        let views = doc["bufferViews"].as_array_mut().unwrap();
+        let first_view = views.len();
+        views.push(serde_json::json!({"buffer": 0, "byteOffset": at, "byteLength": 8}));
+        views.push(serde_json::json!({"buffer": 0, "byteOffset": at + 8, "byteLength": 32}));
+        let accessors = doc["accessors"].as_array_mut().unwrap();
+        let first = accessors.len();
+        accessors.push(serde_json::json!({"bufferView": first_view, "componentType": 5126,
+            "count": 2, "type": "SCALAR", "min": [times[0].min(times[1])], "max": [times[0].max(times[1])]}));
+        accessors.push(
+            serde_json::json!({"bufferView": first_view + 1, "componentType": 5126,
+            "count": 2, "type": "VEC4"}),
+        );
+        doc["buffers"][0]["byteLength"] = serde_json::json!(bin.len());
+        doc["skins"] = serde_json::json!([{"name": "rig", "joints": [0]}]);
+        doc["animations"] = serde_json::json!([{"name": "turn",
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "rotation"}}],
+            "samplers": [{"input": first, "output": first + 1}]}]);
+        make_glb(&doc.to_string(), bin)
+    };
+    let good = with_clip([0.0, 2.0], &mut bin.clone());
+    let scene = scene::load_scene_bytes("rig.glb", &good).expect("a skinned, animated model");
+    let anim = scene.animation.as_ref().expect("the animation is kept");
+    assert_eq!(anim.skins[0].name, "rig");
+    let clip = anim.clip("turn").expect("the clip");
+    assert_eq!(clip.duration, 2.0);
+    let m = anim
+        .skeleton
+        .joint_matrices(&anim.skins[0], &anim.skeleton.pose(Some(clip), 2.0));
+    let x = m[0].transform_vector3(Vec3::X);
+    assert!((x - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-4, "{x}");
+    // Without skins or animations there is nothing to keep.
+    let plain = scene::load_scene_bytes("p.glb", BuiltinModel::ElevatorPlatform.glb()).unwrap();
+    assert!(plain.animation.is_none());
+
+    let broken = with_clip([2.0, 0.0], &mut bin);
+    let e = scene::load_scene_bytes("rig.glb", &broken).expect_err("decreasing keys");
+    assert!(matches!(e, SceneError::Animation { .. }), "{e}");
+    let text = e.to_string();
+    assert!(
+        text.starts_with("rig.glb: ")
+            && text.contains("turn, channel 0")
+            && text.contains("decrease"),
+        "{text}"
+    );
+}

@@ -53,6 +53,9 @@ pub enum SceneError {
         name: String,
         problem: String,
     },
+    /// A skin or an animation is broken (joints, inverse bind matrices, keys, values).
+    #[error("{file}: {problem}")]
+    Animation { file: String, problem: String },
     /// The document has no scene.
     #[error("{file}: no scene to load (the document defines no scenes)")]
     NoScene { file: String },

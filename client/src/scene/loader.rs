@@ -14,6 +14,7 @@ use gltf::texture::{MagFilter, MinFilter, WrappingMode};
 
 use engine_content::Light;
 use engine_content::gltf_reader::accessors::{self, TriangleProblem};
+use engine_content::gltf_reader::animation::{Skeleton, read_animations, read_skins};
 use engine_content::gltf_reader::lights::light_properties;
 use engine_content::gltf_reader::{
     GltfFile, NodeProblem, Visit, Visitor, default_scene, image_source, walk,
@@ -26,7 +27,24 @@ use super::material::{
 use super::mesh::{Bounds, Mesh, Vertex, generate_normals, generate_tangents};
 use super::octree::{OctreeConfig, RenderOctree};
 use super::texture::{SamplerInfo, Texture, TextureUsage, decode_rgba8};
-use super::{EntityMesh, RenderScene};
+use super::{EntityMesh, RenderScene, SceneAnimation};
+
+/// The document's skins and animations, read and validated (none when it has neither).
+fn read_animation(gltf: &GltfFile) -> Result<Option<SceneAnimation>, SceneError> {
+    let doc = &gltf.document;
+    if doc.skins().len() == 0 && doc.animations().len() == 0 {
+        return Ok(None);
+    }
+    let err = |problem: String| SceneError::Animation {
+        file: gltf.source.clone(),
+        problem,
+    };
+    Ok(Some(SceneAnimation {
+        skeleton: Skeleton::new(doc).map_err(err)?,
+        skins: read_skins(doc, &gltf.buffers).map_err(err)?,
+        clips: read_animations(doc, &gltf.buffers).map_err(err)?,
+    }))
+}
 
 /// Loads a render scene from a parsed glTF document.
 pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene, SceneError> {
@@ -52,6 +70,7 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         file: l.file.to_owned(),
     })?;
     walk(doc, &scene, (Owner::Static, Mat4::IDENTITY), &mut l)?;
+    let animation = read_animation(gltf)?;
     let extras_err = |problem: String| SceneError::SceneExtras {
         file: l.file.to_owned(),
         problem,
@@ -113,6 +132,7 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         lights,
         bounds,
         environment,
+        animation,
     })
 }
 

@@ -21,6 +21,7 @@ use std::path::Path;
 
 use glam::Mat4;
 
+pub use engine_content::gltf_reader::animation::{Clip, Skeleton, Skin, Trs};
 pub use engine_content::{Light, LightKind};
 pub use environment::Environment;
 pub use error::SceneError;
@@ -158,6 +159,24 @@ pub struct RenderScene {
     pub bounds: Bounds,
     /// The ambient light (a hemisphere when the map has no sun of its own) and the sun to add.
     pub environment: Environment,
+    /// The file's skins and keyframe animations, validated, when it has any.
+    pub animation: Option<SceneAnimation>,
+}
+
+/// A file's node hierarchy, skins and animation clips (sampled into joint matrices by
+/// [`Skeleton::joint_matrices`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneAnimation {
+    pub skeleton: Skeleton,
+    pub skins: Vec<Skin>,
+    pub clips: Vec<Clip>,
+}
+
+impl SceneAnimation {
+    /// The clip called `name`.
+    pub fn clip(&self, name: &str) -> Option<&Clip> {
+        self.clips.iter().find(|c| c.name == name)
+    }
 }
 
 impl RenderScene {
