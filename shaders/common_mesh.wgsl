@@ -1,17 +1,12 @@
 // common_mesh.wgsl — the scene-mesh interface, the prelude of the passes that draw the scene's
-// meshes with their materials (gbuffer.wgsl, forward.wgsl; compiled after common.wgsl, see
-// client/src/render/framework/shader.rs):
-// group 1: binding 0 objects: array<Object> (model and previous-frame model), indexed by
-//          instance_index (the draw's first instance)
+// meshes with their materials (gbuffer.wgsl, forward.wgsl; compiled after common.wgsl and
+// common_objects.wgsl, see client/src/render/framework/shader.rs):
+// group 1: the objects (common_objects.wgsl)
 // group 2: the material: binding 0 MaterialParams, 1 diffuse (rgb sRGB, a emissive), 2 normal
 //          (xyz, a height), 3 detail (xyz normal, a diffuse/gloss modulation), 4 emissive (rgb
 //          sRGB), 5 sampler
-// vertex buffer 0: scene::Vertex (position, normal, tangent, uv) as VsIn
-
-struct Object {
-    model: mat4x4<f32>,
-    prev_model: mat4x4<f32>,
-};
+// vertex buffer 0: scene::Vertex (position, normal, tangent, uv) as VsIn; skinned meshes add
+// vertex buffer 1 (common_objects.wgsl)
 
 struct MaterialParams {
     diffuse_color: vec4<f32>,
@@ -25,8 +20,6 @@ struct MaterialParams {
     // alpha-test cutoff (MASK; 0: none), 1 when the diffuse map's alpha is opacity
     alpha: vec4<f32>,
 };
-
-@group(1) @binding(0) var<storage, read> objects: array<Object>;
 
 @group(2) @binding(0) var<uniform> material: MaterialParams;
 @group(2) @binding(1) var diffuse_map: texture_2d<f32>;
@@ -42,3 +35,4 @@ struct VsIn {
     @location(3) uv: vec2<f32>,
     @builtin(instance_index) instance: u32,
 };
+

@@ -6,7 +6,8 @@
 // group 0: Frame (common.wgsl)
 // groups 1 and 2, vertex buffer 0: the objects, the material and scene::Vertex
 //          (common_mesh.wgsl)
-// entry points: fs_main (OPAQUE: no discard anywhere, so the rasteriser can depth-test before
+// entry points: vs_main (rigid), vs_skinned (vertex buffer 1 and the object's joint palette);
+//              fs_main (OPAQUE: no discard anywhere, so the rasteriser can depth-test before
 //               shading) and fs_masked (MASK: the alpha test's discard)
 // targets: 0 albedo+emissive (Rgba8Unorm), 1 normals (Rgba16Float: oct shading, oct plane; view
 //          space), 2 velocity (Rg16Float, screen uv), 3 phong packed (R8Unorm)
@@ -21,21 +22,37 @@ struct VsOut {
     @location(5) prev_clip: vec4<f32>,
 };
 
-@vertex
-fn vs_main(v: VsIn) -> VsOut {
-    let object = objects[v.instance];
-    let world = object.model * vec4<f32>(v.position, 1.0);
-    let prev_world = object.prev_model * vec4<f32>(v.position, 1.0);
+// One vertex through `model` (and last frame's `prev_model`, for its velocity).
+fn vertex(model: mat4x4<f32>, prev_model: mat4x4<f32>, v: VsIn) -> VsOut {
+    let world = model * vec4<f32>(v.position, 1.0);
+    let prev_world = prev_model * vec4<f32>(v.position, 1.0);
     let view_pos = frame.view * world;
     var out: VsOut;
     out.clip = frame.proj * view_pos;
     out.view_pos = view_pos.xyz;
-    out.normal = (frame.view * (object.model * vec4<f32>(v.normal, 0.0))).xyz;
-    out.tangent = vec4<f32>((frame.view * (object.model * vec4<f32>(v.tangent.xyz, 0.0))).xyz, v.tangent.w);
+    out.normal = (frame.view * (model * vec4<f32>(v.normal, 0.0))).xyz;
+    out.tangent = vec4<f32>((frame.view * (model * vec4<f32>(v.tangent.xyz, 0.0))).xyz, v.tangent.w);
     out.uv = v.uv;
     out.cur_clip = out.clip;
     out.prev_clip = frame.prev_view_proj * prev_world;
     return out;
+}
+
+@vertex
+fn vs_main(v: VsIn) -> VsOut {
+    let object = objects[v.instance];
+    return vertex(object.model, object.prev_model, v);
+}
+
+// Skinned meshes: the object's model times the vertex's skinning matrix, this frame's and last
+// frame's, so the velocity buffer holds the skinned motion too.
+@vertex
+fn vs_skinned(s: VsSkinIn) -> VsOut {
+    let object = objects[s.instance];
+    let v = VsIn(s.position, s.normal, s.tangent, s.uv, s.instance);
+    let skin = skin_matrix(object, s.joint, s.weight, false);
+    let prev_skin = skin_matrix(object, s.joint, s.weight, true);
+    return vertex(object.model * skin, object.prev_model * prev_skin, v);
 }
 
 struct GbufferOut {

@@ -53,6 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             octree: Some(&arena.static_octree),
             draws: &[],
             objects: &[],
+            joints: &[],
             lights: &arena.lights,
             hud: None,
             debug_view: None,

@@ -138,6 +138,7 @@ impl Scene {
             octree: Some(&self.arena.static_octree),
             draws: &[],
             objects: &[],
+            joints: &[],
             lights,
             hud: None,
             debug_view: None,
@@ -464,6 +465,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let desc = FrameDesc {
             draws: &draws,
             objects: &objects,
+            joints: &[],
             ..sc.desc(turning(i), &many, Features::default())
         };
         let start = Instant::now();

@@ -150,6 +150,7 @@ impl HeadlessRenderer {
             octree: Some(&self.scene.static_octree),
             draws: &[],
             objects: &[],
+            joints: &[],
             lights: &self.scene.lights,
             hud,
             debug_view,

@@ -192,6 +192,7 @@ impl Rig {
             octree: None,
             draws: &draws,
             objects: &[],
+            joints: &[],
             lights: &self.lights,
             hud: None,
             debug_view,

@@ -205,8 +205,12 @@ impl DemoViewer {
         let camera = self.camera.camera(&self.view, dts);
         let marked = self.player.marked();
         let followed = self.camera.followed();
+        let clock = super::world::AnimClock {
+            tick: self.player.tick(),
+            tick_rate: f64::from(self.player.header().welcome.tick_rate.max(1)),
+        };
         self.world
-            .build(&self.view, &self.names, None, camera.position);
+            .build(&self.view, &self.names, None, camera.position, clock);
         if let Some(m) = marked.and_then(|m| self.view.iter().find(|e| e.id == m)) {
             self.world.highlight(m.position, camera.position);
         }
@@ -244,6 +248,7 @@ impl DemoViewer {
             octree: Some(&self.world.map.static_octree),
             draws: self.world.draws(),
             objects: self.world.objects(),
+            joints: self.world.joints(),
             lights: self.world.lights(),
             hud: Some(&self.layer),
             debug_view: None,

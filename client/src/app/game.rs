@@ -640,7 +640,7 @@ impl GameClient {
                 }
             }
         }
-        self.net.entities(&mut self.view);
+        let render_tick = self.net.entities(&mut self.view);
         // Take the look angles from the player's entity when it (re)appears.
         if let Some(p) = self.player_entity().copied()
             && self.look_from != Some(p.id)
@@ -718,7 +718,11 @@ impl GameClient {
         };
         let eye = camera.position;
         hud::in_game(&mut self.layer, size, &self.hud, debug.as_ref());
-        world.build(&self.view, &self.names, hide, eye);
+        let clock = super::world::AnimClock {
+            tick: render_tick.unwrap_or(0.0),
+            tick_rate: f64::from(self.tick_rate.max(1)),
+        };
+        world.build(&self.view, &self.names, hide, eye, clock);
         renderer.set_particles(world.particle_instances());
         self.env.time = now_s as f32;
         self.env.ambient = world.map.environment.sky;
@@ -730,6 +734,7 @@ impl GameClient {
             octree: Some(&world.map.static_octree),
             draws: world.draws(),
             objects: world.objects(),
+            joints: world.joints(),
             lights: world.lights(),
             hud: Some(&self.layer),
             debug_view: None,

@@ -15,7 +15,9 @@ use engine_protocol::messages::{AnimationKind, GameEvent, ModelKind};
 use glam::{Mat4, Quat, Vec3};
 
 use crate::net::InterpolatedEntity;
+use crate::render::gpu_scene::JointMatrix;
 use crate::render::{DrawCmd, GpuScene, ObjectTransform, Renderer};
+use crate::scene::animator::{Playing, Rig};
 use crate::scene::particles::{ParticleDesc, ParticleInstance, ParticleSystem};
 use crate::scene::{BuiltinModel, Light, LightKind, RenderScene, SceneError};
 
@@ -124,6 +126,23 @@ struct ModelDraw {
     parts: Vec<(u32, u32, u32)>,
     /// Applied before the entity's own transform (e.g. feet to the ellipsoid's bottom).
     local: Mat4,
+    /// A skinned model's rig: its draws get a joint palette from the entity's animation.
+    rig: Option<Rig>,
+}
+
+/// An entity's animation and the palette it was drawn with last frame (for velocity).
+#[derive(Debug, Clone, PartialEq)]
+struct Animated {
+    playing: Playing,
+    palette: Vec<JointMatrix>,
+}
+
+/// The tick being drawn (fractional) and the server's tick rate: what animations are sampled
+/// at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnimClock {
+    pub tick: f64,
+    pub tick_rate: f64,
 }
 
 /// A flash of light that fades out.
@@ -157,6 +176,12 @@ pub struct WorldView {
     /// every frame so neither map is reallocated.
     previous: BTreeMap<EntityId, Mat4>,
     current: BTreeMap<EntityId, Mat4>,
+    /// Skinned entities' animations, last frame's and this frame's (swapped like `previous`).
+    animated: BTreeMap<EntityId, Animated>,
+    animated_next: BTreeMap<EntityId, Animated>,
+    /// This frame's joint palettes (each skinned object's, then its last frame's).
+    joints: Vec<JointMatrix>,
+    palette: Vec<Mat4>,
     instances: Vec<ParticleInstance>,
 }
 
@@ -213,6 +238,7 @@ impl WorldView {
                         .map(|s| (s.material, s.indices.start, s.indices.end - s.indices.start))
                         .collect(),
                     local: Mat4::from_scale_rotation_translation(scale, rotation, Vec3::ZERO),
+                    rig: None,
                 },
             );
         }
@@ -241,12 +267,21 @@ impl WorldView {
             }
             textures.extend(scene.textures.iter().cloned());
             let mesh = meshes.len() as u32;
-            meshes.push(crate::render::gpu_scene::upload_mesh(
+            let mut gpu_mesh = crate::render::gpu_scene::upload_mesh(
                 device,
                 builtin.file_name(),
                 &scene.static_mesh.vertices,
                 &scene.static_mesh.indices,
-            ));
+            );
+            let rig = scene.animation.clone().and_then(Rig::new);
+            if rig.is_some() {
+                gpu_mesh.skin = crate::render::gpu_scene::upload_skin(
+                    device,
+                    builtin.file_name(),
+                    &scene.static_mesh.skin,
+                );
+            }
+            meshes.push(gpu_mesh);
             models.insert(
                 builtin,
                 ModelDraw {
@@ -264,6 +299,7 @@ impl WorldView {
                         })
                         .collect(),
                     local,
+                    rig: rig.filter(|_| !scene.static_mesh.skin.is_empty()),
                 },
             );
         }
@@ -288,6 +324,10 @@ impl WorldView {
             lights: Vec::new(),
             previous: BTreeMap::new(),
             current: BTreeMap::new(),
+            animated: BTreeMap::new(),
+            animated_next: BTreeMap::new(),
+            joints: Vec::new(),
+            palette: Vec::new(),
             instances: Vec::new(),
         })
     }
@@ -401,18 +441,22 @@ impl WorldView {
         (self.particles.particles().len(), self.flashes.len())
     }
 
-    /// Builds this frame's draws, objects and lights from `entities`; `hide` (the local
-    /// player's own body in first person) is not drawn. Read them back with
-    /// [`WorldView::draws`], [`WorldView::objects`] and [`WorldView::lights`].
+    /// Builds this frame's draws, objects, joint palettes and lights from `entities`, skinned
+    /// models posed by their animation at `clock`; `hide` (the local player's own body in
+    /// first person) is not drawn. Read them back with [`WorldView::draws`],
+    /// [`WorldView::objects`], [`WorldView::joints`] and [`WorldView::lights`].
     pub fn build(
         &mut self,
         entities: &[InterpolatedEntity],
         names: &BTreeMap<EntityId, String>,
         hide: Option<EntityId>,
         eye: Vec3,
+        clock: AnimClock,
     ) {
         self.draws.clear();
         self.objects.clear();
+        self.joints.clear();
+        self.animated_next.clear();
         self.objects.push(ObjectTransform::IDENTITY);
         // The map's lights stay at the front from frame to frame; only the dynamic ones after
         // them are rebuilt.
@@ -447,7 +491,32 @@ impl WorldView {
             let prev = self.previous.get(&e.id).copied().unwrap_or(model);
             self.current.insert(e.id, model);
             let object = self.objects.len() as u32;
-            self.objects.push(ObjectTransform::new(model, prev));
+            let mut transform = ObjectTransform::new(model, prev);
+            if let Some(rig) = &draw.rig {
+                let mut a = self.animated.remove(&e.id).unwrap_or_else(|| Animated {
+                    playing: Playing::new(e.animation, e.animation_start),
+                    palette: Vec::new(),
+                });
+                a.playing.follow(e.animation, e.animation_start);
+                self.palette.clear();
+                rig.palette(&a.playing, clock.tick, clock.tick_rate, &mut self.palette);
+                let first = self.joints.len() as u32;
+                let count = self.palette.len();
+                self.joints
+                    .extend(self.palette.iter().map(Mat4::to_cols_array_2d));
+                if a.palette.len() == count {
+                    self.joints.extend_from_slice(&a.palette);
+                } else {
+                    self.joints
+                        .extend_from_within(first as usize..first as usize + count);
+                }
+                a.palette.clear();
+                a.palette
+                    .extend_from_slice(&self.joints[first as usize..first as usize + count]);
+                self.animated_next.insert(e.id, a);
+                transform = transform.with_skin(first, count as u32);
+            }
+            self.objects.push(transform);
             for &(material, first_index, index_count) in &draw.parts {
                 self.draws.push(DrawCmd {
                     mesh: draw.mesh,
@@ -468,6 +537,7 @@ impl WorldView {
             }
         }
         std::mem::swap(&mut self.previous, &mut self.current);
+        std::mem::swap(&mut self.animated, &mut self.animated_next);
         for f in &self.flashes {
             let fade = 1.0 - ((self.time - f.born) / f.life).clamp(0.0, 1.0);
             self.lights.push(point_light(
@@ -514,6 +584,11 @@ impl WorldView {
     /// Object transforms of the last build; 0 is the static world.
     pub fn objects(&self) -> &[ObjectTransform] {
         &self.objects
+    }
+
+    /// The joint palettes of the last build's skinned objects.
+    pub fn joints(&self) -> &[JointMatrix] {
+        &self.joints
     }
 
     /// The map's lights plus the entities' and effects' lights of the last build.

@@ -8,7 +8,7 @@ use super::camera::{Camera, FrameEnv, FrameUniforms};
 use super::features::{DebugView, Features};
 use super::framework::{FrameCtx, MeshSource, clear_target};
 use super::gpu::{Backend, Gpu, RenderError};
-use super::gpu_scene::{DrawCmd, GpuScene, ObjectTransform, STATIC_MESH};
+use super::gpu_scene::{DrawCmd, GpuScene, JointMatrix, ObjectTransform, STATIC_MESH};
 use super::lights::LightSet;
 use super::passes::debug_view::DebugViewPass;
 use super::passes::forward::ForwardPass;
@@ -38,6 +38,9 @@ pub struct FrameDesc<'a> {
     /// Object transforms; index 0 is the static world and must be the identity. Empty means
     /// just the identity.
     pub objects: &'a [ObjectTransform],
+    /// The joint palettes skinned objects name ([`ObjectTransform::with_skin`]): for each, its
+    /// joint matrices and then last frame's.
+    pub joints: &'a [JointMatrix],
     /// All lights; the ones outside the view frustum are culled here.
     pub lights: &'a [Light],
     pub hud: Option<&'a HudLayer>,
@@ -65,6 +68,7 @@ pub struct Renderer {
     frame_buffer: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
     objects_buffer: wgpu::Buffer,
+    joints_buffer: wgpu::Buffer,
     objects_bind_group: wgpu::BindGroup,
     pub gbuffer: GbufferPass,
     pub shadow: ShadowPass,
@@ -91,6 +95,15 @@ fn object_buffer(device: &wgpu::Device, count: usize) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("objects"),
         size: (count.max(64) * std::mem::size_of::<ObjectTransform>()) as u64,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+fn joint_buffer(device: &wgpu::Device, count: usize) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("joints"),
+        size: (count.max(64) * std::mem::size_of::<JointMatrix>()) as u64,
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     })
@@ -126,7 +139,9 @@ impl Renderer {
         });
         let gbuffer = GbufferPass::new(&gpu, &layouts);
         let objects_buffer = object_buffer(device, 64);
-        let objects_bind_group = Self::bind_objects(device, &gbuffer, &objects_buffer);
+        let joints_buffer = joint_buffer(device, 64);
+        let objects_bind_group =
+            Self::bind_objects(device, &gbuffer, &objects_buffer, &joints_buffer);
         let shadow = ShadowPass::new(&gpu, &layouts, &gbuffer.object_layout);
         let light = LightPass::new(&gpu, &layouts, &shadow.array_view);
         let material = MaterialPass::new(&gpu, &layouts, &targets);
@@ -156,6 +171,7 @@ impl Renderer {
             frame_buffer,
             frame_bind_group,
             objects_buffer,
+            joints_buffer,
             objects_bind_group,
             gbuffer,
             shadow,
@@ -183,15 +199,22 @@ impl Renderer {
     fn bind_objects(
         device: &wgpu::Device,
         gbuffer: &GbufferPass,
-        buffer: &wgpu::Buffer,
+        objects: &wgpu::Buffer,
+        joints: &wgpu::Buffer,
     ) -> wgpu::BindGroup {
         device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("objects"),
             layout: &gbuffer.object_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: buffer.as_entire_binding(),
-            }],
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: objects.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: joints.as_entire_binding(),
+                },
+            ],
         })
     }
 
@@ -313,13 +336,28 @@ impl Renderer {
             desc.objects
         };
         let object_bytes = std::mem::size_of_val(objects) as u64;
-        if object_bytes > self.objects_buffer.size() {
-            self.objects_buffer = object_buffer(&gpu.device, objects.len().next_power_of_two());
-            self.objects_bind_group =
-                Self::bind_objects(&gpu.device, &self.gbuffer, &self.objects_buffer);
+        let joint_bytes = std::mem::size_of_val(desc.joints) as u64;
+        if object_bytes > self.objects_buffer.size() || joint_bytes > self.joints_buffer.size() {
+            if object_bytes > self.objects_buffer.size() {
+                self.objects_buffer = object_buffer(&gpu.device, objects.len().next_power_of_two());
+            }
+            if joint_bytes > self.joints_buffer.size() {
+                self.joints_buffer =
+                    joint_buffer(&gpu.device, desc.joints.len().next_power_of_two());
+            }
+            self.objects_bind_group = Self::bind_objects(
+                &gpu.device,
+                &self.gbuffer,
+                &self.objects_buffer,
+                &self.joints_buffer,
+            );
         }
         gpu.queue
             .write_buffer(&self.objects_buffer, 0, bytemuck::cast_slice(objects));
+        if !desc.joints.is_empty() {
+            gpu.queue
+                .write_buffer(&self.joints_buffer, 0, bytemuck::cast_slice(desc.joints));
+        }
 
         // Visible static geometry, front to back, then the caller's draws.
         let frustum = Frustum::from_view_projection(view_proj);

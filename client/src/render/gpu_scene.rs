@@ -6,7 +6,25 @@
 use glam::Mat4;
 use wgpu::util::DeviceExt as _;
 
-use crate::scene::{AlphaMode, DiffuseAlpha, Material, RenderScene, Texture, Vertex};
+use crate::scene::{AlphaMode, DiffuseAlpha, Material, RenderScene, SkinVertex, Texture, Vertex};
+
+/// One joint palette entry (column-major), as the skinned vertex shaders read it.
+pub type JointMatrix = [[f32; 4]; 4];
+
+/// Uploads a mesh's skin as vertex buffer 1; `None` for a rigid mesh (no skin).
+pub fn upload_skin(
+    device: &wgpu::Device,
+    label: &str,
+    skin: &[SkinVertex],
+) -> Option<wgpu::Buffer> {
+    (!skin.is_empty()).then(|| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(&format!("{label} skin")),
+            contents: bytemuck::cast_slice(skin),
+            usage: wgpu::BufferUsages::VERTEX,
+        })
+    })
+}
 
 /// One mesh's buffers.
 #[derive(Debug)]
@@ -16,6 +34,9 @@ pub struct GpuMesh {
     pub index_count: u32,
     /// Centre of the vertices' bounds in mesh space (orders transparent draws by distance).
     pub centre: [f32; 3],
+    /// The per-vertex skin ([`SkinVertex`], vertex buffer 1) of a skinned mesh: drawn by the
+    /// skinned pipelines with the joint palette of its object.
+    pub skin: Option<wgpu::Buffer>,
 }
 
 /// One material's G-buffer bindings.
@@ -212,6 +233,7 @@ pub fn upload_mesh(
         crate::scene::Bounds::from_points(vertices.iter().map(|v| glam::Vec3::from(v.position)));
     GpuMesh {
         centre: bounds.centre().to_array(),
+        skin: None,
         vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some(label),
             contents: bytemuck::cast_slice(vertices),
@@ -392,12 +414,15 @@ pub fn upload_scene(
     }
 }
 
-/// Model matrix of one drawn object and its previous-frame value (for velocity).
+/// Model matrix of one drawn object and its previous-frame value (for velocity), and its joint
+/// palette: `skin[0]` the first of its `skin[1]` joint matrices in the frame's joint buffer,
+/// followed by as many of last frame's (for velocity); `skin[1] == 0` for a rigid object.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct ObjectTransform {
     pub model: [[f32; 4]; 4],
     pub prev_model: [[f32; 4]; 4],
+    pub skin: [u32; 4],
 }
 
 impl ObjectTransform {
@@ -415,12 +440,21 @@ impl ObjectTransform {
             [0.0, 0.0, 1.0, 0.0],
             [0.0, 0.0, 0.0, 1.0],
         ],
+        skin: [0; 4],
     };
 
     pub fn new(model: Mat4, prev_model: Mat4) -> Self {
         Self {
             model: model.to_cols_array_2d(),
             prev_model: prev_model.to_cols_array_2d(),
+            skin: [0; 4],
         }
+    }
+
+    /// The same object skinned by `count` joint matrices from entry `first` of the frame's
+    /// joint buffer (then `count` of last frame's).
+    pub fn with_skin(mut self, first: u32, count: u32) -> Self {
+        self.skin = [first, count, 0, 0];
+        self
     }
 }

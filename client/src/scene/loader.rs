@@ -24,10 +24,26 @@ use super::error::SceneError;
 use super::material::{
     AlphaMode, DEFAULT_DETAIL_SCALE, DiffuseAlpha, Material, specular_from_roughness,
 };
-use super::mesh::{Bounds, Mesh, Vertex, generate_normals, generate_tangents};
+use super::mesh::{Bounds, Mesh, SkinVertex, Vertex, generate_normals, generate_tangents};
 use super::octree::{OctreeConfig, RenderOctree};
 use super::texture::{SamplerInfo, Texture, TextureUsage, decode_rgba8};
 use super::{EntityMesh, RenderScene, SceneAnimation};
+
+/// The most joints all of a file's skins may have together (the joint palette of one drawn
+/// model).
+pub const MAX_PALETTE: usize = 1024;
+
+/// Each skin's first palette entry.
+fn palette_offsets(doc: &gltf::Document) -> Vec<u16> {
+    let mut at = 0usize;
+    doc.skins()
+        .map(|s| {
+            let first = at.min(usize::from(u16::MAX)) as u16;
+            at += s.joints().count();
+            first
+        })
+        .collect()
+}
 
 /// The document's skins and animations, read and validated (none when it has neither).
 fn read_animation(gltf: &GltfFile) -> Result<Option<SceneAnimation>, SceneError> {
@@ -39,9 +55,16 @@ fn read_animation(gltf: &GltfFile) -> Result<Option<SceneAnimation>, SceneError>
         file: gltf.source.clone(),
         problem,
     };
+    let skins = read_skins(doc, &gltf.buffers).map_err(err)?;
+    let palette: usize = skins.iter().map(|s| s.joints.len()).sum();
+    if palette > MAX_PALETTE {
+        return Err(err(format!(
+            "its skins have {palette} joints together (at most {MAX_PALETTE})"
+        )));
+    }
     Ok(Some(SceneAnimation {
         skeleton: Skeleton::new(doc).map_err(err)?,
-        skins: read_skins(doc, &gltf.buffers).map_err(err)?,
+        skins,
         clips: read_animations(doc, &gltf.buffers).map_err(err)?,
     }))
 }
@@ -60,6 +83,7 @@ pub fn load_scene(gltf: &GltfFile, config: &OctreeConfig) -> Result<RenderScene,
         lights: Vec::new(),
         entities: Vec::new(),
         statics: Builder::default(),
+        palette_offsets: palette_offsets(&gltf.document),
     };
     for m in gltf.document.materials() {
         let mat = l.material(&m)?;
@@ -145,6 +169,9 @@ struct LocalPrim {
     uvs: Vec<Vec2>,
     tris: Vec<[u32; 3]>,
     material: Option<usize>,
+    /// `JOINTS_0` (indices into the node's skin) and `WEIGHTS_0` (normalised to sum 1), when
+    /// the primitive has them.
+    skin: Option<Vec<SkinVertex>>,
 }
 
 /// Vertices and material-tagged triangles being gathered for one mesh.
@@ -152,11 +179,16 @@ struct LocalPrim {
 struct Builder {
     vertices: Vec<Vertex>,
     tris: Vec<([u32; 3], u32)>,
+    /// Empty until a skinned primitive arrives; then one per vertex (zero weights for rigid
+    /// ones).
+    skin: Vec<SkinVertex>,
 }
 
 impl Builder {
     fn finish(self, name: String) -> Mesh {
-        Mesh::from_tagged(name, self.vertices, &self.tris)
+        let mut mesh = Mesh::from_tagged(name, self.vertices, &self.tris);
+        mesh.skin = self.skin;
+        mesh
     }
 }
 
@@ -175,6 +207,8 @@ struct Loader<'a> {
     lights: Vec<Light>,
     entities: Vec<(String, String, Mat4, Builder)>,
     statics: Builder,
+    /// Each skin's first entry in the file's joint palette (its skins' joints, skin after skin).
+    palette_offsets: Vec<u16>,
 }
 
 /// Who receives a node's triangles.
@@ -225,7 +259,11 @@ impl<'a> Visitor<'a> for Loader<'a> {
             (Owner::Entity(i), _) => (Owner::Entity(i), *parent_rel * *local),
         };
         if let Some(mesh) = node.mesh() {
-            self.add_mesh(&mesh, rel, owner)?;
+            // glTF: a skinned mesh's vertices are in bind space; its joints place it, not its
+            // node's transform.
+            let skin = node.skin().map(|s| s.index());
+            let m = if skin.is_some() { Mat4::IDENTITY } else { rel };
+            self.add_mesh(&mesh, m, owner, skin)?;
         }
         Ok((owner, rel))
     }
@@ -245,7 +283,22 @@ impl<'a> Loader<'a> {
         }
     }
 
-    fn add_mesh(&mut self, mesh: &gltf::Mesh<'a>, m: Mat4, owner: Owner) -> Result<(), SceneError> {
+    fn add_mesh(
+        &mut self,
+        mesh: &gltf::Mesh<'a>,
+        m: Mat4,
+        owner: Owner,
+        skin: Option<usize>,
+    ) -> Result<(), SceneError> {
+        let skin = skin.map(|s| {
+            let joints = self
+                .gltf
+                .document
+                .skins()
+                .nth(s)
+                .map_or(0, |k| k.joints().count());
+            (self.palette_offsets.get(s).copied().unwrap_or(0), joints)
+        });
         if self.prims[mesh.index()].is_none() {
             let mut prims = Vec::new();
             for prim in mesh.primitives() {
@@ -308,6 +361,37 @@ impl<'a> Loader<'a> {
                     tangent: [t.x, t.y, t.z, w],
                     uv: prim.uvs[i].to_array(),
                 });
+            }
+            match (skin, &prim.skin) {
+                (Some((offset, joints)), Some(sv)) => {
+                    target.skin.resize(base, SkinVertex::default());
+                    for (i, v) in sv.iter().enumerate() {
+                        let bad = (0..4)
+                            .find(|&k| v.weights[k] > 0.0 && usize::from(v.joints[k]) >= joints);
+                        if let Some(k) = bad {
+                            return Err(SceneError::Primitive {
+                                file: file.to_owned(),
+                                mesh: mesh.index(),
+                                name: mesh.name().unwrap_or("").to_owned(),
+                                primitive: p,
+                                problem: format!(
+                                    "vertex {i} names joint {} of a skin with {joints}",
+                                    v.joints[k]
+                                ),
+                            });
+                        }
+                        target.skin.push(SkinVertex {
+                            joints: v.joints.map(|j| j.saturating_add(offset)),
+                            weights: v.weights,
+                        });
+                    }
+                }
+                _ if !target.skin.is_empty() => {
+                    target
+                        .skin
+                        .resize(target.vertices.len(), SkinVertex::default());
+                }
+                _ => {}
             }
             let b = base as u32;
             target.tris.extend(prim.tris.iter().map(|&[x, y, z]| {
@@ -389,6 +473,44 @@ impl<'a> Loader<'a> {
             }
             None => None,
         };
+        let skin = match (
+            prim.get(&gltf::Semantic::Joints(0)),
+            prim.get(&gltf::Semantic::Weights(0)),
+        ) {
+            (Some(j), Some(w)) => {
+                let joints = accessors::read_joints(&self.gltf.buffers, &j)
+                    .map_err(|p| self.accessor_error(j.index(), &usage("JOINTS_0"), p))?;
+                check_count("JOINTS_0", joints.len())?;
+                let weights = self.read_floats::<4>(&w, &usage("WEIGHTS_0"), true)?;
+                check_count("WEIGHTS_0", weights.len())?;
+                let mut out = Vec::with_capacity(n);
+                for (i, (joints, w)) in joints.into_iter().zip(weights).enumerate() {
+                    if w.iter().any(|&x| x < 0.0) {
+                        return Err(self.prim_error(
+                            mesh,
+                            pi,
+                            format!("vertex {i} has a negative weight {w:?}"),
+                        ));
+                    }
+                    let sum: f32 = w.iter().sum();
+                    let weights = if sum > 1e-6 {
+                        w.map(|x| x / sum)
+                    } else {
+                        [0.0; 4]
+                    };
+                    out.push(SkinVertex { joints, weights });
+                }
+                Some(out)
+            }
+            (None, None) => None,
+            (Some(_), None) | (None, Some(_)) => {
+                return Err(self.prim_error(
+                    mesh,
+                    pi,
+                    "JOINTS_0 and WEIGHTS_0 come together: one is missing".to_owned(),
+                ));
+            }
+        };
         let tris =
             accessors::primitive_triangles(&self.gltf.buffers, prim, n).map_err(|problem| {
                 match problem {
@@ -414,6 +536,7 @@ impl<'a> Loader<'a> {
             uvs,
             tris,
             material: prim.material().index(),
+            skin,
         };
         match normals {
             Some(normals) => p.normals = normals,
@@ -423,6 +546,9 @@ impl<'a> Loader<'a> {
                 let tangents_in = tangents.as_ref();
                 p.positions = corners.iter().map(|&v| p.positions[v as usize]).collect();
                 p.uvs = corners.iter().map(|&v| p.uvs[v as usize]).collect();
+                if let Some(s) = &p.skin {
+                    p.skin = Some(corners.iter().map(|&v| s[v as usize]).collect());
+                }
                 let flat_tangents: Option<Vec<[f32; 4]>> =
                     tangents_in.map(|t| corners.iter().map(|&v| t[v as usize]).collect());
                 p.tris = (0..p.tris.len() as u32)

@@ -38,6 +38,33 @@ impl Vertex {
     }
 }
 
+/// A vertex's skinning, in a second vertex buffer beside [`Vertex`]: up to four entries of the
+/// file's joint palette (its skins' joints, skin after skin) and their weights, summing to 1;
+/// all weights zero for a vertex no skin moves. 24 bytes, `#[repr(C)]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SkinVertex {
+    pub joints: [u16; 4],
+    pub weights: [f32; 4],
+}
+
+impl SkinVertex {
+    /// Shader locations 4 and 5: joints, weights.
+    pub const ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![
+        4 => Uint16x4,
+        5 => Float32x4,
+    ];
+
+    /// The vertex buffer layout of a `SkinVertex` buffer (per-vertex step).
+    pub fn layout() -> wgpu::VertexBufferLayout<'static> {
+        wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Self>() as wgpu::BufferAddress,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &Self::ATTRIBUTES,
+        }
+    }
+}
+
 /// Axis-aligned bounds in glam types.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
@@ -110,6 +137,8 @@ pub struct Mesh {
     pub indices: Vec<u32>,
     pub submeshes: Vec<SubMesh>,
     pub bounds: Option<Bounds>,
+    /// One per vertex when a skin moves any of them, else empty.
+    pub skin: Vec<SkinVertex>,
 }
 
 impl Mesh {
@@ -161,6 +190,7 @@ impl Mesh {
             indices,
             submeshes,
             bounds: (!bounds.is_empty()).then_some(bounds),
+            skin: Vec::new(),
         }
     }
 }

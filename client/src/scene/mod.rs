@@ -7,6 +7,7 @@
 //! so a broken file fails the same way for the physics and the render side, with a
 //! [`SceneError`] naming the file and the glTF object at fault.
 
+pub mod animator;
 pub mod environment;
 mod error;
 mod frustum;
@@ -33,7 +34,7 @@ pub use material::{
     AlphaMode, DEFAULT_DETAIL_SCALE, DiffuseAlpha, Material, SPECULAR_EXPONENTS,
     specular_from_roughness,
 };
-pub use mesh::{Bounds, Mesh, SubMesh, Vertex};
+pub use mesh::{Bounds, Mesh, SkinVertex, SubMesh, Vertex};
 pub use octree::{CullStats, DrawRange, OctreeConfig, OctreeNode, RenderOctree, child_visit_order};
 pub use texture::{
     MAX_TEXTURE_SIZE, SamplerInfo, Texture, TextureUsage, decode_rgba8, full_mip_count, mip_chain,

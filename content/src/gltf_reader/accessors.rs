@@ -172,6 +172,33 @@ pub fn read_indices<B: AsRef<[u8]>>(
         .collect())
 }
 
+/// Skin joint indices (`JOINTS_n`): VEC4 of UNSIGNED_BYTE or UNSIGNED_SHORT. An accessor
+/// without a buffer view reads as zeros. Not checked against any skin.
+pub fn read_joints<B: AsRef<[u8]>>(
+    buffers: &[B],
+    acc: &gltf::Accessor<'_>,
+) -> Result<Vec<[u16; 4]>, String> {
+    let dt = acc.data_type();
+    if acc.dimensions() != Dimensions::Vec4 || !matches!(dt, DataType::U8 | DataType::U16) {
+        return Err(format!(
+            "joints must be VEC4 of UNSIGNED_BYTE or UNSIGNED_SHORT, found {:?} of {dt:?}",
+            acc.dimensions()
+        ));
+    }
+    let Some((bytes, stride)) = accessor_bytes(buffers, acc)? else {
+        return Ok(vec![[0; 4]; acc.count()]);
+    };
+    Ok((0..acc.count())
+        .map(|i| {
+            let b = element(bytes, stride, i);
+            std::array::from_fn(|c| match dt {
+                DataType::U8 => u16::from(b[c]),
+                _ => u16::from_le_bytes([b[2 * c], b[2 * c + 1]]),
+            })
+        })
+        .collect())
+}
+
 /// The POSITION accessor of a primitive drawn as triangles; `None` for point and line
 /// primitives and primitives without positions (which glTF says to skip).
 pub fn triangle_positions<'d>(prim: &gltf::Primitive<'d>) -> Option<gltf::Accessor<'d>> {

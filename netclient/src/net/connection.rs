@@ -258,9 +258,9 @@ impl NetClient {
     }
 
     /// Every entity as it should be drawn now.
-    pub fn entities(&self, out: &mut Vec<InterpolatedEntity>) {
+    pub fn entities(&self, out: &mut Vec<InterpolatedEntity>) -> Option<f64> {
         let now = self.now();
-        self.with_session(|s| s.entities(now, out));
+        self.with_session(|s| s.entities(now, out))
     }
 
     /// Takes the events received since the last call (across reconnects).

@@ -307,13 +307,13 @@ impl ClientSession {
         self.clock.data_tick(now).map(|t| t - delay)
     }
 
-    /// Every entity as it should be drawn at `now`.
-    pub fn entities(&mut self, now: Duration, out: &mut Vec<InterpolatedEntity>) {
+    /// Every entity as it should be drawn at `now`; the tick drawn (none before snapshots).
+    pub fn entities(&mut self, now: Duration, out: &mut Vec<InterpolatedEntity>) -> Option<f64> {
         out.clear();
-        if let Some(rt) = self.render_tick(now) {
-            self.interp.retire(rt);
-            self.interp.sample_all(rt, out);
-        }
+        let rt = self.render_tick(now)?;
+        self.interp.retire(rt);
+        self.interp.sample_all(rt, out);
+        Some(rt)
     }
 
     /// Every entity as it was at `render_tick` (demo playback, which sets the tick itself).

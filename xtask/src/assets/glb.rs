@@ -1,5 +1,6 @@
-//! A small glTF 2.0 writer: accumulates buffer views, accessors, meshes, materials, textures,
-//! nodes and `KHR_lights_punctual` lights, then writes a GLB whose JSON has sorted keys (built
+//! A small glTF 2.0 writer: accumulates buffer views, accessors, meshes (optionally skinned),
+//! materials, textures, nodes, skins, keyframe animations and `KHR_lights_punctual` lights, then
+//! writes a GLB whose JSON has sorted keys (built
 //! here, independent of serde_json's map feature) and whose chunks are 4-byte padded (JSON with
 //! spaces, BIN with zeros).
 
@@ -10,6 +11,7 @@ use super::mesh::Mesh;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
+const UNSIGNED_BYTE: u32 = 5121;
 const UNSIGNED_SHORT: u32 = 5123;
 const UNSIGNED_INT: u32 = 5125;
 const TRIANGLES: u32 = 4;
@@ -42,7 +44,44 @@ pub struct NodeSpec {
     pub rotation: Option<[f64; 4]>,
     pub extras: Option<Value>,
     pub light: Option<usize>,
+    /// The skin deforming this node's mesh (glTF then ignores the node's own transform).
+    pub skin: Option<usize>,
     pub children: Vec<usize>,
+}
+
+/// A primitive's per-vertex skin influences (`JOINTS_0`, `WEIGHTS_0`): four joints (indices
+/// into the skin's `joints`) and their weights, which sum to 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Influences {
+    pub joints: Vec<[u8; 4]>,
+    pub weights: Vec<[f32; 4]>,
+}
+
+impl Influences {
+    /// Rigid binding: vertex `i` follows joint `joint_of_vertex[i]` alone (weights [1, 0, 0, 0]).
+    pub fn rigid(joint_of_vertex: &[u8]) -> Self {
+        Self {
+            joints: joint_of_vertex.iter().map(|&j| [j, 0, 0, 0]).collect(),
+            weights: vec![[1.0, 0.0, 0.0, 0.0]; joint_of_vertex.len()],
+        }
+    }
+}
+
+/// The key values of one LINEAR animation channel, one per key time; the variant is the
+/// node property it drives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Keyframes {
+    Translation(Vec<[f32; 3]>),
+    /// Unit quaternions `[x, y, z, w]`.
+    Rotation(Vec<[f32; 4]>),
+}
+
+/// One animation channel: a node, its key times (seconds, finite, not decreasing) and values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnimChannel {
+    pub node: usize,
+    pub times: Vec<f32>,
+    pub values: Keyframes,
 }
 
 #[derive(Debug, Default)]
@@ -55,6 +94,8 @@ pub struct GltfBuilder {
     textures: Vec<Value>,
     images: Vec<Value>,
     nodes: Vec<Value>,
+    skins: Vec<Value>,
+    animations: Vec<Value>,
     lights: Vec<Value>,
     roots: Vec<usize>,
 }
@@ -77,20 +118,37 @@ impl GltfBuilder {
         self.buffer_views.len() - 1
     }
 
+    /// An accessor over `bytes` in a buffer view of its own.
+    fn accessor(
+        &mut self,
+        bytes: &[u8],
+        component_type: u32,
+        count: usize,
+        ty: &str,
+        target: Option<u32>,
+    ) -> usize {
+        let view = self.view(bytes, target);
+        self.accessors.push(json!({
+            "bufferView": view, "componentType": component_type, "count": count, "type": ty
+        }));
+        self.accessors.len() - 1
+    }
+
+    /// A FLOAT accessor; `target` is the buffer view's (ARRAY_BUFFER for vertex attributes,
+    /// none for animation keys and inverse bind matrices); with `bounds`, its min and max.
     fn float_accessor<const N: usize>(
         &mut self,
         data: &[[f32; N]],
         ty: &str,
         bounds: bool,
+        target: Option<u32>,
     ) -> usize {
         let bytes: Vec<u8> = data
             .iter()
             .flatten()
             .flat_map(|x| x.to_le_bytes())
             .collect();
-        let view = self.view(&bytes, Some(ARRAY_BUFFER));
-        let mut a =
-            json!({"bufferView": view, "componentType": FLOAT, "count": data.len(), "type": ty});
+        let a = self.accessor(&bytes, FLOAT, data.len(), ty, target);
         if bounds {
             let mut lo = [f32::INFINITY; N];
             let mut hi = [f32::NEG_INFINITY; N];
@@ -100,11 +158,10 @@ impl GltfBuilder {
                     hi[k] = hi[k].max(v[k]);
                 }
             }
-            a["min"] = nums(&lo);
-            a["max"] = nums(&hi);
+            self.accessors[a]["min"] = nums(&lo);
+            self.accessors[a]["max"] = nums(&hi);
         }
-        self.accessors.push(a);
-        self.accessors.len() - 1
+        a
     }
 
     fn index_accessor(&mut self, indices: &[u32]) -> usize {
@@ -121,33 +178,154 @@ impl GltfBuilder {
                 UNSIGNED_INT,
             )
         };
-        let view = self.view(&bytes, Some(ELEMENT_ARRAY_BUFFER));
-        self.accessors.push(json!({
-            "bufferView": view, "componentType": ty, "count": indices.len(), "type": "SCALAR"
-        }));
-        self.accessors.len() - 1
+        self.accessor(
+            &bytes,
+            ty,
+            indices.len(),
+            "SCALAR",
+            Some(ELEMENT_ARRAY_BUFFER),
+        )
+    }
+
+    /// One triangle primitive of `m` drawn with `material`, with `JOINTS_0` (UNSIGNED_BYTE
+    /// VEC4) and `WEIGHTS_0` (FLOAT VEC4) where `skin` is given.
+    fn primitive(&mut self, m: &Mesh, material: usize, skin: Option<&Influences>) -> Value {
+        let position = self.float_accessor(&m.positions, "VEC3", true, Some(ARRAY_BUFFER));
+        let normal = self.float_accessor(&m.normals, "VEC3", false, Some(ARRAY_BUFFER));
+        let texcoord = self.float_accessor(&m.uvs, "VEC2", false, Some(ARRAY_BUFFER));
+        let tangent = self.float_accessor(&m.tangents, "VEC4", false, Some(ARRAY_BUFFER));
+        let mut attributes = json!({
+            "POSITION": position, "NORMAL": normal, "TEXCOORD_0": texcoord, "TANGENT": tangent
+        });
+        if let Some(skin) = skin {
+            let n = m.vertex_count();
+            assert!(
+                skin.joints.len() == n && skin.weights.len() == n,
+                "{} joints and {} weights for {n} vertices",
+                skin.joints.len(),
+                skin.weights.len()
+            );
+            assert!(
+                skin.weights
+                    .iter()
+                    .all(|w| w.iter().all(|&x| x >= 0.0)
+                        && (w.iter().sum::<f32>() - 1.0).abs() < 1e-6),
+                "skin weights must be non-negative and sum to 1"
+            );
+            let bytes: Vec<u8> = skin.joints.iter().flatten().copied().collect();
+            attributes["JOINTS_0"] =
+                json!(self.accessor(&bytes, UNSIGNED_BYTE, n, "VEC4", Some(ARRAY_BUFFER)));
+            attributes["WEIGHTS_0"] =
+                json!(self.float_accessor(&skin.weights, "VEC4", false, Some(ARRAY_BUFFER)));
+        }
+        let indices = self.index_accessor(&m.indices);
+        json!({
+            "attributes": attributes,
+            "indices": indices,
+            "material": material,
+            "mode": TRIANGLES,
+        })
+    }
+
+    fn push_mesh(&mut self, name: &str, primitives: Vec<Value>) -> usize {
+        self.meshes
+            .push(json!({"name": name, "primitives": primitives}));
+        self.meshes.len() - 1
     }
 
     /// A mesh with one primitive per (geometry, material) pair.
     pub fn mesh(&mut self, name: &str, primitives: &[(&Mesh, usize)]) -> usize {
-        let mut prims = Vec::new();
-        for (m, material) in primitives {
-            let position = self.float_accessor(&m.positions, "VEC3", true);
-            let normal = self.float_accessor(&m.normals, "VEC3", false);
-            let texcoord = self.float_accessor(&m.uvs, "VEC2", false);
-            let tangent = self.float_accessor(&m.tangents, "VEC4", false);
-            let indices = self.index_accessor(&m.indices);
-            prims.push(json!({
-                "attributes": {
-                    "POSITION": position, "NORMAL": normal, "TEXCOORD_0": texcoord, "TANGENT": tangent
-                },
-                "indices": indices,
-                "material": material,
-                "mode": TRIANGLES,
-            }));
+        let prims = primitives
+            .iter()
+            .map(|&(m, material)| self.primitive(m, material, None))
+            .collect();
+        self.push_mesh(name, prims)
+    }
+
+    /// A skinned mesh with one primitive per (geometry, material, per-vertex influences)
+    /// triple; the node drawing it names the skin ([`NodeSpec::skin`]).
+    pub fn skinned_mesh(
+        &mut self,
+        name: &str,
+        primitives: &[(&Mesh, usize, &Influences)],
+    ) -> usize {
+        let prims = primitives
+            .iter()
+            .map(|&(m, material, skin)| self.primitive(m, material, Some(skin)))
+            .collect();
+        self.push_mesh(name, prims)
+    }
+
+    /// A skin over `joints` (node indices; joint index = position in the list) with one
+    /// column-major inverse bind matrix per joint (FLOAT MAT4).
+    pub fn skin(&mut self, name: &str, joints: &[usize], inverse_bind: &[[f32; 16]]) -> usize {
+        assert!(
+            !joints.is_empty() && joints.len() <= 256,
+            "a skin has 1..=256 joints, not {}",
+            joints.len()
+        );
+        assert_eq!(
+            joints.len(),
+            inverse_bind.len(),
+            "one inverse bind matrix per joint"
+        );
+        let ibm = self.float_accessor(inverse_bind, "MAT4", false, None);
+        self.skins
+            .push(json!({"name": name, "joints": joints, "inverseBindMatrices": ibm}));
+        self.skins.len() - 1
+    }
+
+    /// An animation of LINEAR channels, one sampler each; channels with the same key times
+    /// share one input accessor (with the min and max glTF requires).
+    pub fn animation(&mut self, name: &str, channels: &[AnimChannel]) -> usize {
+        let mut inputs: Vec<(&[f32], usize)> = Vec::new();
+        let mut samplers = Vec::new();
+        let mut targets = Vec::new();
+        for (i, ch) in channels.iter().enumerate() {
+            let keys = ch.times.len();
+            assert!(
+                keys > 0
+                    && ch.times.iter().all(|t| t.is_finite())
+                    && ch.times.windows(2).all(|w| w[0] <= w[1]),
+                "{name}, channel {i}: key times must be finite and not decrease"
+            );
+            let input = match inputs.iter().find(|(t, _)| *t == ch.times.as_slice()) {
+                Some(&(_, a)) => a,
+                None => {
+                    let times: Vec<[f32; 1]> = ch.times.iter().map(|&t| [t]).collect();
+                    let a = self.float_accessor(&times, "SCALAR", true, None);
+                    inputs.push((&ch.times, a));
+                    a
+                }
+            };
+            let (path, output, values) = match &ch.values {
+                Keyframes::Translation(v) => (
+                    "translation",
+                    self.float_accessor(v, "VEC3", false, None),
+                    v.len(),
+                ),
+                Keyframes::Rotation(v) => {
+                    assert!(
+                        v.iter().all(|q| {
+                            let len2: f32 = q.iter().map(|x| x * x).sum();
+                            (len2 - 1.0).abs() < 1e-5
+                        }),
+                        "{name}, channel {i}: rotations must be unit quaternions"
+                    );
+                    (
+                        "rotation",
+                        self.float_accessor(v, "VEC4", false, None),
+                        v.len(),
+                    )
+                }
+            };
+            assert_eq!(values, keys, "{name}, channel {i}: one value per key");
+            samplers.push(json!({"input": input, "output": output, "interpolation": "LINEAR"}));
+            targets.push(json!({"sampler": i, "target": {"node": ch.node, "path": path}}));
         }
-        self.meshes.push(json!({"name": name, "primitives": prims}));
-        self.meshes.len() - 1
+        self.animations
+            .push(json!({"name": name, "channels": targets, "samplers": samplers}));
+        self.animations.len() - 1
     }
 
     /// A PNG image stored in the binary chunk and a texture sampling it with repeat wrapping
@@ -184,6 +362,9 @@ impl GltfBuilder {
         }
         if let Some(e) = spec.extras {
             n["extras"] = e;
+        }
+        if let Some(s) = spec.skin {
+            n["skin"] = json!(s);
         }
         if let Some(l) = spec.light {
             n["extensions"] = json!({"KHR_lights_punctual": {"light": l}});
@@ -222,6 +403,12 @@ impl GltfBuilder {
             root["images"] = Value::Array(self.images);
             root["samplers"] =
                 json!([{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]);
+        }
+        if !self.skins.is_empty() {
+            root["skins"] = Value::Array(self.skins);
+        }
+        if !self.animations.is_empty() {
+            root["animations"] = Value::Array(self.animations);
         }
         if !self.lights.is_empty() {
             root["extensionsUsed"] = json!(["KHR_lights_punctual"]);
@@ -340,5 +527,101 @@ mod tests {
         assert_eq!(doc["accessors"][0]["min"], json!([0.0, 0.0, 0.0]));
         assert_eq!(doc["accessors"][0]["max"], json!([1.0, 1.0, 1.0]));
         assert_eq!(doc["accessors"][4]["componentType"], json!(UNSIGNED_SHORT));
+    }
+
+    #[test]
+    fn skins_and_animations_are_written_only_when_added() {
+        let doc = |b: GltfBuilder| -> Value {
+            let glb = b.finish("t");
+            let len = u32::from_le_bytes([glb[12], glb[13], glb[14], glb[15]]) as usize;
+            serde_json::from_slice(&glb[20..20 + len]).expect("valid JSON")
+        };
+        let mut m = Mesh::new(1.0);
+        m.cuboid([0.0; 3], [1.0; 3]);
+        let mut b = GltfBuilder::new();
+        b.mesh("box", &[(&m, 0)]);
+        let plain = doc(b);
+        assert!(plain.get("skins").is_none() && plain.get("animations").is_none());
+
+        let mut b = GltfBuilder::new();
+        let influences = Influences::rigid(&vec![1; m.vertex_count()]);
+        let mesh = b.skinned_mesh("box", &[(&m, 0, &influences)]);
+        let root = b.node(NodeSpec {
+            name: "root".into(),
+            children: vec![1],
+            ..NodeSpec::default()
+        });
+        let tip = b.node(NodeSpec {
+            name: "tip".into(),
+            translation: Some([0.0, 1.0, 0.0]),
+            ..NodeSpec::default()
+        });
+        let mut ibm = [0.0; 16];
+        ibm[0] = 1.0;
+        ibm[5] = 1.0;
+        ibm[10] = 1.0;
+        ibm[15] = 1.0;
+        let mut tip_ibm = ibm;
+        tip_ibm[13] = -1.0;
+        let skin = b.skin("rig", &[root, tip], &[ibm, tip_ibm]);
+        let n = b.node(NodeSpec {
+            name: "box".into(),
+            mesh: Some(mesh),
+            skin: Some(skin),
+            ..NodeSpec::default()
+        });
+        b.root(root);
+        b.root(n);
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        b.animation(
+            "bend",
+            &[
+                AnimChannel {
+                    node: tip,
+                    times: vec![0.0, 1.0],
+                    values: Keyframes::Rotation(vec![[0.0, 0.0, 0.0, 1.0], [h, 0.0, 0.0, h]]),
+                },
+                AnimChannel {
+                    node: root,
+                    times: vec![0.0, 1.0],
+                    values: Keyframes::Translation(vec![[0.0; 3], [0.0, 0.5, 0.0]]),
+                },
+            ],
+        );
+        let d = doc(b);
+        let attributes = &d["meshes"][0]["primitives"][0]["attributes"];
+        let joints = &d["accessors"][attributes["JOINTS_0"].as_u64().expect("joints") as usize];
+        assert_eq!(joints["componentType"], json!(UNSIGNED_BYTE));
+        assert_eq!(joints["type"], json!("VEC4"));
+        let weights = &d["accessors"][attributes["WEIGHTS_0"].as_u64().expect("w") as usize];
+        assert_eq!(
+            (&weights["componentType"], &weights["type"]),
+            (&json!(FLOAT), &json!("VEC4"))
+        );
+        assert_eq!(d["nodes"][2]["skin"], json!(0));
+        assert_eq!(d["skins"][0]["joints"], json!([0, 1]));
+        let ibm =
+            &d["accessors"][d["skins"][0]["inverseBindMatrices"].as_u64().expect("ibm") as usize];
+        assert_eq!((&ibm["type"], &ibm["count"]), (&json!("MAT4"), &json!(2)));
+        assert!(
+            d["bufferViews"][ibm["bufferView"].as_u64().expect("view") as usize]
+                .get("target")
+                .is_none()
+        );
+        let anim = &d["animations"][0];
+        assert_eq!(anim["name"], json!("bend"));
+        assert_eq!(
+            anim["channels"][1]["target"],
+            json!({"node": 0, "path": "translation"})
+        );
+        // Both channels share one input accessor, with the min and max glTF requires.
+        let (s0, s1) = (&anim["samplers"][0], &anim["samplers"][1]);
+        assert_eq!(s0["input"], s1["input"]);
+        assert_eq!(s0["interpolation"], json!("LINEAR"));
+        let input = &d["accessors"][s0["input"].as_u64().expect("input") as usize];
+        assert_eq!(
+            (&input["min"], &input["max"]),
+            (&json!([0.0]), &json!([1.0]))
+        );
     }
 }

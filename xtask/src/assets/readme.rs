@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use super::arena::{self, LightType, MATERIALS};
 use super::materials::{DETAIL_SCALE, TEXTURE_SIZE, UV_METRES};
+use super::models;
 use super::texture::DETAIL_RELIEF_DEPTH;
 
 const INTRO: &str = r#"# Assets
@@ -169,11 +170,33 @@ Material conventions (engine, from the thesis G-buffer):
 - Standard fields for other viewers: `metallicFactor` 0, `roughnessFactor` as listed.
 "#;
 
-const OUTRO: &str = r#"
+const PLAYER_INTRO: &str = r#"
 ## Models
 
 - `models/player.glb`: low-poly humanoid of boxes, 1.8 m tall, feet at y = 0, facing +Z (a visor
-  marks the front); used for players and soldiers. Material `suit`.
+  marks the front); used for players and soldiers. Material `suit`. Skinned and keyframe
+  animated: the mesh node `player` (identity transform, `"skin": 0`, a scene root) draws one
+  mesh whose primitive carries `JOINTS_0` (UNSIGNED_BYTE VEC4) and `WEIGHTS_0` (FLOAT VEC4).
+  Rigid binding: each box follows one joint with weights [1, 0, 0, 0] (legs → `leg_l` /
+  `leg_r`, torso → `spine`, arms → `arm_l` / `arm_r`, neck, head and visor → `head`), so at
+  bind pose the geometry is exactly the unskinned model. Skin `player_rig`; its joints (joint
+  index = node index) have a translation only at rest, and its inverse bind matrices are the
+  negated rest world translations:
+
+  | joint | parent | world position at rest |
+  |---|---|---|
+"#;
+
+const PLAYER_CLIPS_INTRO: &str = r#"
+  Animations, all LINEAR: joint rotations (unit quaternions; rotations about X, a negative
+  angle swinging a hanging limb forward toward +Z), plus a `hips` translation where the motion
+  needs it. Looping clips end on exactly the values they start with.
+
+  | animation | duration (s) | loops | motion |
+  |---|---|---|---|
+"#;
+
+const OUTRO: &str = r#"
 - `models/projectile.glb`: 0.3 m hexagonal tracer along z∈[-0.15,0.15], flying toward +Z.
   Material `glow` (fully emissive).
 - `models/elevator_platform.glb`: the elevator box x,z∈[-0.9,0.9], y∈[-0.2,0]. Material `metal`.
@@ -316,6 +339,32 @@ pub fn render(outputs: &[(PathBuf, Vec<u8>)]) -> String {
         );
     }
     s.push_str(MATERIAL_NOTES);
+    s.push_str(PLAYER_INTRO);
+    let world = models::player_joint_world();
+    for ((name, parent, _), p) in models::PLAYER_JOINTS.iter().zip(world) {
+        let parent = parent.map_or_else(
+            || "— (a scene root)".to_owned(),
+            |j| format!("`{}`", models::PLAYER_JOINTS[j].0),
+        );
+        let _ = writeln!(
+            s,
+            "  | `{name}` | {parent} | ({}, {}, {}) |",
+            p[0], p[1], p[2]
+        );
+    }
+    s.push_str(PLAYER_CLIPS_INTRO);
+    for (info, (_, channels)) in models::PLAYER_CLIPS.iter().zip(models::player_clips()) {
+        let duration = channels
+            .iter()
+            .filter_map(|c| c.times.last().copied())
+            .fold(0.0, f32::max);
+        let loops = if info.looping { "yes" } else { "no" };
+        let _ = writeln!(
+            s,
+            "  | `{}` | {duration} | {loops} | {} |",
+            info.name, info.motion
+        );
+    }
     s.push_str(OUTRO);
 
     s.push_str("\n## Files (generated table)\n\n| file | bytes |\n|---|---|\n");

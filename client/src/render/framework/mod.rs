@@ -19,4 +19,6 @@ pub use ctx::{FrameCtx, FullscreenStep};
 pub use draw::{MeshSource, draw_meshes};
 pub use pipeline::{Fullscreen, Pipeline};
 pub(crate) use shader::pass_shader;
-pub use shader::{COMMON_WGSL, GBUFFER_WGSL, MESH_WGSL, shader_module, shader_module_with};
+pub use shader::{
+    COMMON_WGSL, GBUFFER_WGSL, MESH_WGSL, OBJECTS_WGSL, shader_module, shader_module_with,
+};

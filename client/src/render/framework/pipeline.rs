@@ -5,7 +5,7 @@
 //! of the post passes with its fragment entry point and override constants.
 
 use super::super::targets::DEPTH_FORMAT;
-use crate::scene::Vertex;
+use crate::scene::{SkinVertex, Vertex};
 
 /// A pipeline layout of `groups` (group 0 first).
 pub fn layout(
@@ -68,6 +68,8 @@ pub struct Pipeline<'a> {
     module: &'a wgpu::ShaderModule,
     vertex_entry: &'a str,
     buffer: Option<wgpu::VertexBufferLayout<'a>>,
+    /// A second vertex buffer (the skin of [`Pipeline::skinned_mesh`]).
+    buffer2: Option<wgpu::VertexBufferLayout<'a>>,
     primitive: wgpu::PrimitiveState,
     depth: Option<wgpu::DepthStencilState>,
     fragment: Option<(&'a str, &'a [Option<wgpu::ColorTargetState>])>,
@@ -86,6 +88,7 @@ impl<'a> Pipeline<'a> {
             module,
             vertex_entry: "vs_main",
             buffer: None,
+            buffer2: None,
             primitive: Default::default(),
             depth: None,
             fragment: None,
@@ -103,6 +106,34 @@ impl<'a> Pipeline<'a> {
         Self::new(label, module, layout)
             .vertex_buffer(Vertex::layout())
             .cull(cull)
+    }
+
+    /// Skinned scene meshes: [`Vertex`] buffer 0 and [`SkinVertex`] buffer 1, the vertex entry
+    /// point `vs_skinned`, culling `cull`.
+    pub fn skinned_mesh(
+        label: &'a str,
+        module: &'a wgpu::ShaderModule,
+        layout: &'a wgpu::PipelineLayout,
+        cull: Option<wgpu::Face>,
+    ) -> Self {
+        let mut p = Self::mesh(label, module, layout, cull).vertex_entry("vs_skinned");
+        p.buffer2 = Some(SkinVertex::layout());
+        p
+    }
+
+    /// [`Pipeline::skinned_mesh`] when `skinned`, else [`Pipeline::mesh`].
+    pub fn scene_mesh(
+        skinned: bool,
+        label: &'a str,
+        module: &'a wgpu::ShaderModule,
+        layout: &'a wgpu::PipelineLayout,
+        cull: Option<wgpu::Face>,
+    ) -> Self {
+        if skinned {
+            Self::skinned_mesh(label, module, layout, cull)
+        } else {
+            Self::mesh(label, module, layout, cull)
+        }
     }
 
     pub fn vertex_entry(mut self, entry: &'a str) -> Self {
@@ -146,7 +177,8 @@ impl<'a> Pipeline<'a> {
     }
 
     pub fn build(&self, device: &wgpu::Device) -> wgpu::RenderPipeline {
-        let buffers = [self.buffer.clone()];
+        let buffers = [self.buffer.clone(), self.buffer2.clone()];
+        let count = usize::from(self.buffer.is_some()) + usize::from(self.buffer2.is_some());
         device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some(self.label),
             layout: Some(self.layout),
@@ -154,7 +186,7 @@ impl<'a> Pipeline<'a> {
                 module: self.module,
                 entry_point: Some(self.vertex_entry),
                 compilation_options: Default::default(),
-                buffers: if self.buffer.is_some() { &buffers } else { &[] },
+                buffers: &buffers[..count],
             },
             primitive: self.primitive,
             depth_stencil: self.depth.clone(),

@@ -1,7 +1,9 @@
 //! Shader modules: a pass's WGSL (`shaders/<name>.wgsl`) compiled after its preludes,
 //! concatenated in front of the pass's source: `shaders/common.wgsl` always, then
-//! `shaders/common_gbuffer.wgsl` for the passes that read the G-buffer and
-//! `shaders/common_mesh.wgsl` for the passes that draw the scene's meshes. [`pass_shader!`]
+//! `shaders/common_gbuffer.wgsl` for the passes that read the G-buffer,
+//! `shaders/common_objects.wgsl` for the passes that draw the scene's meshes (the objects and
+//! their joint palettes) and `shaders/common_mesh.wgsl` after it for those that draw them with
+//! their materials. [`pass_shader!`]
 //! loads a pass's file by name.
 
 /// The WGSL prelude every pass shares (frame uniforms, normal and phong packing, the
@@ -11,7 +13,11 @@ pub const COMMON_WGSL: &str = include_str!("../../../../shaders/common.wgsl");
 /// The G-buffer read bindings at group 1 (the layout of `SharedLayouts::gbuffer`).
 pub const GBUFFER_WGSL: &str = include_str!("../../../../shaders/common_gbuffer.wgsl");
 
-/// The scene-mesh interface: objects at group 1, the material at group 2, the vertex input.
+/// The drawn objects at group 1 (transforms, joint palettes) and the skinned vertex input.
+pub const OBJECTS_WGSL: &str = include_str!("../../../../shaders/common_objects.wgsl");
+
+/// The scene-mesh interface (after [`OBJECTS_WGSL`]): the material at group 2, the vertex
+/// input.
 pub const MESH_WGSL: &str = include_str!("../../../../shaders/common_mesh.wgsl");
 
 fn compile(device: &wgpu::Device, label: &str, parts: &[&str]) -> wgpu::ShaderModule {

@@ -12,8 +12,8 @@ use glam::{Mat4, Vec3};
 use super::super::framework::bind::{self, storage_entry, unfilterable, uniform_entry};
 use super::super::framework::pipeline::{self, color_target, depth_test};
 use super::super::framework::{
-    FrameCtx, MESH_WGSL, MeshSource, Pipeline, color_attachment, depth_clear, depth_read_only,
-    draw_meshes, pass_shader,
+    FrameCtx, MESH_WGSL, MeshSource, OBJECTS_WGSL, Pipeline, color_attachment, depth_clear,
+    depth_read_only, draw_meshes, pass_shader,
 };
 use super::super::gpu::Gpu;
 use super::super::gpu_scene::{DrawCmd, GpuMaterial, GpuScene, ObjectTransform, STATIC_MESH};
@@ -173,7 +173,7 @@ impl ForwardPass {
             unfilterable(3),
         ];
         let near_layout = bind::layout(device, "forward near lights", &near_entries);
-        let module = pass_shader!(device, "forward", [MESH_WGSL]);
+        let module = pass_shader!(device, "forward", [OBJECTS_WGSL, MESH_WGSL]);
         let make = |group3: &wgpu::BindGroupLayout, transparent: bool, label: &str| {
             let groups = [
                 Some(&shared.frame),
@@ -363,7 +363,8 @@ impl ForwardPass {
             meshes,
             draws,
             |m| m.filter(|m| kind(m)),
-            |pass, d, m| {
+            // Skinned meshes are drawn in their bind pose here (no skinned forward pipeline).
+            |pass, d, m, _skinned| {
                 if d.material != material {
                     pass.set_bind_group(2, &m.bind_group, &[]);
                     material = d.material;

@@ -12,8 +12,8 @@ use super::super::framework::bind::{
 };
 use super::super::framework::pipeline::{self, depth_test};
 use super::super::framework::{
-    FrameCtx, MESH_WGSL, MeshSource, Pipeline, color_attachment, depth_clear, depth_load,
-    draw_meshes, pass_shader,
+    FrameCtx, MESH_WGSL, MeshSource, OBJECTS_WGSL, Pipeline, color_attachment, depth_clear,
+    depth_load, draw_meshes, pass_shader,
 };
 use super::super::gpu::Gpu;
 use super::super::gpu_scene::{DrawCmd, GpuMaterial};
@@ -22,11 +22,12 @@ use super::super::targets::{GBUFFER_FORMATS, SharedLayouts};
 /// The G-buffer pass.
 #[derive(Debug)]
 pub struct GbufferPass {
-    /// Indexed by `[double_sided][alpha_test]`: back-face culled or not, and the opaque entry
-    /// point (no discard, so depth is tested before shading) or the alpha-testing one.
-    pipelines: [[wgpu::RenderPipeline; 2]; 2],
-    /// The depth pre-pass, indexed by `double_sided`.
-    depth_pipelines: [wgpu::RenderPipeline; 2],
+    /// Indexed by `[skinned][double_sided][alpha_test]`: rigid or skinned vertices (the
+    /// object's joint palette), back-face culled or not, and the opaque entry point (no
+    /// discard, so depth is tested before shading) or the alpha-testing one.
+    pipelines: [[[wgpu::RenderPipeline; 2]; 2]; 2],
+    /// The depth pre-pass, indexed by `[skinned][double_sided]`.
+    depth_pipelines: [[wgpu::RenderPipeline; 2]; 2],
     /// The shading pass's draws, reordered by material with adjacent index ranges merged.
     by_material: RefCell<Vec<DrawCmd>>,
     /// Group 1: `objects` storage buffer.
@@ -38,7 +39,12 @@ pub struct GbufferPass {
 impl GbufferPass {
     pub fn new(gpu: &Gpu, shared: &SharedLayouts) -> Self {
         let device = &gpu.device;
-        let object_layout = bind::layout(device, "gbuffer objects", &[storage_entry(0)]);
+        // Objects, then the frame's joint palettes (skinned meshes).
+        let object_layout = bind::layout(
+            device,
+            "gbuffer objects",
+            &[storage_entry(0), storage_entry(1)],
+        );
         let material_entries = [
             uniform_entry(0),
             filterable(1),
@@ -54,40 +60,44 @@ impl GbufferPass {
             Some(&material_layout),
         ];
         let layout = pipeline::layout(device, "gbuffer", &groups);
-        let module = pass_shader!(device, "gbuffer", [MESH_WGSL]);
+        let module = pass_shader!(device, "gbuffer", [OBJECTS_WGSL, MESH_WGSL]);
         let depth_layout = pipeline::layout(device, "gbuffer depth pre-pass", &groups[..2]);
         // The same vertex entry point as the shading pass, so both compute identical depths.
-        let make_depth = |cull: Option<wgpu::Face>, label: &str| {
-            Pipeline::mesh(label, &module, &depth_layout, cull)
+        let make_depth = |skinned: bool, cull: Option<wgpu::Face>, label: &str| {
+            Pipeline::scene_mesh(skinned, label, &module, &depth_layout, cull)
                 .depth(Some(depth_test(true, wgpu::CompareFunction::Less)))
                 .build(device)
         };
-        let depth_pipelines = [
-            make_depth(Some(wgpu::Face::Back), "gbuffer depth pre-pass"),
-            make_depth(None, "gbuffer depth pre-pass double-sided"),
-        ];
+        let depth_pipelines = [false, true].map(|skinned| {
+            [
+                make_depth(skinned, Some(wgpu::Face::Back), "gbuffer depth pre-pass"),
+                make_depth(skinned, None, "gbuffer depth pre-pass double-sided"),
+            ]
+        });
         let targets: Vec<Option<wgpu::ColorTargetState>> =
             GBUFFER_FORMATS.iter().map(|f| Some((*f).into())).collect();
         // Equal to the pre-pass depth where it drew; alpha-tested draws (not in the pre-pass)
         // test and write as usual.
         let depth = depth_test(true, wgpu::CompareFunction::LessEqual);
-        let make = |cull: Option<wgpu::Face>, entry: &str, label: &str| {
-            Pipeline::mesh(label, &module, &layout, cull)
+        let make = |skinned: bool, cull: Option<wgpu::Face>, entry: &str, label: &str| {
+            Pipeline::scene_mesh(skinned, label, &module, &layout, cull)
                 .depth(Some(depth.clone()))
                 .fragment(entry, &targets)
                 .build(device)
         };
         Self {
-            pipelines: [
+            pipelines: [false, true].map(|s| {
                 [
-                    make(Some(wgpu::Face::Back), "fs_main", "gbuffer"),
-                    make(Some(wgpu::Face::Back), "fs_masked", "gbuffer masked"),
-                ],
-                [
-                    make(None, "fs_main", "gbuffer double-sided"),
-                    make(None, "fs_masked", "gbuffer double-sided masked"),
-                ],
-            ],
+                    [
+                        make(s, Some(wgpu::Face::Back), "fs_main", "gbuffer"),
+                        make(s, Some(wgpu::Face::Back), "fs_masked", "gbuffer masked"),
+                    ],
+                    [
+                        make(s, None, "fs_main", "gbuffer double-sided"),
+                        make(s, None, "fs_masked", "gbuffer double-sided masked"),
+                    ],
+                ]
+            }),
             depth_pipelines,
             by_material: RefCell::new(Vec::new()),
             object_layout,
@@ -113,10 +123,13 @@ impl GbufferPass {
             meshes,
             draws,
             |m| m.filter(|m| opaque(m)),
-            |pass, _, m| {
-                if double_sided != Some(m.double_sided) {
-                    pass.set_pipeline(&self.depth_pipelines[usize::from(m.double_sided)]);
-                    double_sided = Some(m.double_sided);
+            |pass, _, m, skinned| {
+                let key = (skinned, m.double_sided);
+                if double_sided != Some(key) {
+                    pass.set_pipeline(
+                        &self.depth_pipelines[usize::from(skinned)][usize::from(m.double_sided)],
+                    );
+                    double_sided = Some(key);
                 }
             },
         );
@@ -154,10 +167,11 @@ impl GbufferPass {
             meshes,
             &sorted,
             |m| m.filter(|m| opaque(m)),
-            |pass, d, m| {
-                let key = (m.double_sided, m.alpha_test);
+            |pass, d, m, skinned| {
+                let key = (skinned, m.double_sided, m.alpha_test);
                 if pipeline != Some(key) {
-                    pass.set_pipeline(&self.pipelines[usize::from(key.0)][usize::from(key.1)]);
+                    let [s, ds, at] = [key.0, key.1, key.2].map(usize::from);
+                    pass.set_pipeline(&self.pipelines[s][ds][at]);
                     pipeline = Some(key);
                 }
                 if d.material != material {

@@ -8,7 +8,7 @@ use glam::Mat4;
 use super::super::framework::bind;
 use super::super::framework::pipeline::{self, depth_test};
 use super::super::framework::{
-    FrameCtx, MeshSource, Pipeline, depth_clear, draw_meshes, pass_shader,
+    FrameCtx, MeshSource, OBJECTS_WGSL, Pipeline, depth_clear, draw_meshes, pass_shader,
 };
 use super::super::gpu::Gpu;
 use super::super::gpu_scene::{DrawCmd, GpuMaterial};
@@ -24,6 +24,8 @@ const STRIDE: u64 = 256;
 #[derive(Debug)]
 pub struct ShadowPass {
     pipeline: wgpu::RenderPipeline,
+    /// For skinned meshes (their object's joint palette).
+    skinned: wgpu::RenderPipeline,
     maps: wgpu::Texture,
     layer_views: Vec<wgpu::TextureView>,
     /// All layers, for the light pass.
@@ -49,7 +51,7 @@ impl ShadowPass {
         let view_layout = bind::layout(device, "shadow view", &[view_entry]);
         let groups = [Some(&shared.frame), Some(object_layout), Some(&view_layout)];
         let layout = pipeline::layout(device, "shadow", &groups);
-        let module = pass_shader!(device, "shadow");
+        let module = pass_shader!(device, "shadow", [OBJECTS_WGSL]);
         let depth = wgpu::DepthStencilState {
             bias: wgpu::DepthBiasState {
                 constant: 2,
@@ -59,6 +61,9 @@ impl ShadowPass {
             ..depth_test(true, wgpu::CompareFunction::Less)
         };
         let pipeline = Pipeline::mesh("shadow", &module, &layout, None)
+            .depth(Some(depth.clone()))
+            .build(device);
+        let skinned = Pipeline::skinned_mesh("shadow skinned", &module, &layout, None)
             .depth(Some(depth))
             .build(device);
         let layers = MAX_SHADOWED_SPOTS as u32;
@@ -112,6 +117,7 @@ impl ShadowPass {
         });
         Self {
             pipeline,
+            skinned,
             maps,
             layer_views,
             array_view,
@@ -145,13 +151,29 @@ impl ShadowPass {
         for layer in 0..self.layers as usize {
             let depth = depth_clear(&self.layer_views[layer]);
             let mut pass = ctx.pass(encoder, "shadow", &[], depth);
-            pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(2, &self.bind_group, &[(layer as u64 * STRIDE) as u32]);
             let draws = draws.get(layer).map(Vec::as_slice).unwrap_or(&[]);
             // A draw whose material is missing still casts its shadow.
             let opaque =
                 |m: Option<&_>| (!m.is_some_and(|m: &GpuMaterial| m.transparent)).then_some(());
-            draw_meshes(&mut pass, ctx, meshes, draws, opaque, |_, _, ()| {});
+            let mut bound = None;
+            draw_meshes(
+                &mut pass,
+                ctx,
+                meshes,
+                draws,
+                opaque,
+                |pass, _, (), skinned| {
+                    if bound != Some(skinned) {
+                        pass.set_pipeline(if skinned {
+                            &self.skinned
+                        } else {
+                            &self.pipeline
+                        });
+                        bound = Some(skinned);
+                    }
+                },
+            );
         }
     }
 
