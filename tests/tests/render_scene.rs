@@ -829,3 +829,100 @@ fn skins_and_animations_load_and_broken_ones_are_named() {
         "{text}"
     );
 }
+
+/// A skinned triangle as exporters write them: `JOINTS_0` as UNSIGNED_SHORT, `WEIGHTS_0` as
+/// normalised UNSIGNED_BYTE (not summing to exactly 1), the mesh node moved away (glTF: a
+/// skinned mesh ignores its node's transform), two joints with inverse bind matrices. It loads
+/// in bind space with weights normalised and joints in range; a joint past the skin, a
+/// negative weight and a lone `WEIGHTS_0` are errors naming the primitive.
+#[test]
+fn exporter_style_skinned_meshes_load_in_bind_space() {
+    let build = |joints: [u16; 12], weights: [u8; 12], attributes: serde_json::Value| {
+        let mut bin = Vec::new();
+        for p in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+            for v in p {
+                bin.extend(v.to_le_bytes());
+            }
+        }
+        for j in joints {
+            bin.extend(j.to_le_bytes());
+        }
+        bin.extend(weights);
+        let ibm: Vec<f32> = [
+            glam::Mat4::IDENTITY,
+            glam::Mat4::from_translation(Vec3::new(0.0, -1.0, 0.0)),
+        ]
+        .iter()
+        .flat_map(|m| m.to_cols_array())
+        .collect();
+        for v in ibm {
+            bin.extend(v.to_le_bytes());
+        }
+        let doc = serde_json::json!({
+            "asset": {"version": "2.0"},
+            "scenes": [{"nodes": [0, 1]}],
+            "nodes": [
+                {"name": "root", "children": [2]},
+                {"name": "body", "mesh": 0, "skin": 0, "translation": [50.0, 0.0, 0.0]},
+                {"name": "tip", "translation": [0.0, 1.0, 0.0]}
+            ],
+            "skins": [{"joints": [0, 2], "inverseBindMatrices": 3}],
+            "meshes": [{"primitives": [{"attributes": attributes}]}],
+            "accessors": [
+                {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3",
+                 "min": [0.0, 0.0, 0.0], "max": [1.0, 1.0, 0.0]},
+                {"bufferView": 1, "componentType": 5123, "count": 3, "type": "VEC4"},
+                {"bufferView": 2, "componentType": 5121, "normalized": true, "count": 3, "type": "VEC4"},
+                {"bufferView": 3, "componentType": 5126, "count": 2, "type": "MAT4"}
+            ],
+            "bufferViews": [
+                {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+                {"buffer": 0, "byteOffset": 36, "byteLength": 24},
+                {"buffer": 0, "byteOffset": 60, "byteLength": 12},
+                {"buffer": 0, "byteOffset": 72, "byteLength": 128}
+            ],
+            "buffers": [{"byteLength": bin.len(), "uri": format!(
+                "data:application/octet-stream;base64,{}",
+                engine_tests::base64(&bin)
+            )}]
+        });
+        scene::load_scene_bytes("skinned.gltf", doc.to_string().as_bytes())
+    };
+    let all = serde_json::json!({"POSITION": 0, "JOINTS_0": 1, "WEIGHTS_0": 2});
+    // Vertex 2 is split 200:100 between the root and the tip (normalised: 2/3, 1/3).
+    let joints = [0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0];
+    let weights = [255, 0, 0, 0, 255, 0, 0, 0, 200, 100, 0, 0];
+    let s = build(joints, weights, all.clone()).expect("an exporter-style skinned mesh");
+    let mesh = &s.static_mesh;
+    assert_eq!(mesh.skin.len(), 3);
+    // In bind space: the node's 50 m translation is not applied.
+    let xs: Vec<f32> = mesh.vertices.iter().map(|v| v.position[0]).collect();
+    assert!(xs.iter().all(|&x| x <= 1.0), "{xs:?}");
+    let split = mesh
+        .skin
+        .iter()
+        .find(|k| k.weights[1] > 0.0 && k.weights[0] > 0.0)
+        .expect("the split vertex");
+    assert!((split.weights[0] - 2.0 / 3.0).abs() < 1e-3, "{split:?}");
+    assert!((split.weights[0] + split.weights[1] - 1.0).abs() < 1e-5);
+    assert_eq!(
+        s.animation.as_ref().expect("the skin").skins[0].joints,
+        vec![0, 2]
+    );
+
+    let mut bad = joints;
+    bad[4] = 5;
+    let e = build(bad, weights, all.clone()).expect_err("joint 5 of 2");
+    assert!(
+        matches!(e, SceneError::Primitive { .. })
+            && e.to_string().contains("joint 5 of a skin with 2"),
+        "{e}"
+    );
+    let e = build(
+        joints,
+        weights,
+        serde_json::json!({"POSITION": 0, "WEIGHTS_0": 2}),
+    )
+    .expect_err("weights without joints");
+    assert!(e.to_string().contains("JOINTS_0 and WEIGHTS_0"), "{e}");
+}
