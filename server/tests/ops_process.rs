@@ -683,13 +683,39 @@ fn a_ten_second_stall_is_caught_up_within_its_bound_and_the_player_stays() {
 
 /// Demos as an operator records them: `--record FILE` from the start, `record` status,
 /// `record stop`, `record start` into the state directory with a notice in it, `record stop`;
-/// an existing file is refused, and both files are whole demos a client plays.
+/// an existing file is refused, and both files are whole demos a client plays; /metrics
+/// follows the recordings.
 #[test]
 fn the_operator_records_demos_from_the_flag_and_the_console() {
     let dir = temp_dir("record");
     let boot = dir.join("boot.edemo");
-    let mut p = start(&dir, &["--bots", "2", "--record", boot.to_str().unwrap()]);
-    p.ready();
+    let mut p = start(
+        &dir,
+        &[
+            "--bots",
+            "2",
+            "--record",
+            boot.to_str().unwrap(),
+            "--metrics-addr",
+            "127.0.0.1:0",
+        ],
+    );
+    let ready = p.ready();
+    let metrics = ready.metrics.trim_start_matches("http://").to_string();
+    let metric = |name: &str| -> Option<u64> {
+        get(&metrics, "/metrics")
+            .1
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{name} ")))
+            .and_then(|v| v.parse().ok())
+    };
+    wait_for(|| {
+        (metric("engine_recording_active") == Some(1)
+            && metric("engine_recordings_total") == Some(1)
+            && metric("engine_recording_bytes").is_some_and(|b| b > 0))
+        .then_some(())
+    })
+    .expect("/metrics shows the recording");
     std::thread::sleep(Duration::from_millis(700));
     p.send("record");
     let s = p.line(|l| l.starts_with("recording "), "record status");
@@ -702,6 +728,10 @@ fn the_operator_records_demos_from_the_flag_and_the_console() {
     p.send("record stop");
     let s = p.line(|l| l.starts_with("stopped recording"), "stop reply");
     assert!(s.contains("boot.edemo"), "{s}");
+    wait_for(|| (metric("engine_recording_active") == Some(0)).then_some(()))
+        .expect("/metrics shows the recording stopped");
+    assert_eq!(metric("engine_recordings_failed_total"), Some(0));
+    assert_eq!(metric("engine_spectators"), Some(0));
     p.send(&format!("record start {}", boot.display()));
     p.line(
         |l| l.contains("not recording: cannot create demo"),

@@ -448,7 +448,12 @@ impl ServerConfig {
                 ),
             ));
         }
-        if self.metrics_addr.is_some_and(|m| m == self.bind) {
+        // The same fixed address for both is almost always a typo in the config. Port 0 (any
+        // free port) on both is not: each gets its own.
+        if self
+            .metrics_addr
+            .is_some_and(|m| m == self.bind && m.port() != 0)
+        {
             return Err(invalid("metrics_addr", "must differ from `bind`"));
         }
         if !(1..=3600).contains(&self.idle_timeout_s) {
@@ -716,6 +721,20 @@ mod tests {
             bad(|c| c.metrics_addr = Some("0.0.0.0:9100".parse().unwrap())),
             "metrics_addr"
         );
+        assert_eq!(
+            bad(|c| {
+                c.bind = "127.0.0.1:4433".parse().unwrap();
+                c.metrics_addr = Some(c.bind);
+            }),
+            "metrics_addr"
+        );
+        // Both on any free port: each gets its own, nothing to refuse.
+        let mut ephemeral = ServerConfig::default();
+        ephemeral.bind = "127.0.0.1:0".parse().unwrap();
+        ephemeral.metrics_addr = Some(ephemeral.bind);
+        ephemeral
+            .validate()
+            .expect("port 0 twice is two free ports");
         assert_eq!(
             bad(|c| c.cert_file = Some("/nonexistent.pem".into())),
             "key_file"

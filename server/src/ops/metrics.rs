@@ -62,6 +62,15 @@ pub struct Metrics {
     pub lagcomp_capped: AtomicU64,
     /// Characters that fell out of the world (below the map's kill height) and died of it.
     pub fell_out_of_world: AtomicU64,
+    /// Spectators watching, and those refused because the spectator slots were full.
+    pub spectators: AtomicU64,
+    pub spectators_refused: AtomicU64,
+    /// Demo recordings started and those a failing sink stopped; 1 while one records, and the
+    /// bytes written by the current (or last) one.
+    pub recordings: AtomicU64,
+    pub recordings_failed: AtomicU64,
+    pub recording_active: AtomicU64,
+    pub recording_bytes: AtomicU64,
     ready: AtomicBool,
     shutting_down: AtomicBool,
     clients: Mutex<BTreeMap<u32, ClientTraffic>>,
@@ -94,6 +103,12 @@ impl Metrics {
             lagcomp_rewind_ticks: AtomicU64::new(0),
             lagcomp_capped: AtomicU64::new(0),
             fell_out_of_world: AtomicU64::new(0),
+            spectators: AtomicU64::new(0),
+            spectators_refused: AtomicU64::new(0),
+            recordings: AtomicU64::new(0),
+            recordings_failed: AtomicU64::new(0),
+            recording_active: AtomicU64::new(0),
+            recording_bytes: AtomicU64::new(0),
             ready: AtomicBool::new(false),
             shutting_down: AtomicBool::new(false),
             clients: Mutex::new(BTreeMap::new()),
@@ -238,7 +253,7 @@ impl Metrics {
             load(&self.tick_sum_ns) as f64 * 1e-9
         );
         let _ = writeln!(out, "engine_tick_seconds_count {count}");
-        let gauges: [(&str, &str, &str, u64); 14] = [
+        let gauges: [(&str, &str, &str, u64); 20] = [
             (
                 "engine_tick_max_seconds",
                 "gauge",
@@ -322,6 +337,42 @@ impl Metrics {
                 "counter",
                 "Characters that fell below the map's kill height and died of it.",
                 load(&self.fell_out_of_world),
+            ),
+            (
+                "engine_spectators",
+                "gauge",
+                "Connected spectators.",
+                load(&self.spectators),
+            ),
+            (
+                "engine_spectators_refused_total",
+                "counter",
+                "Spectators refused because the spectator slots were full.",
+                load(&self.spectators_refused),
+            ),
+            (
+                "engine_recordings_total",
+                "counter",
+                "Demo recordings started.",
+                load(&self.recordings),
+            ),
+            (
+                "engine_recordings_failed_total",
+                "counter",
+                "Demo recordings stopped by a failing sink (disk full, too slow).",
+                load(&self.recordings_failed),
+            ),
+            (
+                "engine_recording_active",
+                "gauge",
+                "1 while a demo is being recorded.",
+                load(&self.recording_active),
+            ),
+            (
+                "engine_recording_bytes",
+                "gauge",
+                "Bytes of the demo being recorded (the last one once it ended).",
+                load(&self.recording_bytes),
             ),
         ];
         for (name, kind, help, value) in gauges {
@@ -471,6 +522,8 @@ mod tests {
         m.record_tick(Duration::from_micros(800), Duration::from_secs(1));
         m.record_tick(Duration::from_millis(3), Duration::from_secs(2));
         m.players.store(2, Ordering::Relaxed);
+        m.spectators.store(3, Ordering::Relaxed);
+        m.recording_active.store(1, Ordering::Relaxed);
         m.lagcomp_shots.store(3, Ordering::Relaxed);
         m.lagcomp_rewind_ticks.store(30, Ordering::Relaxed);
         m.client_traffic(4, 100, 2000);
@@ -483,6 +536,9 @@ mod tests {
         assert!(text.contains("engine_tick_seconds_bucket{le=\"0.004\"} 2\n"));
         assert!(text.contains("engine_tick_seconds_count 2\n"));
         assert!(text.contains("engine_players 2\n"));
+        assert!(text.contains("engine_spectators 3\n"));
+        assert!(text.contains("# TYPE engine_recordings_total counter\n"));
+        assert!(text.contains("engine_recording_active 1\n"));
         assert!(text.contains("engine_lagcomp_shots_total 3\n"), "{text}");
         assert!(
             text.contains("engine_lagcomp_rewind_seconds_total 0.500"),

@@ -517,6 +517,18 @@ impl OpsHook {
         let stats = host.stats();
         m.connections_refused
             .store(stats.refused_full + stats.refused_version, Relaxed);
+        m.spectators.store(host.spectators() as u64, Relaxed);
+        m.spectators_refused
+            .store(stats.refused_spectators_full, Relaxed);
+        m.recordings.store(stats.recordings, Relaxed);
+        m.recordings_failed.store(stats.recordings_failed, Relaxed);
+        match host.recording() {
+            Some((_, r)) => {
+                m.recording_active.store(1, Relaxed);
+                m.recording_bytes.store(r.bytes, Relaxed);
+            }
+            None => m.recording_active.store(0, Relaxed),
+        }
         let mut dropped = stats.inputs_dropped_departed;
         let mut seen = BTreeMap::new();
         for c in host.clients() {
