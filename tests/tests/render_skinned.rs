@@ -14,6 +14,9 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
 use glam::{Mat4, Quat, Vec3};
 
+#[path = "common/golden.rs"]
+mod golden;
+
 const W: u32 = 256;
 const H: u32 = 192;
 const RATE: f64 = 60.0;
@@ -240,8 +243,59 @@ fn the_pose_follows_the_replicated_animation_and_blends_on_a_change() {
         blending < standing && blending > down,
         "no blend: {standing} → {blending} → {down}"
     );
-    // Another body with the same replicated animation at the same tick has the same palette.
+    // Another client (its own renderer and world) with the same replicated animation at the
+    // same tick has bitwise the same joint matrices.
     let mut t = Scene::new(Backend::Vulkan);
     let _ = t.frame(&[player(AnimationKind::Die, 200)], 320.0, None);
-    assert_eq!(t.world.joints()[..7], s.world.joints()[..7]);
+    let bits = |w: &WorldView| -> Vec<u32> {
+        w.joints()[..7]
+            .iter()
+            .flatten()
+            .flatten()
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert_eq!(bits(&t.world), bits(&s.world));
+}
+
+/// Goldens of the running player at three ticks of its cycle and in the middle of a jump, on
+/// both backends against the same images (`UPDATE_GOLDENS=1` rewrites them from Vulkan).
+fn animated_goldens(backend: Backend) {
+    let mut s = Scene::new(backend);
+    let shots = [
+        // The run cycle is 0.6 s (36 ticks): 0.4 s (legs ±30°), 0 s (passing), 0.1 s (∓30°).
+        ("run_a", AnimationKind::Run, 0, 600.0),
+        ("run_b", AnimationKind::Run, 0, 612.0),
+        ("run_c", AnimationKind::Run, 0, 618.0),
+        ("jump_mid", AnimationKind::Jump, 600, 624.0),
+    ];
+    let mut failures = Vec::new();
+    for (name, kind, start, tick) in shots {
+        let body = [player(kind, start)];
+        // The frame before at the same tick: no motion blur from the previous frame.
+        let _ = s.frame(&body, tick, None);
+        let img = s.frame(&body, tick, None);
+        let rgb = image::DynamicImage::ImageRgba8(img).to_rgb8();
+        match golden::check(&format!("skinned_{name}"), &rgb, backend) {
+            Ok((mean, p99)) => eprintln!("{name} on {backend}: FLIP mean {mean:.5}, p99 {p99:.5}"),
+            Err(e) => failures.push(e),
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // The three run goldens are three different poses.
+    let files: Vec<Vec<u8>> = ["run_a", "run_b", "run_c"]
+        .iter()
+        .map(|n| std::fs::read(golden::goldens_dir().join(format!("skinned_{n}.png"))).unwrap())
+        .collect();
+    assert!(files[0] != files[1] && files[1] != files[2] && files[0] != files[2]);
+}
+
+#[test]
+fn goldens_of_a_running_and_jumping_player() {
+    animated_goldens(Backend::Vulkan);
+}
+
+#[test]
+fn goldens_of_a_running_and_jumping_player_on_gl() {
+    animated_goldens(Backend::Gl);
 }
