@@ -4,6 +4,10 @@
 # (FUZZ_SMOKE_SECONDS, default 15); `scripts/fuzz.sh long [SECONDS]` fuzzes each target SECONDS
 # (default 600) and keeps what it learns in $FUZZ_TARGET_DIR/corpus/<target>. Fails on the
 # first crash, leak or hang; the input is saved under fuzz/artifacts/<target>/.
+# `scripts/fuzz.sh coverage [TARGET...]` builds the targets with coverage instrumentation
+# (`cargo fuzz coverage`), replays the committed and the grown corpus of each and prints the
+# lines and functions of the workspace's code they reach, per crate (llvm-cov from rustup's
+# llvm-tools, installed when missing).
 # Installs cargo-fuzz into /var/tmp/engine-tools when missing. Stable toolchain only:
 # RUSTC_BOOTSTRAP=1 lets cargo fuzz pass its -Z flags.
 set -euo pipefail
@@ -13,7 +17,8 @@ mode=${1:-smoke}
 case "$mode" in
   smoke) seconds=${FUZZ_SMOKE_SECONDS:-15} ;;
   long) seconds=${2:-600} ;;
-  *) echo "usage: scripts/fuzz.sh smoke | long [SECONDS]" >&2; exit 2 ;;
+  coverage) seconds=0 ;;
+  *) echo "usage: scripts/fuzz.sh smoke | long [SECONDS] | coverage [TARGET...]" >&2; exit 2 ;;
 esac
 
 tools=/var/tmp/engine-tools
@@ -26,6 +31,46 @@ target_dir=${FUZZ_TARGET_DIR:-/var/tmp/engine-fuzz-target}
 test_target_dir=${CARGO_TARGET_DIR:-/var/tmp/engine-target}
 # The main workspace's target dir and flags must not leak into the sanitizer build.
 unset CARGO_TARGET_DIR RUSTFLAGS
+
+if [ "$mode" = coverage ]; then
+  shift
+  sysroot_bin="$(rustc --print sysroot)/lib/rustlib/$(rustc -vV | sed -n 's/^host: //p')/bin"
+  [ -x "$sysroot_bin/llvm-cov" ] || rustup component add llvm-tools
+  targets=("$@")
+  [ ${#targets[@]} -gt 0 ] || mapfile -t targets < <(cargo fuzz list --fuzz-dir fuzz)
+  for t in "${targets[@]}"; do
+    corpora=("fuzz/corpus/$t")
+    [ -d "$target_dir/corpus/$t" ] && corpora+=("$target_dir/corpus/$t")
+    cargo fuzz coverage --fuzz-dir fuzz --target-dir "$target_dir" "$t" "${corpora[@]}" >/dev/null 2>&1 \
+      || { echo "fuzz coverage $t: failed (run cargo fuzz coverage by hand for the log)" >&2; exit 1; }
+    bin="$target_dir/x86_64-unknown-linux-gnu/coverage/x86_64-unknown-linux-gnu/release/$t"
+    count=$(find "${corpora[@]}" -type f | wc -l)
+    # Lines and functions of the workspace's own sources (not the fuzz crate, not dependencies),
+    # in all and per crate directory.
+    "$sysroot_bin/llvm-cov" export -summary-only "$bin" \
+        -instr-profile="fuzz/coverage/$t/coverage.profdata" 2>/dev/null \
+      | python3 -c '
+import json, os, sys
+root = os.getcwd() + "/"
+target, inputs = sys.argv[1], sys.argv[2]
+per, total = {}, [0, 0, 0, 0]
+for f in json.load(sys.stdin)["data"][0]["files"]:
+    name = f["filename"]
+    if not name.startswith(root) or name.startswith(root + "fuzz/"):
+        continue
+    crate = name[len(root):].split("/")[0]
+    s = f["summary"]
+    row = per.setdefault(crate, [0, 0, 0, 0])
+    for i, v in enumerate((s["lines"]["covered"], s["lines"]["count"], s["functions"]["covered"], s["functions"]["count"])):
+        row[i] += v
+        total[i] += v
+pct = lambda a, b: 100.0 * a / b if b else 0.0
+crates = "; ".join(f"{c}/ {pct(r[0], r[1]):.1f} %" for c, r in sorted(per.items()) if r[0])
+print(f"{target} ({inputs} inputs): lines {total[0]}/{total[1]} ({pct(total[0], total[1]):.1f} %), functions {total[2]}/{total[3]} ({pct(total[2], total[3]):.1f} %); {crates}")
+' "$t" "$count"
+  done
+  exit 0
+fi
 
 started=$(date +%s)
 cargo fmt --manifest-path fuzz/Cargo.toml -- --check

@@ -44,9 +44,20 @@ fn skin_matrix(object: Object, joint: vec4<u32>, weight: vec4<f32>, previous: bo
     if count == 0u {
         return identity;
     }
-    return joints[base + min(joint.x, last)] * weight.x
-        + joints[base + min(joint.y, last)] * weight.y
-        + joints[base + min(joint.z, last)] * weight.z
-        + joints[base + min(joint.w, last)] * weight.w
-        + identity * rest;
+    // Joints with no weight are not read: most vertices of a character have one or two, and a
+    // palette read costs more than the arithmetic (on a CPU rasteriser, several times more).
+    var m = identity * rest;
+    if weight.x > 0.0 {
+        m += joints[base + min(joint.x, last)] * weight.x;
+    }
+    if weight.y > 0.0 {
+        m += joints[base + min(joint.y, last)] * weight.y;
+    }
+    if weight.z > 0.0 {
+        m += joints[base + min(joint.z, last)] * weight.z;
+    }
+    if weight.w > 0.0 {
+        m += joints[base + min(joint.w, last)] * weight.w;
+    }
+    return m;
 }

@@ -18,9 +18,18 @@
 //! interleaved frames as the light times.
 //!
 //! `--frames N` sets the timed rounds / frames per measurement (default 31, at least 30 is
-//! what the goals are judged on); `--frame-only` skips the light-scaling and forward rounds.
+//! what the goals are judged on); `--frame-only` skips the light-scaling and forward rounds;
+//! `--presets` times each graphics preset at 1280×720; `--skinning` times skinned characters
+//! against the same characters drawn rigid (GPU cost per 1 000 skinned vertices and per
+//! character, and the CPU cost of posing one).
+//!
+//! `--backend vulkan|gl|auto` (default auto: `WGPU_BACKEND`, else the best adapter) picks the
+//! GPU API. Every `RESULT` name gets the backend's suffix except Vulkan's, whose names are the
+//! ones the bench goals judge: `frame_wall_ms_16_lights` on Vulkan, `frame_wall_ms_16_lights_gl`
+//! on GL.
 
 use std::collections::BTreeMap;
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use engine_client::render::{
@@ -32,6 +41,13 @@ use glam::{Mat4, Vec3};
 const WIDTH: u32 = 640;
 const HEIGHT: u32 = 360;
 const WARMUP: usize = 3;
+
+/// The suffix every `RESULT` name of this run gets (see the module doc).
+static SUFFIX: OnceLock<String> = OnceLock::new();
+
+fn sfx() -> &'static str {
+    SUFFIX.get().map_or("", String::as_str)
+}
 /// Light-scaling configurations, run round-robin.
 const LIGHT_COUNTS: [usize; 4] = [16, 32, 64, 128];
 
@@ -195,14 +211,15 @@ fn verdict(ok: bool) -> &'static str {
     clippy::print_stdout,
     reason = "bench results are this binary's output"
 )]
-fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
+fn presets(frames: usize, backend: Backend) -> Result<(), Box<dyn std::error::Error>> {
+    let sfx = sfx();
     use engine_client::headless::HeadlessRenderer;
     use engine_client::render::Quality;
     let camera = engine_client::headless::parse_camera("0,1.7,-20,0,0")?;
     let mut runs = Vec::new();
     for q in Quality::ALL {
         let (w, h) = q.frame_size(1280, 720);
-        let mut r = HeadlessRenderer::new(scene::default_map_scene()?, Backend::Auto, w, h)?;
+        let mut r = HeadlessRenderer::new(scene::default_map_scene()?, backend, w, h)?;
         r.features = q.features();
         r.render(camera, WARMUP as u32, None)?;
         runs.push((q, r, Vec::new()));
@@ -221,13 +238,203 @@ fn presets(frames: usize) -> Result<(), Box<dyn std::error::Error>> {
     for (q, _, mut times) in runs {
         times.sort_by(f64::total_cmp);
         let median = times[times.len() / 2];
-        println!("RESULT preset_{}_fps_720p {:.2}", q.name(), 1.0 / median);
         println!(
-            "RESULT preset_{}_frame_ms_720p {:.1}",
+            "RESULT preset_{}_fps_720p{sfx} {:.2}",
+            q.name(),
+            1.0 / median
+        );
+        println!(
+            "RESULT preset_{}_frame_ms_720p{sfx} {:.1}",
             q.name(),
             median * 1e3
         );
     }
+    Ok(())
+}
+
+/// Skinned characters against the same characters rigid: 64 walking players in an 8 × 8 grid
+/// in front of the camera, drawn with their joint palettes, then with the same draws pointed at
+/// a rigid copy of the player mesh; the geometry passes (depth pre-pass, G-buffer, shadows)
+/// timed on the GPU, the two configurations interleaved frame by frame. Also the CPU time to
+/// pose one character (its palette from its animation). `-- --skinning`.
+#[allow(
+    clippy::print_stdout,
+    reason = "bench results are this binary's output"
+)]
+fn skinning(frames: usize, backend: Backend) -> Result<(), Box<dyn std::error::Error>> {
+    use engine_client::app::world::{AnimClock, PLAYER_HALF_HEIGHT, WorldView};
+    use engine_client::net::InterpolatedEntity;
+    use engine_client::scene::BuiltinModel;
+    use engine_client::scene::animator::{Playing, Rig};
+    use engine_protocol::EntityId;
+    use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
+    const N: u32 = 64;
+    let sfx = sfx();
+    let mut r = Renderer::new_headless(backend, WIDTH, HEIGHT)?;
+    if !r.gpu.timestamps {
+        println!("RESULT skinning_bench_skipped{sfx} 1 (no timestamp queries on this adapter)");
+        return Ok(());
+    }
+    r.set_profiling(true);
+    let mut world = WorldView::new(&r, scene::default_map_scene()?)?;
+    let bodies: Vec<InterpolatedEntity> = (0..N)
+        .map(|i| InterpolatedEntity {
+            id: EntityId {
+                index: 100 + i,
+                generation: 0,
+            },
+            kind: EntityKind::Player,
+            model: ModelKind::Player,
+            position: Vec3::new(
+                (i % 8) as f32 * 1.2 - 4.2,
+                PLAYER_HALF_HEIGHT,
+                -12.0 + (i / 8) as f32 * 1.5,
+            ),
+            rotation: glam::Quat::from_rotation_y(std::f32::consts::PI),
+            velocity: Vec3::ZERO,
+            animation: AnimationKind::Walk as u8,
+            animation_start: i * 7,
+            extrapolating: false,
+            stale: false,
+        })
+        .collect();
+    let model = BuiltinModel::Player.load()?;
+    let vertices = model.static_mesh.vertices.len();
+    let rigid = engine_client::render::gpu_scene::upload_mesh(
+        &r.gpu.device,
+        "player rigid",
+        &model.static_mesh.vertices,
+        &model.static_mesh.indices,
+    );
+    world.gpu.meshes.push(rigid);
+    let rigid_mesh = (world.gpu.meshes.len() - 1) as u32;
+    let camera = Camera::new(Vec3::new(0.0, 1.7, -20.0), 0.0, -5.0f32.to_radians());
+    let names = BTreeMap::new();
+    // A spot light so the shadow pass draws the characters too.
+    let mut lights = world.map.lights.clone();
+    lights.push(Light {
+        name: "bench_spot".into(),
+        kind: LightKind::Spot {
+            inner_cone: 0.3,
+            outer_cone: 0.6,
+        },
+        color: [1.0, 1.0, 1.0],
+        intensity: 60.0,
+        range: Some(25.0),
+        position: [0.0, 8.0, -16.0],
+        direction: [0.0, -0.8, 0.6],
+    });
+    let passes = ["gbuffer depth", "gbuffer", "shadow"];
+    let (mut skinned_ms, mut rigid_ms) = (Vec::new(), Vec::new());
+    let mut per_pass: BTreeMap<(&str, bool), Vec<f64>> = BTreeMap::new();
+    for f in 0..frames + WARMUP {
+        let clock = AnimClock {
+            tick: 600.0 + f as f64,
+            tick_rate: 60.0,
+        };
+        world.build(&bodies, &names, None, camera.position, clock);
+        let draws = world.draws().to_vec();
+        let objects = world.objects().to_vec();
+        let rigid_draws: Vec<DrawCmd> = draws
+            .iter()
+            .map(|d| DrawCmd {
+                mesh: rigid_mesh,
+                ..*d
+            })
+            .collect();
+        let rigid_objects: Vec<ObjectTransform> = objects
+            .iter()
+            .map(|o| ObjectTransform { skin: [0; 4], ..*o })
+            .collect();
+        for skinned in [true, false] {
+            let desc = FrameDesc {
+                camera,
+                env: FrameEnv::default(),
+                scene: &world.gpu,
+                octree: Some(&world.map.static_octree),
+                draws: if skinned { &draws } else { &rigid_draws },
+                objects: if skinned { &objects } else { &rigid_objects },
+                joints: world.joints(),
+                lights: &lights,
+                hud: None,
+                debug_view: None,
+                features: Features {
+                    shadows: true,
+                    ..no_post()
+                },
+            };
+            let (t, _) = frame_times(&mut r, &desc, false);
+            if f >= WARMUP {
+                let ms = get(&t, &passes);
+                for p in passes {
+                    per_pass
+                        .entry((p, skinned))
+                        .or_default()
+                        .push(get(&t, &[p]));
+                }
+                if skinned {
+                    skinned_ms.push(ms);
+                } else {
+                    rigid_ms.push(ms);
+                }
+            }
+        }
+    }
+    let diffs: Vec<f64> = skinned_ms
+        .iter()
+        .zip(&rigid_ms)
+        .map(|(s, r)| s - r)
+        .collect();
+    let (s, rg, d) = (
+        Stats::of(&skinned_ms),
+        Stats::of(&rigid_ms),
+        Stats::of(&diffs),
+    );
+    // Each character's vertices run the skinned vertex shader in the depth pre-pass, the
+    // G-buffer pass and every shadow layer that draws it.
+    let skinned_vertices = f64::from(N) * vertices as f64;
+    println!(
+        "# {N} characters of {vertices} vertices on {} ({:?})",
+        r.gpu.info.name, r.gpu.info.backend
+    );
+    for ((pass, skinned), v) in &per_pass {
+        let kind = if *skinned { "skinned" } else { "rigid" };
+        println!("# {pass} ({kind}): {:.3} ms", Stats::of(v).median);
+    }
+    println!(
+        "RESULT skinned_geometry_ms_64{sfx} {:.4} {}",
+        s.median,
+        s.describe()
+    );
+    println!(
+        "RESULT rigid_geometry_ms_64{sfx} {:.4} {}",
+        rg.median,
+        rg.describe()
+    );
+    println!(
+        "RESULT skinning_us_per_character{sfx} {:.3}",
+        d.median * 1e3 / f64::from(N)
+    );
+    println!(
+        "RESULT skinning_us_per_1000_vertices{sfx} {:.3}",
+        d.median * 1e3 / (skinned_vertices / 1000.0)
+    );
+    // CPU: one character's palette from its animation (sampling, blending, joint matrices).
+    let rig = Rig::new(model.animation.clone().ok_or("the player has no rig")?)
+        .ok_or("the player has no skin")?;
+    let mut out = Vec::new();
+    let playing = Playing::new(AnimationKind::Run as u8, 0);
+    let reps = 20_000u32;
+    let start = Instant::now();
+    for i in 0..reps {
+        out.clear();
+        rig.palette(&playing, 600.0 + f64::from(i) * 0.25, 60.0, &mut out);
+        std::hint::black_box(&out);
+    }
+    println!(
+        "RESULT pose_cpu_us_per_character{sfx} {:.3}",
+        start.elapsed().as_secs_f64() * 1e6 / f64::from(reps)
+    );
     Ok(())
 }
 
@@ -239,6 +446,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut frames = 31usize;
     let mut only_frame = false;
     let mut only_presets = false;
+    let mut only_skinning = false;
+    let mut backend = Backend::Auto;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         if a == "--frames" {
@@ -247,19 +456,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             only_frame = true;
         } else if a == "--presets" {
             only_presets = true;
+        } else if a == "--skinning" {
+            only_skinning = true;
+        } else if a == "--backend" {
+            let name = args.next().unwrap_or_default();
+            backend = Backend::parse(&name).ok_or_else(|| {
+                format!("--backend {name:?}: not vulkan, gl, metal, dx12 or auto")
+            })?;
         }
     }
+    // The suffix names the backend actually opened.
+    let probe = engine_client::render::Gpu::headless_on(backend)?;
+    let opened = probe.backend().unwrap_or(Backend::Auto);
+    drop(probe);
+    let backend = if backend == Backend::Auto {
+        opened
+    } else {
+        backend
+    };
+    let _ = SUFFIX.set(match opened {
+        Backend::Vulkan | Backend::Auto => String::new(),
+        other => format!("_{other}"),
+    });
+    let sfx = sfx();
     if only_presets {
-        return presets(frames.min(15));
+        return presets(frames.min(15), backend);
+    }
+    if only_skinning {
+        return skinning(frames, backend);
     }
     let arena = scene::default_map_scene()?;
-    let mut renderer = Renderer::new_headless(Backend::Auto, WIDTH, HEIGHT)?;
+    let mut renderer = Renderer::new_headless(backend, WIDTH, HEIGHT)?;
     println!(
         "# adapter: {} ({:?}), {WIDTH}x{HEIGHT}, {frames} frames per measurement",
         renderer.gpu.info.name, renderer.gpu.info.backend
     );
     if !renderer.gpu.timestamps {
-        println!("RESULT render_bench_skipped 1 (no timestamp queries on this adapter)");
+        println!("RESULT render_bench_skipped{sfx} 1 (no timestamp queries on this adapter)");
         return Ok(());
     }
     renderer.set_profiling(true);
@@ -304,18 +537,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for (c, n) in LIGHT_COUNTS.iter().enumerate() {
             let l = Stats::of(&light_ms[c]);
             let g = Stats::of(&gbuffer_ms[c]);
-            println!("RESULT light_pass_ms_{n} {:.4} {}", l.median, l.describe());
-            println!("RESULT gbuffer_ms_{n} {:.4} {}", g.median, g.describe());
+            println!(
+                "RESULT light_pass_ms_{n}{sfx} {:.4} {}",
+                l.median,
+                l.describe()
+            );
+            println!(
+                "RESULT gbuffer_ms_{n}{sfx} {:.4} {}",
+                g.median,
+                g.describe()
+            );
         }
         let fwd = Stats::of(&forward_ms);
         println!(
-            "RESULT forward_pass_ms_64 {:.4} {}",
+            "RESULT forward_pass_ms_64{sfx} {:.4} {}",
             fwd.median,
             fwd.describe()
         );
         let ratio = Stats::of(&vs_forward);
         println!(
-            "RESULT light_vs_forward_64 {:.4} {} (goal <= 0.20: {})",
+            "RESULT light_vs_forward_64{sfx} {:.4} {} (goal <= 0.20: {})",
             ratio.median,
             ratio.describe(),
             verdict(ratio.median <= 0.20)
@@ -329,7 +570,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let n = LIGHT_COUNTS[c];
             let s = paired(&light_ms[c], &light_ms[c - 1]);
             println!(
-                "RESULT light_scaling_{}_to_{n} {:.3} {} (goal 2 ± 25 %: {})",
+                "RESULT light_scaling_{}_to_{n}{sfx} {:.3} {} (goal 2 ± 25 %: {})",
                 LIGHT_COUNTS[c - 1],
                 s.median,
                 s.describe(),
@@ -337,7 +578,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
             let g = paired(&gbuffer_ms[c], &gbuffer_ms[0]);
             println!(
-                "RESULT gbuffer_ratio_{n}_vs_16 {:.3} {} (goal 1 ± 10 %: {})",
+                "RESULT gbuffer_ratio_{n}_vs_16{sfx} {:.3} {} (goal 1 ± 10 %: {})",
                 g.median,
                 g.describe(),
                 verdict((0.9..=1.1).contains(&g.median))
@@ -388,14 +629,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let composite = Stats::of(per_pass.get("material").map_or(&[][..], |v| &v[..]));
     println!(
-        "RESULT composite_ms {:.4} {}",
+        "RESULT composite_ms{sfx} {:.4} {}",
         composite.median,
         composite.describe()
     );
     for ((name, _, goal), v) in groups.iter().zip(&group_ratios) {
         let st = Stats::of(v);
         println!(
-            "RESULT {name}_vs_composite {:.3} {} (goal <= {goal}: {})",
+            "RESULT {name}_vs_composite{sfx} {:.3} {} (goal <= {goal}: {})",
             st.median,
             st.describe(),
             verdict(st.median <= *goal)
@@ -403,20 +644,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let fr = Stats::of(&frame_ratios);
     println!(
-        "RESULT frame_vs_composite_16_lights {:.3} {} (goal <= 10: {})",
+        "RESULT frame_vs_composite_16_lights{sfx} {:.3} {} (goal <= 10: {})",
         fr.median,
         fr.describe(),
         verdict(fr.median <= 10.0)
     );
     let total = Stats::of(&totals);
     println!(
-        "RESULT frame_gpu_ms_16_lights {:.3} {}",
+        "RESULT frame_gpu_ms_16_lights{sfx} {:.3} {}",
         total.median,
         total.describe()
     );
     let wall = Stats::of(&walls);
     println!(
-        "RESULT frame_wall_ms_16_lights {:.3} {} (goal <= 60: {})",
+        "RESULT frame_wall_ms_16_lights{sfx} {:.3} {} (goal <= 60: {})",
         wall.median,
         wall.describe(),
         verdict(wall.median <= 60.0)
@@ -429,7 +670,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let calls = r.light.draw_calls();
     let limit = 3 + stats.shadowed_spots;
     println!(
-        "RESULT light_draw_calls {calls} (lights {}, shadowed spots {}, goal <= {limit}: {})",
+        "RESULT light_draw_calls{sfx} {calls} (lights {}, shadowed spots {}, goal <= {limit}: {})",
         stats.lights_visible,
         stats.shadowed_spots,
         verdict(calls <= limit)
@@ -480,7 +721,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     samples.sort_by(f64::total_cmp);
     let median = samples[samples.len() / 2];
     println!(
-        "RESULT encode_cpu_ms_1000_objects_256_lights {median:.4} (goal <= 1: {})",
+        "RESULT encode_cpu_ms_1000_objects_256_lights{sfx} {median:.4} (goal <= 1: {})",
         verdict(median <= 1.0)
     );
     println!("# load average at end: {}", load_average());
