@@ -14,6 +14,8 @@ command -v Xvfb >/dev/null 2>&1 || need_apt+=(xvfb)
 ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 || need_apt+=(libgl1-mesa-dri)
 # Synthetic keyboard and mouse input for the window test (client/tests/window_xvfb.rs).
 command -v xdotool >/dev/null 2>&1 || need_apt+=(xdotool)
+# A real browser for the soak's HTML report test (soak/tests/report_html.rs).
+command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 if [ ${#need_apt[@]} -gt 0 ]; then
   echo "installing: ${need_apt[*]}"
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
@@ -56,7 +58,7 @@ SOAK_DIR="${SOAK_DIR:-$(mktemp -d)}"
 soak() {
   MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-soak --bin soak -- run \
     --bots 32 --duration 2m --churn 0.1 --seed 2011 --report "$SOAK_DIR/soak-$1.json" \
-    --out-dir "$SOAK_DIR/run-$1"
+    --report-html "$SOAK_DIR/soak-$1.html" --out-dir "$SOAK_DIR/run-$1"
 }
 for attempt in 1 2 3; do
   if soak "$attempt"; then break; fi

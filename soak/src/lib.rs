@@ -5,6 +5,7 @@
 //! language (`script`), the judged report (`report`) and the generated void map
 //! (`void_map`). The `soak` binary (`main.rs`) runs it.
 
+pub mod html;
 pub mod impair;
 pub mod invariants;
 pub mod report;

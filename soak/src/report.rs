@@ -121,6 +121,45 @@ pub struct SlowTick {
     pub players: u64,
 }
 
+/// One judged threshold: what was measured, the limit, the verdict, and the failure's words.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Check {
+    pub name: String,
+    pub measured: String,
+    pub limit: String,
+    pub passed: bool,
+    pub failure: String,
+}
+
+/// How long one point of the time series covers (seconds).
+pub const SERIES_WINDOW_S: f64 = 5.0;
+
+/// One [`SERIES_WINDOW_S`] window of the run: tick times of the ticks that ended in it, and
+/// the state sampled at its end.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SeriesPoint {
+    /// End of the window, seconds since the start.
+    pub t: f64,
+    /// Ticks that ended in the window and their wall time (ms): median, 99th percentile, max.
+    pub ticks: u32,
+    pub tick_p50_ms: f64,
+    pub tick_p99_ms: f64,
+    pub tick_max_ms: f64,
+    pub heap_bytes: u64,
+    pub rss_bytes: u64,
+    /// Mean outbound bytes per second per client over the window's traffic samples.
+    pub out_bytes_per_s: f64,
+    /// Round-trip times the bots measured at the window's end: median and max.
+    pub rtt_ms_p50: f64,
+    pub rtt_ms_max: f64,
+    /// Connections made and dropped (every reason) by the bots in the window.
+    pub connects: u64,
+    pub disconnects: u64,
+    pub players: u64,
+    /// Invariant violations found in the window.
+    pub violations: u64,
+}
+
 /// Everything a soak run measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SoakReport {
@@ -196,6 +235,9 @@ pub struct SoakReport {
     pub thresholds: Thresholds,
     /// Broken thresholds; empty when the run passed.
     pub failures: Vec<String>,
+    /// The run over time, one point per [`SERIES_WINDOW_S`] (the HTML report's plots).
+    #[serde(default)]
+    pub series: Vec<SeriesPoint>,
 }
 
 impl SoakReport {
@@ -218,24 +260,48 @@ impl SoakReport {
         }
     }
 
-    /// Judges the run; fills and returns `failures`.
-    pub fn evaluate(&mut self, t: Thresholds) -> &[String] {
-        self.thresholds = t;
-        let mut f = Vec::new();
-        if self.panics > 0 {
-            f.push(format!("{} panics", self.panics));
-        }
-        if self.ticks == 0 {
-            f.push("no tick ran".into());
-        }
-        if self.tick_p99_ms > t.tick_p99_share * self.tick_budget_ms {
-            f.push(format!(
+    /// Every threshold the run is judged on, measured against its limit under `t`.
+    pub fn checks(&self, t: Thresholds) -> Vec<Check> {
+        let mut c = Vec::new();
+        let mut check = |name: &str, measured: String, limit: String, ok: bool, failure: String| {
+            c.push(Check {
+                name: name.to_string(),
+                measured,
+                limit,
+                passed: ok,
+                failure,
+            });
+        };
+        check(
+            "panics",
+            self.panics.to_string(),
+            "0".into(),
+            self.panics == 0,
+            format!("{} panics", self.panics),
+        );
+        check(
+            "ticks",
+            self.ticks.to_string(),
+            "at least 1".into(),
+            self.ticks > 0,
+            "no tick ran".into(),
+        );
+        let p99_limit = t.tick_p99_share * self.tick_budget_ms;
+        check(
+            "tick p99",
+            format!("{:.2} ms", self.tick_p99_ms),
+            format!(
+                "{p99_limit:.2} ms ({:.0}% of the budget)",
+                t.tick_p99_share * 100.0
+            ),
+            self.tick_p99_ms <= p99_limit,
+            format!(
                 "tick p99 {:.2} ms is above {:.0}% of the {:.2} ms budget",
                 self.tick_p99_ms,
                 t.tick_p99_share * 100.0,
                 self.tick_budget_ms
-            ));
-        }
+            ),
+        );
         // The longest tick is judged on the work the tick thread did (CPU time): on a shared
         // machine a wall-clock outlier can be the scheduler running the bots' threads instead.
         let longest = if self.tick_cpu_max_ms > 0.0 {
@@ -243,42 +309,76 @@ impl SoakReport {
         } else {
             self.tick_max_ms
         };
-        if longest > t.tick_max_share * self.tick_budget_ms {
-            f.push(format!(
+        let max_limit = t.tick_max_share * self.tick_budget_ms;
+        check(
+            "longest tick (CPU)",
+            format!("{longest:.2} ms"),
+            format!(
+                "{max_limit:.2} ms ({:.0}% of the budget)",
+                t.tick_max_share * 100.0
+            ),
+            longest <= max_limit,
+            format!(
                 "longest tick {:.2} ms is above {:.0}% of the {:.2} ms budget",
                 longest,
                 t.tick_max_share * 100.0,
                 self.tick_budget_ms
-            ));
-        }
+            ),
+        );
         let (growth, what) = self.judged_memory_growth();
-        if growth > t.memory_growth {
-            f.push(format!(
+        check(
+            &format!("{what} growth after warm-up"),
+            format!("{:.2}%", growth * 100.0),
+            format!("{:.1}%", t.memory_growth * 100.0),
+            growth <= t.memory_growth,
+            format!(
                 "{what} grew {:.1}% after warm-up (limit {:.1}%)",
                 growth * 100.0,
                 t.memory_growth * 100.0
-            ));
-        }
+            ),
+        );
         let cap = f64::from(self.bandwidth_cap) * t.outbound_share;
-        if self.client_out_bytes_per_s_p99 > cap {
-            f.push(format!(
+        check(
+            "per-client outbound p99",
+            format!("{:.0} B/s", self.client_out_bytes_per_s_p99),
+            format!("{cap:.0} B/s"),
+            self.client_out_bytes_per_s_p99 <= cap,
+            format!(
                 "per-client outbound p99 {:.0} B/s is above {:.0} B/s",
                 self.client_out_bytes_per_s_p99, cap
-            ));
+            ),
+        );
+        if self.max_players > 0 {
+            check(
+                "players in game at once",
+                self.players_max.to_string(),
+                self.max_players.to_string(),
+                self.players_max <= u64::from(self.max_players),
+                format!(
+                    "{} players in game at once, over the {} slots",
+                    self.players_max, self.max_players
+                ),
+            );
         }
-        if self.max_players > 0 && self.players_max > u64::from(self.max_players) {
-            f.push(format!(
-                "{} players in game at once, over the {} slots",
-                self.players_max, self.max_players
-            ));
-        }
-        if self.violations.len() > t.violations {
-            f.push(format!(
-                "{} physics invariant violations",
-                self.violations.len()
-            ));
-        }
-        self.failures = f;
+        check(
+            "invariant violations",
+            self.violations.len().to_string(),
+            t.violations.to_string(),
+            self.violations.len() <= t.violations,
+            format!("{} physics invariant violations", self.violations.len()),
+        );
+        c
+    }
+
+    /// Judges the run; fills and returns `failures` (the failing [`SoakReport::checks`]).
+    pub fn evaluate(&mut self, t: Thresholds) -> &[String] {
+        self.thresholds = t;
+        self.failures = self
+            .checks(t)
+            .into_iter()
+            .filter(|c| !c.passed)
+            .map(|c| c.failure)
+            .collect();
         &self.failures
     }
 

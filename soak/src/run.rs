@@ -6,6 +6,7 @@
 //!
 //! This is a shell: it reads the clock, stderr's terminal status and files.
 
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -25,7 +26,8 @@ use crate::invariants::{
     InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
 };
 use crate::report::{
-    SLOWEST_KEPT, SlowTick, SoakReport, Thresholds, host_steal_ms, percentile, resident_bytes,
+    SERIES_WINDOW_S, SLOWEST_KEPT, SeriesPoint, SlowTick, SoakReport, Thresholds, host_steal_ms,
+    percentile, resident_bytes,
 };
 use crate::repro::{Recorder, Repro, replay};
 use crate::script::{self, Observed, Script, ScriptRunner};
@@ -98,6 +100,10 @@ pub struct SoakArgs {
     /// Write the JSON report here.
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
+    /// Write the report as one self-contained HTML page here (plots over time, thresholds,
+    /// violations; readable offline).
+    #[arg(long, value_name = "FILE")]
+    pub report_html: Option<PathBuf>,
     /// Where reproduction files (and the server's certificate) go.
     #[arg(long, default_value = "soak-out")]
     pub out_dir: PathBuf,
@@ -194,6 +200,39 @@ struct Live {
     falls_outside_bounds: u64,
     inputs_dropped: u64,
     ticks: u64,
+    /// Per series window (index): tick count, p50, p99, max (ms) and violations.
+    tick_series: BTreeMap<u64, TickWindow>,
+    /// Per-client outbound rates measured so far: their sum and count.
+    traffic_sum: f64,
+    traffic_count: u64,
+}
+
+/// The ticks that ended in one series window.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct TickWindow {
+    ticks: u32,
+    p50: f64,
+    p99: f64,
+    max: f64,
+    violations: u64,
+}
+
+impl TickWindow {
+    fn of(ms: &[f32], violations: u64) -> Self {
+        let v: Vec<f64> = ms.iter().map(|&x| f64::from(x)).collect();
+        Self {
+            ticks: v.len() as u32,
+            p50: percentile(&v, 50.0),
+            p99: percentile(&v, 99.0),
+            max: v.iter().copied().fold(0.0, f64::max),
+            violations,
+        }
+    }
+}
+
+/// The series window `t` falls in.
+fn series_window(t: Duration) -> u64 {
+    (t.as_secs_f64() / SERIES_WINDOW_S) as u64
 }
 
 /// Invariant checks, reproduction recording and measurements inside the tick loop.
@@ -236,6 +275,11 @@ struct SoakHook {
     plant_fault: Option<u64>,
     ticks: u64,
     live: Arc<Mutex<Live>>,
+    /// Closed series windows, and the open one: its index, tick times and violations.
+    series: BTreeMap<u64, TickWindow>,
+    window_index: u64,
+    window_ticks: Vec<f32>,
+    window_violations: u64,
 }
 
 impl SoakHook {
@@ -319,6 +363,9 @@ impl SoakHook {
         if let Some(&last) = self.traffic.last() {
             live.out_bytes_per_s = last;
         }
+        let seen = (live.traffic_count as usize).min(self.traffic.len());
+        live.traffic_sum += self.traffic[seen..].iter().sum::<f64>();
+        live.traffic_count = self.traffic.len() as u64;
         if final_ {
             live.ticks_judged.clone_from(&self.durations);
             live.cpu_judged.clone_from(&self.cpu_durations);
@@ -326,6 +373,13 @@ impl SoakHook {
             live.slowest.clone_from(&self.slowest);
             live.traffic.clone_from(&self.traffic);
             live.violations.clone_from(&self.violations);
+            live.tick_series.clone_from(&self.series);
+            if !self.window_ticks.is_empty() {
+                live.tick_series.insert(
+                    self.window_index,
+                    TickWindow::of(&self.window_ticks, self.window_violations),
+                );
+            }
             let stats = host.stats();
             live.inputs_dropped = stats.inputs_dropped_departed
                 + host
@@ -350,6 +404,20 @@ impl LoopHook for SoakHook {
         let cpu = thread_cpu_time();
         let steal = host_steal_ms();
         let note = self.note(host, events, took);
+        // The series window this tick ends in (violations found below are counted in it).
+        let index = series_window(now);
+        if index != self.window_index {
+            if !self.window_ticks.is_empty() {
+                self.series.insert(
+                    self.window_index,
+                    TickWindow::of(&self.window_ticks, self.window_violations),
+                );
+            }
+            self.window_index = index;
+            self.window_ticks.clear();
+            self.window_violations = 0;
+        }
+
         if let Some(mark) = self.cpu_mark
             && now >= self.warmup
         {
@@ -399,6 +467,7 @@ impl LoopHook for SoakHook {
         }
         for v in found {
             self.violation_count += 1;
+            self.window_violations += 1;
             if self.repro_file.is_none() {
                 let repro = self.recorder.repro(v.clone());
                 let path = self.out_dir.join(format!("violation-{tick}.repro"));
@@ -415,6 +484,7 @@ impl LoopHook for SoakHook {
             }
         }
         let ms = (took.as_secs_f64() * 1e3) as f32;
+        self.window_ticks.push(ms);
         self.window.push(ms);
         if now >= self.warmup {
             self.durations.push(ms);
@@ -597,6 +667,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         split: (Duration::ZERO, Duration::ZERO),
         notes: SlowTicks::default(),
         slowest: Vec::new(),
+        series: BTreeMap::new(),
+        window_index: 0,
+        window_ticks: Vec::new(),
+        window_violations: 0,
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
@@ -687,6 +761,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let mut memory = Vec::new();
     let mut heap = Vec::new();
     let mut rtts = Vec::new();
+    // At each series window's end: (window, the state then, the bots' connections and drops
+    // so far, their RTTs now).
+    let mut samples: Vec<(u64, SeriesPoint, u64, u64)> = Vec::new();
+    let mut traffic_seen = (0.0f64, 0u64);
     let mut last_line = Instant::now();
     let mut next_sample = Duration::ZERO;
     while start.elapsed() < args.duration {
@@ -702,9 +780,20 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         if let Some(live) = engine_server::heap::live_bytes() {
             heap.push((elapsed.as_secs_f64(), live));
         }
+        let window = series_window(elapsed);
+        let closing = samples.last().is_none_or(|(w, ..)| *w < window);
+        let mut rtt_now = Vec::new();
+        let (mut conns_total, mut drops_total) = (0u64, 0u64);
         for s in &mut slots {
             let c = s.bot.client();
             let (frames, rtt) = c.with_session(|x| (x.stats().frames_applied, x.clock().rtt()));
+            if closing {
+                conns_total += u64::from(c.connections());
+                drops_total += c.drops().len() as u64;
+                if let Some(r) = rtt {
+                    rtt_now.push(r.as_secs_f64() * 1e3);
+                }
+            }
             let conns = c.connections();
             if conns != s.connections_last {
                 s.frames_total += s.frames_last;
@@ -717,6 +806,28 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             {
                 rtts.push(rtt.as_secs_f64() * 1e3);
             }
+        }
+        if closing {
+            let live_now = live.lock().unwrap_or_else(|p| p.into_inner());
+            let (sum, count) = (live_now.traffic_sum, live_now.traffic_count);
+            let out_bytes_per_s = if count > traffic_seen.1 {
+                (sum - traffic_seen.0) / (count - traffic_seen.1) as f64
+            } else {
+                live_now.out_bytes_per_s
+            };
+            traffic_seen = (sum, count);
+            let point = SeriesPoint {
+                t: elapsed.as_secs_f64(),
+                heap_bytes: heap.last().map_or(0, |h| h.1),
+                rss_bytes: memory.last().map_or(0, |m| m.1),
+                out_bytes_per_s,
+                rtt_ms_p50: percentile(&rtt_now, 50.0),
+                rtt_ms_max: rtt_now.iter().copied().fold(0.0, f64::max),
+                players: live_now.players as u64,
+                ..SeriesPoint::default()
+            };
+            drop(live_now);
+            samples.push((window, point, conns_total, drops_total));
         }
         if server.is_finished() {
             warn!("the server stopped during the soak");
@@ -852,13 +963,54 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         panics: PANICS.load(Ordering::SeqCst),
         ..SoakReport::default()
     };
+    report.series = assemble_series(&samples, &live.tick_series);
     report.fit_memory();
     report.evaluate(args.thresholds());
     if let Some(path) = &args.report {
         std::fs::write(path, report.to_json())
             .with_context(|| format!("writing the report {}", path.display()))?;
     }
+    if let Some(path) = &args.report_html {
+        std::fs::write(path, crate::html::render(&report))
+            .with_context(|| format!("writing the HTML report {}", path.display()))?;
+    }
     Ok(report)
+}
+
+/// One point per sampled window: the sampler's state, the tick loop's times and violations of
+/// the same window, the connections and drops since the previous point.
+fn assemble_series(
+    samples: &[(u64, SeriesPoint, u64, u64)],
+    ticks: &BTreeMap<u64, TickWindow>,
+) -> Vec<SeriesPoint> {
+    let mut out = Vec::with_capacity(samples.len());
+    let (mut conns_before, mut drops_before) = (0u64, 0u64);
+    let mut ticks_before = 0u64;
+    for (window, point, conns, drops) in samples {
+        // Tick windows between the previous point and this one (the sampler may skip one).
+        let span: Vec<&TickWindow> = ticks
+            .range(ticks_before..=*window)
+            .map(|(_, w)| w)
+            .collect();
+        ticks_before = window + 1;
+        let n: u32 = span.iter().map(|w| w.ticks).sum();
+        let weighted = |f: fn(&TickWindow) -> f64| {
+            span.iter().map(|w| f(w) * f64::from(w.ticks)).sum::<f64>() / f64::from(n.max(1))
+        };
+        out.push(SeriesPoint {
+            ticks: n,
+            tick_p50_ms: weighted(|w| w.p50),
+            tick_p99_ms: span.iter().map(|w| w.p99).fold(0.0, f64::max),
+            tick_max_ms: span.iter().map(|w| w.max).fold(0.0, f64::max),
+            violations: span.iter().map(|w| w.violations).sum(),
+            connects: conns.saturating_sub(conns_before),
+            disconnects: drops.saturating_sub(drops_before),
+            ..point.clone()
+        });
+        conns_before = *conns;
+        drops_before = *drops;
+    }
+    out
 }
 
 /// `soak replay` flags.
