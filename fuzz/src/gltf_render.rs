@@ -6,7 +6,7 @@
 //! promises: every index inside its mesh, every submesh and octree draw inside the index list,
 //! every material's textures and every submesh's material present, vertices finite with unit
 //! normals, textures non-empty and at most `MAX_TEXTURE_SIZE` a side with each mip level exactly
-//! its size, bounds finite and holding the vertices; skins and clips sample without a panic, one
+//! its size, bounds finite and holding the vertices the triangles use; skins and clips sample without a panic, one
 //! joint matrix per joint.
 
 use engine_client::scene::{MAX_TEXTURE_SIZE, Mesh, RenderScene, load_scene_bytes, mip_size};
@@ -56,8 +56,10 @@ fn check_mesh(mesh: &Mesh, materials: usize, what: &str) {
             b.min.is_finite() && b.max.is_finite() && b.min.cmple(b.max).all(),
             "{what}: bounds {b:?}"
         );
-        for v in &mesh.vertices {
-            let p = glam::Vec3::from(v.position);
+        // The bounds are of what is drawn: the vertices the triangles use (a primitive's
+        // unreferenced vertices may lie anywhere).
+        for &i in &mesh.indices {
+            let p = glam::Vec3::from(mesh.vertices[i as usize].position);
             let slack = 1e-3 * (1.0 + p.abs().max_element());
             assert!(
                 (p - b.min).min_element() >= -slack && (b.max - p).min_element() >= -slack,
