@@ -347,21 +347,15 @@ fn skinning(frames: usize, backend: Backend) -> Result<(), Box<dyn std::error::E
             .map(|o| ObjectTransform { skin: [0; 4], ..*o })
             .collect();
         for skinned in [true, false] {
+            let features = Features {
+                shadows: true,
+                ..no_post()
+            };
             let desc = FrameDesc {
-                camera,
-                env: FrameEnv::default(),
-                scene: &world.gpu,
-                octree: Some(&world.map.static_octree),
                 draws: if skinned { &draws } else { &rigid_draws },
                 objects: if skinned { &objects } else { &rigid_objects },
-                joints: world.joints(),
                 lights: &lights,
-                hud: None,
-                debug_view: None,
-                features: Features {
-                    shadows: true,
-                    ..no_post()
-                },
+                ..world.frame_desc(camera, FrameEnv::default(), None, None, features)
             };
             let (t, _) = frame_times(&mut r, &desc, false);
             if f >= WARMUP {

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 
 use engine_client::app::world::{AnimClock, PLAYER_HALF_HEIGHT, WorldView};
 use engine_client::net::InterpolatedEntity;
-use engine_client::render::{Backend, Camera, DebugView, Features, FrameDesc, FrameEnv, Renderer};
+use engine_client::render::{Backend, Camera, DebugView, Features, FrameEnv, Renderer};
 use engine_client::scene::{self, BuiltinModel};
 use engine_protocol::EntityId;
 use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
@@ -78,19 +78,9 @@ impl Scene {
             ambient_ground: self.world.map.environment.ground,
             ..FrameEnv::default()
         };
-        let desc = FrameDesc {
-            camera: cam,
-            env,
-            scene: &self.world.gpu,
-            octree: Some(&self.world.map.static_octree),
-            draws: self.world.draws(),
-            objects: self.world.objects(),
-            joints: self.world.joints(),
-            lights: self.world.lights(),
-            hud: None,
-            debug_view: view,
-            features: Features::default(),
-        };
+        let desc = self
+            .world
+            .frame_desc(cam, env, None, view, Features::default());
         self.renderer.render(&desc).expect("a frame");
         self.renderer.read_output().expect("readback")
     }

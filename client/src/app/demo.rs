@@ -20,7 +20,7 @@ use super::hud::{self, DemoLine};
 use super::watch::{WatchCamera, watchable};
 use super::world::{WorldView, resolve_map};
 use crate::net::{ClientEvent, InterpolatedEntity};
-use crate::render::{Camera, Features, FrameDesc, FrameEnv, FrameStats, HudLayer, Renderer};
+use crate::render::{Camera, Features, FrameEnv, FrameStats, HudLayer, Renderer};
 
 /// Why a demo cannot be shown.
 #[derive(Debug, thiserror::Error)]
@@ -241,19 +241,9 @@ impl DemoViewer {
         self.env.time = self.player.tick() as f32 / line.tick_rate.max(1) as f32;
         self.env.ambient = self.world.map.environment.sky;
         self.env.ambient_ground = self.world.map.environment.ground;
-        let desc = FrameDesc {
-            camera,
-            env: self.env,
-            scene: &self.world.gpu,
-            octree: Some(&self.world.map.static_octree),
-            draws: self.world.draws(),
-            objects: self.world.objects(),
-            joints: self.world.joints(),
-            lights: self.world.lights(),
-            hud: Some(&self.layer),
-            debug_view: None,
-            features: self.features,
-        };
+        let desc = self
+            .world
+            .frame_desc(camera, self.env, Some(&self.layer), None, self.features);
         self.env.frame = self.env.frame.wrapping_add(1);
         Ok(renderer.render(&desc)?)
     }

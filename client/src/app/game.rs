@@ -25,9 +25,7 @@ use super::input::{InputState, yaw_of};
 use super::watch::{WatchCamera, watchable};
 use super::world::{EYE_HEIGHT, WorldView, resolve_map};
 use crate::net::{ClientEvent, ConnectConfig, ConnectionStatus, InterpolatedEntity, NetClient};
-use crate::render::{
-    Camera, Features, FrameDesc, FrameEnv, FrameStats, HudLayer, RenderError, Renderer,
-};
+use crate::render::{Camera, Features, FrameEnv, FrameStats, HudLayer, RenderError, Renderer};
 
 /// Behind the connection-state screens.
 const SCREEN_BACKGROUND: wgpu::Color = wgpu::Color {
@@ -727,19 +725,7 @@ impl GameClient {
         self.env.time = now_s as f32;
         self.env.ambient = world.map.environment.sky;
         self.env.ambient_ground = world.map.environment.ground;
-        let desc = FrameDesc {
-            camera,
-            env: self.env,
-            scene: &world.gpu,
-            octree: Some(&world.map.static_octree),
-            draws: world.draws(),
-            objects: world.objects(),
-            joints: world.joints(),
-            lights: world.lights(),
-            hud: Some(&self.layer),
-            debug_view: None,
-            features: self.features,
-        };
+        let desc = world.frame_desc(camera, self.env, Some(&self.layer), None, self.features);
         self.env.frame = self.env.frame.wrapping_add(1);
         report.stats = renderer.render(&desc)?;
         report.in_game = true;

@@ -16,7 +16,10 @@ use glam::{Mat4, Quat, Vec3};
 
 use crate::net::InterpolatedEntity;
 use crate::render::gpu_scene::JointMatrix;
-use crate::render::{DrawCmd, GpuScene, ObjectTransform, Renderer};
+use crate::render::{
+    Camera, DebugView, DrawCmd, Features, FrameDesc, FrameEnv, GpuScene, HudLayer, ObjectTransform,
+    Renderer,
+};
 use crate::scene::animator::{Playing, Rig};
 use crate::scene::particles::{ParticleDesc, ParticleInstance, ParticleSystem};
 use crate::scene::{BuiltinModel, Light, LightKind, RenderScene, SceneError};
@@ -589,6 +592,31 @@ impl WorldView {
     /// The joint palettes of the last build's skinned objects.
     pub fn joints(&self) -> &[JointMatrix] {
         &self.joints
+    }
+
+    /// The frame the last [`WorldView::build`] describes (the map, its octree, the draws,
+    /// objects, palettes and lights), seen by `camera` with `env`, the HUD and `features`.
+    pub fn frame_desc<'a>(
+        &'a self,
+        camera: Camera,
+        env: FrameEnv,
+        hud: Option<&'a HudLayer>,
+        debug_view: Option<DebugView>,
+        features: Features,
+    ) -> FrameDesc<'a> {
+        FrameDesc {
+            camera,
+            env,
+            scene: &self.gpu,
+            octree: Some(&self.map.static_octree),
+            draws: &self.draws,
+            objects: &self.objects,
+            joints: &self.joints,
+            lights: &self.lights,
+            hud,
+            debug_view,
+            features,
+        }
     }
 
     /// The map's lights plus the entities' and effects' lights of the last build.
