@@ -41,9 +41,11 @@ if [ "$mode" = coverage ]; then
   for t in "${targets[@]}"; do
     corpora=("fuzz/corpus/$t")
     [ -d "$target_dir/corpus/$t" ] && corpora+=("$target_dir/corpus/$t")
-    cargo fuzz coverage --fuzz-dir fuzz --target-dir "$target_dir" "$t" "${corpora[@]}" >/dev/null 2>&1 \
-      || { echo "fuzz coverage $t: failed (run cargo fuzz coverage by hand for the log)" >&2; exit 1; }
-    bin="$target_dir/x86_64-unknown-linux-gnu/coverage/x86_64-unknown-linux-gnu/release/$t"
+    # Its own target dir: the instrumented build must not replace the fuzzing binaries.
+    cov_dir="$target_dir-coverage"
+    cargo fuzz coverage --fuzz-dir fuzz --target-dir "$cov_dir" "$t" "${corpora[@]}" >"$cov_dir.log" 2>&1 \
+      || { tail -30 "$cov_dir.log"; echo "fuzz coverage $t: failed (log: $cov_dir.log)" >&2; exit 1; }
+    bin=$(find "$cov_dir" -path "*coverage*" -type f -name "$t" -perm -u+x | head -1)
     count=$(find "${corpora[@]}" -type f | wc -l)
     # Lines and functions of the workspace's own sources (not the fuzz crate, not dependencies),
     # in all and per crate directory.

@@ -671,6 +671,28 @@ mod tests {
     }
 
     #[test]
+    fn a_misspelt_target_path_or_a_missing_target_node_is_a_document_error() {
+        // Found by the gltf_render fuzz target: gltf-json leaves both unvalidated, and the
+        // gltf crate's accessors panic on them.
+        let e = arm("LINEAR", &[0.0, 1.0], |d| {
+            d["animations"][0]["channels"][1]["target"]["path"] = json!("tranclation");
+        })
+        .expect_err("a misspelt path");
+        assert!(
+            e.contains("animations[0].channels[1].target.path") && e.contains("not one of"),
+            "{e}"
+        );
+        let e = arm("LINEAR", &[0.0, 1.0], |d| {
+            d["animations"][0]["channels"][0]["target"]["node"] = json!(9);
+        })
+        .expect_err("a missing node");
+        assert!(
+            e.contains("target.node: node 9 does not exist (2 nodes)"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn weight_channels_are_skipped_and_counted() {
         let (_, _, clips) = arm("LINEAR", &[0.0, 1.0], |d| {
             d["animations"][0]["channels"][1]["target"]["path"] = json!("weights");

@@ -228,6 +228,25 @@ fn validate(file: &str, root: &gltf::json::Root) -> Result<(), MapError> {
         }
     }
     let mut problems = Vec::new();
+    // gltf-json 1.4.1 validates neither an animation channel's target path (a misspelt path
+    // panics in `Channel::target().property()`) nor its node index (`target().node()`).
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            let at = format!("animations[{a}].channels[{c}].target");
+            if matches!(ch.target.path, Checked::Invalid) {
+                problems.push(format!(
+                    "{at}.path: not one of translation, rotation, scale, weights"
+                ));
+            }
+            if ch.target.node.value() >= root.nodes.len() {
+                problems.push(format!(
+                    "{at}.node: node {} does not exist ({} nodes)",
+                    ch.target.node.value(),
+                    root.nodes.len()
+                ));
+            }
+        }
+    }
     root.validate(root, gltf::json::Path::new, &mut |path, err| {
         let path = path();
         let p = path.as_str();
