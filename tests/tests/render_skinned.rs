@@ -86,30 +86,32 @@ impl Scene {
     }
 }
 
-/// Mean absolute RGB difference over the box around the player (the middle of the frame).
-fn player_box_diff(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
-    let (x0, x1, y0, y1) = (W * 3 / 8, W * 5 / 8, H / 6, H * 5 / 6);
-    let mut sum = 0.0;
-    let mut n = 0.0;
-    for y in y0..y1 {
-        for x in x0..x1 {
+/// Per pixel of the box around the player (the middle of the frame), the RGB differences
+/// between `a` and `b`.
+fn player_box<'i>(
+    a: &'i image::RgbaImage,
+    b: &'i image::RgbaImage,
+) -> impl Iterator<Item = [u8; 3]> + 'i {
+    (H / 6..H * 5 / 6)
+        .flat_map(|y| (W * 3 / 8..W * 5 / 8).map(move |x| (x, y)))
+        .map(|(x, y)| {
             let (p, q) = (a.get_pixel(x, y), b.get_pixel(x, y));
-            sum += (0..3).map(|c| f64::from(p[c].abs_diff(q[c]))).sum::<f64>();
-            n += 3.0;
-        }
-    }
+            [0, 1, 2].map(|c| p[c].abs_diff(q[c]))
+        })
+}
+
+/// Mean absolute RGB difference over the player's box.
+fn player_box_diff(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
+    let (sum, n) = player_box(a, b).fold((0.0, 0.0), |(s, n), d| {
+        (s + d.iter().map(|&v| f64::from(v)).sum::<f64>(), n + 3.0)
+    });
     sum / n
 }
 
 /// Pixels of the player's box where `a` and `b` differ by more than 3 in some channel.
 fn player_box_changed(a: &image::RgbaImage, b: &image::RgbaImage) -> usize {
-    let (x0, x1, y0, y1) = (W * 3 / 8, W * 5 / 8, H / 6, H * 5 / 6);
-    (y0..y1)
-        .flat_map(|y| (x0..x1).map(move |x| (x, y)))
-        .filter(|&(x, y)| {
-            let (p, q) = (a.get_pixel(x, y), b.get_pixel(x, y));
-            (0..3).any(|c| p[c].abs_diff(q[c]) > 3)
-        })
+    player_box(a, b)
+        .filter(|d| d.iter().any(|&v| v > 3))
         .count()
 }
 
