@@ -15,4 +15,6 @@ WORKDIR /var/lib/engine
 # QUIC game traffic; metrics and health stay on loopback inside the pod.
 EXPOSE 4433/udp
 ENTRYPOINT ["/usr/local/bin/server"]
-CMD ["--orchestrator", "agones", "--bind", "0.0.0.0:4433", "--state-dir", "/var/lib/engine/state", "--log-format", "json"]
+# Metrics on the pod network for Prometheus (deploy/monitoring.yaml); the Fleet passes the same.
+EXPOSE 9100/tcp
+CMD ["--orchestrator", "agones", "--bind", "0.0.0.0:4433", "--metrics-addr", "0.0.0.0:9100", "--state-dir", "/var/lib/engine/state", "--log-format", "json"]

@@ -35,6 +35,14 @@ if ! "$ENGINE_VENV/bin/python3" -c "import aioquic" >/dev/null 2>&1; then
   "$ENGINE_VENV/bin/pip" install -q aioquic==1.9.3
 fi
 # --- end hostile-peer suite ---
+# --- deploy manifests (issue 20; xtask/deploy/): validated offline against the Agones CRDs and
+# swagger in ../shared/agones/ and the Kubernetes schemas kubernetes-validate ships ---
+if ! "$ENGINE_VENV/bin/python3" -c "import kubernetes_validate, yaml, jsonschema" >/dev/null 2>&1; then
+  echo "installing kubernetes-validate into $ENGINE_VENV (deploy-check)"
+  "$ENGINE_VENV/bin/pip" install -q kubernetes-validate==1.37.0 jsonschema==4.26.0 PyYAML==6.0.5
+fi
+echo "== deploy"; cargo xtask deploy-check
+# --- end deploy manifests ---
 echo "== tests";  cargo nextest run --workspace --locked --no-fail-fast
 
 # The bench goals (README "Benchmarks"; xtask/src/bench_goals.rs): the codec, physics, tick and

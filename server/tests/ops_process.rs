@@ -7,211 +7,18 @@
     reason = "process tests wait on real time for a real server"
 )]
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{Receiver, channel};
-use std::sync::{Arc, Mutex};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use engine_netclient::bot::{Bot, BotConfig, BotScript};
 use engine_netclient::net::ConnectConfig;
-use engine_protocol::messages::{DisconnectReason, Fingerprint};
+use engine_protocol::messages::DisconnectReason;
 
-const BIN: &str = env!("CARGO_BIN_EXE_server");
-/// The deadline of every wait for a state: generous, because these tests share a small
-/// machine with others; a wait returns as soon as its state is reached.
-const T: Duration = Duration::from_secs(30);
-
-/// Polls `f` every 20 ms until it gives a value or `T` passes.
-fn wait_for<V>(mut f: impl FnMut() -> Option<V>) -> Option<V> {
-    let deadline = Instant::now() + T;
-    loop {
-        if let Some(v) = f() {
-            return Some(v);
-        }
-        if Instant::now() >= deadline {
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("engine-ops-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-struct Proc {
-    child: Child,
-    stdin: Option<ChildStdin>,
-    out: Receiver<String>,
-    err: Arc<Mutex<String>>,
-}
-
-fn lines(r: impl Read + Send + 'static) -> Receiver<String> {
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for l in BufReader::new(r).lines().map_while(Result::ok) {
-            if tx.send(l).is_err() {
-                break;
-            }
-        }
-    });
-    rx
-}
-
-fn start(dir: &Path, extra: &[&str]) -> Proc {
-    let mut cmd = Command::new(BIN);
-    cmd.current_dir(dir)
-        .args(["--bind", "127.0.0.1:0", "--no-advertise", "--state-dir"])
-        .arg(dir.join("state"));
-    if !extra.contains(&"--metrics-addr") {
-        cmd.args(["--metrics-addr", "off"]);
-    }
-    let mut child = cmd
-        .args(extra)
-        .env("RUST_LOG", "info")
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("server binary starts");
-    let out = lines(child.stdout.take().unwrap());
-    let err = Arc::new(Mutex::new(String::new()));
-    let errs = lines(child.stderr.take().unwrap());
-    let sink = err.clone();
-    std::thread::spawn(move || {
-        for l in errs {
-            let mut s = sink.lock().unwrap();
-            s.push_str(&l);
-            s.push('\n');
-        }
-    });
-    Proc {
-        stdin: child.stdin.take(),
-        child,
-        out,
-        err,
-    }
-}
-
-impl Proc {
-    fn line(&self, pred: impl Fn(&str) -> bool, what: &str) -> String {
-        loop {
-            match self.out.recv_timeout(T) {
-                Ok(l) if pred(&l) => return l,
-                Ok(_) => {}
-                Err(_) => {
-                    std::thread::sleep(Duration::from_millis(300));
-                    panic!("no {what} on stdout; stderr:\n{}", self.err.lock().unwrap())
-                }
-            }
-        }
-    }
-
-    fn ready(&self) -> Ready {
-        let l = self.line(|l| l.starts_with("ready "), "ready line");
-        let field = |k: &str| {
-            l.split_whitespace()
-                .find_map(|w| w.strip_prefix(k))
-                .unwrap_or_else(|| panic!("{k} in {l}"))
-                .to_string()
-        };
-        Ready {
-            addr: field("addr=").parse().unwrap(),
-            fingerprint: field("fingerprint=").parse().unwrap(),
-            metrics: field("metrics="),
-            line: l,
-        }
-    }
-
-    fn send(&mut self, line: &str) {
-        let s = self.stdin.as_mut().unwrap();
-        writeln!(s, "{line}").unwrap();
-        s.flush().unwrap();
-    }
-
-    fn term(&self) {
-        let ok = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(ok.success());
-    }
-
-    fn wait(&mut self, timeout: Duration) -> i32 {
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
-                return s.code().unwrap_or(-1);
-            }
-            assert!(
-                Instant::now() < deadline,
-                "server did not exit; stderr:\n{}",
-                self.err.lock().unwrap()
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    fn stderr_has(&self, needle: &str, timeout: Duration) -> bool {
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            if self.err.lock().unwrap().contains(needle) {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        false
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-struct Ready {
-    addr: SocketAddr,
-    fingerprint: Fingerprint,
-    metrics: String,
-    line: String,
-}
-
-fn get(addr: &str, path: &str) -> (u16, String) {
-    try_get(addr, path).unwrap_or_else(|| panic!("GET {path} from {addr} failed"))
-}
-
-/// `GET path`: status and body, or None if nothing answers.
-fn try_get(addr: &str, path: &str) -> Option<(u16, String)> {
-    let mut s = TcpStream::connect(addr).ok()?;
-    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").ok()?;
-    let mut text = String::new();
-    s.read_to_string(&mut text).ok()?;
-    let status = text.split(' ').nth(1)?.parse().ok()?;
-    let body = text.split_once("\r\n\r\n")?.1.to_string();
-    Some((status, body))
-}
-
-fn checkpoints(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("state/checkpoints"))
-        .map(|d| d.flatten().map(|e| e.path()).collect())
-        .unwrap_or_default();
-    v.retain(|p| p.extension().is_some_and(|e| e == "ckpt"));
-    v.sort();
-    v
-}
-
-fn tick_of(p: &Path) -> u64 {
-    let n = p.file_stem().unwrap().to_str().unwrap();
-    n.trim_start_matches("checkpoint-").parse().unwrap()
-}
+mod common;
+use common::fake_sdk::FakeSdk;
+use common::process::*;
 
 #[test]
 fn ready_line_metrics_console_and_sigterm_countdown() {
@@ -546,62 +353,30 @@ fn invalid_configuration_refuses_to_start_naming_the_key() {
 #[test]
 fn agones_sees_ready_health_and_shutdown() {
     let dir = temp_dir("agones");
-    let sdk = TcpListener::bind("127.0.0.1:0").unwrap();
-    let port = sdk.local_addr().unwrap().port();
-    let seen = Arc::new(Mutex::new(Vec::<String>::new()));
-    {
-        let seen = seen.clone();
-        std::thread::spawn(move || {
-            for s in sdk.incoming() {
-                let Ok(mut s) = s else { continue };
-                let mut buf = vec![0u8; 4096];
-                let n = s.read(&mut buf).unwrap_or(0);
-                let text = String::from_utf8_lossy(&buf[..n]).to_string();
-                if let Some(path) = text.split(' ').nth(1) {
-                    seen.lock().unwrap().push(path.to_string());
-                }
-                let _ = s.write_all(b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\n{}");
-            }
-        });
-    }
-    let mut child = Command::new(BIN)
-        .current_dir(&dir)
-        .args([
-            "--bind",
-            "127.0.0.1:0",
-            "--metrics-addr",
-            "off",
-            "--no-advertise",
-            "--orchestrator",
-            "agones",
-            "--shutdown-countdown-s",
-            "0",
-            "--state-dir",
-        ])
-        .arg(dir.join("state"))
-        .env("AGONES_SDK_HTTP_PORT", port.to_string())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let out = lines(child.stdout.take().unwrap());
-    out.recv_timeout(T).expect("ready line");
-    let deadline = Instant::now() + T;
-    while !seen.lock().unwrap().iter().any(|p| p == "/health") {
-        assert!(Instant::now() < deadline, "{:?}", seen.lock());
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    assert_eq!(seen.lock().unwrap()[0], "/ready");
-    Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    let status = child.wait().unwrap();
-    assert!(status.success());
+    let sdk = FakeSdk::start(16);
+    let mut p = start_with_env(
+        &dir,
+        &["--orchestrator", "agones", "--shutdown-countdown-s", "0"],
+        &[("AGONES_SDK_HTTP_PORT", sdk.port().to_string())],
+    );
+    p.ready();
+    sdk.wait("a health ping", |f| {
+        f.lines().iter().any(|l| l == "POST /health")
+    });
+    assert_eq!(sdk.lines()[0], "POST /ready");
+    p.term();
+    assert_eq!(p.wait(T), 0);
+    let lines = sdk.lines();
     assert_eq!(
-        seen.lock().unwrap().last().map(String::as_str),
-        Some("/shutdown")
+        lines.last().map(String::as_str),
+        Some("POST /shutdown"),
+        "{lines:?}"
+    );
+    assert_eq!(sdk.state(), "Shutdown");
+    assert!(
+        sdk.log().iter().all(|r| r.status != 400),
+        "a request the swagger does not allow: {:?}",
+        sdk.log()
     );
 }
 

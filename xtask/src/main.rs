@@ -15,6 +15,10 @@ subcommands:
                         database, offline (default DIR: ../shared/advisory-db)
   bench-goals DIR       judge the bench outputs DIR/<bench>.txt against their goals
                         (scripts/bench-check.sh runs the benches)
+  deploy-check [--agones DIR]
+                        validate deploy/*.yaml offline against the Agones CRDs and swagger
+                        (default DIR: ../shared/agones) and the Kubernetes schemas, after the
+                        validator's own tests (xtask/deploy/; Python from $ENGINE_VENV)
   help                  show this message";
 
 fn gen_assets(args: &[String]) -> Result<()> {
@@ -190,12 +194,66 @@ fn bench_goals(dir: &str) -> Result<()> {
     Ok(())
 }
 
+/// `deploy-check`: the validator's own tests (broken manifests must fail), then deploy/*.yaml.
+/// The validator is Python (`xtask/deploy/deploy_check.py`): PyYAML, jsonschema and
+/// kubernetes-validate, which ships the Kubernetes JSON schemas, in the virtual environment
+/// `scripts/test.sh` sets up (`$ENGINE_VENV`, default /var/tmp/engine-venv).
+fn deploy_check(args: &[String]) -> Result<()> {
+    let root = xtask::repo_root();
+    let agones = match args {
+        [] => root.join("../shared/agones"),
+        [flag, dir] if flag == "--agones" => std::path::PathBuf::from(dir),
+        other => bail!("deploy-check: unexpected arguments {other:?}\n\n{USAGE}"),
+    };
+    if !agones.join("crds.yaml").is_file() {
+        bail!(
+            "deploy-check: no Agones snapshot at {} (crds.yaml; pass --agones DIR)",
+            agones.display()
+        );
+    }
+    let venv = std::env::var_os("ENGINE_VENV")
+        .map_or_else(|| "/var/tmp/engine-venv".into(), std::path::PathBuf::from);
+    let python = venv.join("bin/python3");
+    if !python.is_file() {
+        bail!(
+            "deploy-check: no Python at {} (scripts/test.sh creates the venv with \
+             kubernetes-validate; or set ENGINE_VENV)",
+            python.display()
+        );
+    }
+    let script_dir = root.join("xtask/deploy");
+    let status = std::process::Command::new(&python)
+        .args(["-m", "unittest", "-q", "test_deploy_check"])
+        .current_dir(&script_dir)
+        .env("AGONES_DIR", &agones)
+        .status()?;
+    if !status.success() {
+        bail!("deploy-check: the validator's own tests failed");
+    }
+    let mut manifests: Vec<_> = std::fs::read_dir(root.join("deploy"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "yaml" || x == "yml"))
+        .collect();
+    manifests.sort();
+    let status = std::process::Command::new(&python)
+        .arg(script_dir.join("deploy_check.py"))
+        .arg("--agones")
+        .arg(&agones)
+        .args(&manifests)
+        .status()?;
+    if !status.success() {
+        bail!("deploy-check: deploy/ has invalid manifests");
+    }
+    Ok(())
+}
+
 fn run(args: &[String]) -> Result<()> {
     match args.first().map(String::as_str) {
         Some("gen-assets") => gen_assets(&args[1..]),
         Some("lock-policy") if args.len() == 1 => lock_policy(),
         Some("audit") => audit(&args[1..]),
         Some("bench-goals") if args.len() == 2 => bench_goals(&args[1]),
+        Some("deploy-check") => deploy_check(&args[1..]),
         Some("help" | "-h" | "--help") => {
             writeln!(std::io::stdout().lock(), "{USAGE}")?;
             Ok(())

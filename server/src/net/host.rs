@@ -216,6 +216,8 @@ pub struct Host {
     recording: Option<Recording>,
     /// The last recording that ended on its own (failed), for the operator to ask about.
     recording_ended: Option<RecordingSummary>,
+    /// New players and spectators are admitted (false while the server drains).
+    accepting: bool,
 }
 
 /// Tells the operator about the map's spawn points the world left out (a foreign map's spawn
@@ -289,6 +291,7 @@ impl Host {
             departures: VecDeque::new(),
             recording: None,
             recording_ended: None,
+            accepting: true,
             config,
         }
     }
@@ -468,6 +471,23 @@ impl Host {
             .count()
     }
 
+    /// The client ids of the network players in game, into `out` (cleared first).
+    pub fn player_ids(&self, out: &mut Vec<ClientId>) {
+        out.clear();
+        out.extend(
+            self.conns
+                .values()
+                .filter(|c| c.session.phase() == Phase::InGame && !c.spectator)
+                .filter_map(|c| c.client),
+        );
+    }
+
+    /// Whether new players and spectators are admitted; a server that drains refuses them
+    /// with `ServerShutdown` (those in the game stay until the end).
+    pub fn set_accepting(&mut self, accepting: bool) {
+        self.accepting = accepting;
+    }
+
     /// Every connection's state, by connection id.
     pub fn clients(&self) -> Vec<ClientInfo> {
         self.conns
@@ -640,6 +660,13 @@ impl Host {
     }
 
     fn join(&mut self, conn: ConnId, now: Duration, name: String) {
+        if !self.accepting {
+            if let Some(c) = self.conns.get_mut(&conn) {
+                c.session.refuse(now, DisconnectReason::ServerShutdown);
+            }
+            tracing::info!(conn, name = %name, "join refused: the server is shutting down");
+            return;
+        }
         let max = self.config.max_clients;
         if self.players() as u32 >= max {
             self.stats.refused_full += 1;
@@ -667,6 +694,13 @@ impl Host {
 
     /// A spectator joins: its own slot limit, no body, a view around the camera it reports.
     fn join_spectator(&mut self, conn: ConnId, now: Duration, name: String) {
+        if !self.accepting {
+            if let Some(c) = self.conns.get_mut(&conn) {
+                c.session.refuse(now, DisconnectReason::ServerShutdown);
+            }
+            tracing::info!(conn, name = %name, "join refused: the server is shutting down");
+            return;
+        }
         let max = self.config.max_spectators;
         if self.spectators() as u32 >= max {
             self.stats.refused_spectators_full += 1;

@@ -32,6 +32,10 @@ pub enum AdminCommand {
     RecordStop,
     /// What is being recorded.
     RecordStatus,
+    /// Ask Agones to reserve the server for maintenance (seconds; 0: until `unreserve`).
+    Reserve(u32),
+    /// Ask Agones to mark the server Ready again.
+    Unreserve,
 }
 
 pub const HELP: &str = "\
@@ -46,6 +50,8 @@ commands:
   record                          what is being recorded
   shutdown [seconds] [reason]     shut down after a countdown
   shutdown cancel                 cancel a pending shutdown
+  reserve [seconds]               Agones: reserve for maintenance (0 or none: until unreserve)
+  unreserve                       Agones: Ready again
   help                            this text";
 
 /// Longest line accepted (longer lines are refused whole).
@@ -96,6 +102,13 @@ pub fn parse(line: &str) -> Result<Option<AdminCommand>, String> {
             }
             _ => return fail("record takes `start [file]` or `stop`"),
         },
+        "reserve" if rest.is_empty() => AdminCommand::Reserve(0),
+        "reserve" => match rest.parse::<u32>() {
+            Ok(s) if s <= 86_400 => AdminCommand::Reserve(s),
+            _ => return fail("reserve takes a number of seconds, at most 86400"),
+        },
+        "unreserve" if rest.is_empty() => AdminCommand::Unreserve,
+        "unreserve" => return fail("unreserve takes no arguments"),
         "say" if !rest.is_empty() => AdminCommand::Say(rest.to_string()),
         "say" => return fail("say needs a message"),
         "map" if !rest.is_empty() => AdminCommand::Map(PathBuf::from(rest)),
@@ -193,6 +206,9 @@ mod tests {
             ))))
         );
         assert_eq!(parse("record STOP"), Ok(Some(AdminCommand::RecordStop)));
+        assert_eq!(parse("reserve"), Ok(Some(AdminCommand::Reserve(0))));
+        assert_eq!(parse("reserve 600"), Ok(Some(AdminCommand::Reserve(600))));
+        assert_eq!(parse("unreserve"), Ok(Some(AdminCommand::Unreserve)));
     }
 
     #[test]
@@ -207,6 +223,10 @@ mod tests {
             "shutdown 99999",
             "record play",
             "record stop now",
+            "reserve soon",
+            "reserve -1",
+            "reserve 100000",
+            "unreserve now",
         ] {
             let e = parse(line).unwrap_err();
             assert!(e.contains("commands:"), "{line}: {e}");

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
+use super::agones::link::AgonesLink;
 use crate::net::endpoint::EndpointStats;
 
 /// Upper bounds of the tick-time histogram buckets, seconds.
@@ -76,6 +77,7 @@ pub struct Metrics {
     clients: Mutex<BTreeMap<u32, ClientTraffic>>,
     disconnects: Mutex<BTreeMap<String, u64>>,
     endpoint: OnceLock<Arc<EndpointStats>>,
+    agones: OnceLock<Arc<AgonesLink>>,
 }
 
 impl Metrics {
@@ -114,6 +116,7 @@ impl Metrics {
             clients: Mutex::new(BTreeMap::new()),
             disconnects: Mutex::new(BTreeMap::new()),
             endpoint: OnceLock::new(),
+            agones: OnceLock::new(),
         }
     }
 
@@ -149,6 +152,11 @@ impl Metrics {
     /// The network shell's counters, rendered from then on (set once, when the server is up).
     pub fn set_endpoint(&self, stats: Arc<EndpointStats>) {
         let _ = self.endpoint.set(stats);
+    }
+
+    /// The Agones link's state and counters, rendered from then on (set once, under Agones).
+    pub fn set_agones(&self, link: Arc<AgonesLink>) {
+        let _ = self.agones.set(link);
     }
 
     pub fn set_ready(&self, ready: bool) {
@@ -433,6 +441,9 @@ impl Metrics {
         }
         if let Some(e) = self.endpoint.get() {
             render_endpoint(&mut out, e);
+        }
+        if let Some(a) = self.agones.get() {
+            a.render(&mut out);
         }
         out
     }

@@ -20,7 +20,11 @@ use engine_content::MapData;
 use engine_protocol::messages::DisconnectReason;
 use tracing::{error, info, warn};
 
-use super::agones::AgonesSdk;
+use super::agones::link::AgonesLink;
+use super::agones::players::{self, Capacities, PlayerDiff, SidecarOp};
+use super::agones::watch::{self, MapChoice, MatchRequest};
+use super::agones::wire::{GameServer, GsState};
+use super::agones::{AgonesSdk, TIMEOUT as AGONES_TIMEOUT};
 use super::checkpoint::CheckpointStore;
 use super::config::{ConfigFlags, LogFormat, Orchestrator, ServerConfig};
 use super::console::{self, AdminCommand, HELP};
@@ -190,6 +194,54 @@ pub enum Control {
     Line(String),
     /// SIGTERM or Ctrl-C (the name, for the reason).
     Signal(&'static str),
+    /// The Agones watch reported the GameServer.
+    GameServer(GameServer),
+}
+
+/// The tick loop's side of the Agones integration: what it tells the sidecar writer
+/// ([`players::run_writer`]) and what it reads of the link.
+#[derive(Debug)]
+pub struct AgonesPort {
+    pub link: Arc<AgonesLink>,
+    pub ops: tokio::sync::mpsc::UnboundedSender<SidecarOp>,
+    /// Where an allocation's `deferred-engine/map` file is looked up.
+    pub maps_dir: PathBuf,
+}
+
+/// The hook's Agones state.
+#[derive(Debug)]
+struct AgonesSide {
+    port: AgonesPort,
+    /// The state last seen on the watch.
+    state: Option<GsState>,
+    players: PlayerDiff,
+    ids: Vec<u32>,
+    sessions: Option<u32>,
+    out: Vec<SidecarOp>,
+}
+
+impl AgonesSide {
+    fn send(&self, op: SidecarOp) {
+        if self.port.ops.send(op).is_err() {
+            warn!("the Agones sidecar writer is gone; update dropped");
+        }
+    }
+
+    /// Diffs the players in the game against the last call and queues the changes.
+    fn track(&mut self, host: &Host) {
+        host.player_ids(&mut self.ids);
+        self.players.update(&self.ids, &mut self.out);
+        let sessions = (host.players() + host.spectators()) as u32;
+        let mut ops = std::mem::take(&mut self.out);
+        for op in ops.drain(..) {
+            self.send(op);
+        }
+        self.out = ops;
+        if self.sessions != Some(sessions) {
+            self.sessions = Some(sessions);
+            self.send(SidecarOp::Sessions(sessions));
+        }
+    }
 }
 
 /// A checkpoint to write (world payload for `tick` on map `digest`).
@@ -268,6 +320,7 @@ pub struct OpsHook {
     demo_dir: PathBuf,
     /// A recording to start on the first pass (`--record`).
     record_at_start: Option<PathBuf>,
+    agones: Option<AgonesSide>,
 }
 
 impl std::fmt::Debug for OpsHook {
@@ -304,6 +357,93 @@ impl OpsHook {
             started: clock(),
             demo_dir: config.state_dir.join("demos"),
             record_at_start: None,
+            agones: None,
+        }
+    }
+
+    /// Runs under Agones: tracks players, reads the watch's updates, drains through the SDK.
+    pub fn agones(mut self, port: AgonesPort) -> Self {
+        self.agones = Some(AgonesSide {
+            port,
+            state: None,
+            players: PlayerDiff::default(),
+            ids: Vec::new(),
+            sessions: None,
+            out: Vec::new(),
+        });
+        self
+    }
+
+    /// A GameServer update from the watch: logs state changes, applies an allocation's match
+    /// settings on entering Allocated, and drains on Shutdown.
+    fn game_server(&mut self, host: &mut Host, now: Duration, gs: GameServer) {
+        let Some(side) = self.agones.as_mut() else {
+            return;
+        };
+        let previous = side.state.replace(gs.state);
+        if previous == Some(gs.state) {
+            return;
+        }
+        info!(
+            gameserver = %gs.name,
+            from = previous.map_or("none", GsState::name),
+            to = %gs.state_name,
+            "Agones: GameServer state changed"
+        );
+        match gs.state {
+            GsState::Allocated => {
+                let maps_dir = side.port.maps_dir.clone();
+                self.apply_allocation(host, now, &gs, &maps_dir);
+            }
+            GsState::Shutdown if self.countdown.is_none() => {
+                let seconds = self.countdown_s;
+                self.start_countdown(host, now, seconds, "Agones Shutdown".into());
+            }
+            _ => {}
+        }
+    }
+
+    /// The allocation's metadata that configures the match (see [`watch`] for the keys).
+    fn apply_allocation(
+        &mut self,
+        host: &mut Host,
+        now: Duration,
+        gs: &GameServer,
+        maps_dir: &Path,
+    ) {
+        let request = MatchRequest::from_game_server(gs);
+        for why in &request.ignored {
+            warn!("allocation metadata ignored: {why}");
+        }
+        let Some(choice) = request.map else {
+            info!("allocated; no map requested, staying on {}", host.map().0);
+            return;
+        };
+        let loaded = match &choice {
+            MapChoice::Default => Ok(engine_content::default_map()),
+            MapChoice::File(name) => engine_content::load_map_file(&maps_dir.join(name))
+                .map_err(|e| format!("cannot load {}: {e}", maps_dir.join(name).display())),
+        };
+        let map = match loaded {
+            Ok(map) => map,
+            Err(e) => {
+                warn!(
+                    key = watch::MAP_KEY,
+                    "allocation asked for a map: {e}; staying on {}",
+                    host.map().0
+                );
+                return;
+            }
+        };
+        if map.digest_hex() == host.map().1 {
+            info!(map = %map.source, "allocated for the map already loaded");
+            return;
+        }
+        match host.switch_map(&map, now) {
+            Ok(()) => info!(map = %map.source, "allocated: switched to the requested map"),
+            Err(e) => {
+                warn!(map = %map.source, "allocation's map cannot be played: {e}; staying on {}", host.map().0)
+            }
         }
     }
 
@@ -361,9 +501,16 @@ impl OpsHook {
         tick
     }
 
+    /// Drain: the players are told (the countdown), no one new is admitted (`/readyz` 503,
+    /// the host refuses joins, Agones' `accepting` label goes false); the final checkpoint and
+    /// `Shutdown` follow when the countdown ends.
     fn start_countdown(&mut self, host: &mut Host, now: Duration, seconds: u32, reason: String) {
-        info!(seconds, reason = %reason, "shutdown countdown started");
+        info!(seconds, reason = %reason, "shutdown countdown started; no longer accepting joins");
         self.metrics.set_shutting_down(true);
+        host.set_accepting(false);
+        if let Some(side) = &self.agones {
+            side.send(SidecarOp::Accepting(false));
+        }
         let mut c = Countdown::new(now, seconds, reason);
         if let Some(msg) = c.poll(now) {
             host.notice(now, &msg);
@@ -455,9 +602,32 @@ impl OpsHook {
                 )),
                 None => self.say("not recording (`record start [file]`)"),
             },
+            AdminCommand::Reserve(seconds) => match &self.agones {
+                Some(side) => {
+                    side.send(SidecarOp::Reserve(seconds));
+                    let how = if seconds == 0 {
+                        "until `unreserve` or an allocation".to_string()
+                    } else {
+                        format!("for {seconds} s")
+                    };
+                    self.say(&format!("asking Agones to reserve this server {how}"));
+                }
+                None => self.say("not running under Agones (`orchestrator = \"agones\"`)"),
+            },
+            AdminCommand::Unreserve => match &self.agones {
+                Some(side) => {
+                    side.send(SidecarOp::Ready);
+                    self.say("asking Agones to mark this server Ready again");
+                }
+                None => self.say("not running under Agones (`orchestrator = \"agones\"`)"),
+            },
             AdminCommand::ShutdownCancel => {
                 if self.countdown.take().is_some() {
                     self.metrics.set_shutting_down(false);
+                    host.set_accepting(true);
+                    if let Some(side) = &self.agones {
+                        side.send(SidecarOp::Accepting(true));
+                    }
                     host.notice(now, "server shutdown cancelled");
                     info!("shutdown cancelled");
                     self.say("shutdown cancelled");
@@ -487,6 +657,9 @@ impl OpsHook {
         );
         if let Some(c) = &self.countdown {
             let _ = write!(s, " | shutting down: {}", c.reason);
+        }
+        if let Some(side) = &self.agones {
+            let _ = write!(s, " | {}", side.port.link.status_line((self.clock)()));
         }
         for c in host.clients() {
             let _ = write!(
@@ -584,6 +757,7 @@ impl LoopHook for OpsHook {
                     Ok(None) => {}
                     Err(help) => self.say(&help),
                 },
+                Control::GameServer(gs) => self.game_server(host, now, gs),
                 Control::Signal(name) => {
                     if self.countdown.is_some() {
                         info!(signal = name, "second signal: stopping now");
@@ -594,6 +768,9 @@ impl LoopHook for OpsHook {
                     self.start_countdown(host, now, seconds, reason);
                 }
             }
+        }
+        if let Some(side) = self.agones.as_mut() {
+            side.track(host);
         }
         if let Some(c) = self.countdown.as_mut() {
             if let Some(msg) = c.poll(now) {
@@ -629,8 +806,18 @@ impl LoopHook for OpsHook {
         if self.countdown.is_none() {
             host.notice(now, &format!("server shutting down now: {reason}"));
         }
+        host.set_accepting(false);
         let tick = self.checkpoint(host);
         info!(tick, "final checkpoint queued");
+        // Everyone is being disconnected: the players list empties before `Shutdown`.
+        if let Some(side) = self.agones.as_mut() {
+            side.players.update(&[], &mut side.out);
+            let ops = std::mem::take(&mut side.out);
+            for op in ops {
+                side.send(op);
+            }
+            side.send(SidecarOp::Sessions(0));
+        }
         self.refresh_metrics(host);
     }
 }
@@ -710,9 +897,10 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         .build()
         .context("starting the operations runtime")?;
     let agones = match config.orchestrator {
-        Orchestrator::Agones => Some(AgonesSdk::from_env().map_err(anyhow::Error::msg)?),
+        Orchestrator::Agones => Some(AgonesSdk::from_env(uptime).map_err(anyhow::Error::msg)?),
         Orchestrator::None => None,
     };
+    let (sidecar_tx, sidecar_rx) = tokio::sync::mpsc::unbounded_channel();
 
     let (control_tx, control_rx) = std::sync::mpsc::channel();
     let (jobs, writer) = checkpoint_writer(store, metrics.clone());
@@ -725,6 +913,17 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         uptime,
     )
     .record_at_start(flags.record.clone());
+    let hook = match &agones {
+        Some(sdk) => {
+            metrics.set_agones(sdk.link().clone());
+            hook.agones(AgonesPort {
+                link: sdk.link().clone(),
+                ops: sidecar_tx.clone(),
+                maps_dir: maps_dir(config.map.as_deref()),
+            })
+        }
+        None => hook,
+    };
     let cert = match (&config.cert_file, &config.key_file) {
         (Some(cert), Some(key)) => CertSource::Files {
             cert: cert.clone(),
@@ -762,14 +961,24 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         });
     }
     metrics.set_ready(true);
-    if let Some(sdk) = agones {
+    let mut agones_tasks = Vec::new();
+    if let Some(sdk) = &agones {
         ops_rt.block_on(async {
             match sdk.ready().await {
                 Ok(()) => info!("Agones: Ready"),
                 Err(e) => error!(error = %e, "Agones Ready failed"),
             }
         });
-        ops_rt.spawn(sdk.health_loop(metrics.clone(), uptime));
+        agones_tasks.push(ops_rt.spawn(sdk.clone().health_loop(metrics.clone())));
+        let capacities = Capacities {
+            players: config.max_players,
+            sessions: config.max_players + config.max_spectators,
+        };
+        ops_rt.spawn(players::run_writer(sdk.clone(), capacities, sidecar_rx));
+        let tx = control_tx.clone();
+        agones_tasks.push(ops_rt.spawn(watch::watch_loop(sdk.clone(), move |gs| {
+            let _ = tx.send(Control::GameServer(gs));
+        })));
     }
     print_reply(&ready_line(
         addr,
@@ -856,17 +1065,43 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
             "demo files still closing at exit (the disk is slow); their tails may be cut"
         );
     }
-    if let Some(sdk) = agones {
-        ops_rt.block_on(async {
-            match sdk.shutdown().await {
-                Ok(()) => info!("Agones: Shutdown"),
-                Err(e) => warn!(error = %e, "Agones Shutdown failed"),
+    // Last: `Shutdown`, through the sidecar writer so that everything queued before it (the
+    // drain label, the players leaving) reaches the sidecar first; the final checkpoint is on
+    // disk by now (the writer thread was joined above).
+    if agones.is_some() {
+        // No Health and no watch after `Shutdown`.
+        for task in agones_tasks {
+            task.abort();
+        }
+        let (done_tx, done_rx) = tokio::sync::oneshot::channel();
+        let sent = sidecar_tx.send(SidecarOp::Shutdown(done_tx)).is_ok();
+        let result = ops_rt.block_on(async {
+            if !sent {
+                return Err("the sidecar writer is gone".to_string());
+            }
+            match tokio::time::timeout(AGONES_TIMEOUT * 4, done_rx).await {
+                Ok(Ok(r)) => r,
+                Ok(Err(_)) => Err("the sidecar writer is gone".to_string()),
+                Err(_) => Err("the queue before it did not drain in time".to_string()),
             }
         });
+        match result {
+            Ok(()) => info!("Agones: Shutdown"),
+            Err(e) => warn!(error = %e, "Agones Shutdown failed"),
+        }
     }
+    drop(sidecar_tx);
     ops_rt.shutdown_timeout(Duration::from_millis(200));
     info!("stopped");
     Ok(())
+}
+
+/// Where an allocation's map file is looked up: the folder of the configured map, else the
+/// working directory.
+pub fn maps_dir(map: Option<&Path>) -> PathBuf {
+    map.and_then(Path::parent)
+        .filter(|p| !p.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
 }
 
 /// The state directory's checkpoint folder (for tools and tests).
