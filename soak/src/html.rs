@@ -251,6 +251,9 @@ pub fn render(r: &SoakReport) -> String {
         r.jitter_ms,
         r.loss * 100.0
     );
+    if let Some(why) = &r.cut_short {
+        let _ = writeln!(out, "<p class=\"fail\">{}</p>", esc(why));
+    }
     let violations: Vec<f64> = r
         .violations
         .iter()
@@ -422,6 +425,16 @@ pub fn render(r: &SoakReport) -> String {
         (
             "invariant checks / falls out of the world",
             format!("{} / {}", r.invariant_checks, r.falls_out_of_world),
+        ),
+        (
+            "expectations passed / failed / void of started",
+            format!(
+                "{} / {} / {} of {}",
+                r.expectations.passed,
+                r.expectations.failed,
+                r.expectations.voided,
+                r.expectations.started
+            ),
         ),
         (
             "inputs sent / dropped by the server",

@@ -27,6 +27,8 @@ use engine_sim::physics::triangle::Ray;
 use engine_sim::physics_socket::Body;
 use engine_sim::world::World;
 
+use crate::expect::{BodyView, Expectations, Registration};
+
 /// Thresholds; the defaults are what CI's soak enforces.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct InvariantConfig {
@@ -122,6 +124,17 @@ pub enum Violation {
         far: bool,
         limit: f64,
     },
+    /// A bot script's `expect` line that did not hold (`crate::expect`): the script's file and
+    /// line, the line, why it failed, and the bot's body on the tick it failed.
+    Expectation {
+        tick: u64,
+        entity: EntityId,
+        source: String,
+        line: u32,
+        text: String,
+        reason: String,
+        body: BodyView,
+    },
 }
 
 impl Violation {
@@ -132,7 +145,8 @@ impl Violation {
             | Violation::BelowMap { tick, .. }
             | Violation::Stuck { tick, .. }
             | Violation::Tunnel { tick, .. }
-            | Violation::OutOfBounds { tick, .. } => *tick,
+            | Violation::OutOfBounds { tick, .. }
+            | Violation::Expectation { tick, .. } => *tick,
         }
     }
 
@@ -144,7 +158,8 @@ impl Violation {
             | Violation::BelowMap { entity, .. }
             | Violation::Stuck { entity, .. }
             | Violation::Tunnel { entity, .. }
-            | Violation::OutOfBounds { entity, .. } => *entity,
+            | Violation::OutOfBounds { entity, .. }
+            | Violation::Expectation { entity, .. } => *entity,
         }
     }
 
@@ -157,6 +172,7 @@ impl Violation {
             Violation::Stuck { .. } => "stuck",
             Violation::Tunnel { .. } => "tunnel",
             Violation::OutOfBounds { .. } => "out_of_bounds",
+            Violation::Expectation { .. } => "expectation",
         }
     }
 }
@@ -225,6 +241,29 @@ impl std::fmt::Display for Violation {
                 "tick {tick}: {entity} at {position:.2} is still alive outside the map's bounds \
                  ({beyond:.1} m out) after {seconds:.2} s, longer than its fall to the kill \
                  height takes ({limit:.2} s)"
+            ),
+            Violation::Expectation {
+                tick,
+                entity,
+                source,
+                line,
+                text,
+                reason,
+                body,
+            } => write!(
+                f,
+                "tick {tick}: {entity} failed `{text}` ({source}:{line}): {reason}; it was at \
+                 {:.2} (feet {:.2} m), velocity {:.2}, {}, health {:.0}{}",
+                body.centre,
+                body.feet,
+                body.velocity,
+                if body.grounded {
+                    "on the ground"
+                } else {
+                    "in the air"
+                },
+                body.health,
+                if body.alive { "" } else { ", dead" },
             ),
         }
     }
@@ -384,6 +423,8 @@ pub struct InvariantChecker {
     pub falls: u64,
     /// Of those, the deaths outside the map's horizontal bounds (off an outer edge).
     pub falls_outside_bounds: u64,
+    /// The bot scripts' expectations being judged, and how those that ended did.
+    pub expectations: Expectations,
 }
 
 impl InvariantChecker {
@@ -402,7 +443,14 @@ impl InvariantChecker {
             checks: 0,
             falls: 0,
             falls_outside_bounds: 0,
+            expectations: Expectations::default(),
         }
+    }
+
+    /// Starts judging a bot script's expectation, on the world after `tick` (call before
+    /// [`Self::check`] of the same tick; a replay does the same in the same order).
+    pub fn expect(&mut self, world: &World, tick: u64, registration: Registration) {
+        self.expectations.register(world, tick, registration);
     }
 
     /// Metres `p` lies outside the map's horizontal bounds grown by the margin, given the
@@ -671,6 +719,20 @@ impl InvariantChecker {
             }
         }
         self.tracks.retain(|id, _| present.contains(id));
+        out.extend(
+            self.expectations
+                .check(world, tick, events)
+                .into_iter()
+                .map(|f| Violation::Expectation {
+                    tick,
+                    entity: f.entity,
+                    source: f.expectation.source,
+                    line: f.expectation.line,
+                    text: f.expectation.text,
+                    reason: f.reason,
+                    body: f.body,
+                }),
+        );
         out
     }
 }

@@ -2,12 +2,14 @@
 //! nothing uses it): an in-process server and N headless bots over loopback QUIC (`run`), the
 //! impairment relay (`impair`), invariant checks on the authoritative world (`invariants`),
 //! reproduction files that replay a violation deterministically (`repro`), the bot script
-//! language (`script`), the judged report (`report`) and the generated void map
+//! language (`script`) and its expectations (`expect`), the judged report (`report`) and the generated void map
 //! (`void_map`). The `soak` binary (`main.rs`) runs it.
 
+pub mod expect;
 pub mod html;
 pub mod impair;
 pub mod invariants;
+pub mod log;
 pub mod report;
 pub mod repro;
 pub mod run;

@@ -1,8 +1,11 @@
 //! The soak run's results: what was measured, the thresholds it is judged against, the
 //! verdict, a human summary and the JSON report. Pure data and arithmetic; the runner fills it.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
+use crate::expect::ExpectCounts;
 use crate::invariants::Violation;
 
 /// Pass/fail limits. Defaults are CI's.
@@ -160,6 +163,65 @@ pub struct SeriesPoint {
     pub violations: u64,
 }
 
+/// The ticks that ended in one series window.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TickWindow {
+    pub ticks: u32,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+    pub violations: u64,
+}
+
+impl TickWindow {
+    pub fn of(ms: &[f32], violations: u64) -> Self {
+        let v: Vec<f64> = ms.iter().map(|&x| f64::from(x)).collect();
+        Self {
+            ticks: v.len() as u32,
+            p50: percentile(&v, 50.0),
+            p99: percentile(&v, 99.0),
+            max: v.iter().copied().fold(0.0, f64::max),
+            violations,
+        }
+    }
+}
+
+/// One point per sampled window: the sampler's state, the tick loop's times and violations of
+/// the same window, the connections and drops since the previous point.
+pub fn assemble_series(
+    samples: &[(u64, SeriesPoint, u64, u64)],
+    ticks: &BTreeMap<u64, TickWindow>,
+) -> Vec<SeriesPoint> {
+    let mut out = Vec::with_capacity(samples.len());
+    let (mut conns_before, mut drops_before) = (0u64, 0u64);
+    let mut ticks_before = 0u64;
+    for (window, point, conns, drops) in samples {
+        // Tick windows between the previous point and this one (the sampler may skip one).
+        let span: Vec<&TickWindow> = ticks
+            .range(ticks_before..=*window)
+            .map(|(_, w)| w)
+            .collect();
+        ticks_before = window + 1;
+        let n: u32 = span.iter().map(|w| w.ticks).sum();
+        let weighted = |f: fn(&TickWindow) -> f64| {
+            span.iter().map(|w| f(w) * f64::from(w.ticks)).sum::<f64>() / f64::from(n.max(1))
+        };
+        out.push(SeriesPoint {
+            ticks: n,
+            tick_p50_ms: weighted(|w| w.p50),
+            tick_p99_ms: span.iter().map(|w| w.p99).fold(0.0, f64::max),
+            tick_max_ms: span.iter().map(|w| w.max).fold(0.0, f64::max),
+            violations: span.iter().map(|w| w.violations).sum(),
+            connects: conns.saturating_sub(conns_before),
+            disconnects: drops.saturating_sub(drops_before),
+            ..point.clone()
+        });
+        conns_before = *conns;
+        drops_before = *drops;
+    }
+    out
+}
+
 /// Everything a soak run measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SoakReport {
@@ -228,6 +290,14 @@ pub struct SoakReport {
     /// edge): legitimate too (a body out there alive for longer or farther than its fall
     /// explains is a violation, `out_of_bounds`).
     pub falls_outside_bounds: u64,
+    /// The bot scripts' expectations: started, passed, failed (each failure is also a
+    /// violation) and voided (the bot died, left, or another character touched it or something
+    /// damaged it).
+    #[serde(default)]
+    pub expectations: ExpectCounts,
+    /// The last voids' reasons.
+    #[serde(default)]
+    pub expectation_voids: Vec<String>,
     pub violations: Vec<Violation>,
     /// Where the reproduction of the first violation was written.
     pub repro_file: Option<String>,
@@ -238,6 +308,10 @@ pub struct SoakReport {
     /// The run over time, one point per [`SERIES_WINDOW_S`] (the HTML report's plots).
     #[serde(default)]
     pub series: Vec<SeriesPoint>,
+    /// Set when the report was rebuilt from the rolling log of a run that never finished
+    /// (killed, crashed): how far it got. Such a run fails.
+    #[serde(default)]
+    pub cut_short: Option<String>,
 }
 
 impl SoakReport {
@@ -272,6 +346,15 @@ impl SoakReport {
                 failure,
             });
         };
+        if let Some(why) = &self.cut_short {
+            check(
+                "run completed",
+                format!("{:.0} s", self.duration_s),
+                "the planned duration, and a final report".into(),
+                false,
+                why.clone(),
+            );
+        }
         check(
             "panics",
             self.panics.to_string(),
@@ -499,6 +582,15 @@ impl SoakReport {
             self.falls_out_of_world,
             self.falls_outside_bounds
         );
+        let e = self.expectations;
+        if e.started > 0 {
+            let _ = writeln!(
+                s,
+                "  expect    {} expectations: {} passed, {} failed, {} void (died, left, \
+                 touched by another body)",
+                e.started, e.passed, e.failed, e.voided
+            );
+        }
         for v in self.violations.iter().take(5) {
             let _ = writeln!(s, "    {v}");
         }

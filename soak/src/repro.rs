@@ -12,13 +12,15 @@ use engine_server::net::host::{Host, HostConfig};
 use engine_server::replication::demo::{DemoSink, RecorderStats};
 use serde::{Deserialize, Serialize};
 
+use crate::expect::Registration;
 use crate::invariants::{InvariantChecker, Violation};
 use engine_sim::command::Input;
 use engine_sim::world::{World, WorldConfig, WorldError};
 
 const MAGIC: &[u8; 8] = b"ENGREPRO";
-/// 2: the checker tracks stretches outside the map's horizontal bounds.
-const FORMAT: u32 = 2;
+/// 2: the checker tracks stretches outside the map's horizontal bounds. 3: bot scripts'
+/// expectations (the checker's watches, and the registrations since the checkpoint).
+const FORMAT: u32 = 3;
 
 /// Everything needed to reproduce one violation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,6 +35,8 @@ pub struct Repro {
     pub checker: InvariantChecker,
     /// Inputs of every tick after `start_tick` up to the violation's tick, in order.
     pub inputs: Vec<(u64, Vec<Input>)>,
+    /// Bot scripts' expectations that started in those ticks (judged from their tick on).
+    pub registrations: Vec<(u64, Registration)>,
     pub violation: Violation,
 }
 
@@ -86,6 +90,13 @@ impl Repro {
         })
     }
 
+    /// Starts the expectations registered on `tick`, as the soak did on that tick.
+    fn register(&self, checker: &mut InvariantChecker, world: &World, tick: u64) {
+        for (_, r) in self.registrations.iter().filter(|(t, _)| *t == tick) {
+            checker.expect(world, tick, r.clone());
+        }
+    }
+
     pub fn read(path: &Path) -> Result<Self, ReproError> {
         let bytes = std::fs::read(path).map_err(|source| ReproError::Io {
             path: path.display().to_string(),
@@ -119,6 +130,7 @@ pub fn replay(map: &MapData, repro: &Repro) -> Result<ReplayOutcome, ReproError>
     let mut ticks = 0;
     for (tick, inputs) in &repro.inputs {
         let events = world.step(*tick, inputs);
+        repro.register(&mut checker, &world, *tick);
         violations.extend(checker.check(&world, *tick, inputs, &events));
         ticks += 1;
     }
@@ -160,6 +172,7 @@ pub fn replay_to_demo(
     for (tick, inputs) in &repro.inputs {
         let now = Duration::from_secs_f64(*tick as f64 / f64::from(tick_rate));
         let events = host.step_with_inputs(*tick, inputs, now);
+        repro.register(&mut checker, host.world(), *tick);
         violations.extend(checker.check(host.world(), *tick, inputs, &events));
         ticks += 1;
     }
@@ -194,13 +207,21 @@ pub struct Recorder {
     world_state: Vec<u8>,
     checker: InvariantChecker,
     inputs: Vec<(u64, Vec<Input>)>,
+    registrations: Vec<(u64, Registration)>,
     /// The previous checkpoint, kept so a violation right after a checkpoint still has history
     /// behind it (the stuck check needs two seconds).
     previous: Option<Snapshot>,
 }
 
-/// A checkpoint and the inputs after it: (tick, world state, checker, inputs).
-type Snapshot = (u64, Vec<u8>, InvariantChecker, Vec<(u64, Vec<Input>)>);
+/// A checkpoint and the inputs and registrations after it.
+#[derive(Debug)]
+struct Snapshot {
+    tick: u64,
+    world_state: Vec<u8>,
+    checker: InvariantChecker,
+    inputs: Vec<(u64, Vec<Input>)>,
+    registrations: Vec<(u64, Registration)>,
+}
 
 impl Recorder {
     /// Starts from the world and checker as they are now.
@@ -214,27 +235,32 @@ impl Recorder {
             world_state: world.save_state(),
             checker: checker.clone(),
             inputs: Vec::new(),
+            registrations: Vec::new(),
             previous: None,
         }
     }
 
-    /// Records a tick's inputs; call after checking it, passing the world and checker as they
-    /// are after the tick.
+    /// Records a tick's inputs and the expectations registered on it; call after checking
+    /// it, passing the world and checker as they are after the tick.
     pub fn record(
         &mut self,
         tick: u64,
         inputs: &[Input],
+        registrations: &[Registration],
         world: &World,
         checker: &InvariantChecker,
     ) {
         self.inputs.push((tick, inputs.to_vec()));
+        self.registrations
+            .extend(registrations.iter().map(|r| (tick, r.clone())));
         if tick - self.start_tick >= self.interval {
-            let old = (
-                self.start_tick,
-                std::mem::replace(&mut self.world_state, world.save_state()),
-                std::mem::replace(&mut self.checker, checker.clone()),
-                std::mem::take(&mut self.inputs),
-            );
+            let old = Snapshot {
+                tick: self.start_tick,
+                world_state: std::mem::replace(&mut self.world_state, world.save_state()),
+                checker: std::mem::replace(&mut self.checker, checker.clone()),
+                inputs: std::mem::take(&mut self.inputs),
+                registrations: std::mem::take(&mut self.registrations),
+            };
             self.previous = Some(old);
             self.start_tick = tick;
         }
@@ -242,17 +268,26 @@ impl Recorder {
 
     /// The reproduction of a violation seen on the last recorded tick.
     pub fn repro(&self, violation: Violation) -> Repro {
-        let (start_tick, world_state, checker, inputs) = match &self.previous {
-            Some((tick, state, checker, inputs)) => {
-                let mut all = inputs.clone();
-                all.extend(self.inputs.iter().cloned());
-                (*tick, state.clone(), checker.clone(), all)
+        let (start_tick, world_state, checker, inputs, registrations) = match &self.previous {
+            Some(p) => {
+                let mut inputs = p.inputs.clone();
+                inputs.extend(self.inputs.iter().cloned());
+                let mut registrations = p.registrations.clone();
+                registrations.extend(self.registrations.iter().cloned());
+                (
+                    p.tick,
+                    p.world_state.clone(),
+                    p.checker.clone(),
+                    inputs,
+                    registrations,
+                )
             }
             None => (
                 self.start_tick,
                 self.world_state.clone(),
                 self.checker.clone(),
                 self.inputs.clone(),
+                self.registrations.clone(),
             ),
         };
         Repro {
@@ -263,6 +298,7 @@ impl Recorder {
             world_state,
             checker,
             inputs,
+            registrations,
             violation,
         }
     }
@@ -308,7 +344,7 @@ mod tests {
                 });
             }
             let found = checker.check(&world, tick, &inputs, &events);
-            recorder.record(tick, &inputs, &world, &checker);
+            recorder.record(tick, &inputs, &[], &world, &checker);
             if let Some(v) = found.into_iter().next() {
                 seen = Some(v);
                 break;

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -21,13 +21,15 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::DisconnectReason;
 use tracing::{info, warn};
 
+use crate::expect::{EventKind, ExpectCounts, Expectation, Registration};
 use crate::impair::{self, Impairment};
 use crate::invariants::{
     InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
 };
+use crate::log::{LogLine, LogWriter};
 use crate::report::{
-    SERIES_WINDOW_S, SLOWEST_KEPT, SeriesPoint, SlowTick, SoakReport, Thresholds, host_steal_ms,
-    percentile, resident_bytes,
+    SERIES_WINDOW_S, SLOWEST_KEPT, SeriesPoint, SlowTick, SoakReport, Thresholds, TickWindow,
+    assemble_series, host_steal_ms, percentile, resident_bytes,
 };
 use crate::repro::{Recorder, Repro, replay};
 use crate::script::{self, Observed, Script, ScriptRunner};
@@ -107,6 +109,11 @@ pub struct SoakArgs {
     /// Where reproduction files (and the server's certificate) go.
     #[arg(long, default_value = "soak-out")]
     pub out_dir: PathBuf,
+    /// The rolling log: a JSON line every 5 s window, each violation, and the final report,
+    /// flushed as written, so a killed soak leaves its data (`soak resume-report` rebuilds
+    /// the report from it). Default: `<out-dir>/soak-log.jsonl`.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
     /// Threshold: tick p99 as a share of the tick budget.
     #[arg(long, default_value_t = Thresholds::default().tick_p99_share)]
     pub max_tick_p99: f64,
@@ -198,6 +205,12 @@ struct Live {
     checks: u64,
     falls: u64,
     falls_outside_bounds: u64,
+    expectations: ExpectCounts,
+    expectation_voids: Vec<String>,
+    /// Series windows closed and violations found since the main loop last took them (for
+    /// the rolling log).
+    closed_windows: Vec<(u64, TickWindow)>,
+    new_violations: Vec<Violation>,
     inputs_dropped: u64,
     ticks: u64,
     /// Per series window (index): tick count, p50, p99, max (ms) and violations.
@@ -205,29 +218,6 @@ struct Live {
     /// Per-client outbound rates measured so far: their sum and count.
     traffic_sum: f64,
     traffic_count: u64,
-}
-
-/// The ticks that ended in one series window.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-struct TickWindow {
-    ticks: u32,
-    p50: f64,
-    p99: f64,
-    max: f64,
-    violations: u64,
-}
-
-impl TickWindow {
-    fn of(ms: &[f32], violations: u64) -> Self {
-        let v: Vec<f64> = ms.iter().map(|&x| f64::from(x)).collect();
-        Self {
-            ticks: v.len() as u32,
-            p50: percentile(&v, 50.0),
-            p99: percentile(&v, 99.0),
-            max: v.iter().copied().fold(0.0, f64::max),
-            violations,
-        }
-    }
 }
 
 /// The series window `t` falls in.
@@ -273,6 +263,10 @@ struct SoakHook {
     repro_file: Option<PathBuf>,
     out_dir: PathBuf,
     plant_fault: Option<u64>,
+    /// Expectations the bots' scripts reached: (bot number, expectation).
+    expectations: mpsc::Receiver<(u32, Expectation)>,
+    /// Per bot: bumped when it died and its script did not expect it (the script restarts).
+    restarts: Vec<Arc<AtomicU64>>,
     ticks: u64,
     live: Arc<Mutex<Live>>,
     /// Closed series windows, and the open one: its index, tick times and violations.
@@ -280,6 +274,9 @@ struct SoakHook {
     window_index: u64,
     window_ticks: Vec<f32>,
     window_violations: u64,
+    /// Closed windows and violations not yet handed to the main loop's log.
+    log_windows: Vec<(u64, TickWindow)>,
+    log_violations: Vec<Violation>,
 }
 
 impl SoakHook {
@@ -328,6 +325,64 @@ impl SoakHook {
         }
     }
 
+    /// The expectations the bots reached since the last tick, each with the bot's body (its
+    /// connection is named `soak-<bot>-<script>`).
+    fn registrations(&self, host: &Host) -> Vec<Registration> {
+        let arrived: Vec<(u32, Expectation)> = self.expectations.try_iter().collect();
+        if arrived.is_empty() {
+            return Vec::new();
+        }
+        let clients = host.clients();
+        arrived
+            .into_iter()
+            .map(|(bot, expectation)| {
+                let prefix = format!("soak-{bot}-");
+                Registration {
+                    bot,
+                    entity: clients
+                        .iter()
+                        .find(|c| c.name.starts_with(&prefix))
+                        .and_then(|c| c.player),
+                    expectation,
+                }
+            })
+            .collect()
+    }
+
+    /// Restarts the script of each bot that died in this tick with no `expect event died`
+    /// running on it.
+    fn restart_unexpected_deaths(&self, host: &Host, events: &[Event]) {
+        let deaths: Vec<EntityId> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Died { victim, .. }
+                    if !self.checker.expectations.expects(*victim, EventKind::Died) =>
+                {
+                    Some(*victim)
+                }
+                _ => None,
+            })
+            .collect();
+        if deaths.is_empty() {
+            return;
+        }
+        for c in host.clients() {
+            let Some(bot) = c
+                .name
+                .strip_prefix("soak-")
+                .and_then(|n| n.split('-').next())
+                .and_then(|n| n.parse::<usize>().ok())
+            else {
+                continue;
+            };
+            if c.player.is_some_and(|p| deaths.contains(&p))
+                && let Some(r) = self.restarts.get(bot)
+            {
+                r.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
     fn membership(host: &Host) -> u64 {
         let s = host.stats();
         s.joins + s.leaves + s.map_changes
@@ -346,7 +401,7 @@ impl SoakHook {
         None
     }
 
-    fn publish(&self, final_: bool, host: &Host) {
+    fn publish(&mut self, final_: bool, host: &Host) {
         let mut live = self.live.lock().unwrap_or_else(|p| p.into_inner());
         live.tick = host.tick();
         live.players = host.players();
@@ -357,6 +412,11 @@ impl SoakHook {
         live.checks = self.checker.checks;
         live.falls = self.checker.falls;
         live.falls_outside_bounds = self.checker.falls_outside_bounds;
+        live.expectations = self.checker.expectations.counts;
+        live.closed_windows.append(&mut self.log_windows);
+        live.new_violations.append(&mut self.log_violations);
+        live.expectation_voids
+            .clone_from(&self.checker.expectations.recent_voids);
         live.violation_count = self.violation_count;
         live.repro_file.clone_from(&self.repro_file);
         live.ticks = self.ticks;
@@ -408,10 +468,9 @@ impl LoopHook for SoakHook {
         let index = series_window(now);
         if index != self.window_index {
             if !self.window_ticks.is_empty() {
-                self.series.insert(
-                    self.window_index,
-                    TickWindow::of(&self.window_ticks, self.window_violations),
-                );
+                let closed = TickWindow::of(&self.window_ticks, self.window_violations);
+                self.series.insert(self.window_index, closed);
+                self.log_windows.push((self.window_index, closed));
             }
             self.window_index = index;
             self.window_ticks.clear();
@@ -447,9 +506,20 @@ impl LoopHook for SoakHook {
             });
         }
         let events = if planted.is_empty() { events } else { &planted };
+        self.restart_unexpected_deaths(host, events);
+        let registrations = self.registrations(host);
+        for r in &registrations {
+            self.checker.expect(host.world(), tick, r.clone());
+        }
         let found = self
             .checker
             .check(host.world(), tick, host.last_inputs(), events);
+        // A voided expectation took away what the rest of its script assumed: start it over.
+        for bot in self.checker.expectations.take_voided_bots() {
+            if let Some(r) = self.restarts.get(bot as usize) {
+                r.fetch_add(1, Ordering::Relaxed);
+            }
+        }
         let membership = Self::membership(host);
         if membership != self.membership || !planted.is_empty() {
             // Joins and leaves happen between ticks, outside the recorded inputs: restart the
@@ -462,8 +532,13 @@ impl LoopHook for SoakHook {
                 self.recorder_interval,
             );
         } else {
-            self.recorder
-                .record(tick, host.last_inputs(), host.world(), &self.checker);
+            self.recorder.record(
+                tick,
+                host.last_inputs(),
+                &registrations,
+                host.world(),
+                &self.checker,
+            );
         }
         for v in found {
             self.violation_count += 1;
@@ -480,6 +555,7 @@ impl LoopHook for SoakHook {
                 }
             }
             if self.violations.len() < MAX_VIOLATIONS_KEPT {
+                self.log_violations.push(v.clone());
                 self.violations.push(v);
             }
         }
@@ -527,7 +603,13 @@ impl LoopHook for SoakHook {
 
 /// Feeds a bot its script's commands with churn on top.
 struct SoakDriver {
+    bot: u32,
     runner: ScriptRunner,
+    /// Where the expectations the script reaches go (the tick loop judges them).
+    expectations: mpsc::Sender<(u32, Expectation)>,
+    /// Bumped by the tick loop when the bot died unexpectedly; the script restarts.
+    restarts: Arc<AtomicU64>,
+    restarts_seen: u64,
     rng: SimRng,
     /// Probability per input frame of a churn leave.
     churn_per_frame: f64,
@@ -535,7 +617,16 @@ struct SoakDriver {
 
 impl BotDriver for SoakDriver {
     fn next(&mut self, own: Option<glam::Vec3>) -> Drive {
+        let restarts = self.restarts.load(Ordering::Relaxed);
+        if restarts != self.restarts_seen {
+            self.restarts_seen = restarts;
+            self.runner.restart();
+        }
         let action = self.runner.tick(own.map(|p| Observed { x: p.x, z: p.z }));
+        for e in action.expectations {
+            // The receiver lives as long as the server; after it stops nothing is judged.
+            let _ = self.expectations.send((self.bot, e));
+        }
         let mut leave_for = action.leave_for.map(Duration::from_secs_f64);
         if leave_for.is_none()
             && self.churn_per_frame > 0.0
@@ -651,7 +742,11 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let checker = InvariantChecker::new(InvariantConfig::default(), &map);
     let recorder_interval = u64::from(args.tick_rate);
     let live = Arc::new(Mutex::new(Live::default()));
+    let (expect_tx, expect_rx) = mpsc::channel();
+    let restarts: Vec<Arc<AtomicU64>> = (0..args.bots).map(|_| Arc::default()).collect();
     let hook = SoakHook {
+        expectations: expect_rx,
+        restarts: restarts.clone(),
         recorder: Recorder::new(&map, host.world(), &checker, recorder_interval),
         membership: 0,
         map: map.clone(),
@@ -671,6 +766,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         window_index: 0,
         window_ticks: Vec::new(),
         window_violations: 0,
+        log_windows: Vec::new(),
+        log_violations: Vec::new(),
         window: Vec::new(),
         last_publish: Duration::ZERO,
         last_traffic: Duration::ZERO,
@@ -723,15 +820,20 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     info!(%target, bots = args.bots, "soak: server up, starting bots");
 
     let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
+    let assigned = script::assign(&scripts, args.bots);
     let mut slots = Vec::new();
     let start = Instant::now();
     let steal_at_start = host_steal_ms();
     {
         let _guard = runtime.enter();
         for i in 0..args.bots {
-            let script = &scripts[i as usize % scripts.len()];
+            let script = &scripts[assigned[i as usize]];
             let seed = args.seed.wrapping_add(u64::from(i));
             let driver = SoakDriver {
+                bot: i,
+                expectations: expect_tx.clone(),
+                restarts: restarts[i as usize].clone(),
+                restarts_seen: 0,
                 runner: ScriptRunner::new(script, seed, args.tick_rate),
                 rng: SimRng::new(seed ^ 0x005e_edc4_u64),
                 churn_per_frame,
@@ -757,6 +859,30 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     }
 
     let total = args.duration.as_secs_f64();
+    let log_path = args
+        .log
+        .clone()
+        .unwrap_or_else(|| args.out_dir.join("soak-log.jsonl"));
+    let mut log = LogWriter::create(&log_path)
+        .with_context(|| format!("creating the soak log {}", log_path.display()))?;
+    log.write(&LogLine::Start {
+        report: Box::new(SoakReport {
+            bots: args.bots,
+            scripts: run_names(&scripts, &assigned, args.script.is_some()),
+            seed: args.seed,
+            duration_s: total,
+            warmup_s: warmup.as_secs_f64(),
+            tick_rate: args.tick_rate,
+            tick_budget_ms: 1e3 / f64::from(args.tick_rate),
+            bandwidth_cap: args.bandwidth_cap,
+            latency_ms: args.latency,
+            jitter_ms: args.jitter,
+            loss: args.loss,
+            max_players,
+            thresholds: args.thresholds(),
+            ..SoakReport::default()
+        }),
+    });
     let tty = std::io::stderr().is_terminal();
     let mut memory = Vec::new();
     let mut heap = Vec::new();
@@ -827,8 +953,15 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
                 ..SeriesPoint::default()
             };
             drop(live_now);
+            log.write(&LogLine::Sample {
+                window,
+                point: point.clone(),
+                connects: conns_total,
+                drops: drops_total,
+            });
             samples.push((window, point, conns_total, drops_total));
         }
+        drain_to_log(&live, &mut log);
         if server.is_finished() {
             warn!("the server stopped during the soak");
             break;
@@ -899,21 +1032,14 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     server.shutdown();
     runtime.shutdown_timeout(Duration::from_millis(500));
 
-    let live = live.lock().unwrap_or_else(|p| p.into_inner());
+    let live_handle = live;
+    let live = live_handle.lock().unwrap_or_else(|p| p.into_inner());
     let ticks: Vec<f64> = live.ticks_judged.iter().map(|&v| f64::from(v)).collect();
     let cpu: Vec<f64> = live.cpu_judged.iter().map(|&v| f64::from(v)).collect();
     let budget_ms = 1e3 / f64::from(args.tick_rate);
     let mut report = SoakReport {
         bots: args.bots,
-        scripts: if args.script.is_some() {
-            scripts.iter().map(|s| s.name.clone()).collect()
-        } else {
-            scripts
-                .iter()
-                .take(args.bots as usize)
-                .map(|s| s.name.clone())
-                .collect()
-        },
+        scripts: run_names(&scripts, &assigned, args.script.is_some()),
         seed: args.seed,
         duration_s: measured.as_secs_f64(),
         warmup_s: warmup.as_secs_f64(),
@@ -958,6 +1084,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         invariant_checks: live.checks,
         falls_out_of_world: live.falls,
         falls_outside_bounds: live.falls_outside_bounds,
+        expectations: live.expectations,
+        expectation_voids: live.expectation_voids.clone(),
         violations: live.violations.clone(),
         repro_file: live.repro_file.as_ref().map(|p| p.display().to_string()),
         panics: PANICS.load(Ordering::SeqCst),
@@ -966,6 +1094,11 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     report.series = assemble_series(&samples, &live.tick_series);
     report.fit_memory();
     report.evaluate(args.thresholds());
+    drop(live);
+    drain_to_log(&live_handle, &mut log);
+    log.write(&LogLine::End {
+        report: Box::new(report.clone()),
+    });
     if let Some(path) = &args.report {
         std::fs::write(path, report.to_json())
             .with_context(|| format!("writing the report {}", path.display()))?;
@@ -977,40 +1110,69 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     Ok(report)
 }
 
-/// One point per sampled window: the sampler's state, the tick loop's times and violations of
-/// the same window, the connections and drops since the previous point.
-fn assemble_series(
-    samples: &[(u64, SeriesPoint, u64, u64)],
-    ticks: &BTreeMap<u64, TickWindow>,
-) -> Vec<SeriesPoint> {
-    let mut out = Vec::with_capacity(samples.len());
-    let (mut conns_before, mut drops_before) = (0u64, 0u64);
-    let mut ticks_before = 0u64;
-    for (window, point, conns, drops) in samples {
-        // Tick windows between the previous point and this one (the sampler may skip one).
-        let span: Vec<&TickWindow> = ticks
-            .range(ticks_before..=*window)
-            .map(|(_, w)| w)
-            .collect();
-        ticks_before = window + 1;
-        let n: u32 = span.iter().map(|w| w.ticks).sum();
-        let weighted = |f: fn(&TickWindow) -> f64| {
-            span.iter().map(|w| f(w) * f64::from(w.ticks)).sum::<f64>() / f64::from(n.max(1))
-        };
-        out.push(SeriesPoint {
-            ticks: n,
-            tick_p50_ms: weighted(|w| w.p50),
-            tick_p99_ms: span.iter().map(|w| w.p99).fold(0.0, f64::max),
-            tick_max_ms: span.iter().map(|w| w.max).fold(0.0, f64::max),
-            violations: span.iter().map(|w| w.violations).sum(),
-            connects: conns.saturating_sub(conns_before),
-            disconnects: drops.saturating_sub(drops_before),
-            ..point.clone()
-        });
-        conns_before = *conns;
-        drops_before = *drops;
+/// The names of the scripts the bots run, in the order bots took them.
+fn run_names(scripts: &[Script], assigned: &[usize], given: bool) -> Vec<String> {
+    if given {
+        return scripts.iter().map(|s| s.name.clone()).collect();
     }
-    out
+    let mut names: Vec<String> = Vec::new();
+    for &i in assigned {
+        if !names.contains(&scripts[i].name) {
+            names.push(scripts[i].name.clone());
+        }
+    }
+    names
+}
+
+/// Writes the series windows and violations the tick loop handed over since the last call.
+fn drain_to_log(live: &Mutex<Live>, log: &mut LogWriter) {
+    let (windows, violations) = {
+        let mut l = live.lock().unwrap_or_else(|p| p.into_inner());
+        (
+            std::mem::take(&mut l.closed_windows),
+            std::mem::take(&mut l.new_violations),
+        )
+    };
+    for (window, ticks) in windows {
+        log.write(&LogLine::Ticks { window, ticks });
+    }
+    for violation in violations {
+        log.write(&LogLine::Violation { violation });
+    }
+}
+
+/// `soak resume-report` flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ResumeArgs {
+    /// A soak's rolling log (`<out-dir>/soak-log.jsonl`, or `--log`).
+    pub log: PathBuf,
+    /// Write the rebuilt JSON report here.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Write the rebuilt report as one self-contained HTML page here.
+    #[arg(long, value_name = "FILE")]
+    pub report_html: Option<PathBuf>,
+}
+
+/// Rebuilds a soak's report from its rolling log (a run that was killed or crashed, or one
+/// whose report was lost) and writes it where asked.
+pub fn resume_report(args: &ResumeArgs) -> Result<crate::log::Rebuilt> {
+    let text = std::fs::read_to_string(&args.log)
+        .with_context(|| format!("reading the soak log {}", args.log.display()))?;
+    let rebuilt =
+        crate::log::rebuild(&text, &args.log.display().to_string()).map_err(anyhow::Error::msg)?;
+    if !rebuilt.skipped_lines.is_empty() {
+        warn!(lines = ?rebuilt.skipped_lines, "soak log lines that do not parse were skipped");
+    }
+    if let Some(path) = &args.report {
+        std::fs::write(path, rebuilt.report.to_json())
+            .with_context(|| format!("writing the report {}", path.display()))?;
+    }
+    if let Some(path) = &args.report_html {
+        std::fs::write(path, crate::html::render(&rebuilt.report))
+            .with_context(|| format!("writing the HTML report {}", path.display()))?;
+    }
+    Ok(rebuilt)
 }
 
 /// `soak replay` flags.

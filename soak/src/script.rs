@@ -15,6 +15,8 @@
 
 use engine_protocol::messages::ClientCommand;
 
+use crate::expect::{self, Expectation};
+
 use engine_sim::rng::SimRng;
 
 /// A duration, in seconds.
@@ -65,6 +67,8 @@ pub enum Step {
     Leave {
         seconds: Seconds,
     },
+    /// Start judging an expectation (instant: the script goes on while it is judged).
+    Expect(Expectation),
     /// The body `count` times, or forever.
     Repeat {
         count: Option<u32>,
@@ -76,6 +80,11 @@ pub enum Step {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Script {
     pub name: String,
+    /// Where it came from (the file given, or the shipped script's name): expectations name it.
+    pub source: String,
+    /// At most one bot runs it at a time when bots cycle through several scripts (it uses
+    /// something only one player can, like the elevator).
+    pub exclusive: bool,
     pub seed: Option<u64>,
     pub steps: Vec<Step>,
 }
@@ -109,6 +118,7 @@ pub const SHIPPED: &[(&str, &str)] = &[
     ),
     ("corners.txt", include_str!("../../assets/soak/corners.txt")),
     ("churn.txt", include_str!("../../assets/soak/churn.txt")),
+    ("stairs.txt", include_str!("../../assets/soak/stairs.txt")),
     (
         "ramps_slab.txt",
         include_str!("../../assets/soak/ramps_slab.txt"),
@@ -118,6 +128,26 @@ pub const SHIPPED: &[(&str, &str)] = &[
         include_str!("../../assets/soak/map_features.txt"),
     ),
 ];
+
+/// Which script each of `bots` bots runs when they cycle through `scripts`: bot i runs
+/// script i mod n, except that an `exclusive` script already taken passes the bot on to the
+/// next script that is free (or not exclusive). When every script is exclusive and taken, the
+/// bot runs its own in turn anyway.
+pub fn assign(scripts: &[Script], bots: u32) -> Vec<usize> {
+    let n = scripts.len().max(1);
+    let mut taken = vec![false; n];
+    (0..bots as usize)
+        .map(|i| {
+            let first = i % n;
+            let pick = (0..n)
+                .map(|k| (first + k) % n)
+                .find(|&c| !(scripts.get(c).is_some_and(|s| s.exclusive) && taken[c]))
+                .unwrap_or(first);
+            taken[pick] = true;
+            pick
+        })
+        .collect()
+}
 
 /// Parses every shipped script.
 pub fn shipped() -> Vec<Script> {
@@ -185,6 +215,8 @@ pub fn parse(text: &str, source_name: &str) -> Result<Script, ScriptError> {
     }
     let mut script = Script {
         name: source_name.to_string(),
+        source: source_name.to_string(),
+        exclusive: false,
         seed: None,
         steps: Vec::new(),
     };
@@ -201,6 +233,10 @@ pub fn parse(text: &str, source_name: &str) -> Result<Script, ScriptError> {
         let step = match words[0] {
             "name" if stack.is_empty() => {
                 script.name = words[1..].join(" ");
+                continue;
+            }
+            "exclusive" if stack.is_empty() && words.len() == 1 => {
+                script.exclusive = true;
                 continue;
             }
             "seed" if stack.is_empty() => {
@@ -322,6 +358,17 @@ pub fn parse(text: &str, source_name: &str) -> Result<Script, ScriptError> {
                     timeout,
                 }
             }
+            "expect" => {
+                let (condition, window) = expect::parse(&words[1..], parse_seconds)
+                    .map_err(|m| at(format!("expect: {m}")))?;
+                Step::Expect(Expectation {
+                    condition,
+                    window,
+                    source: source_name.to_string(),
+                    line: u32::try_from(line).unwrap_or(u32::MAX),
+                    text: code.to_string(),
+                })
+            }
             other => return Err(at(format!("unknown instruction `{other}`"))),
         };
         let arity_ok = match &step {
@@ -358,6 +405,8 @@ pub struct Action {
     pub commands: Vec<ClientCommand>,
     /// Disconnect now and reconnect after this many seconds.
     pub leave_for: Option<Seconds>,
+    /// Expectations the script reached this tick, to be judged from now on.
+    pub expectations: Vec<Expectation>,
 }
 
 #[derive(Debug, Clone)]
@@ -366,6 +415,10 @@ struct Frame {
     pc: usize,
     remaining: Option<u32>,
 }
+
+/// Within this many metres of its point a `goto` slows down (its intent scales with the
+/// distance left, down to a fifth).
+const ARRIVAL_METRES: f32 = 2.0;
 
 /// Runs a script tick by tick. Deterministic for a given script, seed and observations.
 #[derive(Debug, Clone)]
@@ -404,6 +457,21 @@ impl ScriptRunner {
 
     pub fn finished(&self) -> bool {
         self.finished
+    }
+
+    /// Starts the script over from its first step, keeping its random state and heading (the
+    /// soak does this when the bot died and its script did not expect it: the steps after the
+    /// death assume a place it is no longer at).
+    pub fn restart(&mut self) {
+        self.stack.truncate(1);
+        if let Some(root) = self.stack.first_mut() {
+            root.pc = 0;
+            root.remaining = Some(1);
+        }
+        self.elapsed = 0.0;
+        self.fired = 0;
+        self.wander_heading_left = 0.0;
+        self.finished = false;
     }
 
     fn current(&mut self) -> Option<Step> {
@@ -481,6 +549,10 @@ impl ScriptRunner {
                 }
                 Step::Respawn => {
                     action.commands.push(ClientCommand::Respawn);
+                    self.advance();
+                }
+                Step::Expect(e) => {
+                    action.expectations.push(e);
                     self.advance();
                 }
                 Step::Leave { seconds } => {
@@ -570,10 +642,13 @@ impl ScriptRunner {
                     // Heading 0 looks along +Z, positive turns toward +X.
                     self.yaw = dx.atan2(dz);
                     action.commands.push(self.look(0.0));
+                    // Arrive rather than overshoot: the bot sees itself a snapshot late and a
+                    // body takes a while to stop, so it slows down over the last metres.
+                    let d = (dx * dx + dz * dz).sqrt();
                     action.commands.push(ClientCommand::Move {
-                        forward: 1.0,
+                        forward: (d / ARRIVAL_METRES).clamp(0.2, 1.0),
                         strafe: 0.0,
-                        run,
+                        run: run && d > ARRIVAL_METRES,
                     });
                     return self.timed(action, timeout);
                 }
@@ -725,5 +800,40 @@ mod tests {
         let a = ScriptRunner::new(&spin, 1, 60).tick(None);
         assert_eq!(a.commands.len(), 64);
         assert_eq!(parse_duration("1.5m"), Ok(90.0));
+    }
+
+    #[test]
+    fn an_exclusive_script_runs_on_one_bot_only() {
+        let a = parse("walk 1 0 1s\n", "a").unwrap();
+        let lift = parse("exclusive\nuse\n", "lift").unwrap();
+        assert!(lift.exclusive && !a.exclusive);
+        let b = parse("wander 1s\n", "b").unwrap();
+        let scripts = [a, lift, b];
+        assert_eq!(assign(&scripts, 7), vec![0, 1, 2, 0, 2, 2, 0]);
+        // Only exclusive scripts: every bot still gets one.
+        let only = [parse("exclusive\njump\n", "x").unwrap()];
+        assert_eq!(assign(&only, 3), vec![0, 0, 0]);
+        assert!(parse("repeat {\nexclusive\n}\n", "t").is_err());
+        assert!(parse("exclusive now\njump\n", "t").is_err());
+    }
+
+    #[test]
+    fn restart_goes_back_to_the_first_step_from_inside_a_repeat() {
+        let s = parse(
+            "expect on_ground\nrepeat {\n  walk 1 0 50ms\n  fire\n}\n",
+            "t",
+        )
+        .unwrap();
+        let mut r = ScriptRunner::new(&s, 1, 100);
+        let first = r.tick(None);
+        assert_eq!(first.expectations.len(), 1);
+        assert_eq!(first.expectations[0].line, 1);
+        for _ in 0..7 {
+            assert!(r.tick(None).expectations.is_empty());
+        }
+        r.restart();
+        let again = r.tick(None);
+        assert_eq!(again.expectations.len(), 1, "{again:?}");
+        assert_eq!(again.commands, first.commands);
     }
 }

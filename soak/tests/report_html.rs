@@ -55,6 +55,17 @@ fn browser(args: &[&str], page: &Path, home: &Path) -> std::process::Output {
         .expect("chromium runs")
 }
 
+/// The browser's DOM holds a drawn path for the series, with at least three points.
+fn assert_drawn(dom: &str, name: &str) {
+    let needle = format!("data-series=\"{name}\" d=\"M");
+    let path = dom
+        .split(&needle)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no drawn path for {name} in the browser's DOM"));
+    let points = 1 + path.split('"').next().unwrap().matches(" L").count();
+    assert!(points >= 3, "{name}: {points} points");
+}
+
 #[test]
 fn the_html_report_draws_its_plots_in_a_real_browser() {
     let dir = temp_dir("html");
@@ -95,13 +106,7 @@ fn the_html_report_draws_its_plots_in_a_real_browser() {
     let dom = browser(&["--dump-dom"], &page, &dir);
     let dom = String::from_utf8_lossy(&dom.stdout).to_string();
     for (name, _) in SERIES {
-        let needle = format!("data-series=\"{name}\" d=\"M");
-        let path = dom
-            .split(&needle)
-            .nth(1)
-            .unwrap_or_else(|| panic!("no drawn path for {name} in the browser's DOM"));
-        let points = 1 + path.split('"').next().unwrap().matches(" L").count();
-        assert!(points >= 3, "{name}: {points} points");
+        assert_drawn(&dom, name);
         assert!(
             dom.contains(&format!("class=\"legend-item\" data-series=\"{name}\"")),
             "no legend entry for {name}"
@@ -140,4 +145,68 @@ fn the_html_report_draws_its_plots_in_a_real_browser() {
     let red = count([0xc6, 0x28, 0x28]);
     eprintln!("screenshot {}: violation red {red} px", shot.display());
     assert!(red > 40, "violation markers: {red} px");
+}
+
+/// A long soak killed with SIGKILL 30 s in leaves its rolling log; `soak resume-report`
+/// rebuilds the report from it, says the run was cut short, and the rebuilt HTML page draws
+/// every series in the browser.
+#[test]
+fn a_killed_soak_leaves_a_log_the_html_report_is_rebuilt_from() {
+    let dir = temp_dir("killed");
+    let mut child = Command::new(BIN)
+        .current_dir(&dir)
+        .args(["run", "--bots", "3", "--duration", "10m", "--churn", "1"])
+        .args([
+            "--max-tick-p99",
+            "1000",
+            "--max-tick",
+            "1000",
+            "--out-dir",
+            "long",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = dir.join("long/soak-log.jsonl");
+    let started = std::time::Instant::now();
+    std::thread::sleep(std::time::Duration::from_secs(30));
+    // SIGKILL: no handler, no final report, nothing flushed at exit.
+    child.kill().unwrap();
+    let _ = child.wait();
+    let text = std::fs::read_to_string(&log).expect("the rolling log");
+    let samples = text.matches("\"kind\":\"sample\"").count();
+    let secs = started.elapsed().as_secs_f64();
+    assert!(samples >= 4, "{samples} samples in {secs:.0} s:\n{text}");
+    assert!(text.matches("\"kind\":\"ticks\"").count() >= 3, "{text}");
+    assert!(!text.contains("\"kind\":\"end\""), "killed before its end");
+
+    let page = dir.join("rebuilt.html");
+    let json = dir.join("rebuilt.json");
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .arg("resume-report")
+        .arg(&log)
+        .arg("--report-html")
+        .arg(&page)
+        .arg("--report")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "a cut run fails: {stdout}");
+    assert!(stdout.contains("cut short"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["bots"].as_u64(), Some(3));
+    assert_eq!(report["duration_s"].as_f64().map(|d| d < 40.0), Some(true));
+    assert!(report["series"].as_array().unwrap().len() >= 4, "{report}");
+    assert!(report["ticks"].as_u64().unwrap() > 600, "{report}");
+
+    let dom = browser(&["--dump-dom"], &page, &dir);
+    let dom = String::from_utf8_lossy(&dom.stdout).to_string();
+    for (name, _) in SERIES {
+        assert_drawn(&dom, name);
+    }
+    assert!(dom.contains("cut short"), "the page says so");
 }

@@ -36,7 +36,7 @@ fn planted_repro() -> engine_soak::repro::Repro {
             });
         }
         let found = checker.check(&world, tick, &inputs, &events);
-        recorder.record(tick, &inputs, &world, &checker);
+        recorder.record(tick, &inputs, &[], &world, &checker);
         if let Some(v) = found.into_iter().next() {
             return recorder.repro(v);
         }
