@@ -8,6 +8,7 @@
 //! declares the entity types); `physics` the collision library the physics module
 //! (`world/physics.rs`) is built on.
 pub mod bots;
+pub mod check;
 pub mod command;
 pub mod config;
 pub mod error;

@@ -444,6 +444,25 @@ pub fn render(r: &SoakReport) -> String {
     for (k, v) in rows {
         let _ = writeln!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(&v));
     }
+    if let Some(target) = &r.target {
+        let verdict = r.server_verdict.as_ref().map_or_else(
+            || "not run (the target has no --soak-invariants)".to_string(),
+            |v| format!("{} violations in {} checks", v.violations, v.checks),
+        );
+        for (k, v) in [
+            ("target server", target.clone()),
+            ("server invariants", verdict),
+        ] {
+            let _ = writeln!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(&v));
+        }
+        for (_, _, text) in r.server_verdict.iter().flat_map(|v| v.first.iter()) {
+            let _ = writeln!(
+                out,
+                "<tr><td>server violation</td><td>{}</td></tr>",
+                esc(text)
+            );
+        }
+    }
     let _ = writeln!(out, "</table><h2>Violations ({})</h2>", r.violations.len());
     if r.violations.is_empty() {
         let _ = writeln!(out, "<p>None.</p>");

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::expect::ExpectCounts;
 use crate::invariants::Violation;
+use crate::remote::ServerVerdict;
 
 /// Pass/fail limits. Defaults are CI's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -312,6 +313,15 @@ pub struct SoakReport {
     /// (killed, crashed): how far it got. Such a run fails.
     #[serde(default)]
     pub cut_short: Option<String>,
+    /// A soak of a running server (`--target`): its address, the server's soak verdict from
+    /// its metrics (`None` when it does not run `--soak-invariants`), and why its metrics could
+    /// not all be read.
+    #[serde(default)]
+    pub target: Option<String>,
+    #[serde(default)]
+    pub server_verdict: Option<ServerVerdict>,
+    #[serde(default)]
+    pub target_unreachable: Option<String>,
 }
 
 impl SoakReport {
@@ -346,6 +356,45 @@ impl SoakReport {
                 failure,
             });
         };
+        if let Some(target) = &self.target {
+            match &self.server_verdict {
+                Some(v) => {
+                    let first = v
+                        .first
+                        .first()
+                        .map_or(String::new(), |(_, _, t)| format!(": {t}"));
+                    check(
+                        "server invariants",
+                        format!("{} violations in {} checks", v.violations, v.checks),
+                        "0".into(),
+                        v.violations == 0,
+                        format!(
+                            "the target {target} broke {} invariants{first}",
+                            v.violations
+                        ),
+                    );
+                }
+                None => check(
+                    "server invariants",
+                    "not run".into(),
+                    "the target runs --soak-invariants".into(),
+                    false,
+                    format!(
+                        "the target {target} reports no soak invariants (start it with \
+                         --soak-invariants, and pass its metrics_addr as --target-metrics)"
+                    ),
+                ),
+            }
+            if let Some(why) = &self.target_unreachable {
+                check(
+                    "target metrics",
+                    why.clone(),
+                    "every scrape answered".into(),
+                    false,
+                    format!("the target's metrics: {why}"),
+                );
+            }
+        }
         if let Some(why) = &self.cut_short {
             check(
                 "run completed",
@@ -590,6 +639,23 @@ impl SoakReport {
                  touched by another body)",
                 e.started, e.passed, e.failed, e.voided
             );
+        }
+        if let Some(v) = &self.server_verdict {
+            let _ = writeln!(
+                s,
+                "  server    {}: {} invariant checks, {} violations{}",
+                self.target.as_deref().unwrap_or("target"),
+                v.checks,
+                v.violations,
+                if v.by_kind.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({:?})", v.by_kind)
+                }
+            );
+            for (_, _, text) in v.first.iter().take(5) {
+                let _ = writeln!(s, "    {text}");
+            }
         }
         for v in self.violations.iter().take(5) {
             let _ = writeln!(s, "    {v}");

@@ -8,6 +8,7 @@
 
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -18,7 +19,7 @@ use engine_content::MapData;
 use engine_netclient::bot::{Bot, BotConfig, BotDriver, BotScript, Drive, SharedDriver};
 use engine_netclient::net::ConnectConfig;
 use engine_protocol::EntityId;
-use engine_protocol::messages::DisconnectReason;
+use engine_protocol::messages::{DisconnectReason, Fingerprint};
 use tracing::{info, warn};
 
 use crate::expect::{EventKind, ExpectCounts, Expectation, Registration};
@@ -27,6 +28,7 @@ use crate::invariants::{
     InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
 };
 use crate::log::{LogLine, LogWriter};
+use crate::remote::Scrape;
 use crate::report::{
     SERIES_WINDOW_S, SLOWEST_KEPT, SeriesPoint, SlowTick, SoakReport, Thresholds, TickWindow,
     assemble_series, host_steal_ms, percentile, resident_bytes,
@@ -47,6 +49,20 @@ use engine_sim::world::WorldConfig;
 /// Most violations kept in the report (the count goes on).
 const MAX_VIOLATIONS_KEPT: usize = 100;
 
+/// `HOST:PORT`, `http://HOST:PORT` or `http://HOST:PORT/metrics`.
+fn metrics_addr_arg(s: &str) -> Result<SocketAddr, String> {
+    let bare = s.strip_prefix("http://").unwrap_or(s);
+    let bare = bare
+        .strip_suffix("/metrics")
+        .unwrap_or(bare)
+        .trim_end_matches('/');
+    use std::net::ToSocketAddrs;
+    bare.to_socket_addrs()
+        .ok()
+        .and_then(|mut a| a.next())
+        .ok_or_else(|| format!("`{s}` is not HOST:PORT or http://HOST:PORT"))
+}
+
 fn duration_arg(s: &str) -> Result<Duration, String> {
     script::parse_duration(s).map(Duration::from_secs_f64)
 }
@@ -62,6 +78,18 @@ pub struct SoakArgs {
     /// churn frees slots for them, and the run fails if the server ever admits more.
     #[arg(long)]
     pub max_players: Option<u32>,
+    /// Aim the bots at a server that is already running (HOST:PORT) instead of an in-process
+    /// one; needs --cert-hash and --target-metrics. The server's side of the verdict (tick
+    /// times, heap, and its invariants when it runs --soak-invariants) comes from its metrics.
+    #[arg(long, value_name = "HOST:PORT")]
+    pub target: Option<SocketAddr>,
+    /// The target's certificate SHA-256 (the server prints it).
+    #[arg(long, value_name = "SHA256")]
+    pub cert_hash: Option<Fingerprint>,
+    /// The target's metrics endpoint (its `metrics_addr`, as HOST:PORT or the
+    /// `http://HOST:PORT` its ready line prints), scraped every 5 s window.
+    #[arg(long, value_name = "HOST:PORT", value_parser = metrics_addr_arg)]
+    pub target_metrics: Option<SocketAddr>,
     /// How long to run: 90s, 2m, 3h.
     #[arg(long, default_value = "60s", value_parser = duration_arg)]
     pub duration: Duration,
@@ -177,6 +205,22 @@ impl SoakArgs {
         }
         if self.bandwidth_cap < 4096 {
             bail!("--bandwidth-cap must be at least 4096");
+        }
+        if self.target.is_some() {
+            if self.cert_hash.is_none() || self.target_metrics.is_none() {
+                bail!(
+                    "--target needs --cert-hash (the server prints its certificate's SHA-256) and \
+                     --target-metrics (its metrics_addr: the server's verdict comes from there)"
+                );
+            }
+            if self.map.is_some() || self.plant_fault.is_some() {
+                bail!(
+                    "--map and --plant-fault are the in-process server's; a target runs its own map \
+                     (server --map) and plants its own fault (server --soak-invariants --plant-fault)"
+                );
+            }
+        } else if self.cert_hash.is_some() || self.target_metrics.is_some() {
+            bail!("--cert-hash and --target-metrics go with --target");
         }
         Ok(())
     }
@@ -735,66 +779,74 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         },
         ..HostConfig::default()
     };
-    let host = Host::new(&map, world, host_config.clone())?;
     let warmup = args
         .warmup
         .unwrap_or_else(|| (args.duration / 4).min(Duration::from_secs(30)));
-    let checker = InvariantChecker::new(InvariantConfig::default(), &map);
-    let recorder_interval = u64::from(args.tick_rate);
     let live = Arc::new(Mutex::new(Live::default()));
     let (expect_tx, expect_rx) = mpsc::channel();
     let restarts: Vec<Arc<AtomicU64>> = (0..args.bots).map(|_| Arc::default()).collect();
-    let hook = SoakHook {
-        expectations: expect_rx,
-        restarts: restarts.clone(),
-        recorder: Recorder::new(&map, host.world(), &checker, recorder_interval),
-        membership: 0,
-        map: map.clone(),
-        checker,
-        recorder_interval,
-        warmup,
-        durations: Vec::new(),
-        cpu_durations: Vec::new(),
-        cpu_mark: None,
-        cpu_stolen: Vec::new(),
-        steal_mark: None,
-        cpu_pending: None,
-        split: (Duration::ZERO, Duration::ZERO),
-        notes: SlowTicks::default(),
-        slowest: Vec::new(),
-        series: BTreeMap::new(),
-        window_index: 0,
-        window_ticks: Vec::new(),
-        window_violations: 0,
-        log_windows: Vec::new(),
-        log_violations: Vec::new(),
-        window: Vec::new(),
-        last_publish: Duration::ZERO,
-        last_traffic: Duration::ZERO,
-        traffic_window: (args.duration / 8).clamp(Duration::from_secs(1), Duration::from_secs(5)),
-        traffic_prev: Default::default(),
-        traffic: Vec::new(),
-        violations: Vec::new(),
-        violation_count: 0,
-        repro_file: None,
-        out_dir: args.out_dir.clone(),
-        plant_fault: args.plant_fault,
-        ticks: 0,
-        live: live.clone(),
+    let (server, server_addr, fingerprint) = match (args.target, args.cert_hash) {
+        (Some(target), Some(hash)) => (None, target, hash),
+        _ => {
+            let host = Host::new(&map, world, host_config.clone())?;
+            let checker = InvariantChecker::new(InvariantConfig::default(), &map);
+            let recorder_interval = u64::from(args.tick_rate);
+            let hook = SoakHook {
+                expectations: expect_rx,
+                restarts: restarts.clone(),
+                recorder: Recorder::new(&map, host.world(), &checker, recorder_interval),
+                membership: 0,
+                map: map.clone(),
+                checker,
+                recorder_interval,
+                warmup,
+                durations: Vec::new(),
+                cpu_durations: Vec::new(),
+                cpu_mark: None,
+                cpu_stolen: Vec::new(),
+                steal_mark: None,
+                cpu_pending: None,
+                split: (Duration::ZERO, Duration::ZERO),
+                notes: SlowTicks::default(),
+                slowest: Vec::new(),
+                series: BTreeMap::new(),
+                window_index: 0,
+                window_ticks: Vec::new(),
+                window_violations: 0,
+                log_windows: Vec::new(),
+                log_violations: Vec::new(),
+                window: Vec::new(),
+                last_publish: Duration::ZERO,
+                last_traffic: Duration::ZERO,
+                traffic_window: (args.duration / 8)
+                    .clamp(Duration::from_secs(1), Duration::from_secs(5)),
+                traffic_prev: Default::default(),
+                traffic: Vec::new(),
+                violations: Vec::new(),
+                violation_count: 0,
+                repro_file: None,
+                out_dir: args.out_dir.clone(),
+                plant_fault: args.plant_fault,
+                ticks: 0,
+                live: live.clone(),
+            };
+            let options = ServerOptions {
+                bind: "127.0.0.1:0".parse().expect("literal"),
+                cert: CertSource::SelfSigned {
+                    state_dir: args.out_dir.join("state"),
+                },
+                rendezvous: None,
+                host: host_config,
+                run: LoopConfig::default(),
+                io_threads: 1,
+            };
+            let server = RunningServer::start_with_hook(host, options, Box::new(hook))
+                .context("starting the soak server")?;
+            let fingerprint = server.fingerprint();
+            let server_addr = server.addr();
+            (Some(server), server_addr, fingerprint)
+        }
     };
-    let options = ServerOptions {
-        bind: "127.0.0.1:0".parse().expect("literal"),
-        cert: CertSource::SelfSigned {
-            state_dir: args.out_dir.join("state"),
-        },
-        rendezvous: None,
-        host: host_config,
-        run: LoopConfig::default(),
-        io_threads: 1,
-    };
-    let server = RunningServer::start_with_hook(host, options, Box::new(hook))
-        .context("starting the soak server")?;
-    let fingerprint = server.fingerprint();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("soak-bots")
@@ -812,11 +864,11 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     } else {
         Some(
             runtime
-                .block_on(impair::start(server.addr(), imp))
+                .block_on(impair::start(server_addr, imp))
                 .context("starting the impairment relay")?,
         )
     };
-    let target = relay.as_ref().map_or(server.addr(), |r| r.addr);
+    let target = relay.as_ref().map_or(server_addr, |r| r.addr);
     info!(%target, bots = args.bots, "soak: server up, starting bots");
 
     let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
@@ -893,6 +945,11 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     let mut traffic_seen = (0.0f64, 0u64);
     let mut last_line = Instant::now();
     let mut next_sample = Duration::ZERO;
+    let mut remote = args.target_metrics.map(|addr| {
+        let mut r = RemoteTarget::new(addr, warmup);
+        r.scrape(u64::MAX);
+        r
+    });
     while start.elapsed() < args.duration {
         std::thread::sleep(Duration::from_millis(200));
         let elapsed = start.elapsed();
@@ -900,14 +957,24 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             continue;
         }
         next_sample += Duration::from_secs(1);
-        if let Some(rss) = resident_bytes() {
-            memory.push((elapsed.as_secs_f64(), rss));
-        }
-        if let Some(live) = engine_server::heap::live_bytes() {
-            heap.push((elapsed.as_secs_f64(), live));
-        }
         let window = series_window(elapsed);
         let closing = samples.last().is_none_or(|(w, ..)| *w < window);
+        if let Some(remote) = remote.as_mut() {
+            // The target's memory and tick times, from its metrics once per window.
+            if closing && let Some(w) = remote.scrape(window) {
+                if let Some(h) = remote.last.as_ref().and_then(|s| s.heap_bytes) {
+                    heap.push((elapsed.as_secs_f64(), h));
+                }
+                log.write(&LogLine::Ticks { window, ticks: w });
+            }
+        } else {
+            if let Some(rss) = resident_bytes() {
+                memory.push((elapsed.as_secs_f64(), rss));
+            }
+            if let Some(live) = engine_server::heap::live_bytes() {
+                heap.push((elapsed.as_secs_f64(), live));
+            }
+        }
         let mut rtt_now = Vec::new();
         let (mut conns_total, mut drops_total) = (0u64, 0u64);
         for s in &mut slots {
@@ -949,7 +1016,10 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
                 out_bytes_per_s,
                 rtt_ms_p50: percentile(&rtt_now, 50.0),
                 rtt_ms_max: rtt_now.iter().copied().fold(0.0, f64::max),
-                players: live_now.players as u64,
+                players: remote
+                    .as_ref()
+                    .and_then(|r| r.last.as_ref()?.players)
+                    .unwrap_or(live_now.players as u64),
                 ..SeriesPoint::default()
             };
             drop(live_now);
@@ -962,7 +1032,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             samples.push((window, point, conns_total, drops_total));
         }
         drain_to_log(&live, &mut log);
-        if server.is_finished() {
+        if server.as_ref().is_some_and(RunningServer::is_finished) {
             warn!("the server stopped during the soak");
             break;
         }
@@ -1029,7 +1099,9 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         )
     });
     drop(relay);
-    server.shutdown();
+    if let Some(server) = server {
+        server.shutdown();
+    }
     runtime.shutdown_timeout(Duration::from_millis(500));
 
     let live_handle = live;
@@ -1091,7 +1163,14 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
         panics: PANICS.load(Ordering::SeqCst),
         ..SoakReport::default()
     };
-    report.series = assemble_series(&samples, &live.tick_series);
+    match remote.as_mut() {
+        Some(remote) => {
+            remote.scrape(u64::MAX);
+            report.series = assemble_series(&samples, &remote.windows);
+            remote.fill(&mut report, args.target);
+        }
+        None => report.series = assemble_series(&samples, &live.tick_series),
+    }
     report.fit_memory();
     report.evaluate(args.thresholds());
     drop(live);
@@ -1138,6 +1217,110 @@ fn drain_to_log(live: &Mutex<Live>, log: &mut LogWriter) {
     }
     for violation in violations {
         log.write(&LogLine::Violation { violation });
+    }
+}
+
+/// The target's metrics over the run (`--target`): the first scrape, the last, and the tick
+/// windows between scrapes.
+struct RemoteTarget {
+    addr: SocketAddr,
+    warmup: Duration,
+    started: Instant,
+    first: Option<Scrape>,
+    last: Option<Scrape>,
+    /// The first scrape after warm-up (the judged ticks are those after it).
+    judged_from: Option<Scrape>,
+    windows: BTreeMap<u64, TickWindow>,
+    failures: u64,
+}
+
+impl RemoteTarget {
+    fn new(addr: SocketAddr, warmup: Duration) -> Self {
+        Self {
+            addr,
+            warmup,
+            started: Instant::now(),
+            first: None,
+            last: None,
+            judged_from: None,
+            windows: BTreeMap::new(),
+            failures: 0,
+        }
+    }
+
+    /// Scrapes the target; the ticks since the previous scrape become `window`'s (`u64::MAX`:
+    /// none). Returns that window.
+    #[allow(
+        clippy::disallowed_methods,
+        reason = "the soak runner is a real-time shell"
+    )]
+    fn scrape(&mut self, window: u64) -> Option<TickWindow> {
+        let now = match crate::remote::fetch(self.addr, Duration::from_secs(2)) {
+            Ok(s) => s,
+            Err(e) => {
+                self.failures += 1;
+                warn!("{e}");
+                return None;
+            }
+        };
+        let ms = |s: Option<f64>| s.unwrap_or(0.0) * 1e3;
+        let w = self.last.as_ref().map(|before| TickWindow {
+            ticks: now.ticks.saturating_sub(before.ticks) as u32,
+            p50: ms(now.tick_quantile_since(Some(before), 0.5)),
+            p99: ms(now.tick_quantile_since(Some(before), 0.99)),
+            max: ms(now.tick_quantile_since(Some(before), 1.0)),
+            violations: now
+                .soak
+                .as_ref()
+                .map_or(0, |v| v.violations)
+                .saturating_sub(before.soak.as_ref().map_or(0, |v| v.violations)),
+        });
+        if self.judged_from.is_none() && self.started.elapsed() >= self.warmup {
+            self.judged_from = Some(now.clone());
+        }
+        if self.first.is_none() {
+            self.first = Some(now.clone());
+        }
+        self.last = Some(now);
+        let w = w?;
+        if window != u64::MAX {
+            self.windows.insert(window, w);
+        }
+        Some(w)
+    }
+
+    /// The server's side of the report (`target` is its game address): its ticks over the
+    /// run, their percentiles after warm-up, and its soak verdict.
+    fn fill(&self, report: &mut SoakReport, target: Option<SocketAddr>) {
+        report.target = target.map(|a| a.to_string());
+        let (Some(first), Some(last)) = (&self.first, &self.last) else {
+            report.target_unreachable = Some(format!(
+                "no scrape of its metrics at {} answered",
+                self.addr
+            ));
+            return;
+        };
+        let from = self.judged_from.as_ref().unwrap_or(first);
+        report.ticks = last.ticks.saturating_sub(first.ticks);
+        report.tick_budget_ms = if last.tick_budget_s > 0.0 {
+            last.tick_budget_s * 1e3
+        } else {
+            report.tick_budget_ms
+        };
+        let ms = |q| last.tick_quantile_since(Some(from), q).unwrap_or(0.0) * 1e3;
+        report.tick_p50_ms = ms(0.5);
+        report.tick_p99_ms = ms(0.99);
+        report.tick_max_ms = ms(1.0);
+        report.server_verdict = last.soak.clone();
+        if let Some(v) = &last.soak {
+            report.invariant_checks = v.checks;
+        }
+        if self.failures > 0 {
+            report.target_unreachable = Some(format!(
+                "{} of the target's metrics scrapes failed",
+                self.failures
+            ));
+        }
     }
 }
 

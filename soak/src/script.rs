@@ -15,7 +15,9 @@
 
 use engine_protocol::messages::ClientCommand;
 
-use crate::expect::{self, Expectation};
+/// Parses a duration like `500ms`, `2s`, `1.5m`, `2h` (the script language's, also `--duration`).
+pub use crate::expect::parse_duration;
+use crate::expect::{self, Expectation, parse_duration as parse_seconds};
 
 use engine_sim::rng::SimRng;
 
@@ -160,34 +162,6 @@ pub fn shipped() -> Vec<Script> {
 /// Longest script accepted, and deepest `repeat` nesting.
 pub const MAX_SCRIPT_BYTES: usize = 64 * 1024;
 pub const MAX_DEPTH: usize = 8;
-
-fn parse_seconds(word: &str) -> Result<Seconds, String> {
-    let (number, scale) = if let Some(n) = word.strip_suffix("ms") {
-        (n, 0.001)
-    } else if let Some(n) = word.strip_suffix('s') {
-        (n, 1.0)
-    } else if let Some(n) = word.strip_suffix('m') {
-        (n, 60.0)
-    } else if let Some(n) = word.strip_suffix('h') {
-        (n, 3600.0)
-    } else {
-        return Err(format!(
-            "`{word}` is not a duration (like 500ms, 2s, 1.5m, 2h)"
-        ));
-    };
-    let value: f64 = number
-        .parse()
-        .map_err(|_| format!("`{word}` is not a duration (like 500ms, 2s, 1.5m, 2h)"))?;
-    if !value.is_finite() || value < 0.0 || value * scale > 7.0 * 86_400.0 {
-        return Err(format!("duration `{word}` must be between 0 and a week"));
-    }
-    Ok(value * scale)
-}
-
-/// Parses a duration like `500ms`, `2s`, `1.5m`, `2h` (also used for `--duration`).
-pub fn parse_duration(word: &str) -> Result<Seconds, String> {
-    parse_seconds(word)
-}
 
 fn number(word: Option<&&str>, what: &str, lo: f32, hi: f32) -> Result<f32, String> {
     let word = word.ok_or_else(|| format!("missing {what}"))?;

@@ -63,6 +63,9 @@ pub struct ServerConfig {
     pub bots: u32,
     /// Seed of the world's random numbers.
     pub seed: u64,
+    /// Run the soak harness's physics invariants on every tick (`ops::soak_check`): a soak
+    /// target's mode, reported in /metrics and `status`.
+    pub soak_invariants: bool,
     /// Threads the simulation spreads the characters' moves over; 0: the available cores
     /// minus one (for networking), at least one. The world is the same on any number.
     pub sim_threads: u32,
@@ -121,6 +124,7 @@ impl Default for ServerConfig {
             idle_timeout_s: 10,
             bots: 0,
             seed: 2011,
+            soak_invariants: false,
             sim_threads: 0,
             cert_file: None,
             key_file: None,
@@ -231,6 +235,10 @@ pub struct ConfigFlags {
     /// Seed of the world's and the bots' random numbers.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Check the soak invariants on every tick and report them in /metrics and `status` (for
+    /// servers that `soak run --target` aims bots at).
+    #[arg(long)]
+    pub soak_invariants: bool,
     /// Simulation threads (0: the available cores minus one).
     #[arg(long)]
     pub sim_threads: Option<u32>,
@@ -330,6 +338,9 @@ impl ServerConfig {
         }
         if let Some(port) = f.port {
             self.bind.set_port(port);
+        }
+        if f.soak_invariants {
+            self.soak_invariants = true;
         }
         macro_rules! take {
             ($($field:ident),*) => {$(
@@ -622,6 +633,10 @@ shutdown_countdown_s = {countdown}
 idle_timeout_s = {idle}
 # Local bot players.
 bots = {bots}
+# Check the soak harness's physics invariants on every tick, reported in /metrics
+# (engine_soak_violations_total) and `status`: for a server that soak bots are aimed at
+# (`soak run --target`). Costs a little per character per tick.
+soak_invariants = {soak_invariants}
 # Seed of the world's random numbers.
 seed = {seed}
 # Threads the simulation spreads characters' moves over; 0: the cores minus one.
@@ -668,6 +683,7 @@ max_datagram_bytes = {max_dgram}
         idle = d.idle_timeout_s,
         bots = d.bots,
         seed = d.seed,
+        soak_invariants = d.soak_invariants,
         sim_threads = d.sim_threads,
         per_ip = d.max_connections_per_ip,
         hs = d.handshakes_per_s,

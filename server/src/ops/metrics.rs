@@ -11,6 +11,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use super::agones::link::AgonesLink;
+use super::soak_check::SoakVerdict;
 use crate::net::endpoint::EndpointStats;
 
 /// Upper bounds of the tick-time histogram buckets, seconds.
@@ -78,6 +79,8 @@ pub struct Metrics {
     disconnects: Mutex<BTreeMap<String, u64>>,
     endpoint: OnceLock<Arc<EndpointStats>>,
     agones: OnceLock<Arc<AgonesLink>>,
+    /// The soak invariants' verdict, when the server runs them (`--soak-invariants`).
+    soak: Mutex<Option<SoakVerdict>>,
 }
 
 impl Metrics {
@@ -117,6 +120,7 @@ impl Metrics {
             disconnects: Mutex::new(BTreeMap::new()),
             endpoint: OnceLock::new(),
             agones: OnceLock::new(),
+            soak: Mutex::new(None),
         }
     }
 
@@ -157,6 +161,10 @@ impl Metrics {
     /// The Agones link's state and counters, rendered from then on (set once, under Agones).
     pub fn set_agones(&self, link: Arc<AgonesLink>) {
         let _ = self.agones.set(link);
+    }
+
+    pub fn set_soak(&self, verdict: SoakVerdict) {
+        *self.soak.lock().unwrap_or_else(|p| p.into_inner()) = Some(verdict);
     }
 
     pub fn set_ready(&self, ready: bool) {
@@ -444,6 +452,9 @@ impl Metrics {
         }
         if let Some(a) = self.agones.get() {
             a.render(&mut out);
+        }
+        if let Some(v) = &*self.soak.lock().unwrap_or_else(|p| p.into_inner()) {
+            v.render(&mut out);
         }
         out
     }

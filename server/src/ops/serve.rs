@@ -30,6 +30,7 @@ use super::config::{ConfigFlags, LogFormat, Orchestrator, ServerConfig};
 use super::console::{self, AdminCommand, HELP};
 use super::metrics::Metrics;
 use super::shutdown::Countdown;
+use super::soak_check::SoakCheck;
 use crate::net::host::{ConnId, Host, HostConfig};
 use crate::net::run::{LoopConfig, LoopHook, RunningServer, ServerOptions};
 use crate::net::session::SessionConfig;
@@ -68,6 +69,10 @@ pub struct RunFlags {
     /// `record start` begins another).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// With --soak-invariants: at this tick lift the first player out of the map with the
+    /// kill height disabled, so the checks must report it (tests the soak pipeline end to end).
+    #[arg(long, value_name = "TICK")]
+    pub plant_fault: Option<u64>,
 }
 
 /// Time since the process's first call: the one clock the metrics, the health verdict and the
@@ -321,6 +326,8 @@ pub struct OpsHook {
     /// A recording to start on the first pass (`--record`).
     record_at_start: Option<PathBuf>,
     agones: Option<AgonesSide>,
+    /// The soak invariants, when the server runs them.
+    soak: Option<SoakCheck>,
 }
 
 impl std::fmt::Debug for OpsHook {
@@ -357,6 +364,7 @@ impl OpsHook {
             started: clock(),
             demo_dir: config.state_dir.join("demos"),
             record_at_start: None,
+            soak: None,
             agones: None,
         }
     }
@@ -440,7 +448,12 @@ impl OpsHook {
             return;
         }
         match host.switch_map(&map, now) {
-            Ok(()) => info!(map = %map.source, "allocated: switched to the requested map"),
+            Ok(()) => {
+                info!(map = %map.source, "allocated: switched to the requested map");
+                if let Some(soak) = self.soak.as_mut() {
+                    soak.switched_to(&map);
+                }
+            }
             Err(e) => {
                 warn!(map = %map.source, "allocation's map cannot be played: {e}; staying on {}", host.map().0)
             }
@@ -448,6 +461,12 @@ impl OpsHook {
     }
 
     /// Records a demo to `path` from the first tick on (`--record`).
+    /// Runs the soak invariants on every tick (`--soak-invariants`).
+    pub fn soak(mut self, map: &MapData, plant_fault: Option<u64>) -> Self {
+        self.soak = Some(SoakCheck::new(map, plant_fault));
+        self
+    }
+
     pub fn record_at_start(mut self, path: Option<PathBuf>) -> Self {
         self.record_at_start = path;
         self
@@ -543,6 +562,9 @@ impl OpsHook {
                 Ok(map) => match host.switch_map(&map, now) {
                     Ok(()) => {
                         info!(map = %map.source, "map switched; clients reconnect to it");
+                        if let Some(soak) = self.soak.as_mut() {
+                            soak.switched_to(&map);
+                        }
                         self.say(&format!(
                             "switched to {} ({} triangles); players are reconnecting",
                             map.source,
@@ -661,6 +683,9 @@ impl OpsHook {
         if let Some(side) = &self.agones {
             let _ = write!(s, " | {}", side.port.link.status_line((self.clock)()));
         }
+        if let Some(soak) = &self.soak {
+            let _ = write!(s, " | {}", soak.verdict().status_line());
+        }
         for c in host.clients() {
             let _ = write!(
                 s,
@@ -679,6 +704,9 @@ impl OpsHook {
     fn refresh_metrics(&mut self, host: &mut Host) {
         use std::sync::atomic::Ordering::Relaxed;
         let m = &self.metrics;
+        if let Some(soak) = &self.soak {
+            m.set_soak(soak.verdict().clone());
+        }
         m.players.store(host.players() as u64, Relaxed);
         m.entities.store(host.world().scene().len() as u64, Relaxed);
         let w = host.world().stats();
@@ -727,8 +755,11 @@ impl OpsHook {
 }
 
 impl LoopHook for OpsHook {
-    fn after_tick(&mut self, _host: &mut Host, _events: &[Event], took: Duration, _now: Duration) {
+    fn after_tick(&mut self, host: &mut Host, events: &[Event], took: Duration, _now: Duration) {
         self.metrics.record_tick(took, (self.clock)());
+        if let Some(soak) = self.soak.as_mut() {
+            soak.after_tick(host, events);
+        }
     }
 
     fn poll(&mut self, host: &mut Host, now: Duration) -> bool {
@@ -913,6 +944,14 @@ pub fn serve_config(config: &ServerConfig, flags: &RunFlags) -> Result<()> {
         uptime,
     )
     .record_at_start(flags.record.clone());
+    let hook = if config.soak_invariants {
+        hook.soak(&map, flags.plant_fault)
+    } else {
+        if flags.plant_fault.is_some() {
+            bail!("--plant-fault needs --soak-invariants (nothing would check for it)");
+        }
+        hook
+    };
     let hook = match &agones {
         Some(sdk) => {
             metrics.set_agones(sdk.link().clone());

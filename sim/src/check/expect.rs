@@ -22,9 +22,9 @@ use engine_protocol::messages::ElevatorPhase;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use engine_sim::events::Event;
-use engine_sim::physics_socket::Body;
-use engine_sim::world::World;
+use crate::events::Event;
+use crate::physics_socket::Body;
+use crate::world::World;
 
 /// A duration, in seconds.
 pub type Seconds = f64;
@@ -228,6 +228,31 @@ pub fn parse(
         }
         _ => Err(USAGE.to_string()),
     }
+}
+
+/// Parses a duration like `500ms`, `2s`, `1.5m`, `2h`, at most a week (the script language's
+/// durations and the soak's `--duration`).
+pub fn parse_duration(word: &str) -> Result<Seconds, String> {
+    let (number, scale) = if let Some(n) = word.strip_suffix("ms") {
+        (n, 0.001)
+    } else if let Some(n) = word.strip_suffix('s') {
+        (n, 1.0)
+    } else if let Some(n) = word.strip_suffix('m') {
+        (n, 60.0)
+    } else if let Some(n) = word.strip_suffix('h') {
+        (n, 3600.0)
+    } else {
+        return Err(format!(
+            "`{word}` is not a duration (like 500ms, 2s, 1.5m, 2h)"
+        ));
+    };
+    let value: f64 = number
+        .parse()
+        .map_err(|_| format!("`{word}` is not a duration (like 500ms, 2s, 1.5m, 2h)"))?;
+    if !value.is_finite() || value < 0.0 || value * scale > 7.0 * 86_400.0 {
+        return Err(format!("duration `{word}` must be between 0 and a week"));
+    }
+    Ok(value * scale)
 }
 
 /// The bot's body as the checker sees it.
@@ -600,11 +625,11 @@ impl Watch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use engine_sim::command::{Command, Input};
-    use engine_sim::world::WorldConfig;
+    use crate::command::{Command, Input};
+    use crate::world::WorldConfig;
 
     fn secs(w: &str) -> Result<Seconds, String> {
-        crate::script::parse_duration(w)
+        parse_duration(w)
     }
 
     #[test]

@@ -10,8 +10,8 @@
 //! The map never exists as a file: `soak run --map generated:void` (and `soak replay --map
 //! generated:void`) build it with [`void_map`]; its digest is a hash of its content.
 
+use crate::rng::SimRng;
 use engine_content::{Aabb, EntityKind, EntityMarker, MapData, Transform, TriMesh};
-use engine_sim::rng::SimRng;
 
 /// The name `--map` takes for this map, and its `MapData::source`.
 pub const VOID_MAP_NAME: &str = "generated:void";
@@ -214,7 +214,7 @@ fn content_digest(map: &MapData) -> [u8; 32] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use engine_sim::world::{World, WorldConfig};
+    use crate::world::{World, WorldConfig};
 
     #[test]
     fn the_void_map_is_deterministic_open_and_every_spawn_is_usable() {

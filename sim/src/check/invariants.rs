@@ -15,19 +15,19 @@ use engine_protocol::EntityId;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use engine_protocol::messages::DeathCause;
-use engine_sim::command::{Command, Input};
-use engine_sim::events::Event;
-use engine_sim::logic::{Query, Value};
-use engine_sim::movement;
-use engine_sim::physics::collision_scene::{
+use crate::command::{Command, Input};
+use crate::events::Event;
+use crate::logic::{Query, Value};
+use crate::movement;
+use crate::physics::collision_scene::{
     BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
 };
-use engine_sim::physics::triangle::Ray;
-use engine_sim::physics_socket::Body;
-use engine_sim::world::World;
+use crate::physics::triangle::Ray;
+use crate::physics_socket::Body;
+use crate::world::World;
+use engine_protocol::messages::DeathCause;
 
-use crate::expect::{BodyView, Expectations, Registration};
+use super::expect::{BodyView, Expectations, Registration};
 
 /// Thresholds; the defaults are what CI's soak enforces.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -740,9 +740,9 @@ impl InvariantChecker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use engine_sim::bots::WanderBot;
-    use engine_sim::logic::LogicSocket;
-    use engine_sim::world::WorldConfig;
+    use crate::bots::WanderBot;
+    use crate::logic::LogicSocket;
+    use crate::world::WorldConfig;
 
     fn run(
         world: &mut World,
@@ -917,7 +917,7 @@ mod tests {
     /// violation.
     #[test]
     fn running_and_jumping_off_an_outer_edge_is_a_fall_not_out_of_bounds() {
-        let map = crate::void_map::void_map();
+        let map = crate::check::void_map::void_map();
         let mut world = void_world(&map);
         let id = world.add_player(0);
         let mut checker = InvariantChecker::new(InvariantConfig::default(), &map);
@@ -962,7 +962,7 @@ mod tests {
     /// once its fall should have ended, and not before.
     #[test]
     fn out_of_bounds_faults_are_caught() {
-        let map = crate::void_map::void_map();
+        let map = crate::check::void_map::void_map();
         let mut world = void_world(&map);
         let far = world.add_player(0);
         let held = world.add_player(1);
@@ -1049,7 +1049,7 @@ mod tests {
     /// kill height, counted, with no violation.
     #[test]
     fn wandering_on_the_void_map_falls_off_edges_and_breaks_nothing() {
-        let map = crate::void_map::void_map();
+        let map = crate::check::void_map::void_map();
         let mut world = void_world(&map);
         let mut bots: Vec<WanderBot> = (0..16)
             .map(|c| WanderBot::new(c, world.add_player(c), 40 + u64::from(c)))
