@@ -455,6 +455,13 @@ pub fn render(r: &SoakReport) -> String {
         ] {
             let _ = writeln!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(&v));
         }
+        for text in &r.client_expectation_failures {
+            let _ = writeln!(
+                out,
+                "<tr><td>expectation (client side)</td><td>{}</td></tr>",
+                esc(text)
+            );
+        }
         for (_, _, text) in r.server_verdict.iter().flat_map(|v| v.first.iter()) {
             let _ = writeln!(
                 out,

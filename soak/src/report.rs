@@ -322,6 +322,10 @@ pub struct SoakReport {
     pub server_verdict: Option<ServerVerdict>,
     #[serde(default)]
     pub target_unreachable: Option<String>,
+    /// A remote soak's expectations that failed as the bots saw themselves (there is no
+    /// reproduction: the authoritative world is the target's).
+    #[serde(default)]
+    pub client_expectation_failures: Vec<String>,
 }
 
 impl SoakReport {
@@ -385,6 +389,20 @@ impl SoakReport {
                     ),
                 ),
             }
+            check(
+                "expectations (as the bots saw themselves)",
+                format!("{} failed", self.client_expectation_failures.len()),
+                "0".into(),
+                self.client_expectation_failures.is_empty(),
+                format!(
+                    "{} expectations failed: {}",
+                    self.client_expectation_failures.len(),
+                    self.client_expectation_failures
+                        .first()
+                        .cloned()
+                        .unwrap_or_default()
+                ),
+            );
             if let Some(why) = &self.target_unreachable {
                 check(
                     "target metrics",
@@ -656,6 +674,9 @@ impl SoakReport {
             for (_, _, text) in v.first.iter().take(5) {
                 let _ = writeln!(s, "    {text}");
             }
+        }
+        for f in self.client_expectation_failures.iter().take(5) {
+            let _ = writeln!(s, "    {f}");
         }
         for v in self.violations.iter().take(5) {
             let _ = writeln!(s, "    {v}");

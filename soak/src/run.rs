@@ -22,7 +22,9 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{DisconnectReason, Fingerprint};
 use tracing::{info, warn};
 
-use crate::expect::{EventKind, ExpectCounts, Expectation, Registration};
+use crate::expect::{
+    BodyView, Condition, EventKind, ExpectCounts, Expectation, Expectations, Registration,
+};
 use crate::impair::{self, Impairment};
 use crate::invariants::{
     InvariantChecker, InvariantConfig, PLANTED_AT, Violation, plant_fall_fault,
@@ -645,6 +647,89 @@ impl LoopHook for SoakHook {
     }
 }
 
+/// Expectations judged on what a bot sees of itself, for a remote soak (no authoritative world
+/// beside the bots): its position, 100 ms or so behind the server's. What a position shows —
+/// `near`, `height`, `moved` — is judged; `on_ground`, `health` and `event` are void.
+struct ClientSide {
+    expectations: Expectations,
+    tick: u64,
+    tick_rate: u32,
+    last: Option<glam::DVec3>,
+    verdict: Arc<Mutex<ClientVerdict>>,
+}
+
+/// One bot's client-side expectations: the counts and the failures, for the report.
+#[derive(Debug, Default)]
+struct ClientVerdict {
+    counts: ExpectCounts,
+    failures: Vec<String>,
+}
+
+/// The entity a bot's own body stands for in its client-side watches.
+const SELF: EntityId = EntityId {
+    index: u32::MAX,
+    generation: 0,
+};
+
+impl ClientSide {
+    /// Starts the expectations that arrived and judges the running ones on `own`; returns
+    /// whether one was voided (the script starts over, as beside an in-process server).
+    fn observe(&mut self, bot: u32, own: Option<glam::Vec3>, arrived: Vec<Expectation>) -> bool {
+        self.tick += 1;
+        let dt = 1.0 / f64::from(self.tick_rate.max(1));
+        let body = own.map(|p| {
+            let centre = p.as_dvec3();
+            let config = engine_sim::physics::character::CharacterConfig::default();
+            BodyView {
+                centre,
+                feet: centre.y - config.centre_above_feet(),
+                velocity: self.last.map_or(glam::DVec3::ZERO, |l| (centre - l) / dt),
+                grounded: false,
+                health: 0.0,
+                alive: true,
+                radii: (config.radii.x, config.radii.y),
+            }
+        });
+        self.last = body.map(|b| b.centre);
+        for e in arrived {
+            if matches!(
+                e.condition,
+                Condition::OnGround | Condition::HealthAbove(_) | Condition::Event(_)
+            ) {
+                let why = format!(
+                    "{}:{} `{}`: a remote soak sees only the bot's position",
+                    e.source, e.line, e.text
+                );
+                self.expectations.skip(why);
+                continue;
+            }
+            let r = Registration {
+                bot,
+                entity: body.map(|_| SELF),
+                expectation: e,
+            };
+            self.expectations
+                .register_seen(self.tick, self.tick_rate, r, body);
+        }
+        let seen: Vec<(EntityId, BodyView)> = body.map(|b| (SELF, b)).into_iter().collect();
+        let failures = self.expectations.judge(self.tick, dt, &seen, &[]);
+        let voided = !self.expectations.take_voided_bots().is_empty();
+        let mut v = self.verdict.lock().unwrap_or_else(|p| p.into_inner());
+        v.counts = self.expectations.counts;
+        for f in failures {
+            v.failures.push(format!(
+                "bot {bot} failed `{}` ({}:{}): {} (as it saw itself, at {:.2})",
+                f.expectation.text,
+                f.expectation.source,
+                f.expectation.line,
+                f.reason,
+                f.body.centre
+            ));
+        }
+        voided
+    }
+}
+
 /// Feeds a bot its script's commands with churn on top.
 struct SoakDriver {
     bot: u32,
@@ -654,6 +739,8 @@ struct SoakDriver {
     /// Bumped by the tick loop when the bot died unexpectedly; the script restarts.
     restarts: Arc<AtomicU64>,
     restarts_seen: u64,
+    /// A remote soak judges the expectations here, on what the bot sees.
+    client: Option<ClientSide>,
     rng: SimRng,
     /// Probability per input frame of a churn leave.
     churn_per_frame: f64,
@@ -667,9 +754,19 @@ impl BotDriver for SoakDriver {
             self.runner.restart();
         }
         let action = self.runner.tick(own.map(|p| Observed { x: p.x, z: p.z }));
-        for e in action.expectations {
-            // The receiver lives as long as the server; after it stops nothing is judged.
-            let _ = self.expectations.send((self.bot, e));
+        match self.client.as_mut() {
+            Some(client) => {
+                if client.observe(self.bot, own, action.expectations) {
+                    self.runner.restart();
+                }
+            }
+            None => {
+                for e in action.expectations {
+                    // The receiver lives as long as the server; after it stops nothing is
+                    // judged.
+                    let _ = self.expectations.send((self.bot, e));
+                }
+            }
         }
         let mut leave_for = action.leave_for.map(Duration::from_secs_f64);
         if leave_for.is_none()
@@ -872,6 +969,8 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
     info!(%target, bots = args.bots, "soak: server up, starting bots");
 
     let churn_per_frame = args.churn / 60.0 / f64::from(args.tick_rate);
+    let client_verdicts: Vec<Arc<Mutex<ClientVerdict>>> =
+        (0..args.bots).map(|_| Arc::default()).collect();
     let assigned = script::assign(&scripts, args.bots);
     let mut slots = Vec::new();
     let start = Instant::now();
@@ -886,6 +985,13 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
                 expectations: expect_tx.clone(),
                 restarts: restarts[i as usize].clone(),
                 restarts_seen: 0,
+                client: args.target.map(|_| ClientSide {
+                    expectations: Expectations::default(),
+                    tick: 0,
+                    tick_rate: args.tick_rate,
+                    last: None,
+                    verdict: client_verdicts[i as usize].clone(),
+                }),
                 runner: ScriptRunner::new(script, seed, args.tick_rate),
                 rng: SimRng::new(seed ^ 0x005e_edc4_u64),
                 churn_per_frame,
@@ -1168,6 +1274,17 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             remote.scrape(u64::MAX);
             report.series = assemble_series(&samples, &remote.windows);
             remote.fill(&mut report, args.target);
+            for v in &client_verdicts {
+                let v = v.lock().unwrap_or_else(|p| p.into_inner());
+                let c = &mut report.expectations;
+                c.started += v.counts.started;
+                c.passed += v.counts.passed;
+                c.failed += v.counts.failed;
+                c.voided += v.counts.voided;
+                report
+                    .client_expectation_failures
+                    .extend(v.failures.iter().cloned());
+            }
         }
         None => report.series = assemble_series(&samples, &live.tick_series),
     }

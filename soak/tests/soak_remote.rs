@@ -77,11 +77,47 @@ fn server(dir: &Path, extra: &[&str]) -> Server {
     }
 }
 
-fn soak(dir: &Path, s: &Server, name: &str) -> (std::process::Output, serde_json::Value) {
+/// A script whose expectations a remote soak judges on what the bot sees of itself: it moves
+/// (passes), its feet stay low (passes), ground contact is not visible from a client (void),
+/// and with `reach_far` a point 500 m away it never gets near (fails).
+fn script(dir: &Path, reach_far: bool) -> std::path::PathBuf {
+    let far = if reach_far {
+        "expect near 500 500 within 1\n"
+    } else {
+        ""
+    };
+    let path = dir.join(format!("remote-{reach_far}.txt"));
+    std::fs::write(
+        &path,
+        format!(
+            "name remote\ngoto 0 -13 run timeout 15s\nexpect moved 2 in 3s\nexpect height below \
+             2 for 1s\nexpect on_ground\n{far}repeat {{\n  run 1 0 1s\n  turn 180\n}}\n"
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn soak(
+    dir: &Path,
+    s: &Server,
+    name: &str,
+    script: &Path,
+) -> (std::process::Output, serde_json::Value) {
     let report = dir.join(format!("{name}.json"));
     let out = Command::new(BIN)
         .current_dir(dir)
-        .args(["run", "--bots", "2", "--duration", "20s", "--churn", "0"])
+        .args([
+            "run",
+            "--bots",
+            "2",
+            "--duration",
+            "20s",
+            "--churn",
+            "0",
+            "--script",
+        ])
+        .arg(script)
         .args(["--target", &s.addr, "--cert-hash", &s.fingerprint])
         .args(["--target-metrics", &s.metrics, "--out-dir", name])
         .args(["--max-tick-p99", "1000", "--max-tick", "1000", "--report"])
@@ -99,7 +135,7 @@ fn a_remote_soak_takes_the_servers_verdict_and_fails_on_its_planted_fault() {
     std::fs::create_dir_all(dir.join("faulty")).unwrap();
 
     let clean = server(&dir.join("clean"), &[]);
-    let (out, json) = soak(&dir, &clean, "clean-run");
+    let (out, json) = soak(&dir, &clean, "clean-run", &script(&dir, false));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
     assert!(
@@ -119,11 +155,17 @@ fn a_remote_soak_takes_the_servers_verdict_and_fails_on_its_planted_fault() {
         "{json}"
     );
     assert!(json["series"].as_array().unwrap().len() >= 3, "{json}");
+    // The bots' expectations, judged on what each saw of itself: two pass, one is void.
+    let e = &json["expectations"];
+    assert_eq!(e["started"].as_u64(), Some(6), "{json}");
+    assert_eq!(e["passed"].as_u64(), Some(4), "{json}");
+    assert_eq!(e["voided"].as_u64(), Some(2), "{json}");
+    assert_eq!(e["failed"].as_u64(), Some(0), "{json}");
     drop(clean);
 
     // The fault: 7 s after the server started, a player is lifted out of the map.
     let faulty = server(&dir.join("faulty"), &["--plant-fault", "420"]);
-    let (out, json) = soak(&dir, &faulty, "faulty-run");
+    let (out, json) = soak(&dir, &faulty, "faulty-run", &script(&dir, true));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(1), "{stdout}");
     assert!(stdout.contains("FAIL"), "{stdout}");
@@ -131,6 +173,12 @@ fn a_remote_soak_takes_the_servers_verdict_and_fails_on_its_planted_fault() {
     let v = &json["server_verdict"];
     assert!(v["violations"].as_u64().unwrap() >= 1, "{json}");
     assert!(v["by_kind"]["below_map"].as_u64() == Some(1), "{json}");
+    // And the bots' own unreachable expectation, named with its line.
+    assert!(
+        stdout.contains("failed `expect near 500 500 within 1` (") && stdout.contains(":6)"),
+        "{stdout}"
+    );
+    assert_eq!(json["expectations"]["failed"].as_u64(), Some(2), "{json}");
     assert!(
         json["failures"]
             .as_array()

@@ -379,6 +379,14 @@ impl Expectations {
         bots
     }
 
+    /// Counts an expectation that cannot be judged where it arrived (`reason` says why) as
+    /// started and void. Nothing took its premise away, so its bot's script goes on.
+    pub fn skip(&mut self, reason: String) {
+        self.counts.started += 1;
+        self.void(u32::MAX, reason);
+        self.voided_bots.retain(|&b| b != u32::MAX);
+    }
+
     fn void(&mut self, bot: u32, reason: String) {
         self.voided_bots.push(bot);
         self.counts.voided += 1;
@@ -390,6 +398,19 @@ impl Expectations {
 
     /// Starts watching `r` from `tick` (after the world stepped it).
     pub fn register(&mut self, world: &World, tick: u64, r: Registration) {
+        let body = r.entity.and_then(|e| BodyView::of(world, e));
+        self.register_seen(tick, world.config.tick_rate, r, body);
+    }
+
+    /// [`Self::register`] from what is known of the body (`None`: not seen), at `tick_rate`
+    /// ticks per second: the authoritative world, or what a bot sees of itself.
+    pub fn register_seen(
+        &mut self,
+        tick: u64,
+        tick_rate: u32,
+        r: Registration,
+        body: Option<BodyView>,
+    ) {
         self.counts.started += 1;
         let what = format!(
             "{}:{} `{}`",
@@ -399,7 +420,7 @@ impl Expectations {
             self.void(r.bot, format!("{what}: bot {} is not in game", r.bot));
             return;
         };
-        let Some(body) = BodyView::of(world, entity).filter(|b| b.alive) else {
+        let Some(body) = body.filter(|b| b.alive) else {
             self.void(r.bot, format!("{what}: {entity} is not a living character"));
             return;
         };
@@ -412,7 +433,7 @@ impl Expectations {
         }
         let ticks = match r.expectation.window {
             Window::Now => 0,
-            Window::For(s) | Window::By(s) => world.config.ticks(s),
+            Window::For(s) | Window::By(s) => (s * f64::from(tick_rate.max(1))).round() as u64,
         };
         self.watches.push(Watch {
             bot: r.bot,
@@ -436,6 +457,21 @@ impl Expectations {
             .iter()
             .filter_map(|e| BodyView::of(world, e.id).map(|b| (e.id, b)))
             .collect();
+        self.judge(tick, world.config.dt(), &bodies, events)
+    }
+
+    /// [`Self::check`] on the bodies as known after `tick` (`dt` seconds a tick): every
+    /// character of the world, or just what a bot sees of itself.
+    pub fn judge(
+        &mut self,
+        tick: u64,
+        dt: f64,
+        bodies: &[(EntityId, BodyView)],
+        events: &[Event],
+    ) -> Vec<Failure> {
+        if self.watches.is_empty() {
+            return Vec::new();
+        }
         let mut failures = Vec::new();
         let mut voids = Vec::new();
         let mut passed = 0;
@@ -492,7 +528,7 @@ impl Expectations {
                 return false;
             }
             let holds = w.holds(&body, events);
-            let seconds = (tick - w.start_tick) as f64 * world.config.dt();
+            let seconds = (tick - w.start_tick) as f64 * dt;
             let verdict = match w.expectation.window {
                 Window::Now | Window::By(_) if holds => Some(Ok(())),
                 Window::Now => Some(Err(w.describe_miss(&body, None))),
