@@ -381,16 +381,13 @@ impl SoakHook {
         let clients = host.clients();
         arrived
             .into_iter()
-            .map(|(bot, expectation)| {
-                let prefix = format!("soak-{bot}-");
-                Registration {
-                    bot,
-                    entity: clients
-                        .iter()
-                        .find(|c| c.name.starts_with(&prefix))
-                        .and_then(|c| c.player),
-                    expectation,
-                }
+            .map(|(bot, expectation)| Registration {
+                bot,
+                entity: clients
+                    .iter()
+                    .find(|c| bot_of(&c.name) == Some(bot))
+                    .and_then(|c| c.player),
+                expectation,
             })
             .collect()
     }
@@ -413,16 +410,11 @@ impl SoakHook {
             return;
         }
         for c in host.clients() {
-            let Some(bot) = c
-                .name
-                .strip_prefix("soak-")
-                .and_then(|n| n.split('-').next())
-                .and_then(|n| n.parse::<usize>().ok())
-            else {
+            let Some(bot) = bot_of(&c.name) else {
                 continue;
             };
             if c.player.is_some_and(|p| deaths.contains(&p))
-                && let Some(r) = self.restarts.get(bot)
+                && let Some(r) = self.restarts.get(bot as usize)
             {
                 r.fetch_add(1, Ordering::Relaxed);
             }
@@ -679,16 +671,10 @@ impl ClientSide {
         let dt = 1.0 / f64::from(self.tick_rate.max(1));
         let body = own.map(|p| {
             let centre = p.as_dvec3();
-            let config = engine_sim::physics::character::CharacterConfig::default();
-            BodyView {
+            BodyView::seen(
                 centre,
-                feet: centre.y - config.centre_above_feet(),
-                velocity: self.last.map_or(glam::DVec3::ZERO, |l| (centre - l) / dt),
-                grounded: false,
-                health: 0.0,
-                alive: true,
-                radii: (config.radii.x, config.radii.y),
-            }
+                self.last.map_or(glam::DVec3::ZERO, |l| (centre - l) / dt),
+            )
         });
         self.last = body.map(|b| b.centre);
         for e in arrived {
@@ -728,6 +714,16 @@ impl ClientSide {
         }
         voided
     }
+}
+
+/// A soak bot's connection name, `soak-<bot>-<script>`: the tick loop finds a bot's body by it.
+fn bot_name(bot: u32, script: &str) -> String {
+    format!("soak-{bot}-{script}")
+}
+
+/// The bot number in a connection name from [`bot_name`].
+fn bot_of(name: &str) -> Option<u32> {
+    name.strip_prefix("soak-")?.split('-').next()?.parse().ok()
 }
 
 /// Feeds a bot its script's commands with churn on top.
@@ -998,7 +994,7 @@ pub fn soak(args: &SoakArgs) -> Result<SoakReport> {
             };
             let mut connect = ConnectConfig::new(target);
             connect.fingerprint = Some(fingerprint);
-            connect.session.name = format!("soak-{i}-{}", script.name);
+            connect.session.name = bot_name(i, &script.name);
             connect.backoff.initial = Duration::from_millis(100);
             connect.backoff.max = Duration::from_secs(1);
             let mut config = BotConfig::new(connect, BotScript::Driven(SharedDriver::new(driver)));
@@ -1645,5 +1641,19 @@ mod replay_map_tests {
             e.contains("pass --map") && e.contains(&repro.map_digest),
             "{e}"
         );
+    }
+}
+
+#[cfg(test)]
+mod bot_name_tests {
+    use super::*;
+
+    #[test]
+    fn a_bot_is_found_by_its_connection_name_and_no_other() {
+        assert_eq!(bot_of(&bot_name(7, "elevator rider")), Some(7));
+        assert_eq!(bot_of(&bot_name(17, "a-b")), Some(17));
+        assert_eq!(bot_of("soak-x-a"), None);
+        assert_eq!(bot_of("player"), None);
+        assert_ne!(bot_of(&bot_name(11, "s")), Some(1));
     }
 }

@@ -289,6 +289,21 @@ impl BodyView {
         })
     }
 
+    /// A character of the default shape seen at `centre` moving at `velocity`, of which
+    /// nothing else is known (what a bot sees of itself): not grounded, no health, alive.
+    pub fn seen(centre: DVec3, velocity: DVec3) -> Self {
+        let config = crate::physics::character::CharacterConfig::default();
+        Self {
+            centre,
+            feet: centre.y - config.centre_above_feet(),
+            velocity,
+            grounded: false,
+            health: 0.0,
+            alive: true,
+            radii: (config.radii.x.max(config.radii.z), config.radii.y),
+        }
+    }
+
     fn touches(&self, other: &BodyView) -> bool {
         const SLACK: f64 = 0.1;
         let d = other.centre - self.centre;
@@ -383,12 +398,16 @@ impl Expectations {
     /// started and void. Nothing took its premise away, so its bot's script goes on.
     pub fn skip(&mut self, reason: String) {
         self.counts.started += 1;
-        self.void(u32::MAX, reason);
-        self.voided_bots.retain(|&b| b != u32::MAX);
+        self.count_void(reason);
     }
 
+    /// A void that took the bot's premise away: its script starts over.
     fn void(&mut self, bot: u32, reason: String) {
         self.voided_bots.push(bot);
+        self.count_void(reason);
+    }
+
+    fn count_void(&mut self, reason: String) {
         self.counts.voided += 1;
         if self.recent_voids.len() == VOIDS_KEPT {
             self.recent_voids.remove(0);
