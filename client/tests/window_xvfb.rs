@@ -47,41 +47,70 @@ struct Display {
 
 impl Drop for Display {
     fn drop(&mut self) {
+        // SIGTERM first so Xvfb removes its socket and lock file; a SIGKILLed server leaves
+        // both behind, and stale ones used to pile up across runs on one machine.
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
 
+/// Starts Xvfb on a display number it picks itself (`-displayfd`): the server skips numbers in
+/// use and reclaims stale locks whose process is gone, which a number guessed here cannot know.
 fn xvfb() -> Display {
     need("Xvfb");
     need("xdotool");
-    for n in 0..20 {
-        let number = 90 + (std::process::id() % 50) + n * 7;
-        if Path::new(&format!("/tmp/.X11-unix/X{number}")).exists() {
-            continue;
-        }
-        let mut child = Command::new("Xvfb")
-            .arg(format!(":{number}"))
-            .args(["-screen", "0", "800x600x24", "-nolisten", "tcp"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("Xvfb starts");
-        let socket = format!("/tmp/.X11-unix/X{number}");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < deadline && !Path::new(&socket).exists() {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        if Path::new(&socket).exists() {
-            return Display {
-                child,
-                name: format!(":{number}"),
-            };
-        }
-        let _ = child.kill();
-        let _ = child.wait();
+    let mut child = Command::new("Xvfb")
+        .args([
+            "-displayfd",
+            "1",
+            "-screen",
+            "0",
+            "800x600x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("Xvfb starts");
+    let stdout = child.stdout.take().expect("Xvfb's stdout is piped");
+    let mut stderr = child.stderr.take().expect("Xvfb's stderr is piped");
+    // The first line on stdout is the display number; both pipes are then drained for the
+    // server's life so it never blocks on (or dies of) a closed or full pipe.
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        let mut out = BufReader::new(stdout);
+        let mut first = String::new();
+        let _ = out.read_line(&mut first);
+        let _ = tx.send(first);
+        let _ = std::io::copy(&mut out, &mut std::io::sink());
+    });
+    let number = rx
+        .recv_timeout(Duration::from_secs(20))
+        .ok()
+        .and_then(|l| l.trim().parse::<u32>().ok());
+    if let Some(n) = number {
+        std::thread::spawn(move || std::io::copy(&mut stderr, &mut std::io::sink()));
+        return Display {
+            child,
+            name: format!(":{n}"),
+        };
     }
-    panic!("no free X display number for Xvfb");
+    let _ = child.kill();
+    let _ = child.wait();
+    let mut why = String::new();
+    let _ = std::io::Read::read_to_string(&mut stderr, &mut why);
+    panic!("Xvfb did not report a display number; its stderr:\n{why}");
 }
 
 fn xdotool(display: &Display, args: &[&str]) -> String {
