@@ -297,11 +297,23 @@ fn build_and_memory() {
     let (pos, idx) = procedural_terrain(708, 0.5, [0.0, 0.0], SEED);
     let tris = idx.len();
     let mut stats = None;
-    let ours = best_time(BUILD_BATCHES, || {
-        let t = PhysicsOctree::build(&pos, &idx, OctreeConfig::default()).expect("valid");
-        stats = Some(t.stats());
-        black_box(t);
-    });
+    // The build on the machine's cores (a rayon pool, as the server gives it) and alone on this
+    // thread, batch by batch in turn; both build the same tree.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool");
+    let (mut ours, mut alone) = (Duration::MAX, Duration::MAX);
+    for _ in 0..BUILD_BATCHES {
+        ours = ours.min(best_time(1, || {
+            let t = pool.install(|| PhysicsOctree::build(&pos, &idx, OctreeConfig::default()));
+            stats = Some(t.expect("valid").stats());
+        }));
+        alone = alone.min(best_time(1, || {
+            black_box(PhysicsOctree::build(&pos, &idx, OctreeConfig::default()).expect("valid"));
+        }));
+    }
     // Parry gets its native f64 vertices ready-made: the timed part is its build (plus the copy
     // of its input it takes by value, as our build copies its input into its own storage).
     let points: Vec<_> = pos
@@ -317,6 +329,11 @@ fn build_and_memory() {
         "octree_build_ms_per_million_tris",
         ours.as_secs_f64() * 1e3 * per_million,
     );
+    result(
+        "octree_build_ms_per_million_tris_1_thread",
+        alone.as_secs_f64() * 1e3 * per_million,
+    );
+    result("octree_build_threads", threads as f64);
     result(
         "parry_trimesh_build_ms_per_million_tris",
         theirs.as_secs_f64() * 1e3 * per_million,

@@ -163,12 +163,19 @@ pub const GOALS: &[Goal] = &[
         "goal not reached (2.1-2.6 M/s) and no floor was set",
         "issue 2",
     ),
+    reported(
+        "physics",
+        "octree_build_ms_per_million_tris",
+        AtMost(150.0),
+        "not met (200-280 ms on 2 threads, 380-420 ms on one); the regression bound below is held",
+        "issue 16",
+    ),
     checked(
         "physics",
         "octree_build_ms_per_million_tris",
-        AtMost(500.0),
+        AtMost(300.0),
         0.3,
-        "issue 2 floor",
+        "regression bound: 200-280 ms measured on the machine's threads (issue 2's floor was 500)",
     ),
     checked(
         "physics",

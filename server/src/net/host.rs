@@ -9,6 +9,7 @@
 //! replication on snapshot ticks. Time is passed in.
 
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 use std::time::Duration;
 
 use engine_content::MapData;
@@ -232,28 +233,54 @@ fn report_spawn_problems(world: &World) {
     }
 }
 
+/// The simulation's thread pool for `threads` threads: none for one (the tick runs alone).
+fn sim_pool(threads: usize) -> Option<Arc<rayon::ThreadPool>> {
+    if threads <= 1 {
+        return None;
+    }
+    match rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("sim-{i}"))
+        .build()
+    {
+        Ok(pool) => Some(Arc::new(pool)),
+        Err(e) => {
+            tracing::warn!(error = %e, "no simulation threads: the tick runs alone");
+            None
+        }
+    }
+}
+
+/// A world for `map`, its octree built on `pool` when there is one.
+fn build_world(
+    pool: Option<&Arc<rayon::ThreadPool>>,
+    map: &MapData,
+    config: WorldConfig,
+) -> Result<World, WorldError> {
+    match pool {
+        Some(pool) => pool.install(|| World::new(map, config)),
+        None => World::new(map, config),
+    }
+}
+
 impl Host {
     pub fn new(
         map: &MapData,
         world_config: WorldConfig,
         config: HostConfig,
     ) -> Result<Self, WorldError> {
-        let world = World::new(map, world_config)?;
+        // The simulation's threads exist before the world, so its octree builds on them.
+        let pool = sim_pool(config.sim_threads);
+        let mut world = build_world(pool.as_ref(), map, world_config)?;
+        world.set_thread_pool(pool);
         Ok(Self::with_world(world, map, config))
     }
 
     /// A host around an existing world (tests and benchmarks build worlds their own way).
     pub fn with_world(mut world: World, map: &MapData, config: HostConfig) -> Self {
         report_spawn_problems(&world);
-        if world.thread_pool().is_none() && config.sim_threads > 1 {
-            match rayon::ThreadPoolBuilder::new()
-                .num_threads(config.sim_threads)
-                .thread_name(|i| format!("sim-{i}"))
-                .build()
-            {
-                Ok(pool) => world.set_thread_pool(Some(std::sync::Arc::new(pool))),
-                Err(e) => tracing::warn!(error = %e, "no simulation threads: the tick runs alone"),
-            }
+        if world.thread_pool().is_none() {
+            world.set_thread_pool(sim_pool(config.sim_threads));
         }
         let bounds = (
             Vec3::from_array(map.bounds.min),
@@ -387,7 +414,7 @@ impl Host {
     /// bots back on it, and every connection closed with `MapChange` so the clients reconnect
     /// (they do on their own: the reason is retryable) and join the new map with its `Welcome`.
     pub fn switch_map(&mut self, map: &MapData, now: Duration) -> Result<(), WorldError> {
-        let mut world = World::new(map, self.world.config.clone())?;
+        let mut world = build_world(self.world.thread_pool(), map, self.world.config.clone())?;
         // A demo is of one map: the recording ends with it.
         self.end_recording(Some(format!("the map changed to {}", map.source)));
         // The same threads go on with the new map.

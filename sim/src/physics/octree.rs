@@ -52,7 +52,7 @@ const INTERNAL: u32 = 1 << 31;
 /// in index order; leaves reference `refs[first..first + info]`. `qmin`/`qmax` are the tight
 /// bounds of everything below the node, quantised to 1/255 of the cube and rounded outward, so
 /// queries skip the empty part of a cube.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Node {
     first: u32,
     info: u32,
@@ -174,6 +174,24 @@ impl PhysicsOctree {
         indices: &[[u32; 3]],
         config: OctreeConfig,
     ) -> Result<Self, OctreeError> {
+        // On a rayon pool's thread (the caller's `pool.install`), large nodes build on that
+        // pool; anywhere else the build stays on the calling thread: the simulation starts no
+        // threads of its own. The tree is the same either way.
+        let parallel_tris = if rayon::current_thread_index().is_some() {
+            PARALLEL_TRIS
+        } else {
+            usize::MAX
+        };
+        Self::build_split(positions, indices, config, parallel_tris)
+    }
+
+    /// `build`, handing nodes of at least `parallel_tris` triangles to the thread pool.
+    fn build_split(
+        positions: &[[f32; 3]],
+        indices: &[[u32; 3]],
+        config: OctreeConfig,
+        parallel_tris: usize,
+    ) -> Result<Self, OctreeError> {
         if !(5..=20).contains(&config.max_tris_per_leaf) {
             return Err(OctreeError::LeafSize(config.max_tris_per_leaf));
         }
@@ -234,13 +252,17 @@ impl PhysicsOctree {
             })
             .collect();
         let all: Vec<u32> = (0..indices.len() as u32).collect();
-        tree.nodes.push(EMPTY_NODE);
-        let mut builder = Builder {
+        let mesh = Mesh {
             bounds: &bounds,
+            verts: &tree.verts,
+            tris: &tree.tris,
             config,
-            pool: Vec::new(),
+            parallel_tris,
         };
-        builder.build_node(&mut tree, 0, root_min, extent as f32, all, 0);
+        let built = mesh.subtree(root_min, extent as f32, all, 0);
+        tree.nodes = built.nodes;
+        tree.refs = built.refs;
+        tree.max_depth = built.max_depth;
         tree.order_vertices();
         tree.nodes.shrink_to_fit();
         tree.refs.shrink_to_fit();
@@ -657,24 +679,80 @@ fn enter(base: Vec4, node: &Node, k: Vec4, pn: Vec4, pf: Vec4) -> Option<(f32, f
     (te <= tx).then_some((te, tx))
 }
 
-struct Builder<'a> {
+/// What the build reads: the triangles, their boxes and the parameters. Shared by the build's
+/// tasks, which never write it.
+struct Mesh<'a> {
     bounds: &'a [[Vec3; 2]],
+    verts: &'a [Vec3],
+    tris: &'a [[u32; 3]],
     config: OctreeConfig,
-    /// Emptied triangle lists kept for reuse, so the build allocates little.
-    pool: Vec<Vec<u32>>,
+    parallel_tris: usize,
 }
 
-impl Builder<'_> {
+/// A subtree as the serial build lays it out: its root at `nodes[0]`, every internal node's
+/// children contiguous from `first` (indices into `nodes`), leaves' `first` into `refs`.
+struct Subtree {
+    nodes: Vec<Node>,
+    refs: Vec<u32>,
+    max_depth: u32,
+}
+
+impl Subtree {
+    /// Appends `sub` below this subtree, its root going to `slot` (already reserved): nodes and
+    /// references land exactly where a serial build of `sub` in this place would put them.
+    fn graft(&mut self, slot: usize, sub: Subtree) {
+        let node_base = self.nodes.len() as u32;
+        let ref_base = self.refs.len() as u32;
+        let fix = |n: Node| Node {
+            first: if n.is_internal() {
+                // Below the root, a subtree's node `i` lands at `node_base + i - 1`.
+                node_base + n.first - 1
+            } else {
+                ref_base + n.first
+            },
+            ..n
+        };
+        let mut it = sub.nodes.into_iter();
+        let root = it.next().expect("a subtree has its root");
+        self.nodes[slot] = fix(root);
+        self.nodes.extend(it.map(fix));
+        self.refs.extend_from_slice(&sub.refs);
+        self.max_depth = self.max_depth.max(sub.max_depth);
+    }
+}
+
+/// Nodes holding at least this many triangles build their children on the thread pool (each
+/// child a subtree of its own, grafted back in child order: the layout is the serial one, bit
+/// for bit, whatever the thread count). Below it a task is too short to pay for the hand-off.
+const PARALLEL_TRIS: usize = 16_384;
+
+impl Mesh<'_> {
+    /// Builds the subtree of a node with cube `nmin`, `size` holding `tris`.
+    fn subtree(&self, nmin: Vec3, size: f32, tris: Vec<u32>, depth: u32) -> Subtree {
+        let mut out = Subtree {
+            nodes: vec![EMPTY_NODE],
+            refs: Vec::with_capacity(tris.len() * 4),
+            max_depth: depth,
+        };
+        let mut pool = Vec::new();
+        self.build_node(&mut out, &mut pool, 0, nmin, size, tris, depth);
+        out
+    }
+
+    /// Fills `out.nodes[index]` for the node with cube `nmin`, `size` holding `tris`, appending
+    /// its descendants and references. `pool` keeps emptied lists for reuse.
+    #[allow(clippy::too_many_arguments)]
     fn build_node(
-        &mut self,
-        tree: &mut PhysicsOctree,
+        &self,
+        out: &mut Subtree,
+        pool: &mut Vec<Vec<u32>>,
         index: usize,
         nmin: Vec3,
         size: f32,
         mut tris: Vec<u32>,
         depth: u32,
     ) {
-        tree.max_depth = tree.max_depth.max(depth);
+        out.max_depth = out.max_depth.max(depth);
         if tris.len() <= self.config.max_tris_per_leaf
             || (size as f64) <= self.config.min_node_size
             || depth >= 20
@@ -686,23 +764,110 @@ impl Builder<'_> {
                 hi = hi.max(b);
             }
             let (qmin, qmax) = quantise(nmin, size, lo, hi);
-            tree.nodes[index] = Node {
-                first: tree.refs.len() as u32,
+            out.nodes[index] = Node {
+                first: out.refs.len() as u32,
                 info: tris.len() as u32,
                 qmin,
                 qmax,
             };
-            tree.refs.extend_from_slice(&tris);
+            out.refs.extend_from_slice(&tris);
             tris.clear();
-            self.pool.push(tris);
+            pool.push(tris);
             return;
         }
+        let parallel = tris.len() >= self.parallel_tris;
+        let half = size * 0.5;
+        let lists = if tris.len() >= self.parallel_tris.saturating_mul(4) {
+            self.split_parallel(nmin, size, &tris)
+        } else {
+            self.split(nmin, size, &tris, pool)
+        };
+        tris.clear();
+        pool.push(tris);
+        let mut mask = 0u32;
+        for (c, l) in lists.iter().enumerate() {
+            if !l.is_empty() {
+                mask |= 1 << c;
+            }
+        }
+        let first = out.nodes.len() as u32;
+        out.nodes
+            .resize(out.nodes.len() + mask.count_ones() as usize, EMPTY_NODE);
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        let mut note = |node: Node, cmin: Vec3| {
+            let (a, b) = node.tight(cmin, half);
+            lo = lo.min(a);
+            hi = hi.max(b);
+        };
+        if parallel {
+            use rayon::prelude::*;
+            let children: Vec<(Vec3, Subtree)> = lists
+                .into_par_iter()
+                .enumerate()
+                .filter(|(_, list)| !list.is_empty())
+                .map(|(c, list)| {
+                    let cmin = child_min(nmin, half, c as u32);
+                    (cmin, self.subtree(cmin, half, list, depth + 1))
+                })
+                .collect();
+            for (slot, (cmin, sub)) in (first as usize..).zip(children) {
+                out.graft(slot, sub);
+                note(out.nodes[slot], cmin);
+            }
+        } else {
+            let mut slot = first as usize;
+            for (c, list) in lists.into_iter().enumerate() {
+                if list.is_empty() {
+                    pool.push(list);
+                    continue;
+                }
+                let cmin = child_min(nmin, half, c as u32);
+                self.build_node(out, pool, slot, cmin, half, list, depth + 1);
+                note(out.nodes[slot], cmin);
+                slot += 1;
+            }
+        }
+        let (qmin, qmax) = quantise(nmin, size, lo, hi);
+        out.nodes[index] = Node {
+            first,
+            info: INTERNAL | mask,
+            qmin,
+            qmax,
+        };
+    }
+
+    /// `split` on the thread pool, in chunks whose lists are joined in chunk order, so each list
+    /// is the one `split` gives.
+    fn split_parallel(&self, nmin: Vec3, size: f32, tris: &[u32]) -> [Vec<u32>; 8] {
+        use rayon::prelude::*;
+        let parts: Vec<[Vec<u32>; 8]> = tris
+            .par_chunks(self.parallel_tris)
+            .map(|chunk| self.split(nmin, size, chunk, &mut Vec::new()))
+            .collect();
+        std::array::from_fn(|c| {
+            let mut list = Vec::with_capacity(parts.iter().map(|p| p[c].len()).sum());
+            for part in &parts {
+                list.extend_from_slice(&part[c]);
+            }
+            list
+        })
+    }
+
+    /// The triangles of each child of the node with cube `nmin`, `size`: every one overlapping
+    /// the child's closed box (grown by the slack), in the parent's order.
+    fn split(
+        &self,
+        nmin: Vec3,
+        size: f32,
+        tris: &[u32],
+        pool: &mut Vec<Vec<u32>>,
+    ) -> [Vec<u32>; 8] {
         let half = size * 0.5;
         let centre = nmin + Vec3::splat(half);
         let s = slack(size);
-        let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| self.pool.pop().unwrap_or_default());
+        let mut lists: [Vec<u32>; 8] = std::array::from_fn(|_| pool.pop().unwrap_or_default());
         let hh = Vec3::splat(half * 0.5);
-        for &t in &tris {
+        for &t in tris {
             let [bmin, bmax] = self.bounds[t as usize];
             let lo = (bmin - Vec3::splat(s)).cmplt(centre).bitmask();
             let hi = (bmax + Vec3::splat(s)).cmpge(centre).bitmask();
@@ -722,7 +887,7 @@ impl Builder<'_> {
                 }
                 continue;
             }
-            let [a, b, c] = tree.tris[t as usize].map(|i| tree.verts[i as usize]);
+            let [a, b, c] = self.tris[t as usize].map(|i| self.verts[i as usize]);
             while reached != 0 {
                 let child = reached.trailing_zeros();
                 reached &= reached - 1;
@@ -732,38 +897,7 @@ impl Builder<'_> {
                 }
             }
         }
-        tris.clear();
-        self.pool.push(tris);
-        let mut mask = 0u32;
-        for (c, l) in lists.iter().enumerate() {
-            if !l.is_empty() {
-                mask |= 1 << c;
-            }
-        }
-        let first = tree.nodes.len() as u32;
-        tree.nodes
-            .resize(tree.nodes.len() + mask.count_ones() as usize, EMPTY_NODE);
-        let mut slot = first as usize;
-        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        for (c, list) in lists.into_iter().enumerate() {
-            if list.is_empty() {
-                self.pool.push(list);
-                continue;
-            }
-            let cmin = child_min(nmin, half, c as u32);
-            self.build_node(tree, slot, cmin, half, list, depth + 1);
-            let (a, b) = tree.nodes[slot].tight(cmin, half);
-            lo = lo.min(a);
-            hi = hi.max(b);
-            slot += 1;
-        }
-        let (qmin, qmax) = quantise(nmin, size, lo, hi);
-        tree.nodes[index] = Node {
-            first,
-            info: INTERNAL | mask,
-            qmin,
-            qmax,
-        };
+        lists
     }
 }
 
@@ -882,6 +1016,33 @@ mod tests {
             PhysicsOctree::build(&p, &i2, OctreeConfig::default()),
             Err(OctreeError::IndexOutOfRange { vertex: 99, .. })
         ));
+    }
+
+    #[test]
+    fn the_parallel_build_lays_the_tree_out_as_the_serial_one() {
+        // A bumpy grid, so that triangles straddle split planes at every level.
+        let (mut pos, idx) = grid(160, 0.37);
+        for (i, p) in pos.iter_mut().enumerate() {
+            p[1] = ((i * 7919) % 97) as f32 * 0.004 + (p[0] * 0.3).sin();
+        }
+        let config = OctreeConfig::default();
+        let serial = PhysicsOctree::build_split(&pos, &idx, config, usize::MAX).unwrap();
+        for (threads, split) in [(1, 64), (2, 64), (3, 1_000), (8, 64)] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let t = pool.install(|| PhysicsOctree::build_split(&pos, &idx, config, split).unwrap());
+            assert!(
+                t.stats().max_depth > 3,
+                "the tree is deep enough to split in parallel"
+            );
+            assert_eq!(t.nodes, serial.nodes, "{threads} threads, split at {split}");
+            assert_eq!(t.refs, serial.refs, "{threads} threads, split at {split}");
+            assert_eq!(t.verts, serial.verts);
+            assert_eq!(t.tris, serial.tris);
+            assert_eq!(t.max_depth, serial.max_depth);
+        }
     }
 
     #[test]
