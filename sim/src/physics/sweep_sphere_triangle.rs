@@ -85,6 +85,30 @@ pub fn sweep_unit_sphere_triangle(
     vel: DVec3,
     t_max: f64,
 ) -> Option<SphereHit> {
+    match sweep_unit_sphere_face(a, b, c, vel, t_max) {
+        FaceSweep::Miss => None,
+        FaceSweep::Hit(hit) => Some(hit),
+        FaceSweep::Rim { .. } => sweep_unit_sphere_rim(a, b, c, vel, t_max),
+    }
+}
+
+/// What the plane half of the sweep decided about one triangle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaceSweep {
+    /// No contact with `t ≤ t_max` is possible.
+    Miss,
+    /// The earliest contact: inside the face, or embedded at the start.
+    Hit(SphereHit),
+    /// Only a vertex or an edge can be touched, and not before `t = from` (the plane contact,
+    /// which falls outside the triangle, or, when the sphere starts within the plane's reach,
+    /// the travel to the triangle's nearest point): [`sweep_unit_sphere_rim`] finds it.
+    Rim { from: f64 },
+}
+
+/// The plane half of [`sweep_unit_sphere_triangle`]: the face contact, the embedded test, and
+/// otherwise when a vertex or edge contact could begin.
+#[inline]
+pub fn sweep_unit_sphere_face(a: DVec3, b: DVec3, c: DVec3, vel: DVec3, t_max: f64) -> FaceSweep {
     let e1 = b - a;
     let e2 = c - a;
     let n_raw = e1.cross(e2);
@@ -102,16 +126,15 @@ pub fn sweep_unit_sphere_triangle(
             // Separated from the plane: a contact needs the sphere to move toward it, and no
             // vertex or edge (all in the plane) can be touched before the plane itself.
             if nv >= 0.0 {
-                return None;
+                return FaceSweep::Miss;
             }
             let t0 = (1.0 - d0) / nv;
             if t0 > t_max {
-                return None;
+                return FaceSweep::Miss;
             }
-            // Any vertex or edge contact happens at t ≥ t0, so t0 bounds nothing further here.
             let p = vel * t0 - n;
             if inside(p, a, e1, e2) {
-                return Some(SphereHit {
+                return FaceSweep::Hit(SphereHit {
                     t: t0,
                     point: p,
                     normal: n,
@@ -120,21 +143,53 @@ pub fn sweep_unit_sphere_triangle(
                     depth: 0.0,
                 });
             }
-        } else {
-            let q = closest_point_on_triangle(DVec3::ZERO, a, b, c);
-            let dist2 = q.length_squared();
-            if dist2 < 1.0 {
-                return Some(embedded_hit(q, dist2, n));
-            }
+            // The plane is touched outside the triangle: its rim, if at all, later.
+            return FaceSweep::Rim { from: t0 };
         }
-    } else {
         let q = closest_point_on_triangle(DVec3::ZERO, a, b, c);
         let dist2 = q.length_squared();
         if dist2 < 1.0 {
-            return Some(embedded_hit(q, dist2, DVec3::Y));
+            return FaceSweep::Hit(embedded_hit(q, dist2, n));
+        }
+        return rim_after(dist2, vel, t_max);
+    }
+    let q = closest_point_on_triangle(DVec3::ZERO, a, b, c);
+    let dist2 = q.length_squared();
+    if dist2 < 1.0 {
+        return FaceSweep::Hit(embedded_hit(q, dist2, DVec3::Y));
+    }
+    rim_after(dist2, vel, t_max)
+}
+
+/// A triangle `sqrt(dist2) ≥ 1` from the start centre: the centre travels at least
+/// `sqrt(dist2) − 1` before touching it, so no contact comes before that fraction of `vel`
+/// (less a hair for rounding).
+#[inline]
+fn rim_after(dist2: f64, vel: DVec3, t_max: f64) -> FaceSweep {
+    let speed = vel.length();
+    if speed <= 0.0 {
+        return FaceSweep::Miss;
+    }
+    let from = (dist2.sqrt() - 1.0) / speed - 1e-12;
+    if from > t_max {
+        FaceSweep::Miss
+    } else {
+        FaceSweep::Rim {
+            from: from.max(0.0),
         }
     }
+}
 
+/// The vertex and edge half of [`sweep_unit_sphere_triangle`], for a triangle whose face half
+/// said [`FaceSweep::Rim`]: the earliest vertex or edge contact with `t ≤ t_max`.
+#[inline]
+pub fn sweep_unit_sphere_rim(
+    a: DVec3,
+    b: DVec3,
+    c: DVec3,
+    vel: DVec3,
+    t_max: f64,
+) -> Option<SphereHit> {
     let mut best: Option<(f64, DVec3, Feature)> = None;
     let mut t_best = t_max;
     let v2 = vel.length_squared();
