@@ -189,15 +189,15 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "not met (3.1-3.7 ms a tick); the regression bound below is held",
+        "not met (2.8-3.7 ms a tick); the regression bound below is held",
         "issue 3",
     ),
     checked(
         "tick",
         "arena_tick_ms_mean",
-        AtMost(4.0),
+        AtMost(3.5),
         0.3,
-        "regression bound: 3.1-3.7 ms measured",
+        "regression bound: 2.8 ms measured since the two-pass sweep (3.1-3.7 before)",
     ),
     checked(
         "tick",
@@ -248,15 +248,15 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 3.8-4.6 (13-22 us per character on 215 000 small triangles)",
+        "not met: 3.9 (10.8 us per character on 215 000 small triangles; 3.8-4.6 and 13-22 us before the two-pass sweep)",
         "issue 16",
     ),
     checked(
         "tick",
         "detailed_map_us_per_character",
-        AtMost(22.0),
+        AtMost(16.0),
         0.3,
-        "regression bound: 13-22 us measured",
+        "regression bound: 10.8 us measured (13-22 before the two-pass sweep)",
     ),
     // Networking (issue 4).
     checked(
