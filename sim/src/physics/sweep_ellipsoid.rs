@@ -61,19 +61,7 @@ pub fn sweep_ellipsoid_triangles(
     let mut best: Option<(u32, SphereHit)> = None;
     let mut t_best = 1.0;
     let keep = |index: u32, hit: SphereHit, best: &mut Option<(u32, SphereHit)>| {
-        let better = match best {
-            None => true,
-            Some((bi, b)) => {
-                if hit.embedded || b.embedded {
-                    hit.embedded
-                        && (!b.embedded
-                            || hit.depth > b.depth
-                            || (hit.depth == b.depth && index < *bi))
-                } else {
-                    hit.t < b.t || (hit.t == b.t && index < *bi)
-                }
-            }
-        };
+        let better = beats(index, &hit, best.as_ref());
         if better {
             *best = Some((index, hit));
         }
@@ -131,6 +119,20 @@ pub fn sweep_ellipsoid_triangles(
     })
 }
 
+/// Whether triangle `index`'s contact `hit` replaces `best`: an embedded start beats any contact
+/// along the way, the deeper embedded one the shallower, otherwise the earlier; ties go to the
+/// lower index.
+fn beats(index: u32, hit: &SphereHit, best: Option<&(u32, SphereHit)>) -> bool {
+    match best {
+        None => true,
+        Some((bi, b)) if hit.embedded || b.embedded => {
+            hit.embedded
+                && (!b.embedded || hit.depth > b.depth || (hit.depth == b.depth && index < *bi))
+        }
+        Some((bi, b)) => hit.t < b.t || (hit.t == b.t && index < *bi),
+    }
+}
+
 /// Ellipsoid-space distance from the ellipsoid centre to a triangle (vertices relative to the
 /// centre): 1 means touching, below 1 overlapping.
 pub fn ellipsoid_distance(radii: DVec3, [a, b, c]: [DVec3; 3]) -> f64 {
@@ -145,8 +147,8 @@ mod tests {
     use super::*;
     use crate::rng::SimRng;
 
-    /// Every triangle swept on its own, the best kept by the same rule: what the two passes
-    /// must find.
+    /// Every triangle swept on its own, the best kept by the same rule (`beats`): what the
+    /// two passes must find.
     fn one_by_one(radii: DVec3, disp: DVec3, tris: &[[DVec3; 3]]) -> Option<(u32, SphereHit)> {
         let inv_r = DVec3::ONE / radii;
         let mut best: Option<(u32, SphereHit)> = None;
@@ -156,15 +158,7 @@ mod tests {
                 continue;
             };
             let i = i as u32;
-            let better = match &best {
-                None => true,
-                Some((bi, b)) if hit.embedded || b.embedded => {
-                    hit.embedded
-                        && (!b.embedded || hit.depth > b.depth || (hit.depth == b.depth && i < *bi))
-                }
-                Some((bi, b)) => hit.t < b.t || (hit.t == b.t && i < *bi),
-            };
-            if better {
+            if beats(i, &hit, best.as_ref()) {
                 best = Some((i, hit));
             }
         }
