@@ -29,9 +29,25 @@ fn floor_i(x: f64) -> i64 {
     t - ((x < t as f64) as i64)
 }
 
+/// Mixes every bit of the key into the low ones the bucket mask keeps (the splitmix64
+/// finaliser). A single multiply left the low bits blind to the high ones: cells differing
+/// only in z, 42 bits up, shared a few buckets (a crowded arena's largest held 92 entries).
 fn hash(k: CellKey) -> usize {
-    let h = k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut h = k;
+    h ^= h >> 30;
+    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h ^= h >> 27;
+    h = h.wrapping_mul(0x94D0_49BB_1331_11EB);
     (h ^ (h >> 31)) as usize
+}
+
+/// The cell of the low corner of two boxes' intersection, from the cells of their low corners:
+/// per axis the greater one (`floor` and the scaling are monotonic, so this is the cell of the
+/// greater coordinate).
+fn corner_cell(p: CellKey, q: CellKey) -> CellKey {
+    const AXIS: u64 = (1 << 21) - 1;
+    let axis = |shift: u32| ((p >> shift) & AXIS).max((q >> shift) & AXIS) << shift;
+    axis(0) | axis(21) | axis(42)
 }
 
 #[derive(Debug, Clone, Default)]
@@ -44,6 +60,8 @@ pub struct Broadphase {
     /// `(cell, sphere)` pairs grouped by bucket.
     entries: Vec<(CellKey, u32)>,
     spheres: Vec<(DVec3, f64)>,
+    /// Each sphere's low corner cell (`NONE` for a non-finite sphere).
+    low: Vec<CellKey>,
 }
 
 impl Broadphase {
@@ -85,11 +103,14 @@ impl Broadphase {
             .fold(0.0f64, f64::max);
         self.inv_cell = 1.0 / (2.0 * max_r).max(cell).max(1e-3);
         self.entries.clear();
+        self.low.clear();
         for (i, (c, r)) in spheres.iter().enumerate() {
             if !finite(c, r) {
+                self.low.push(NONE);
                 continue;
             }
             let (lo, hi) = self.cell_range(*c, *r);
+            self.low.push(pack(lo[0], lo[1], lo[2]));
             Self::for_each_cell(lo, hi, |k| self.entries.push((k, i as u32)));
         }
         let buckets = self.entries.len().next_power_of_two().max(16);
@@ -116,22 +137,19 @@ impl Broadphase {
     /// Every pair `(i, j)`, `i < j`, of overlapping spheres, sorted.
     pub fn pairs(&self, out: &mut Vec<(u32, u32)>) {
         out.clear();
-        let inv = self.inv_cell;
         for b in 0..self.mask + 1 {
             let bucket = &self.entries[self.starts[b] as usize..self.starts[b + 1] as usize];
             for (n, &(ka, a)) in bucket.iter().enumerate() {
-                let (ca, ra) = self.spheres[a as usize];
+                let la = self.low[a as usize];
                 for &(kb, bb) in &bucket[n + 1..] {
-                    if ka != kb {
+                    // Only the cell holding the low corner of the boxes' intersection reports
+                    // the pair, so it is tested once, not in every cell the two share.
+                    if ka != kb || corner_cell(la, self.low[bb as usize]) != ka {
                         continue;
                     }
-                    let (cb, rb) = self.spheres[bb as usize];
-                    if ca.distance_squared(cb) > (ra + rb) * (ra + rb) {
-                        continue;
-                    }
-                    // Report from the cell holding the low corner of the boxes' intersection.
-                    let corner = (ca - DVec3::splat(ra)).max(cb - DVec3::splat(rb)) * inv;
-                    if pack(floor_i(corner.x), floor_i(corner.y), floor_i(corner.z)) == ka {
+                    let ((ca, ra), (cb, rb)) =
+                        (self.spheres[a as usize], self.spheres[bb as usize]);
+                    if ca.distance_squared(cb) <= (ra + rb) * (ra + rb) {
                         out.push((a.min(bb), a.max(bb)));
                     }
                 }
