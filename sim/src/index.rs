@@ -24,8 +24,12 @@ fn column(x: f64, z: f64) -> (i64, i64) {
     ((x / CELL).floor() as i64, (z / CELL).floor() as i64)
 }
 
+/// A column's sort key: x then z, each offset by 2³¹ so that, within a column of x, the keys of
+/// consecutive z are consecutive (a z range is one run of `entries`). Columns beyond ±2³¹
+/// (17 million km) wrap; queries there fall back to one lookup per column.
 fn key(cx: i64, cz: i64) -> u64 {
-    ((cx as i32 as u32 as u64) << 32) | (cz as i32 as u32 as u64)
+    let biased = |c: i64| c.wrapping_add(1 << 31) as u32 as u64;
+    (biased(cx) << 32) | biased(cz)
 }
 
 impl CharacterIndex {
@@ -68,14 +72,24 @@ impl CharacterIndex {
         let reach = radius + self.max_r;
         let (x0, z0) = column(centre.x - reach, centre.z - reach);
         let (x1, z1) = column(centre.x + reach, centre.z + reach);
+        let mut take = |i: u32| {
+            let (c, r) = self.spheres[i as usize];
+            if c.distance_squared(centre) <= (radius + r) * (radius + r) {
+                out.push(self.ids[i as usize]);
+            }
+        };
         for cx in x0..=x1 {
-            for cz in z0..=z1 {
-                for &(_, i) in self.column_entries(cx, cz) {
-                    let (c, r) = self.spheres[i as usize];
-                    if c.distance_squared(centre) <= (radius + r) * (radius + r) {
-                        out.push(self.ids[i as usize]);
-                    }
+            let (lo, hi) = (key(cx, z0), key(cx, z1));
+            if hi < lo {
+                for cz in z0..=z1 {
+                    self.column_entries(cx, cz).iter().for_each(|&(_, i)| take(i));
                 }
+                continue;
+            }
+            // The columns z0..=z1 of this x are one run: found once, not once per column.
+            let start = self.entries.partition_point(|e| e.0 < lo);
+            for &(_, i) in self.entries[start..].iter().take_while(|e| e.0 <= hi) {
+                take(i);
             }
         }
     }
