@@ -82,7 +82,9 @@ impl CharacterIndex {
             let (lo, hi) = (key(cx, z0), key(cx, z1));
             if hi < lo {
                 for cz in z0..=z1 {
-                    self.column_entries(cx, cz).iter().for_each(|&(_, i)| take(i));
+                    self.column_entries(cx, cz)
+                        .iter()
+                        .for_each(|&(_, i)| take(i));
                 }
                 continue;
             }

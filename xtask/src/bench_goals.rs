@@ -189,7 +189,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "not met (2.8-3.7 ms a tick); the regression bound below is held",
+        "not met (2.1-2.5 ms a tick on this VM); the regression bound below is held",
         "issue 3",
     ),
     checked(
@@ -197,7 +197,7 @@ pub const GOALS: &[Goal] = &[
         "arena_tick_ms_mean",
         AtMost(3.5),
         0.3,
-        "regression bound: 2.8 ms measured since the two-pass sweep (3.1-3.7 before)",
+        "regression bound: 2.1-2.5 ms measured (3.1-3.7 before the two-pass sweep, the broadphase hash and the index runs)",
     ),
     checked(
         "tick",
