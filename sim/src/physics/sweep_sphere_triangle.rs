@@ -114,17 +114,18 @@ pub fn sweep_unit_sphere_face(a: DVec3, b: DVec3, c: DVec3, vel: DVec3, t_max: f
     let n_raw = e1.cross(e2);
     let len2 = n_raw.length_squared();
     let scale2 = e1.length_squared().max(e2.length_squared());
-    if len2 > 1e-24 * scale2 * scale2 {
+    // The normal an embedded start is pushed along: the face's, or up for a degenerate one.
+    let normal = if len2 > 1e-24 * scale2 * scale2 {
         let mut n = n_raw / len2.sqrt();
         let mut d0 = -n.dot(a);
         if d0 < 0.0 {
             n = -n;
             d0 = -d0;
         }
-        let nv = n.dot(vel);
         if d0 >= 1.0 {
             // Separated from the plane: a contact needs the sphere to move toward it, and no
             // vertex or edge (all in the plane) can be touched before the plane itself.
+            let nv = n.dot(vel);
             if nv >= 0.0 {
                 return FaceSweep::Miss;
             }
@@ -146,17 +147,14 @@ pub fn sweep_unit_sphere_face(a: DVec3, b: DVec3, c: DVec3, vel: DVec3, t_max: f
             // The plane is touched outside the triangle: its rim, if at all, later.
             return FaceSweep::Rim { from: t0 };
         }
-        let q = closest_point_on_triangle(DVec3::ZERO, a, b, c);
-        let dist2 = q.length_squared();
-        if dist2 < 1.0 {
-            return FaceSweep::Hit(embedded_hit(q, dist2, n));
-        }
-        return rim_after(dist2, vel, t_max);
-    }
+        n
+    } else {
+        DVec3::Y
+    };
     let q = closest_point_on_triangle(DVec3::ZERO, a, b, c);
     let dist2 = q.length_squared();
     if dist2 < 1.0 {
-        return FaceSweep::Hit(embedded_hit(q, dist2, DVec3::Y));
+        return FaceSweep::Hit(embedded_hit(q, dist2, normal));
     }
     rim_after(dist2, vel, t_max)
 }
