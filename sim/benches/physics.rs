@@ -17,7 +17,7 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use engine_sim::physics::broadphase::Broadphase;
+use engine_sim::physics::broadphase::{Broadphase, boxes_touch};
 use engine_sim::physics::character::{CharacterConfig, CharacterState, move_character};
 use engine_sim::physics::collision_scene::{CollisionScene, QueryScratch};
 use engine_sim::physics::octree::{OctreeConfig, PhysicsOctree};
@@ -355,7 +355,7 @@ fn build_and_memory() {
 fn broadphase() {
     let n = 10_000;
     let mut rng = Rng(SEED + 4);
-    let mut spheres: Vec<(DVec3, f64)> = (0..n)
+    let mut boxes: Vec<(DVec3, DVec3)> = (0..n)
         .map(|_| {
             (
                 DVec3::new(
@@ -363,7 +363,7 @@ fn broadphase() {
                     rng.range(0.0, 10.0),
                     rng.range(-150.0, 150.0),
                 ),
-                0.9,
+                DVec3::new(0.5, 1.0, 0.5),
             )
         })
         .collect();
@@ -374,11 +374,10 @@ fn broadphase() {
     let mut found = 0;
     let per_step = best_time(BUILD_BATCHES, || {
         for _ in 0..steps {
-            for (s, v) in spheres.iter_mut().zip(&vel) {
-                s.0 += *v / 60.0;
+            for (b, v) in boxes.iter_mut().zip(&vel) {
+                b.0 += *v / 60.0;
             }
-            // Sparse scene: cells of eight radii.
-            bp.build(&spheres, 8.0 * 0.9);
+            bp.build(&boxes, 2.5, false);
             bp.pairs(&mut pairs);
             found = pairs.len();
         }
@@ -387,9 +386,7 @@ fn broadphase() {
         let mut c = 0usize;
         for i in 0..n {
             for j in i + 1..n {
-                let (a, ra) = spheres[i];
-                let (b, rb) = spheres[j];
-                c += (a.distance_squared(b) <= (ra + rb) * (ra + rb)) as usize;
+                c += boxes_touch(boxes[i], boxes[j]) as usize;
             }
         }
         black_box(c);

@@ -1,67 +1,53 @@
-//! Entity broadphase: a uniform hash grid over bounding spheres, rebuilt every step.
+//! Entity broadphase: which boxes can touch, rebuilt every step.
 //!
-//! Owns `Broadphase` (counting-sort build, overlapping pairs, sphere queries). Each sphere is
-//! inserted into every cell its bounding box touches (at most 8, since cells are at least twice
-//! the largest radius), so overlapping spheres always share a cell and finding pairs needs no
-//! neighbour lookups. A pair is reported only by the cell holding the low corner of the two boxes'
-//! intersection, so it is found once. Output is sorted: hash collisions and insertion order never
-//! leak into results. Cost is linear in the number of spheres.
+//! Owns `Broadphase`. Each box (centre, half extents) is filed once, in the x/z column of its
+//! centre; columns are at least as wide as the widest box, so two touching boxes sit in the same
+//! or adjacent columns and a box's candidates are the 3 × 3 columns around its own. Columns
+//! are kept as one sorted list keyed so that, for one x, consecutive z are consecutive: the
+//! 3 × 3 columns are three runs, found with three binary searches. y is not gridded (the
+//! boxes are characters, who stand on floors; a stack of them in one column is tested box by
+//! box). Each box's neighbour list is independent of the others', so the lists are built in
+//! parallel on the caller's rayon pool when asked (`parallel`), with the same output on any
+//! number of threads. Output is sorted and never depends on the filing order. Cost is
+//! `n log n` for the sort plus what is near.
 
 use glam::DVec3;
+use std::ops::Range;
 
-/// A cell coordinate packed into 63 bits (21 per axis, offset so negatives fit).
-type CellKey = u64;
+/// Column coordinates are clamped here so the biased key never wraps (2³⁰ columns of at least
+/// a millimetre: a million kilometres); boxes beyond share the edge column, still tested
+/// exactly.
+const REACH: f64 = (1u64 << 30) as f64;
 
-const OFF: i64 = 1 << 20;
-const NONE: CellKey = u64::MAX;
-
-fn pack(x: i64, y: i64, z: i64) -> CellKey {
-    let c = |v: i64| ((v + OFF).clamp(0, (1 << 21) - 1)) as u64;
-    c(x) | (c(y) << 21) | (c(z) << 42)
+/// A column's sort key: x then z, each biased by 2³¹ (see `REACH`).
+fn key(cx: i64, cz: i64) -> u64 {
+    let biased = |c: i64| (c + (1 << 31)) as u64;
+    (biased(cx) << 32) | biased(cz)
 }
 
-/// `floor` as an integer without a libm call (baseline x86-64 has no SSE4.1 `roundsd`). Values are
-/// clamped to the key range first, so the conversion cannot saturate oddly.
+/// `floor` as an integer without a libm call (baseline x86-64 has no SSE4.1 `roundsd`).
 #[inline]
 fn floor_i(x: f64) -> i64 {
-    let x = x.clamp(-(OFF as f64), OFF as f64);
+    let x = x.clamp(-REACH, REACH);
     let t = x as i64;
     t - ((x < t as f64) as i64)
 }
 
-/// Mixes every bit of the key into the low ones the bucket mask keeps (the splitmix64
-/// finaliser). A single multiply left the low bits blind to the high ones: cells differing
-/// only in z, 42 bits up, shared a few buckets (a crowded arena's largest held 92 entries).
-fn hash(k: CellKey) -> usize {
-    let mut h = k;
-    h ^= h >> 30;
-    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    h ^= h >> 27;
-    h = h.wrapping_mul(0x94D0_49BB_1331_11EB);
-    (h ^ (h >> 31)) as usize
+/// Whether two boxes (centre, half extents) touch or overlap.
+#[inline]
+pub fn boxes_touch(a: (DVec3, DVec3), b: (DVec3, DVec3)) -> bool {
+    ((a.0 - b.0).abs() - (a.1 + b.1)).max_element() <= 0.0
 }
 
-/// The cell of the low corner of two boxes' intersection, from the cells of their low corners:
-/// per axis the greater one (`floor` and the scaling are monotonic, so this is the cell of the
-/// greater coordinate).
-fn corner_cell(p: CellKey, q: CellKey) -> CellKey {
-    const AXIS: u64 = (1 << 21) - 1;
-    let axis = |shift: u32| ((p >> shift) & AXIS).max((q >> shift) & AXIS) << shift;
-    axis(0) | axis(21) | axis(42)
-}
+/// Boxes per parallel task: enough that a task's overhead is small against its searches.
+const CHUNK: usize = 256;
 
 #[derive(Debug, Clone, Default)]
 pub struct Broadphase {
     inv_cell: f64,
-    mask: usize,
-    /// `starts[b]..starts[b + 1]` indexes `entries` for bucket `b`.
-    starts: Vec<u32>,
-    fill: Vec<u32>,
-    /// `(cell, sphere)` pairs grouped by bucket.
-    entries: Vec<(CellKey, u32)>,
-    spheres: Vec<(DVec3, f64)>,
-    /// Each sphere's low corner cell (`NONE` for a non-finite sphere).
-    low: Vec<CellKey>,
+    /// `(column key, box)` sorted.
+    entries: Vec<(u64, u32)>,
+    boxes: Vec<(DVec3, DVec3)>,
 }
 
 impl Broadphase {
@@ -69,117 +55,118 @@ impl Broadphase {
         Self::default()
     }
 
-    fn cell_range(&self, c: DVec3, r: f64) -> ([i64; 3], [i64; 3]) {
-        let lo = (c - DVec3::splat(r)) * self.inv_cell;
-        let hi = (c + DVec3::splat(r)) * self.inv_cell;
-        (
-            [floor_i(lo.x), floor_i(lo.y), floor_i(lo.z)],
-            [floor_i(hi.x), floor_i(hi.y), floor_i(hi.z)],
-        )
+    fn column(&self, c: DVec3) -> (i64, i64) {
+        (floor_i(c.x * self.inv_cell), floor_i(c.z * self.inv_cell))
     }
 
-    fn for_each_cell(lo: [i64; 3], hi: [i64; 3], mut f: impl FnMut(CellKey)) {
-        for z in lo[2]..=hi[2] {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    f(pack(x, y, z));
-                }
-            }
-        }
-    }
-
-    /// Rebuilds the grid over `spheres` (centre, radius). Non-finite spheres are left out.
-    /// `cell` is the cell size in metres (raised to twice the largest radius if smaller): large
-    /// cells suit sparse scenes (fewer cells per sphere), small ones dense crowds (fewer spheres
-    /// per cell).
-    pub fn build(&mut self, spheres: &[(DVec3, f64)], cell: f64) {
-        self.spheres.clear();
-        self.spheres.extend_from_slice(spheres);
-        let finite = |c: &DVec3, r: &f64| c.is_finite() && r.is_finite() && *r >= 0.0;
-        let max_r = spheres
+    /// Rebuilds the columns over `boxes` (centre, half extents). Boxes with a non-finite or
+    /// negative part are left out. `cell` is the column width in metres, raised to the widest
+    /// box (twice its largest x or z half extent) if smaller; `parallel` sorts on the caller's
+    /// rayon pool.
+    pub fn build(&mut self, boxes: &[(DVec3, DVec3)], cell: f64, parallel: bool) {
+        self.boxes.clear();
+        self.boxes.extend_from_slice(boxes);
+        let widest = boxes
             .iter()
-            .filter(|(c, r)| finite(c, r))
-            .map(|s| s.1)
+            .filter(|b| valid(b))
+            .map(|(_, h)| h.x.max(h.z))
             .fold(0.0f64, f64::max);
-        self.inv_cell = 1.0 / (2.0 * max_r).max(cell).max(1e-3);
+        // The margin keeps touching boxes in adjacent columns through the rounding of the
+        // scaled coordinates.
+        let width = (2.0 * widest * (1.0 + 1e-9) + 1e-9).max(cell).max(1e-3);
+        self.inv_cell = 1.0 / width;
         self.entries.clear();
-        self.low.clear();
-        for (i, (c, r)) in spheres.iter().enumerate() {
-            if !finite(c, r) {
-                self.low.push(NONE);
-                continue;
+        for (i, b) in boxes.iter().enumerate() {
+            if valid(b) {
+                let (cx, cz) = self.column(b.0);
+                self.entries.push((key(cx, cz), i as u32));
             }
-            let (lo, hi) = self.cell_range(*c, *r);
-            self.low.push(pack(lo[0], lo[1], lo[2]));
-            Self::for_each_cell(lo, hi, |k| self.entries.push((k, i as u32)));
         }
-        let buckets = self.entries.len().next_power_of_two().max(16);
-        self.mask = buckets - 1;
-        self.starts.clear();
-        self.starts.resize(buckets + 1, 0);
-        for &(k, _) in &self.entries {
-            self.starts[(hash(k) & self.mask) + 1] += 1;
-        }
-        for b in 0..buckets {
-            self.starts[b + 1] += self.starts[b];
-        }
-        self.fill.clear();
-        self.fill.extend_from_slice(&self.starts[..buckets]);
-        let unsorted = std::mem::take(&mut self.entries);
-        self.entries.resize(unsorted.len(), (NONE, 0));
-        for e in &unsorted {
-            let b = hash(e.0) & self.mask;
-            self.entries[self.fill[b] as usize] = *e;
-            self.fill[b] += 1;
+        if parallel {
+            use rayon::prelude::*;
+            self.entries.par_sort_unstable();
+        } else {
+            self.entries.sort_unstable();
         }
     }
 
-    /// Every pair `(i, j)`, `i < j`, of overlapping spheres, sorted.
-    pub fn pairs(&self, out: &mut Vec<(u32, u32)>) {
-        out.clear();
-        for b in 0..self.mask + 1 {
-            let bucket = &self.entries[self.starts[b] as usize..self.starts[b + 1] as usize];
-            for (n, &(ka, a)) in bucket.iter().enumerate() {
-                let la = self.low[a as usize];
-                for &(kb, bb) in &bucket[n + 1..] {
-                    // Only the cell holding the low corner of the boxes' intersection reports
-                    // the pair, so it is tested once, not in every cell the two share.
-                    if ka != kb || corner_cell(la, self.low[bb as usize]) != ka {
-                        continue;
-                    }
-                    let ((ca, ra), (cb, rb)) =
-                        (self.spheres[a as usize], self.spheres[bb as usize]);
-                    if ca.distance_squared(cb) <= (ra + rb) * (ra + rb) {
-                        out.push((a.min(bb), a.max(bb)));
-                    }
-                }
-            }
-        }
-        out.sort_unstable();
-    }
-
-    /// Every sphere overlapping the query sphere, ascending.
-    pub fn query_sphere(&self, centre: DVec3, radius: f64, out: &mut Vec<u32>) {
-        out.clear();
-        if !(centre.is_finite() && radius.is_finite()) || self.spheres.is_empty() {
+    /// Appends to `out`, ascending, every other filed box touching box `i` (nothing when `i`
+    /// was left out).
+    fn near_of(&self, i: usize, out: &mut Vec<u32>) {
+        let b = self.boxes[i];
+        if !valid(&b) {
             return;
         }
-        let (lo, hi) = self.cell_range(centre, radius);
-        Self::for_each_cell(lo, hi, |k| {
-            let b = hash(k) & self.mask;
-            for &(kk, j) in &self.entries[self.starts[b] as usize..self.starts[b + 1] as usize] {
-                if kk != k {
-                    continue;
-                }
-                let (cj, rj) = self.spheres[j as usize];
-                if centre.distance_squared(cj) <= (radius + rj) * (radius + rj) {
+        let start = out.len();
+        let (cx, cz) = self.column(b.0);
+        for x in cx - 1..=cx + 1 {
+            let (lo, hi) = (key(x, cz - 1), key(x, cz + 1));
+            let from = self.entries.partition_point(|e| e.0 < lo);
+            for &(_, j) in self.entries[from..].iter().take_while(|e| e.0 <= hi) {
+                if j as usize != i && boxes_touch(b, self.boxes[j as usize]) {
                     out.push(j);
                 }
             }
-        });
-        out.sort_unstable();
-        out.dedup();
+        }
+        out[start..].sort_unstable();
     }
+
+    /// Every box's neighbours: `near[near_of[i]]` lists, ascending, the boxes touching box
+    /// `i`. With `parallel`, the lists are built on the caller's rayon pool in chunks joined
+    /// in order, so the output is the same as without.
+    pub fn neighbours(&self, parallel: bool, near: &mut Vec<u32>, near_of: &mut Vec<Range<usize>>) {
+        near.clear();
+        near_of.clear();
+        let n = self.boxes.len();
+        if parallel && n > CHUNK {
+            use rayon::prelude::*;
+            let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+                .into_par_iter()
+                .map(|c| {
+                    let (mut list, mut ends) = (Vec::new(), Vec::with_capacity(CHUNK));
+                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                        self.near_of(i, &mut list);
+                        ends.push(list.len() as u32);
+                    }
+                    (list, ends)
+                })
+                .collect();
+            for (list, ends) in chunks {
+                let base = near.len();
+                let mut from = base;
+                for e in ends {
+                    near_of.push(from..base + e as usize);
+                    from = base + e as usize;
+                }
+                near.extend_from_slice(&list);
+            }
+        } else {
+            for i in 0..n {
+                let from = near.len();
+                self.near_of(i, near);
+                near_of.push(from..near.len());
+            }
+        }
+    }
+
+    /// Every pair `(i, j)`, `i < j`, of touching boxes, sorted.
+    pub fn pairs(&self, out: &mut Vec<(u32, u32)>) {
+        out.clear();
+        let mut list = Vec::new();
+        for i in 0..self.boxes.len() {
+            list.clear();
+            self.near_of(i, &mut list);
+            out.extend(
+                list.iter()
+                    .filter(|&&j| j as usize > i)
+                    .map(|&j| (i as u32, j)),
+            );
+        }
+    }
+}
+
+fn valid((c, h): &(DVec3, DVec3)) -> bool {
+    c.is_finite() && h.is_finite() && h.min_element() >= 0.0
 }
 
 #[cfg(test)]
@@ -193,52 +180,112 @@ mod tests {
         (*seed >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    #[test]
-    fn pairs_match_brute_force() {
-        let mut seed = 7;
-        let spheres: Vec<(DVec3, f64)> = (0..600)
+    fn random_boxes(seed: u64, n: usize, spread: f64) -> Vec<(DVec3, DVec3)> {
+        let mut seed = seed;
+        (0..n)
             .map(|_| {
-                let c = DVec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 40.0 - 20.0;
-                (c, 0.3 + lcg(&mut seed))
+                let c = (DVec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) - 0.5) * spread;
+                let h = DVec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) + 0.1;
+                (c, h)
             })
-            .collect();
-        let mut bp = Broadphase::new();
-        bp.build(&spheres, 1.0);
-        let mut got = Vec::new();
-        bp.pairs(&mut got);
+            .collect()
+    }
+
+    fn brute(boxes: &[(DVec3, DVec3)]) -> Vec<(u32, u32)> {
         let mut want = Vec::new();
-        for i in 0..spheres.len() {
-            for j in i + 1..spheres.len() {
-                let (a, ra) = spheres[i];
-                let (b, rb) = spheres[j];
-                if a.distance_squared(b) <= (ra + rb) * (ra + rb) {
+        for i in 0..boxes.len() {
+            for j in i + 1..boxes.len() {
+                if valid(&boxes[i]) && valid(&boxes[j]) && boxes_touch(boxes[i], boxes[j]) {
                     want.push((i as u32, j as u32));
                 }
             }
         }
-        assert!(!want.is_empty());
-        assert_eq!(got, want);
-        let mut q = Vec::new();
-        bp.query_sphere(DVec3::ZERO, 5.0, &mut q);
-        let brute: Vec<u32> = (0..spheres.len() as u32)
-            .filter(|&i| spheres[i as usize].0.length() <= 5.0 + spheres[i as usize].1)
-            .collect();
-        assert_eq!(q, brute);
+        want
     }
 
     #[test]
-    fn non_finite_spheres_are_left_out() {
+    fn pairs_and_neighbours_match_brute_force() {
+        for (seed, spread, cell) in [(7, 40.0, 1.0), (8, 12.0, 0.5), (9, 80.0, 2.5)] {
+            let boxes = random_boxes(seed, 700, spread);
+            let want = brute(&boxes);
+            assert!(!want.is_empty());
+            let mut bp = Broadphase::new();
+            bp.build(&boxes, cell, false);
+            let mut got = Vec::new();
+            bp.pairs(&mut got);
+            assert_eq!(got, want);
+            // The neighbour lists, serial and parallel, are both halves of every pair.
+            let (mut near, mut near_of) = (Vec::new(), Vec::new());
+            for parallel in [false, true] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(3)
+                    .build()
+                    .unwrap();
+                pool.install(|| {
+                    bp.build(&boxes, cell, parallel);
+                    bp.neighbours(parallel, &mut near, &mut near_of);
+                });
+                assert_eq!(near_of.len(), boxes.len());
+                let mut from_lists = Vec::new();
+                for (i, r) in near_of.iter().enumerate() {
+                    let list = &near[r.clone()];
+                    assert!(
+                        list.windows(2).all(|w| w[0] < w[1]),
+                        "ascending, no repeats"
+                    );
+                    from_lists.extend(
+                        list.iter()
+                            .filter(|&&j| j as usize > i)
+                            .map(|&j| (i as u32, j)),
+                    );
+                    assert_eq!(
+                        list.iter().filter(|&&j| (j as usize) < i).count(),
+                        want.iter().filter(|p| p.1 as usize == i).count()
+                    );
+                }
+                assert_eq!(from_lists, want);
+            }
+        }
+    }
+
+    #[test]
+    fn touching_boxes_in_far_columns_are_found() {
+        // Exactly touching faces across a column boundary, and boxes far from the origin
+        // (where the scaled coordinates round).
+        for base in [0.0, 1.0e7, -3.3e9] {
+            let boxes = vec![
+                (DVec3::new(base, 0.0, base), DVec3::splat(0.5)),
+                (DVec3::new(base + 1.0, 0.0, base), DVec3::splat(0.5)),
+                (DVec3::new(base + 1.0, 0.0, base + 1.0), DVec3::splat(0.5)),
+                (DVec3::new(base + 3.0, 0.0, base), DVec3::splat(0.5)),
+            ];
+            let mut bp = Broadphase::new();
+            bp.build(&boxes, 0.25, false);
+            let mut got = Vec::new();
+            bp.pairs(&mut got);
+            assert_eq!(got, brute(&boxes), "at {base}");
+            assert!(got.contains(&(0, 1)) && got.contains(&(1, 2)), "at {base}");
+        }
+    }
+
+    #[test]
+    fn non_finite_boxes_are_left_out() {
         let mut bp = Broadphase::new();
-        bp.build(
-            &[
-                (DVec3::ZERO, 1.0),
-                (DVec3::splat(f64::NAN), 1.0),
-                (DVec3::X, 1.0),
-            ],
-            1.0,
-        );
+        let boxes = [
+            (DVec3::ZERO, DVec3::ONE),
+            (DVec3::splat(f64::NAN), DVec3::ONE),
+            (DVec3::X, DVec3::ONE),
+            (DVec3::X, DVec3::splat(f64::INFINITY)),
+            (DVec3::X, DVec3::splat(-1.0)),
+        ];
+        bp.build(&boxes, 1.0, false);
         let mut pairs = Vec::new();
         bp.pairs(&mut pairs);
         assert_eq!(pairs, vec![(0, 2)]);
+        let (mut near, mut near_of) = (Vec::new(), Vec::new());
+        bp.neighbours(false, &mut near, &mut near_of);
+        assert_eq!(near_of.len(), 5);
+        assert!(near[near_of[1].clone()].is_empty() && near[near_of[3].clone()].is_empty());
+        assert_eq!(&near[near_of[2].clone()], &[0]);
     }
 }

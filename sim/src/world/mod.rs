@@ -92,8 +92,9 @@ pub struct World {
     state: State,
     scratch: QueryScratch,
     broadphase: crate::physics::broadphase::Broadphase,
-    /// The broadphase's pairs, kept between ticks so the list is not reallocated.
-    pairs: Vec<(u32, u32)>,
+    /// The broadphase's neighbour lists (`near`, each character's range of it), kept between
+    /// ticks so they are not reallocated.
+    near_lists: (Vec<u32>, Vec<std::ops::Range<usize>>),
     /// What each soldier sees this tick, looked at before the logic phase (`look_around`).
     sensed: Vec<(EntityId, crate::logic::soldier::Sight)>,
     /// Where the characters are, as of `index_characters` (the start of the tick, after the
@@ -156,7 +157,7 @@ impl World {
             },
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
-            pairs: Vec::new(),
+            near_lists: Default::default(),
             sensed: Vec::new(),
             characters: CharacterIndex::default(),
             characters_stale: true,

@@ -155,36 +155,24 @@ impl World {
                 None => (DVec3::splat(f64::NAN), DVec3::ZERO),
             })
             .collect();
-        let spheres: Vec<(DVec3, f64)> = boxes.iter().map(|(c, h)| (*c, h.length())).collect();
-        // Crowds are dense: cells of a few metres keep the spheres per cell few.
-        self.broadphase.build(&spheres, 2.5);
-        let touch = |i: usize, j: usize| {
-            let ((a, ha), (b, hb)) = (boxes[i], boxes[j]);
-            ((a - b).abs() - (ha + hb)).max_element() <= 0.0
-        };
-        // Who each character can touch (ascending), and the groups they link into: one pass
-        // over the grid's overlapping pairs (sorted, so each list comes out ascending: first
-        // the lower partners, then the higher ones).
+        // Who each character can touch (ascending), and the groups they link into. Columns of
+        // a few metres keep a dense crowd's candidates few.
         let n = character_ids.len();
-        let mut pairs = std::mem::take(&mut self.pairs);
-        self.broadphase.pairs(&mut pairs);
-        pairs.retain(|&(i, j)| {
-            let (i, j) = (i as usize, j as usize);
-            bodies[i].is_some() && bodies[j].is_some() && touch(i, j)
-        });
-        let mut degree = vec![0u32; n + 1];
-        for &(i, j) in &pairs {
-            degree[i as usize + 1] += 1;
-            degree[j as usize + 1] += 1;
+        let parallel = self
+            .pool
+            .as_ref()
+            .filter(|p| p.current_num_threads() > 1 && n > 512);
+        let (mut near, mut near_of) = std::mem::take(&mut self.near_lists);
+        match parallel {
+            Some(pool) => pool.install(|| {
+                self.broadphase.build(&boxes, 2.5, true);
+                self.broadphase.neighbours(true, &mut near, &mut near_of);
+            }),
+            None => {
+                self.broadphase.build(&boxes, 2.5, false);
+                self.broadphase.neighbours(false, &mut near, &mut near_of);
+            }
         }
-        for k in 0..n {
-            degree[k + 1] += degree[k];
-        }
-        let near_of: Vec<std::ops::Range<usize>> = (0..n)
-            .map(|k| degree[k] as usize..degree[k + 1] as usize)
-            .collect();
-        let mut fill: Vec<u32> = degree[..n].to_vec();
-        let mut near = vec![0u32; pairs.len() * 2];
         let mut parent: Vec<usize> = (0..n).collect();
         fn root(parent: &mut [usize], mut i: usize) -> usize {
             while parent[i] != i {
@@ -193,15 +181,12 @@ impl World {
             }
             i
         }
-        for &(i, j) in &pairs {
-            near[fill[i as usize] as usize] = j;
-            fill[i as usize] += 1;
-            near[fill[j as usize] as usize] = i;
-            fill[j as usize] += 1;
-            let (a, b) = (root(&mut parent, i as usize), root(&mut parent, j as usize));
-            parent[a.max(b)] = a.min(b);
+        for i in 0..n {
+            for &j in near[near_of[i].clone()].iter().filter(|&&j| j as usize > i) {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j as usize));
+                parent[a.max(b)] = a.min(b);
+            }
         }
-        self.pairs = pairs;
         let mut groups: Vec<Vec<usize>> = Vec::new();
         let mut group_of = vec![usize::MAX; n];
         for i in (0..n).filter(|&i| bodies[i].is_some()) {
@@ -214,7 +199,7 @@ impl World {
         }
         let world = &self.octree;
         let movers = &shapes;
-        let (char_ids, bodies, near, near_of) = (&character_ids, &bodies, &near, &near_of);
+        let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
         // One group: its members in slot order, each against the living members it can touch.
         let move_group = |scratch: &mut QueryScratch, members: &Vec<usize>| {
             let mut states: Vec<CharacterState> = members
@@ -229,7 +214,7 @@ impl World {
             let mut obstacles = Vec::new();
             for (k, &i) in members.iter().enumerate() {
                 obstacles.clear();
-                for &j in &near[near_of[i].clone()] {
+                for &j in &near_list[near_range[i].clone()] {
                     let j = j as usize;
                     let Some((config, _, true)) = &bodies[j] else {
                         continue;
@@ -276,6 +261,7 @@ impl World {
                 .map(|g| move_group(&mut self.scratch, g))
                 .collect(),
         };
+        self.near_lists = (near, near_of);
         for (i, state) in moved.into_iter().flatten() {
             if let Some(Body::Character { state: s, .. }) = self.body_mut(character_ids[i]) {
                 *s = state;
