@@ -54,27 +54,17 @@ echo "== bench goals"; BENCH_DIR="${BENCH_DIR:-$(mktemp -d)}" ./scripts/bench-ch
 # over loopback QUIC must pass the default thresholds (0 panics and invariant violations, tick
 # p99 <= 50 % of the budget, max tick (CPU time) <= budget, live-heap growth <= 5 % after
 # warm-up, per-client outbound within the cap). A release build, as servers are run. The
-# reports stay in $SOAK_DIR (a temp dir unless set) with any reproduction file. On this shared
-# 2-core VM the tick thread is now and then stalled for tens of milliseconds by the hypervisor
-# or the bots' own threads (its CPU clock counts stolen time too, and /proc/stat books steal
-# only in 10 ms jiffies, so not every stolen tick is recognised). Consecutive runs of the same
-# build gave a longest tick of 2.8 ms and of 25.7 ms, the longer ones with more host steal. So
-# a run whose only failures are tick timings runs again, up to three runs in all, and one must
-# pass; any other failure (a panic, an invariant, memory, bandwidth) fails at once.
+# reports stay in $SOAK_DIR (a temp dir unless set) with any reproduction file. One run, no
+# rerun: a tick whose interval saw hypervisor steal is reported apart and not judged (its CPU
+# clock ran while the VM was off the core), and the slowest ticks are named in the report with
+# what happened in them, so a slow tick is a finding to trace, not noise to retry away.
 echo "== soak"
 SOAK_DIR="${SOAK_DIR:-$(mktemp -d)}"
-soak() {
-  MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-soak --bin soak -- run \
-    --bots 32 --duration 2m --churn 0.1 --seed 2011 --report "$SOAK_DIR/soak-$1.json" \
-    --report-html "$SOAK_DIR/soak-$1.html" --out-dir "$SOAK_DIR/run-$1"
-}
-for attempt in 1 2 3; do
-  if soak "$attempt"; then break; fi
-  only_timing=$(python3 -c 'import json, sys; f = json.load(open(sys.argv[1]))["failures"]; print(int(bool(f) and all(x.startswith(("longest tick", "tick p99")) for x in f)))' "$SOAK_DIR/soak-$attempt.json")
-  if [ "$only_timing" != 1 ]; then echo "soak failed (report: $SOAK_DIR/soak-$attempt.json)"; exit 1; fi
-  if [ "$attempt" = 3 ]; then echo "soak: tick timings failed three runs in a row"; exit 1; fi
-  echo "soak: only tick timings failed; running it again (run $((attempt + 1)) of 3)"
-done
+if ! MALLOC_ARENA_MAX=2 cargo run -q --release --locked -p engine-soak --bin soak -- run \
+  --bots 32 --duration 2m --churn 0.1 --seed 2011 --report "$SOAK_DIR/soak.json" \
+  --report-html "$SOAK_DIR/soak.html" --out-dir "$SOAK_DIR/run"; then
+  echo "soak failed (report: $SOAK_DIR/soak.json)"; exit 1
+fi
 
 # --- fuzzing and supply chain (issue 8; fuzz/README.md) ---
 echo "== fuzz";   ./scripts/fuzz.sh smoke
