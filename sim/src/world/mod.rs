@@ -304,18 +304,20 @@ impl World {
             self.apply_input(input, &mut effects, &mut events);
         }
         self.look_around();
-        for id in self.state.scene.ids() {
-            // Types without per-tick logic (weapons, triggers): skip moving their sockets around.
-            let idle = self
-                .state
-                .scene
-                .get(id)
-                .is_none_or(|e| e.logic.is_none() || !e.kind.descriptor().updates);
-            if !idle {
-                self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
-                    logic.update(ctx)
-                });
-            }
+        // Types without per-tick logic (weapons, triggers) are skipped. An update changes only
+        // its own entity (the rest acts through effects, applied after the phase), so who
+        // updates is known before the first one runs.
+        let updating: Vec<EntityId> = self
+            .state
+            .scene
+            .iter()
+            .filter(|e| e.logic.is_some() && e.kind.descriptor().updates)
+            .map(|e| e.id)
+            .collect();
+        for id in updating {
+            self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
+                logic.update(ctx)
+            });
         }
         self.sensed.clear();
         self.apply_effects(&mut effects, &mut events);

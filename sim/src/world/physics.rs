@@ -49,27 +49,25 @@ impl World {
         events: &mut Vec<Event>,
     ) -> Vec<(EntityId, Vec<EntityId>)> {
         let dt = self.config.dt();
-        let ids = self.state.scene.ids();
-
-        // Movers.
-        let mover_ids: Vec<EntityId> = ids
-            .iter()
-            .copied()
-            .filter(|&id| matches!(self.body(id), Some(Body::Mover { .. })))
-            .collect();
-        let character_ids: Vec<EntityId> = ids
-            .iter()
-            .copied()
-            .filter(|&id| {
-                self.state.scene.get(id).is_some_and(|e| {
-                    e.kind.descriptor().character
-                        && matches!(
-                            e.physics.as_ref().map(|p| &p.body),
-                            Some(Body::Character { .. })
-                        )
-                })
-            })
-            .collect();
+        // One pass over the scene sorts out the bodies this update moves, each list in slot
+        // order (a body's kind does not change during the update).
+        let (mut mover_ids, mut character_ids, mut projectiles, mut attached, mut triggers) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for e in self.state.scene.iter() {
+            let Some(p) = &e.physics else { continue };
+            match (&p.body, &e.logic) {
+                (Body::Mover { .. }, _) => mover_ids.push(e.id),
+                (Body::Character { .. }, _) if e.kind.descriptor().character => {
+                    character_ids.push(e.id)
+                }
+                (Body::Projectile { .. }, Some(LogicSocket::Projectile(_))) => {
+                    projectiles.push(e.id)
+                }
+                (Body::Attached { .. }, _) if e.parent.is_some() => attached.push(e.id),
+                (Body::Trigger { .. }, _) => triggers.push(e.id),
+                _ => {}
+            }
+        }
         let mut shapes: Vec<MoverShape> = mover_ids
             .iter()
             .filter_map(|&id| match self.body(id) {
@@ -277,21 +275,6 @@ impl World {
         // largest radius plus its own of the body's centre, so no body that could be hit is
         // left out, and the result is the sweep over every living character, without visiting
         // each of them per projectile.
-        let projectiles: Vec<EntityId> = ids
-            .iter()
-            .copied()
-            .filter(|&id| {
-                self.state.scene.get(id).is_some_and(|e| {
-                    matches!(
-                        (e.physics.as_ref().map(|p| &p.body), &e.logic),
-                        (
-                            Some(Body::Projectile { .. }),
-                            Some(LogicSocket::Projectile(_))
-                        )
-                    )
-                })
-            })
-            .collect();
         let mut nearby: Vec<BodyObstacle> = Vec::new();
         let mut found = std::mem::take(&mut self.near);
         for &id in &projectiles {
@@ -362,7 +345,7 @@ impl World {
         self.near = found;
 
         // Attached points follow their parent.
-        for &id in &ids {
+        for &id in &attached {
             let Some(e) = self.state.scene.get(id) else {
                 continue;
             };
@@ -393,6 +376,9 @@ impl World {
         }
 
         // Trigger volumes: who is inside (ellipsoid box overlaps the volume), enter / exit.
+        if triggers.is_empty() {
+            return Vec::new();
+        }
         let occupants: Vec<(EntityId, DVec3, DVec3)> = character_ids
             .iter()
             .filter(|&&id| self.is_alive(id))
@@ -402,7 +388,7 @@ impl World {
             })
             .collect();
         let mut touched = Vec::new();
-        for &id in &ids {
+        for &id in &triggers {
             let Some(Body::Trigger {
                 centre,
                 half_extents,
