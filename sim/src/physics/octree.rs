@@ -373,6 +373,23 @@ impl PhysicsOctree {
                 if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
                     continue;
                 }
+                if node.is_internal() && qmin.cmple(tmin).all() && qmax.cmpge(tmax).all() {
+                    // Inside the box: every leaf below is listed, and the build lays a
+                    // subtree's references out contiguously (leaves in depth-first order), so
+                    // they are one run, from its first leaf's to its last leaf's.
+                    let (mut lo, mut hi) = (node, node);
+                    while lo.is_internal() {
+                        lo = self.nodes[lo.first as usize];
+                    }
+                    while hi.is_internal() {
+                        hi = self.nodes[(hi.first + hi.mask().count_ones() - 1) as usize];
+                    }
+                    leaves += 2;
+                    out.extend_from_slice(
+                        &self.refs[lo.first as usize..(hi.first + hi.info) as usize],
+                    );
+                    continue;
+                }
                 if node.is_internal() {
                     // Push only the non-empty children on the sides the box reaches.
                     let half = size * 0.5;
@@ -992,6 +1009,67 @@ mod tests {
             }
         }
         (pos, idx)
+    }
+
+    /// Every triangle of every leaf whose tight box overlaps the local box (`get_tris`'s
+    /// definition), by visiting every node: no side pruning, no whole-subtree runs.
+    fn leaf_tris_by_full_walk(tree: &PhysicsOctree, qmin: Vec3, qmax: Vec3) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut stack = vec![(0u32, tree.root_min, tree.root_size)];
+        while let Some((ni, nmin, size)) = stack.pop() {
+            let node = tree.nodes[ni as usize];
+            let (tmin, tmax) = node.tight(nmin, size);
+            if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
+                continue;
+            }
+            if node.is_internal() {
+                let mut m = node.mask();
+                while m != 0 {
+                    let c = m.trailing_zeros();
+                    m &= m - 1;
+                    stack.push((node.child(c), child_min(nmin, size * 0.5, c), size * 0.5));
+                }
+            } else {
+                out.extend_from_slice(
+                    &tree.refs[node.first as usize..(node.first + node.info) as usize],
+                );
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    #[test]
+    fn get_tris_lists_exactly_the_overlapping_leaves() {
+        // Boxes from a point to the whole mesh: the larger ones take whole subtrees as runs.
+        let (p, i) = grid(40, 0.5);
+        let tree = PhysicsOctree::build(&p, &i, OctreeConfig::default()).unwrap();
+        let mut runs = 0;
+        for (k, (lo, hi)) in [
+            (DVec3::new(3.1, -2.0, 4.2), DVec3::new(3.2, 2.0, 4.3)),
+            (DVec3::new(1.0, -2.0, 1.0), DVec3::new(6.0, 2.0, 3.5)),
+            (DVec3::new(-1.0, -2.0, -1.0), DVec3::new(12.0, 0.2, 21.0)),
+            (DVec3::new(-5.0, -5.0, -5.0), DVec3::new(30.0, 5.0, 30.0)),
+            (DVec3::new(9.9, 0.0, 0.0), DVec3::new(10.1, 0.1, 20.0)),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut got = Vec::new();
+            let n = tree.get_tris(lo, hi, &mut got);
+            assert_eq!(n, got.len());
+            let mut sorted = got.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            assert_eq!(sorted.len(), got.len(), "box {k}: each triangle once");
+            let s = slack((hi - lo).max_element() as f32);
+            let qmin = (lo - tree.origin).as_vec3() - Vec3::splat(s);
+            let qmax = (hi - tree.origin).as_vec3() + Vec3::splat(s);
+            assert_eq!(sorted, leaf_tris_by_full_walk(&tree, qmin, qmax), "box {k}");
+            runs += (got.len() > 200) as usize;
+        }
+        assert!(runs >= 2, "the large boxes cover whole subtrees");
     }
 
     #[test]
