@@ -185,33 +185,46 @@ impl World {
                 parent[a.max(b)] = a.min(b);
             }
         }
-        let mut groups: Vec<Vec<usize>> = Vec::new();
-        let mut group_of = vec![usize::MAX; n];
+        // The groups as one list of members (each group's ascending, groups in order of their
+        // lowest member) and where each starts: two passes, no list per group.
+        let mut group_of = vec![u32::MAX; n];
+        let mut starts: Vec<usize> = vec![0];
         for i in (0..n).filter(|&i| bodies[i].is_some()) {
             let r = root(&mut parent, i);
-            if group_of[r] == usize::MAX {
-                group_of[r] = groups.len();
-                groups.push(Vec::new());
+            if group_of[r] == u32::MAX {
+                group_of[r] = (starts.len() - 1) as u32;
+                starts.push(0);
             }
-            groups[group_of[r]].push(i);
+            starts[group_of[r] as usize + 1] += 1;
+        }
+        let groups = starts.len() - 1;
+        for g in 0..groups {
+            starts[g + 1] += starts[g];
+        }
+        let mut fill = starts[..groups].to_vec();
+        let mut members = vec![0usize; starts[groups]];
+        for i in (0..n).filter(|&i| bodies[i].is_some()) {
+            let g = group_of[root(&mut parent, i)] as usize;
+            members[fill[g]] = i;
+            fill[g] += 1;
         }
         let world = &self.octree;
         let movers = &shapes;
         let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
-        // One group: its members in slot order, each against the living members it can touch.
-        let move_group = |scratch: &mut QueryScratch, members: &Vec<usize>| {
-            let mut states: Vec<CharacterState> = members
-                .iter()
-                .map(|&i| {
-                    bodies[i]
-                        .as_ref()
-                        .map(|b| b.1)
-                        .unwrap_or_else(|| unreachable!())
-                })
-                .collect();
-            let mut obstacles = Vec::new();
+        let (members, starts) = (&members, &starts);
+        // One group: its members in slot order, each against the living members it can touch;
+        // their new states are appended to `acc.out`. The buffers live in `acc`, one per task.
+        let move_group = |acc: &mut GroupScratch, g: usize| {
+            let members = &members[starts[g]..starts[g + 1]];
+            acc.states.clear();
+            acc.states.extend(members.iter().map(|&i| {
+                bodies[i]
+                    .as_ref()
+                    .map(|b| b.1)
+                    .unwrap_or_else(|| unreachable!())
+            }));
             for (k, &i) in members.iter().enumerate() {
-                obstacles.clear();
+                acc.obstacles.clear();
                 for &j in &near_list[near_range[i].clone()] {
                     let j = j as usize;
                     let Some((config, _, true)) = &bodies[j] else {
@@ -219,9 +232,9 @@ impl World {
                     };
                     let at = members.binary_search(&j).map_or_else(
                         |_| unreachable!("a neighbour is in the group"),
-                        |m| states[m].position,
+                        |m| acc.states[m].position,
                     );
-                    obstacles.push(BodyObstacle {
+                    acc.obstacles.push(BodyObstacle {
                         id: char_ids[j].index,
                         shape: BodyShape::Ellipsoid {
                             radii: config.radii,
@@ -232,7 +245,7 @@ impl World {
                 let scene = CollisionScene {
                     world,
                     movers,
-                    bodies: &obstacles,
+                    bodies: &acc.obstacles,
                     ignore_body: Some(char_ids[i].index),
                     ignore_mover: None,
                 };
@@ -240,24 +253,37 @@ impl World {
                     .as_ref()
                     .map(|b| b.0)
                     .unwrap_or_else(|| unreachable!());
-                crate::movement::walk(&config, &mut states[k], &scene, dt, gravity, scratch);
+                let state = &mut acc.states[k];
+                crate::movement::walk(&config, state, &scene, dt, gravity, &mut acc.query);
             }
-            members.iter().copied().zip(states).collect::<Vec<_>>()
+            acc.out
+                .extend(members.iter().copied().zip(acc.states.iter().copied()));
         };
+        // Each member is in one group, so the order the groups' results come back in does not
+        // matter: every character gets its own new state.
         let moved: Vec<Vec<(usize, CharacterState)>> = match &self.pool {
-            Some(pool) if pool.current_num_threads() > 1 && groups.len() > 1 => {
-                pool.install(|| {
-                    groups
-                        .par_iter()
-                        .with_min_len(16)
-                        .map_init(QueryScratch::default, move_group)
-                        .collect()
-                })
+            Some(pool) if pool.current_num_threads() > 1 && groups > 1 => pool.install(|| {
+                (0..groups)
+                    .into_par_iter()
+                    .with_min_len(16)
+                    .fold(GroupScratch::default, |mut acc, g| {
+                        move_group(&mut acc, g);
+                        acc
+                    })
+                    .map(|acc| acc.out)
+                    .collect()
+            }),
+            _ => {
+                let mut acc = GroupScratch {
+                    query: std::mem::take(&mut self.scratch),
+                    ..Default::default()
+                };
+                for g in 0..groups {
+                    move_group(&mut acc, g);
+                }
+                self.scratch = std::mem::take(&mut acc.query);
+                vec![acc.out]
             }
-            _ => groups
-                .iter()
-                .map(|g| move_group(&mut self.scratch, g))
-                .collect(),
         };
         self.near_lists = (near, near_of);
         for (i, state) in moved.into_iter().flatten() {
@@ -426,4 +452,13 @@ impl World {
         }
         touched
     }
+}
+
+/// One task's buffers for moving groups of characters.
+#[derive(Default)]
+struct GroupScratch {
+    query: QueryScratch,
+    states: Vec<CharacterState>,
+    obstacles: Vec<BodyObstacle>,
+    out: Vec<(usize, CharacterState)>,
 }
