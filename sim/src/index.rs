@@ -97,44 +97,147 @@ impl CharacterIndex {
     }
 
     /// Characters whose bounding sphere the segment `origin + t·dir`, `t ∈ [0, length]` (`dir`
-    /// unit) passes within reach of, in id order: the columns along the segment's x/z trace
-    /// (grown by one column for the body radius), then an exact segment–sphere distance test.
+    /// unit) passes within reach of, in id order. A body the segment reaches has its centre
+    /// within the largest radius of it, so per column of x (those the segment's x/z trace
+    /// covers, grown by that radius) the candidates are one run of z: the trace's z over the
+    /// part of the segment inside the column's x slab, grown the same. Then an exact
+    /// segment–sphere distance test.
     pub fn along_ray(&self, origin: DVec3, dir: DVec3, length: f64, out: &mut Vec<EntityId>) {
         out.clear();
         if !(origin.is_finite() && dir.is_finite() && length.is_finite()) || self.ids.is_empty() {
             return;
         }
         let end = origin + dir * length;
-        let steps = ((DVec3::new(end.x - origin.x, 0.0, end.z - origin.z).length() / (CELL * 0.5))
-            .ceil() as usize)
-            .max(1);
-        let mut last = (i64::MIN, i64::MIN);
-        let mut cols: Vec<(i64, i64)> = Vec::with_capacity(steps * 9);
-        for k in 0..=steps {
-            let p = origin + (end - origin) * (k as f64 / steps as f64);
-            let c = column(p.x, p.z);
-            if c == last {
+        // The margin covers the rounding of the slab and trace arithmetic below.
+        let reach = self.max_r + 1e-3 * (1.0 + self.max_r);
+        let (x_lo, x_hi) = (origin.x.min(end.x) - reach, origin.x.max(end.x) + reach);
+        let (cx0, _) = column(x_lo, 0.0);
+        let (cx1, _) = column(x_hi, 0.0);
+        let dx = end.x - origin.x;
+        let mut take = |i: u32| {
+            let (c, r) = self.spheres[i as usize];
+            let t = (c - origin).dot(dir).clamp(0.0, length);
+            if (origin + dir * t).distance_squared(c) <= r * r {
+                out.push(self.ids[i as usize]);
+            }
+        };
+        for cx in cx0..=cx1 {
+            // The part of the segment (as a fraction of it) whose x lies in this column's slab,
+            // grown by the reach.
+            let (s0, s1) = (cx as f64 * CELL - reach, (cx + 1) as f64 * CELL + reach);
+            let (f0, f1) = if dx.abs() < 1e-12 {
+                (0.0, 1.0)
+            } else {
+                let (a, b) = ((s0 - origin.x) / dx, (s1 - origin.x) / dx);
+                (a.min(b).max(0.0), a.max(b).min(1.0))
+            };
+            if f0 > f1 {
                 continue;
             }
-            last = c;
-            for dx in -1..=1 {
-                for dz in -1..=1 {
-                    cols.push((c.0 + dx, c.1 + dz));
+            let (za, zb) = (
+                origin.z + (end.z - origin.z) * f0,
+                origin.z + (end.z - origin.z) * f1,
+            );
+            let (_, cz0) = column(0.0, za.min(zb) - reach);
+            let (_, cz1) = column(0.0, za.max(zb) + reach);
+            let (lo, hi) = (key(cx, cz0), key(cx, cz1));
+            if hi < lo {
+                for cz in cz0..=cz1 {
+                    self.column_entries(cx, cz)
+                        .iter()
+                        .for_each(|&(_, i)| take(i));
                 }
+                continue;
             }
-        }
-        cols.sort_unstable();
-        cols.dedup();
-        for (cx, cz) in cols {
-            for &(_, i) in self.column_entries(cx, cz) {
-                let (c, r) = self.spheres[i as usize];
-                let t = (c - origin).dot(dir).clamp(0.0, length);
-                if (origin + dir * t).distance_squared(c) <= r * r {
-                    out.push(self.ids[i as usize]);
-                }
+            let start = self.entries.partition_point(|e| e.0 < lo);
+            for &(_, i) in self.entries[start..].iter().take_while(|e| e.0 <= hi) {
+                take(i);
             }
         }
         out.sort_unstable();
         out.dedup();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::character::{CharacterConfig, CharacterState};
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn along_ray_finds_exactly_the_spheres_the_segment_reaches() {
+        let mut seed = 11;
+        // A crowd over a few columns and negative coordinates, one giant body (its radius
+        // wider than a column) among them.
+        let bodies: Vec<(EntityId, Body)> = (0..600u32)
+            .map(|i| {
+                let p = DVec3::new(
+                    (lcg(&mut seed) - 0.5) * 90.0,
+                    lcg(&mut seed) * 6.0,
+                    (lcg(&mut seed) - 0.5) * 90.0,
+                );
+                let mut config = CharacterConfig::default();
+                if i == 17 {
+                    config.radii = DVec3::new(11.0, 11.0, 11.0);
+                }
+                let id = EntityId {
+                    index: i,
+                    generation: 0,
+                };
+                (
+                    id,
+                    Body::Character {
+                        config,
+                        state: CharacterState::new(p),
+                    },
+                )
+            })
+            .collect();
+        let mut index = CharacterIndex::default();
+        index.rebuild(bodies.iter().map(|(id, b)| (*id, b)));
+        let mut got = Vec::new();
+        let mut hits = 0;
+        for k in 0..400 {
+            let origin = DVec3::new(
+                (lcg(&mut seed) - 0.5) * 100.0,
+                lcg(&mut seed) * 6.0,
+                (lcg(&mut seed) - 0.5) * 100.0,
+            );
+            // Axis-aligned rays too (no x or no z travel), and one of zero length.
+            let dir = match k % 4 {
+                0 => DVec3::X,
+                1 => DVec3::NEG_Z,
+                _ => DVec3::new(
+                    lcg(&mut seed) - 0.5,
+                    (lcg(&mut seed) - 0.5) * 0.2,
+                    lcg(&mut seed) - 0.5,
+                )
+                .normalize(),
+            };
+            let length = if k == 5 { 0.0 } else { lcg(&mut seed) * 80.0 };
+            index.along_ray(origin, dir, length, &mut got);
+            let want: Vec<EntityId> = bodies
+                .iter()
+                .filter(|(_, b)| {
+                    let Body::Character { config, state } = b else {
+                        return false;
+                    };
+                    let (c, r) = (state.position, config.radii.max_element());
+                    let t = (c - origin).dot(dir).clamp(0.0, length);
+                    (origin + dir * t).distance_squared(c) <= r * r
+                })
+                .map(|(id, _)| *id)
+                .collect();
+            assert_eq!(got, want, "ray {k}");
+            hits += want.len();
+        }
+        assert!(hits > 100, "the rays do pass through the crowd ({hits})");
     }
 }
