@@ -36,6 +36,16 @@ impl CharacterIndex {
     /// Indexes every character body (`Scene::characters`) by its bounding sphere (in the
     /// column of its centre).
     pub fn rebuild<'a>(&mut self, characters: impl IntoIterator<Item = (EntityId, &'a Body)>) {
+        self.rebuild_on(characters, false);
+    }
+
+    /// [`Self::rebuild`], sorting on the caller's rayon pool when `parallel` (the same index:
+    /// the entries are distinct, so any correct sort orders them alike).
+    pub fn rebuild_on<'a>(
+        &mut self,
+        characters: impl IntoIterator<Item = (EntityId, &'a Body)>,
+        parallel: bool,
+    ) {
         self.ids.clear();
         self.spheres.clear();
         self.entries.clear();
@@ -52,7 +62,12 @@ impl CharacterIndex {
                 self.spheres.push((state.position, r));
             }
         }
-        self.entries.sort_unstable();
+        if parallel {
+            use rayon::prelude::*;
+            self.entries.par_sort_unstable();
+        } else {
+            self.entries.sort_unstable();
+        }
     }
 
     fn column_entries(&self, cx: i64, cz: i64) -> &[(u64, u32)] {

@@ -16,6 +16,15 @@ use crate::physics::triangle::Ray;
 use crate::physics_socket::{Body, PhysicsCommand, PhysicsSocket};
 use crate::scene::Entity;
 
+/// Whether the entity is a living player or soldier.
+pub(super) fn alive(e: &Entity) -> bool {
+    match e.logic.as_ref() {
+        Some(LogicSocket::Player(p)) => p.vitals.alive,
+        Some(LogicSocket::Soldier(s)) => s.vitals.alive,
+        _ => false,
+    }
+}
+
 impl World {
     fn command(
         &mut self,
@@ -30,11 +39,7 @@ impl World {
     }
 
     pub(super) fn is_alive(&self, id: EntityId) -> bool {
-        match self.state.scene.get(id).and_then(|e| e.logic.as_ref()) {
-            Some(LogicSocket::Player(p)) => p.vitals.alive,
-            Some(LogicSocket::Soldier(s)) => s.vitals.alive,
-            _ => false,
-        }
+        self.state.scene.get(id).is_some_and(alive)
     }
 
     /// Applies queued effects in order (effects may queue more; bounded so a feedback loop cannot
@@ -274,11 +279,7 @@ impl World {
         let ray = Ray::new(origin, dir, range);
         let wall = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
         let scene = &self.state.scene;
-        let alive_now = |id: EntityId| match scene.get(id).and_then(|e| e.logic.as_ref()) {
-            Some(LogicSocket::Player(p)) => p.vitals.alive,
-            Some(LogicSocket::Soldier(s)) => s.vitals.alive,
-            _ => false,
-        };
+        let alive_now = |id: EntityId| scene.get(id).is_some_and(alive);
         let hit = self
             .state
             .lag

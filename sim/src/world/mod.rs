@@ -345,7 +345,13 @@ impl World {
 
     /// Files every character's position in the index, which then holds the whole scene.
     pub(super) fn index_characters(&mut self) {
-        self.characters.rebuild(self.state.scene.characters());
+        let (scene, index) = (&self.state.scene, &mut self.characters);
+        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
+            Some(pool) if scene.len() > 4096 => {
+                pool.install(|| index.rebuild_on(scene.characters(), true))
+            }
+            _ => index.rebuild(scene.characters()),
+        }
         self.characters_stale = false;
         self.placed.clear();
         self.occupancy = None;

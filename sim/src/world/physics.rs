@@ -132,34 +132,39 @@ impl World {
         // outside a group can touch it. Groups run in parallel on the world's pool, and the
         // result is the same on any number of threads.
         let gravity = self.config.gravity;
-        let bodies: Vec<Option<(CharacterConfig, CharacterState, bool)>> = character_ids
-            .iter()
-            .map(|&id| match self.body(id) {
-                Some(Body::Character { config, state }) => {
-                    Some((*config, *state, self.is_alive(id)))
-                }
-                _ => None,
-            })
-            .collect();
-        let boxes: Vec<(DVec3, DVec3)> = bodies
-            .iter()
-            .map(|b| match b {
-                Some((config, state, _)) => {
-                    let travel = (state.velocity.length() + gravity.abs() * dt) * dt + 0.01;
-                    let half = config.radii * (1.0 + 4.0 * config.skin)
-                        + DVec3::new(travel, travel + config.snap_distance, travel);
-                    (state.position, half)
-                }
-                None => (DVec3::splat(f64::NAN), DVec3::ZERO),
-            })
-            .collect();
-        // Who each character can touch (ascending), and the groups they link into. Columns of
-        // a few metres keep a dense crowd's candidates few.
         let n = character_ids.len();
         let parallel = self
             .pool
             .as_ref()
             .filter(|p| p.current_num_threads() > 1 && n > 512);
+        // Each character's body and life, and the box its move stays in (on the pool for a
+        // crowd: reads only, collected in order).
+        let scene = &self.state.scene;
+        let body_of = |&id: &EntityId| -> (Option<MovingBody>, (DVec3, DVec3)) {
+            let e = scene.get(id);
+            match e.and_then(|e| e.physics.as_ref()).map(|p| &p.body) {
+                Some(Body::Character { config, state }) => {
+                    let travel = (state.velocity.length() + gravity.abs() * dt) * dt + 0.01;
+                    let half = config.radii * (1.0 + 4.0 * config.skin)
+                        + DVec3::new(travel, travel + config.snap_distance, travel);
+                    let alive = e.is_some_and(super::effects::alive);
+                    (Some((*config, *state, alive)), (state.position, half))
+                }
+                _ => (None, (DVec3::splat(f64::NAN), DVec3::ZERO)),
+            }
+        };
+        let (bodies, boxes): (Vec<_>, Vec<_>) = match parallel {
+            Some(pool) => pool.install(|| {
+                character_ids
+                    .par_iter()
+                    .with_min_len(256)
+                    .map(body_of)
+                    .unzip()
+            }),
+            None => character_ids.iter().map(body_of).unzip(),
+        };
+        // Who each character can touch (ascending), and the groups they link into. Columns of
+        // a few metres keep a dense crowd's candidates few.
         let (mut near, mut near_of) = std::mem::take(&mut self.near_lists);
         match parallel {
             Some(pool) => pool.install(|| {
@@ -370,34 +375,61 @@ impl World {
         }
         self.near = found;
 
-        // Attached points follow their parent.
-        for &id in &attached {
-            let Some(e) = self.state.scene.get(id) else {
-                continue;
-            };
+        // Attached points follow their parent. Where no attached point hangs from another, the
+        // loop changes nothing it reads, so on the pool the positions are computed in parallel
+        // and written in slot order, as the loop would.
+        let follow = |scene: &crate::scene::Scene, id: EntityId| -> Option<DVec3> {
+            let e = scene.get(id)?;
             let (Some(parent), Some(Body::Attached { offset, .. })) =
                 (e.parent, e.physics.as_ref().map(|p| &p.body))
             else {
-                continue;
+                return None;
             };
-            let offset = *offset;
-            let Some(pp) = self
-                .state
-                .scene
-                .get(parent)
-                .and_then(|p| p.physics.as_ref())
-            else {
-                continue;
-            };
+            let pp = scene.get(parent)?.physics.as_ref()?;
             let (fwd, right) = pp.heading_axes();
-            let at = pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z;
-            if let Some(p) = self
-                .state
-                .scene
-                .get_mut(id)
-                .and_then(|e| e.physics.as_mut())
-            {
-                p.set_position(at);
+            Some(pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z)
+        };
+        let chained = || {
+            attached.iter().any(|&id| {
+                let scene = &self.state.scene;
+                scene
+                    .get(id)
+                    .and_then(|e| e.parent)
+                    .and_then(|p| scene.get(p))
+                    .and_then(|p| p.physics.as_ref())
+                    .is_some_and(|p| matches!(p.body, Body::Attached { .. }))
+            })
+        };
+        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
+            Some(pool) if attached.len() > 512 && !chained() => {
+                let scene = &self.state.scene;
+                let at: Vec<Option<DVec3>> = pool.install(|| {
+                    attached
+                        .par_iter()
+                        .with_min_len(256)
+                        .map(|&id| follow(scene, id))
+                        .collect()
+                });
+                for (&id, at) in attached.iter().zip(at) {
+                    if let (Some(at), Some(p)) = (at, self.state.scene.get_mut(id))
+                        && let Some(p) = p.physics.as_mut()
+                    {
+                        p.set_position(at);
+                    }
+                }
+            }
+            _ => {
+                for &id in &attached {
+                    if let Some(at) = follow(&self.state.scene, id)
+                        && let Some(p) = self
+                            .state
+                            .scene
+                            .get_mut(id)
+                            .and_then(|e| e.physics.as_mut())
+                    {
+                        p.set_position(at);
+                    }
+                }
             }
         }
 
@@ -453,6 +485,9 @@ impl World {
         touched
     }
 }
+
+/// A character as the move reads it: its shape, its state and whether it is alive.
+type MovingBody = (CharacterConfig, CharacterState, bool);
 
 /// One task's buffers for moving groups of characters.
 #[derive(Default)]
