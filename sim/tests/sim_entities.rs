@@ -6,7 +6,7 @@
 use engine_protocol::EntityId;
 use engine_protocol::messages::ElevatorPhase;
 use engine_sim::command::{Command, Input};
-use engine_sim::events::Event;
+use engine_sim::events::{Event, RejectReason};
 use engine_sim::logic::{LogicSocket, Query, Value, WeaponKind};
 use engine_sim::physics_socket::{Body, PhysicsCommand};
 use engine_sim::world::{World, WorldConfig};
@@ -252,12 +252,23 @@ fn look_angles_are_clamped_and_malformed_commands_counted() {
     assert_eq!(s.commands_clamped, 2);
     assert_eq!(s.rejected_not_owner, 1);
     assert_eq!(s.rejected_unsupported, 1);
+    // One refusal per refused input, in input order (a run of inputs to one entity is handed
+    // to its logic in one visit, with its refusals where they fall).
+    let refused: Vec<(EntityId, RejectReason)> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::CommandRejected { entity, reason, .. } => Some((*entity, *reason)),
+            _ => None,
+        })
+        .collect();
     assert_eq!(
-        events
-            .iter()
-            .filter(|e| matches!(e, Event::CommandRejected { .. }))
-            .count(),
-        4
+        refused,
+        vec![
+            (p, RejectReason::NonFinite),
+            (p, RejectReason::NonFinite),
+            (q, RejectReason::NotOwner),
+            (p, RejectReason::Unsupported),
+        ]
     );
     assert_eq!(g.health(p), 100.0, "a client cannot deal damage by command");
     // The clamped move is a normal full-speed run, not a launch.

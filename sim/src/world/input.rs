@@ -100,44 +100,96 @@ impl World {
         });
     }
 
-    /// Applies one client input: its sender must control the entity, its command must pass
-    /// [`validate`] and the entity's logic must take it.
-    pub(super) fn apply_input(
+    /// Applies client inputs in order: a sender must control the entity, a command must pass
+    /// [`validate`] and the entity's logic must take it. A run of inputs from one sender to one
+    /// entity is checked and handed to the logic in one visit (nothing between two of them
+    /// can change who controls the entity, or take it away), with the same events in the same
+    /// order as one by one.
+    pub(super) fn apply_inputs(
         &mut self,
-        input: &Input,
+        inputs: &[Input],
         effects: &mut Vec<Effect>,
         events: &mut Vec<Event>,
     ) {
-        if self.state.controllers.get(&input.client) != Some(&input.entity) {
-            let reason = if self.state.scene.contains(input.entity) {
-                RejectReason::NotOwner
-            } else {
-                RejectReason::NoSuchEntity
-            };
-            return self.reject(input, reason, events);
-        }
-        if !self.state.scene.contains(input.entity) {
-            return self.reject(input, RejectReason::NoSuchEntity, events);
-        }
-        let command = match validate(input.command) {
-            Ok((command, clamped)) => {
-                if clamped {
-                    self.state.stats.commands_clamped += 1;
-                }
-                command
-            }
-            Err(reason) => return self.reject(input, reason, events),
-        };
-        let mut accepted = false;
-        self.with_logic(input.entity, effects, events, |logic, ctx| {
-            accepted = logic.action(command, ctx)
-        });
-        if accepted {
-            self.state.stats.commands_applied += 1;
-        } else {
-            self.reject(input, RejectReason::Unsupported, events);
+        let mut rest = inputs;
+        while let Some(first) = rest.first() {
+            let run = rest
+                .iter()
+                .take_while(|i| i.client == first.client && i.entity == first.entity)
+                .count();
+            let (now, later) = rest.split_at(run);
+            self.apply_run(now, effects, events);
+            rest = later;
         }
     }
+
+    /// Inputs from one sender to one entity.
+    fn apply_run(&mut self, run: &[Input], effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
+        let first = run[0];
+        let owner = self.state.controllers.get(&first.client) == Some(&first.entity);
+        if !owner || !self.state.scene.contains(first.entity) {
+            let reason = if owner || !self.state.scene.contains(first.entity) {
+                RejectReason::NoSuchEntity
+            } else {
+                RejectReason::NotOwner
+            };
+            for input in run {
+                self.reject(input, reason, events);
+            }
+            return;
+        }
+        // Rejections are written where they fall, between the logic's own events; the
+        // counters are added up after.
+        let mut outcome = [0u64; 4];
+        let (mut applied, mut clamped_n, mut ran) = (0u64, 0u64, false);
+        self.with_logic(first.entity, effects, events, |logic, ctx| {
+            ran = true;
+            for input in run {
+                let reason = match validate(input.command) {
+                    Ok((command, clamped)) => {
+                        clamped_n += clamped as u64;
+                        if logic.action(command, ctx) {
+                            applied += 1;
+                            continue;
+                        }
+                        RejectReason::Unsupported
+                    }
+                    Err(reason) => reason,
+                };
+                refuse(input, reason, &mut outcome, ctx.events);
+            }
+        });
+        if !ran {
+            // No logic to take them: each is refused for what it is.
+            for input in run {
+                let reason = match validate(input.command) {
+                    Ok((_, clamped)) => {
+                        clamped_n += clamped as u64;
+                        RejectReason::Unsupported
+                    }
+                    Err(reason) => reason,
+                };
+                refuse(input, reason, &mut outcome, events);
+            }
+        }
+        let s = &mut self.state.stats;
+        s.commands_applied += applied;
+        s.commands_clamped += clamped_n;
+        s.rejected_not_owner += outcome[RejectReason::NotOwner as usize];
+        s.rejected_no_entity += outcome[RejectReason::NoSuchEntity as usize];
+        s.rejected_non_finite += outcome[RejectReason::NonFinite as usize];
+        s.rejected_unsupported += outcome[RejectReason::Unsupported as usize];
+    }
+}
+
+/// Writes an input's refusal and counts it by reason.
+fn refuse(input: &Input, reason: RejectReason, outcome: &mut [u64; 4], events: &mut Vec<Event>) {
+    outcome[reason as usize] += 1;
+    events.push(Event::CommandRejected {
+        entity: input.entity,
+        command: input.command,
+        reason,
+    });
 }
 
 #[cfg(test)]

@@ -300,9 +300,7 @@ impl World {
         let mut events = Vec::new();
         let mut effects = Vec::new();
         self.freshen_index();
-        for input in inputs {
-            self.apply_input(input, &mut effects, &mut events);
-        }
+        self.apply_inputs(inputs, &mut effects, &mut events);
         self.look_around();
         // Types without per-tick logic (weapons, triggers) are skipped. An update changes only
         // its own entity (the rest acts through effects, applied after the phase), so who
