@@ -1,6 +1,6 @@
 //! A spatial index of the characters (players and soldiers) for the logic: who is near a point,
 //! who can a ray reach. Characters live on the ground, so it is a 2D grid of columns over x/z
-//! (counting-sorted, rebuilt from the scene's characters before each phase that asks); gameplay
+//! (sorted by column, rebuilt from the scene's characters before each phase that asks); gameplay
 //! queries cost what is near, not the number of entities. It knows bodies, not the scene.
 
 use engine_protocol::EntityId;

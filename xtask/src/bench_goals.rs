@@ -189,7 +189,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "not met (2.1-2.5 ms a tick on this VM); the regression bound below is held",
+        "not met (2.1-2.5 ms a tick in CI, 2.3-2.8 on a slow day); the regression bound below is held",
         "issue 3",
     ),
     checked(
@@ -197,7 +197,7 @@ pub const GOALS: &[Goal] = &[
         "arena_tick_ms_mean",
         AtMost(3.5),
         0.3,
-        "regression bound: 2.1-2.5 ms measured (3.1-3.7 before the two-pass sweep, the broadphase hash and the index runs)",
+        "regression bound: 2.1-2.8 ms measured (3.1-3.7 before the two-pass sweep, the broadphase hash and the index runs)",
     ),
     checked(
         "tick",
@@ -233,14 +233,14 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.45-1.55 with 2 threads (the logic phase, effects and bookkeeping are serial)",
+        "not met: 1.46-1.51 with 2 threads (inputs, the logic phase and effects are serial: about a quarter of a 10k tick)",
         "issue 16",
     ),
     reported(
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "not met: 36-54 ms with 2 threads, 55-83 ms with one",
+        "not met: 30-32 ms with 2 threads, 44-48 ms with one (38-43 and 55-61 before the column broadphase and the pooled bookkeeping, same runs)",
         "issue 16",
     ),
     // Detailed geometry (issue 16, part 4).
@@ -248,7 +248,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 3.9 (10.8 us per character on 215 000 small triangles; 3.8-4.6 and 13-22 us before the two-pass sweep)",
+        "not met: 3.4-3.6 (9.6-10.2 us per character on 215 000 small triangles; 3.8-4.6 and 13-22 us before the two-pass sweep)",
         "issue 16",
     ),
     checked(
@@ -256,7 +256,7 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(16.0),
         0.3,
-        "regression bound: 10.8 us measured (13-22 before the two-pass sweep)",
+        "regression bound: 9.6-10.8 us measured (13-22 before the two-pass sweep)",
     ),
     // Networking (issue 4).
     checked(
