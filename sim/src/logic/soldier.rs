@@ -15,6 +15,11 @@ use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
 use crate::physics_socket::PhysicsSocket;
 
+thread_local! {
+    /// A looking thread's candidate list, kept between looks so sight does not allocate it.
+    static NEAR: std::cell::RefCell<Vec<EntityId>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Ticks between full look-arounds (10 Hz at 60 Hz).
 pub const THINK_TICKS: u64 = 6;
 
@@ -89,8 +94,17 @@ impl SoldierLogic {
     /// The nearest living player within range, inside the field of view and in line of sight
     /// (candidates come from the character index, nearest first; rays only until one is seen).
     fn find_target(&self, eye: DVec3, look: DVec3, ctx: &Senses<'_>) -> Sight {
-        let mut near = Vec::new();
-        ctx.characters.within(eye, self.sight_range, &mut near);
+        NEAR.with_borrow_mut(|near| self.nearest_in_sight(eye, look, ctx, near))
+    }
+
+    fn nearest_in_sight(
+        &self,
+        eye: DVec3,
+        look: DVec3,
+        ctx: &Senses<'_>,
+        near: &mut Vec<EntityId>,
+    ) -> Sight {
+        ctx.characters.within(eye, self.sight_range, near);
         // Nearest first, lazily: a heap costs O(n) to build and the first candidate in sight is
         // usually among the first few popped.
         let mut candidates: std::collections::BinaryHeap<
