@@ -189,7 +189,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "not met (2.1-2.5 ms a tick in CI, 2.3-2.8 on a slow day); the regression bound below is held",
+        "not met (2.1-2.5 ms a tick in CI, 2.8-3.3 on a slow day); the regression bound below is held",
         "issue 3",
     ),
     checked(
@@ -197,7 +197,7 @@ pub const GOALS: &[Goal] = &[
         "arena_tick_ms_mean",
         AtMost(3.5),
         0.3,
-        "regression bound: 2.1-2.8 ms measured (3.1-3.7 before the two-pass sweep, the broadphase hash and the index runs)",
+        "regression bound: 2.1-3.3 ms measured, slow days included (3.1-3.7 before the two-pass sweep, the broadphase hash and the index runs)",
     ),
     checked(
         "tick",
