@@ -94,20 +94,24 @@ impl CharacterIndex {
             }
         };
         for cx in x0..=x1 {
-            let (lo, hi) = (key(cx, z0), key(cx, z1));
-            if hi < lo {
-                for cz in z0..=z1 {
-                    self.column_entries(cx, cz)
-                        .iter()
-                        .for_each(|&(_, i)| take(i));
-                }
-                continue;
+            self.for_each_in_columns(cx, z0, z1, &mut take);
+        }
+    }
+
+    /// Calls `f` with every entry in the columns `cz0..=cz1` of x column `cx`: one run of the
+    /// sorted entries, found once, not once per column (one lookup per column where the keys
+    /// wrap).
+    fn for_each_in_columns(&self, cx: i64, cz0: i64, cz1: i64, f: &mut impl FnMut(u32)) {
+        let (lo, hi) = (key(cx, cz0), key(cx, cz1));
+        if hi < lo {
+            for cz in cz0..=cz1 {
+                self.column_entries(cx, cz).iter().for_each(|&(_, i)| f(i));
             }
-            // The columns z0..=z1 of this x are one run: found once, not once per column.
-            let start = self.entries.partition_point(|e| e.0 < lo);
-            for &(_, i) in self.entries[start..].iter().take_while(|e| e.0 <= hi) {
-                take(i);
-            }
+            return;
+        }
+        let start = self.entries.partition_point(|e| e.0 < lo);
+        for &(_, i) in self.entries[start..].iter().take_while(|e| e.0 <= hi) {
+            f(i);
         }
     }
 
@@ -155,19 +159,7 @@ impl CharacterIndex {
             );
             let (_, cz0) = column(0.0, za.min(zb) - reach);
             let (_, cz1) = column(0.0, za.max(zb) + reach);
-            let (lo, hi) = (key(cx, cz0), key(cx, cz1));
-            if hi < lo {
-                for cz in cz0..=cz1 {
-                    self.column_entries(cx, cz)
-                        .iter()
-                        .for_each(|&(_, i)| take(i));
-                }
-                continue;
-            }
-            let start = self.entries.partition_point(|e| e.0 < lo);
-            for &(_, i) in self.entries[start..].iter().take_while(|e| e.0 <= hi) {
-                take(i);
-            }
+            self.for_each_in_columns(cx, cz0, cz1, &mut take);
         }
         out.sort_unstable();
         out.dedup();
@@ -178,25 +170,19 @@ impl CharacterIndex {
 mod tests {
     use super::*;
     use crate::physics::character::{CharacterConfig, CharacterState};
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (*seed >> 11) as f64 / (1u64 << 53) as f64
-    }
+    use crate::rng::SimRng;
 
     #[test]
     fn along_ray_finds_exactly_the_spheres_the_segment_reaches() {
-        let mut seed = 11;
+        let mut rng = SimRng::new(11);
         // A crowd over a few columns and negative coordinates, one giant body (its radius
         // wider than a column) among them.
         let bodies: Vec<(EntityId, Body)> = (0..600u32)
             .map(|i| {
                 let p = DVec3::new(
-                    (lcg(&mut seed) - 0.5) * 90.0,
-                    lcg(&mut seed) * 6.0,
-                    (lcg(&mut seed) - 0.5) * 90.0,
+                    (rng.f64() - 0.5) * 90.0,
+                    rng.f64() * 6.0,
+                    (rng.f64() - 0.5) * 90.0,
                 );
                 let mut config = CharacterConfig::default();
                 if i == 17 {
@@ -221,22 +207,18 @@ mod tests {
         let mut hits = 0;
         for k in 0..400 {
             let origin = DVec3::new(
-                (lcg(&mut seed) - 0.5) * 100.0,
-                lcg(&mut seed) * 6.0,
-                (lcg(&mut seed) - 0.5) * 100.0,
+                (rng.f64() - 0.5) * 100.0,
+                rng.f64() * 6.0,
+                (rng.f64() - 0.5) * 100.0,
             );
             // Axis-aligned rays too (no x or no z travel), and one of zero length.
             let dir = match k % 4 {
                 0 => DVec3::X,
                 1 => DVec3::NEG_Z,
-                _ => DVec3::new(
-                    lcg(&mut seed) - 0.5,
-                    (lcg(&mut seed) - 0.5) * 0.2,
-                    lcg(&mut seed) - 0.5,
-                )
-                .normalize(),
+                _ => DVec3::new(rng.f64() - 0.5, (rng.f64() - 0.5) * 0.2, rng.f64() - 0.5)
+                    .normalize(),
             };
-            let length = if k == 5 { 0.0 } else { lcg(&mut seed) * 80.0 };
+            let length = if k == 5 { 0.0 } else { rng.f64() * 80.0 };
             index.along_ray(origin, dir, length, &mut got);
             let want: Vec<EntityId> = bodies
                 .iter()

@@ -377,8 +377,9 @@ impl World {
 
         // Attached points follow their parent. Where no attached point hangs from another, the
         // loop changes nothing it reads, so on the pool the positions are computed in parallel
-        // and written in slot order, as the loop would.
-        let follow = |scene: &crate::scene::Scene, id: EntityId| -> Option<DVec3> {
+        // (each noting whether its parent is itself attached) and written in slot order, as the
+        // loop would; if one is, the loop runs as it is.
+        let follow = |scene: &crate::scene::Scene, id: EntityId| -> Option<(DVec3, bool)> {
             let e = scene.get(id)?;
             let (Some(parent), Some(Body::Attached { offset, .. })) =
                 (e.parent, e.physics.as_ref().map(|p| &p.body))
@@ -387,49 +388,36 @@ impl World {
             };
             let pp = scene.get(parent)?.physics.as_ref()?;
             let (fwd, right) = pp.heading_axes();
-            Some(pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z)
+            let at = pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z;
+            Some((at, matches!(pp.body, Body::Attached { .. })))
         };
-        let chained = || {
-            attached.iter().any(|&id| {
+        let computed = match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
+            Some(pool) if attached.len() > 512 => {
                 let scene = &self.state.scene;
-                scene
-                    .get(id)
-                    .and_then(|e| e.parent)
-                    .and_then(|p| scene.get(p))
-                    .and_then(|p| p.physics.as_ref())
-                    .is_some_and(|p| matches!(p.body, Body::Attached { .. }))
-            })
-        };
-        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
-            Some(pool) if attached.len() > 512 && !chained() => {
-                let scene = &self.state.scene;
-                let at: Vec<Option<DVec3>> = pool.install(|| {
+                let at: Vec<Option<(DVec3, bool)>> = pool.install(|| {
                     attached
                         .par_iter()
                         .with_min_len(256)
                         .map(|&id| follow(scene, id))
                         .collect()
                 });
-                for (&id, at) in attached.iter().zip(at) {
-                    if let (Some(at), Some(p)) = (at, self.state.scene.get_mut(id))
-                        && let Some(p) = p.physics.as_mut()
-                    {
-                        p.set_position(at);
-                    }
-                }
+                Some(at).filter(|at| !at.iter().flatten().any(|&(_, chained)| chained))
             }
-            _ => {
-                for &id in &attached {
-                    if let Some(at) = follow(&self.state.scene, id)
-                        && let Some(p) = self
-                            .state
-                            .scene
-                            .get_mut(id)
-                            .and_then(|e| e.physics.as_mut())
-                    {
-                        p.set_position(at);
-                    }
-                }
+            _ => None,
+        };
+        for (k, &id) in attached.iter().enumerate() {
+            let at = match &computed {
+                Some(at) => at[k],
+                None => follow(&self.state.scene, id),
+            };
+            if let Some((at, _)) = at
+                && let Some(p) = self
+                    .state
+                    .scene
+                    .get_mut(id)
+                    .and_then(|e| e.physics.as_mut())
+            {
+                p.set_position(at);
             }
         }
 
