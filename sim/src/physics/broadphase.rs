@@ -4,12 +4,12 @@
 //! centre; columns are at least as wide as the widest box, so two touching boxes sit in the same
 //! or adjacent columns and a box's candidates are the 3 × 3 columns around its own. Columns
 //! are kept as one sorted list keyed so that, for one x, consecutive z are consecutive: the
-//! 3 × 3 columns are three runs, found with three binary searches. y is not gridded (the
-//! boxes are characters, who stand on floors; a stack of them in one column is tested box by
-//! box). Each box's neighbour list is independent of the others', so the lists are built in
-//! parallel on the caller's rayon pool when asked (`parallel`), with the same output on any
-//! number of threads. Output is sorted and never depends on the filing order. Cost is
-//! `n log n` for the sort plus what is near.
+//! 3 × 3 columns are three runs, and visiting the boxes in key order their starts only move
+//! forward (three cursors through the list). y is not gridded (the boxes are characters, who
+//! stand on floors; a stack of them in one column is tested box by box). Chunks of the list
+//! are independent, so the sweep runs in parallel on the caller's rayon pool when asked
+//! (`parallel`), with the same output on any number of threads. Output is sorted and never
+//! depends on the filing order. Cost is `n log n` for the sort plus what is near.
 
 use glam::DVec3;
 use std::ops::Range;
@@ -39,7 +39,8 @@ pub fn boxes_touch(a: (DVec3, DVec3), b: (DVec3, DVec3)) -> bool {
     ((a.0 - b.0).abs() - (a.1 + b.1)).max_element() <= 0.0
 }
 
-/// Boxes per parallel task: enough that a task's overhead is small against its searches.
+/// Sorted entries per parallel task: enough that a task's overhead (three binary searches to
+/// place its cursors) is small against its sweep.
 const CHUNK: usize = 256;
 
 #[derive(Debug, Clone, Default)]
@@ -90,74 +91,98 @@ impl Broadphase {
         }
     }
 
-    /// Appends to `out`, ascending, every other filed box touching box `i` (nothing when `i`
-    /// was left out).
-    fn near_of(&self, i: usize, out: &mut Vec<u32>) {
-        let b = self.boxes[i];
-        if !valid(&b) {
+    /// The touching pairs `(i, j)`, both ways round, of the filed boxes at sorted positions
+    /// `range`, in that order. The entries are visited in key order, so the start of each of
+    /// the three runs a box searches (the columns `z - 1..=z + 1` of `x - 1`, `x`, `x + 1`) only
+    /// moves forward: three cursors that advance through the list once, found by a binary
+    /// search only at the start of the range.
+    fn sweep(&self, range: Range<usize>, out: &mut Vec<(u32, u32)>) {
+        let e = &self.entries;
+        let Some(&(first, _)) = e.get(range.start) else {
             return;
-        }
-        let start = out.len();
-        let (cx, cz) = self.column(b.0);
-        for x in cx - 1..=cx + 1 {
-            let (lo, hi) = (key(x, cz - 1), key(x, cz + 1));
-            let from = self.entries.partition_point(|e| e.0 < lo);
-            for &(_, j) in self.entries[from..].iter().take_while(|e| e.0 <= hi) {
-                if j as usize != i && boxes_touch(b, self.boxes[j as usize]) {
-                    out.push(j);
+        };
+        let unkey = |k: u64| {
+            (
+                (k >> 32) as i64 - (1 << 31),
+                (k & 0xFFFF_FFFF) as i64 - (1 << 31),
+            )
+        };
+        let (cx, cz) = unkey(first);
+        let mut cursor: [usize; 3] = std::array::from_fn(|d| {
+            let lo = key(cx + d as i64 - 1, cz - 1);
+            e.partition_point(|x| x.0 < lo)
+        });
+        for &(k, i) in &e[range] {
+            let (cx, cz) = unkey(k);
+            let b = self.boxes[i as usize];
+            for (d, at) in cursor.iter_mut().enumerate() {
+                let x = cx + d as i64 - 1;
+                let (lo, hi) = (key(x, cz - 1), key(x, cz + 1));
+                while *at < e.len() && e[*at].0 < lo {
+                    *at += 1;
+                }
+                for &(_, j) in e[*at..].iter().take_while(|x| x.0 <= hi) {
+                    if j != i && boxes_touch(b, self.boxes[j as usize]) {
+                        out.push((i, j));
+                    }
                 }
             }
         }
-        out[start..].sort_unstable();
     }
 
     /// Every box's neighbours: `near[near_of[i]]` lists, ascending, the boxes touching box
-    /// `i`. With `parallel`, the lists are built on the caller's rayon pool in chunks joined
-    /// in order, so the output is the same as without.
+    /// `i`. With `parallel`, the sweep runs on the caller's rayon pool in chunks of the sorted
+    /// list, joined in order; each list is then sorted, so the output is the same as without.
     pub fn neighbours(&self, parallel: bool, near: &mut Vec<u32>, near_of: &mut Vec<Range<usize>>) {
-        near.clear();
-        near_of.clear();
         let n = self.boxes.len();
-        if parallel && n > CHUNK {
+        let m = self.entries.len();
+        let found: Vec<(u32, u32)> = if parallel && m > CHUNK {
             use rayon::prelude::*;
-            let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            let parts: Vec<Vec<(u32, u32)>> = (0..m.div_ceil(CHUNK))
                 .into_par_iter()
                 .map(|c| {
-                    let (mut list, mut ends) = (Vec::new(), Vec::with_capacity(CHUNK));
-                    for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                        self.near_of(i, &mut list);
-                        ends.push(list.len() as u32);
-                    }
-                    (list, ends)
+                    let mut part = Vec::new();
+                    self.sweep(c * CHUNK..((c + 1) * CHUNK).min(m), &mut part);
+                    part
                 })
                 .collect();
-            for (list, ends) in chunks {
-                let base = near.len();
-                let mut from = base;
-                for e in ends {
-                    near_of.push(from..base + e as usize);
-                    from = base + e as usize;
-                }
-                near.extend_from_slice(&list);
-            }
+            parts.concat()
         } else {
-            for i in 0..n {
-                let from = near.len();
-                self.near_of(i, near);
-                near_of.push(from..near.len());
-            }
+            let mut all = Vec::new();
+            self.sweep(0..m, &mut all);
+            all
+        };
+        // By box: a counting sort on `i`, then each box's list in ascending order.
+        let mut start = vec![0usize; n + 1];
+        for &(i, _) in &found {
+            start[i as usize + 1] += 1;
+        }
+        for i in 0..n {
+            start[i + 1] += start[i];
+        }
+        near.clear();
+        near.resize(found.len(), 0);
+        let mut fill = start[..n].to_vec();
+        for &(i, j) in &found {
+            near[fill[i as usize]] = j;
+            fill[i as usize] += 1;
+        }
+        near_of.clear();
+        near_of.extend((0..n).map(|i| start[i]..start[i + 1]));
+        for r in near_of.iter() {
+            near[r.clone()].sort_unstable();
         }
     }
 
     /// Every pair `(i, j)`, `i < j`, of touching boxes, sorted.
     pub fn pairs(&self, out: &mut Vec<(u32, u32)>) {
+        let (mut near, mut near_of) = (Vec::new(), Vec::new());
+        self.neighbours(false, &mut near, &mut near_of);
         out.clear();
-        let mut list = Vec::new();
-        for i in 0..self.boxes.len() {
-            list.clear();
-            self.near_of(i, &mut list);
+        for (i, r) in near_of.iter().enumerate() {
             out.extend(
-                list.iter()
+                near[r.clone()]
+                    .iter()
                     .filter(|&&j| j as usize > i)
                     .map(|&j| (i as u32, j)),
             );
