@@ -66,9 +66,34 @@ impl Drop for Display {
 
 /// Starts Xvfb on a display number it picks itself (`-displayfd`): the server skips numbers in
 /// use and reclaims stale locks whose process is gone, which a number guessed here cannot know.
+/// The display is then asked for its geometry until it answers: once a reported display
+/// refused every client (CI: "Failed to open connection to X server" right after the previous
+/// test's server on the same number shut down), so a server that never answers is replaced.
 fn xvfb() -> Display {
     need("Xvfb");
     need("xdotool");
+    for _ in 0..3 {
+        let display = start_xvfb();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            let answered = Command::new("xdotool")
+                .arg("getdisplaygeometry")
+                .env("DISPLAY", &display.name)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+            if answered {
+                return display;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        eprintln!("Xvfb on {} never answered; starting another", display.name);
+    }
+    panic!("three Xvfb servers in a row never answered on their displays");
+}
+
+fn start_xvfb() -> Display {
     let mut child = Command::new("Xvfb")
         .args([
             "-displayfd",
