@@ -813,15 +813,6 @@ impl Mesh<'_> {
             let [a, b] = self.bounds[t as usize];
             (a.cmple(nmin) & b.cmpge(far)).bitmask().count_ones() >= 2
         };
-        if depth <= 3 && tris.len() == 16 {
-            eprintln!(
-                "D {depth} {size} {:?} full={} spans={} lens={:?}",
-                nmin,
-                lists.iter().all(|l| l.is_empty() || l.len() == tris.len()),
-                tris.iter().filter(|t| spans(t)).count(),
-                lists.iter().map(|l| l.len()).collect::<Vec<_>>()
-            );
-        }
         if lists.iter().all(|l| l.is_empty() || l.len() == tris.len()) && tris.iter().all(spans) {
             pool.extend(lists.into_iter().map(|mut l| {
                 l.clear();
