@@ -9,7 +9,7 @@
 
 use std::cell::RefCell;
 
-use glam::{DVec3, Vec3, Vec4};
+use glam::{DVec3, Vec3, Vec3A, Vec4};
 use thiserror::Error;
 
 use super::triangle::{Ray, Triangle, ray_triangle};
@@ -80,6 +80,23 @@ impl Node {
             self.qmin[2] as f32,
         );
         let hi = Vec3::new(
+            self.qmax[0] as f32,
+            self.qmax[1] as f32,
+            self.qmax[2] as f32,
+        );
+        (min + lo * k, min + hi * k)
+    }
+
+    /// [`Self::tight`] on 4-lane vectors (the same values).
+    #[inline]
+    fn tight_a(&self, min: Vec3A, size: f32) -> (Vec3A, Vec3A) {
+        let k = Vec3A::splat(size * (1.0 / 255.0));
+        let lo = Vec3A::new(
+            self.qmin[0] as f32,
+            self.qmin[1] as f32,
+            self.qmin[2] as f32,
+        );
+        let hi = Vec3A::new(
             self.qmax[0] as f32,
             self.qmax[1] as f32,
             self.qmax[2] as f32,
@@ -362,58 +379,62 @@ impl PhysicsOctree {
             return 0;
         }
         let s = slack((max - min).max_element() as f32);
-        let qmin = (min - self.origin).as_vec3() - Vec3::splat(s);
-        let qmax = (max - self.origin).as_vec3() + Vec3::splat(s);
-        let leaves = BOX_WALK.with_borrow_mut(|stack| {
-            stack.clear();
-            stack.push((0u32, self.root_min, self.root_size));
-            let mut leaves = 0;
-            while let Some((ni, nmin, size)) = stack.pop() {
-                let node = self.nodes[ni as usize];
-                let (tmin, tmax) = node.tight(nmin, size);
-                if qmin.cmpgt(tmax).any() || qmax.cmplt(tmin).any() {
-                    continue;
-                }
-                if node.is_internal() && qmin.cmple(tmin).all() && qmax.cmpge(tmax).all() {
-                    // Inside the box: every leaf below is listed, and the build lays a
-                    // subtree's references out contiguously (leaves in depth-first order), so
-                    // they are one run, from its first leaf's to its last leaf's.
-                    let (mut lo, mut hi) = (node, node);
-                    while lo.is_internal() {
-                        lo = self.nodes[lo.first as usize];
-                    }
-                    while hi.is_internal() {
-                        hi = self.nodes[(hi.first + hi.mask().count_ones() - 1) as usize];
-                    }
-                    leaves += 2;
-                    out.extend_from_slice(
-                        &self.refs[lo.first as usize..(hi.first + hi.info) as usize],
-                    );
-                    continue;
-                }
-                if node.is_internal() {
-                    // Push only the non-empty children on the sides the box reaches.
-                    let half = size * 0.5;
-                    let centre = nmin + Vec3::splat(half);
-                    let lo = qmin.cmple(centre).bitmask();
-                    let hi = qmax.cmpge(centre).bitmask();
-                    let mut m = node.mask();
-                    while m != 0 {
-                        let child = m.trailing_zeros();
-                        m &= m - 1;
-                        if (child & !hi) == 0 && ((!child & 7) & !lo) == 0 {
-                            stack.push((node.child(child), child_min(nmin, half, child), half));
-                        }
-                    }
-                } else if node.info > 0 {
-                    leaves += 1;
-                    out.extend_from_slice(
-                        &self.refs[node.first as usize..(node.first + node.info) as usize],
-                    );
-                }
+        // The walk runs on 4-lane vectors (one compare and one mask per box test); the same
+        // `f32` values as 3-lane ones, so the same nodes pass.
+        let qmin = Vec3A::from((min - self.origin).as_vec3() - Vec3::splat(s));
+        let qmax = Vec3A::from((max - self.origin).as_vec3() + Vec3::splat(s));
+        // The stack lives in the frame: a walk holds at most 7 pending siblings per level
+        // below the root (depth is at most `MAX_DEPTH`) plus the children of the last pop.
+        let mut stack = [(0u32, 0f32, Vec3A::ZERO); BOX_STACK];
+        stack[0] = (0, self.root_size, Vec3A::from(self.root_min));
+        let mut sp = 1;
+        let mut leaves = 0;
+        while sp > 0 {
+            sp -= 1;
+            let (ni, size, nmin) = stack[sp];
+            let node = self.nodes[ni as usize];
+            let (tmin, tmax) = node.tight_a(nmin, size);
+            if (qmin.cmpgt(tmax) | qmax.cmplt(tmin)).any() {
+                continue;
             }
-            leaves
-        });
+            if node.is_internal() && (qmin.cmple(tmin) & qmax.cmpge(tmax)).all() {
+                // Inside the box: every leaf below is listed, and the build lays a subtree's
+                // references out contiguously (leaves in depth-first order), so they are one
+                // run, from its first leaf's to its last leaf's.
+                let (mut lo, mut hi) = (node, node);
+                while lo.is_internal() {
+                    lo = self.nodes[lo.first as usize];
+                }
+                while hi.is_internal() {
+                    hi = self.nodes[(hi.first + hi.mask().count_ones() - 1) as usize];
+                }
+                leaves += 2;
+                out.extend_from_slice(&self.refs[lo.first as usize..(hi.first + hi.info) as usize]);
+                continue;
+            }
+            if node.is_internal() {
+                // Push only the non-empty children on the sides of the centre planes the box
+                // reaches.
+                let half = size * 0.5;
+                let centre = nmin + Vec3A::splat(half);
+                let lo = qmin.cmple(centre).bitmask();
+                let hi = qmax.cmpge(centre).bitmask();
+                let mask = node.mask();
+                let mut m = mask & REACHED[(lo | hi << 3) as usize] as u32;
+                while m != 0 {
+                    let child = m.trailing_zeros();
+                    m &= m - 1;
+                    let at = node.first + (mask & ((1 << child) - 1)).count_ones();
+                    stack[sp] = (at, half, nmin + CORNER_A[child as usize] * half);
+                    sp += 1;
+                }
+            } else if node.info > 0 {
+                leaves += 1;
+                out.extend_from_slice(
+                    &self.refs[node.first as usize..(node.first + node.info) as usize],
+                );
+            }
+        }
         if leaves > 1 {
             // A triangle straddling leaves was listed once per leaf: keep its first listing,
             // marking each triangle with this query's stamp (no sort; triangles are numbered
@@ -622,7 +643,6 @@ thread_local! {
     static RAY_WALK: RefCell<Vec<RayEntry>> =
         RefCell::new(vec![RayEntry::default(); RAY_STACK]);
     /// The box walk's stack (`get_tris`): (node, cube min, cube size).
-    static BOX_WALK: RefCell<Vec<(u32, Vec3, f32)>> = RefCell::new(Vec::with_capacity(160));
     /// `get_tris`'s duplicate marks: the current query's stamp and each triangle's last stamp
     /// (sized to the largest tree this thread queried).
     static SEEN: RefCell<(u32, Vec<u32>)> = const { RefCell::new((0, Vec::new())) };
@@ -661,6 +681,24 @@ const REACHED: [u8; 64] = {
     }
     t
 };
+
+/// Deepest level a build makes (the root is level 0).
+const MAX_DEPTH: usize = 20;
+
+/// Entries `get_tris`'s stack can need: 7 pending siblings per level, and 8 children.
+const BOX_STACK: usize = 7 * MAX_DEPTH + 8;
+
+/// [`CORNER`] on 3 lanes.
+const CORNER_A: [Vec3A; 8] = [
+    Vec3A::new(0.0, 0.0, 0.0),
+    Vec3A::new(1.0, 0.0, 0.0),
+    Vec3A::new(0.0, 1.0, 0.0),
+    Vec3A::new(1.0, 1.0, 0.0),
+    Vec3A::new(0.0, 0.0, 1.0),
+    Vec3A::new(1.0, 0.0, 1.0),
+    Vec3A::new(0.0, 1.0, 1.0),
+    Vec3A::new(1.0, 1.0, 1.0),
+];
 
 /// Offset of child `c`'s minimum corner in half cube edges.
 const CORNER: [Vec4; 8] = [
@@ -791,7 +829,7 @@ impl Mesh<'_> {
         };
         if tris.len() <= self.config.max_tris_per_leaf
             || (size as f64) <= self.config.min_node_size
-            || depth >= 20
+            || depth >= MAX_DEPTH as u32
         {
             return leaf(out, pool, tris);
         }
