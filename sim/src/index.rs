@@ -46,20 +46,36 @@ impl CharacterIndex {
         characters: impl IntoIterator<Item = (EntityId, &'a Body)>,
         parallel: bool,
     ) {
+        self.rebuild_spheres(
+            characters.into_iter().filter_map(|(id, body)| match body {
+                Body::Character { config, state } => {
+                    Some((id, state.position, config.radii.max_element()))
+                }
+                _ => None,
+            }),
+            parallel,
+        );
+    }
+
+    /// [`Self::rebuild_on`] from each character's id, centre and largest radius (the caller
+    /// that has just moved them lists them without another pass over the scene). A centre that
+    /// is not finite is left out.
+    pub fn rebuild_spheres(
+        &mut self,
+        spheres: impl IntoIterator<Item = (EntityId, DVec3, f64)>,
+        parallel: bool,
+    ) {
         self.ids.clear();
         self.spheres.clear();
         self.entries.clear();
         self.max_r = 0.0;
-        for (id, body) in characters {
-            if let Body::Character { config, state } = body
-                && state.position.is_finite()
-            {
-                let (cx, cz) = column(state.position.x, state.position.z);
+        for (id, centre, r) in spheres {
+            if centre.is_finite() {
+                let (cx, cz) = column(centre.x, centre.z);
                 self.entries.push((key(cx, cz), self.ids.len() as u32));
                 self.ids.push(id);
-                let r = config.radii.max_element();
                 self.max_r = self.max_r.max(r);
-                self.spheres.push((state.position, r));
+                self.spheres.push((centre, r));
             }
         }
         if parallel {

@@ -350,6 +350,23 @@ impl World {
             }
             _ => index.rebuild(scene.characters()),
         }
+        self.indexed();
+    }
+
+    /// [`Self::index_characters`] from every character of the scene as `(id, centre, largest
+    /// radius)`, in slot order (`Scene::characters`'s order, so the same index).
+    pub(super) fn index_character_spheres(&mut self, spheres: &[(EntityId, DVec3, f64)]) {
+        let index = &mut self.characters;
+        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
+            Some(pool) if spheres.len() > 4096 => {
+                pool.install(|| index.rebuild_spheres(spheres.iter().copied(), true))
+            }
+            _ => index.rebuild_spheres(spheres.iter().copied(), false),
+        }
+        self.indexed();
+    }
+
+    fn indexed(&mut self) {
         self.characters_stale = false;
         self.placed.clear();
         self.occupancy = None;

@@ -291,14 +291,24 @@ impl World {
             }
         };
         self.near_lists = (near, near_of);
+        let mut moved_to: Vec<Option<CharacterState>> = vec![None; n];
         for (i, state) in moved.into_iter().flatten() {
-            if let Some(Body::Character { state: s, .. }) = self.body_mut(character_ids[i]) {
-                *s = state;
+            moved_to[i] = Some(state);
+        }
+        // Everyone has moved: the new states go into the scene in slot order, and the index
+        // files them where they are now (the projectiles below and the effects after the
+        // physics read it) from the same pass. `character_ids` are the scene's characters in
+        // slot order, as the index lists them.
+        let mut spheres = Vec::with_capacity(n);
+        for (&id, to) in character_ids.iter().zip(moved_to) {
+            if let Some(Body::Character { config, state }) = self.body_mut(id) {
+                if let Some(to) = to {
+                    *state = to;
+                }
+                spheres.push((id, state.position, config.radii.max_element()));
             }
         }
-        // Everyone has moved: the index files them where they are now (the projectiles below
-        // and the effects after the physics read it).
-        self.index_characters();
+        self.index_character_spheres(&spheres);
 
         // Projectiles, against the world, the movers and the living characters that can be on
         // their path: those the index (just rebuilt) files within reach of the sphere around
