@@ -138,6 +138,16 @@ impl Scene {
         self.slots.iter_mut().filter_map(|s| s.entity.as_mut())
     }
 
+    /// [`Self::iter_mut`] on the caller's rayon pool: the same entities, each to one task;
+    /// what is collected comes back in slot order.
+    pub fn par_iter_mut(&mut self) -> impl rayon::iter::ParallelIterator<Item = &mut Entity> {
+        use rayon::prelude::*;
+        self.slots
+            .par_iter_mut()
+            .with_min_len(256)
+            .filter_map(|s| s.entity.as_mut())
+    }
+
     /// Ids of live entities in slot order (a snapshot, so the scene can be mutated while walking).
     pub fn ids(&self) -> Vec<EntityId> {
         self.iter().map(|e| e.id).collect()

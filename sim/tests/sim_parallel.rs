@@ -69,6 +69,15 @@ fn populated(soldiers: usize) -> (World, Vec<WanderBot>) {
     (world, bots)
 }
 
+/// Gives the world a pool of `threads` threads.
+fn give_pool(world: &mut World, threads: usize) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    world.set_thread_pool(Some(Arc::new(pool)));
+}
+
 /// The state hash every 50 ticks.
 fn run(threads: Option<usize>, ticks: u64) -> Vec<u64> {
     run_with(threads, ticks, 0).0
@@ -85,11 +94,7 @@ fn run_with(threads: Option<usize>, ticks: u64, soldiers: usize) -> (Vec<u64>, u
         .collect();
     let mut shots = 0;
     if let Some(n) = threads {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap();
-        world.set_thread_pool(Some(Arc::new(pool)));
+        give_pool(&mut world, n);
     }
     let mut inputs = Vec::new();
     let mut hashes = Vec::new();
@@ -115,6 +120,9 @@ fn run_with(threads: Option<usize>, ticks: u64, soldiers: usize) -> (Vec<u64>, u
 
 #[test]
 fn the_world_is_the_same_on_any_number_of_threads() {
+    // Enough entities that the logic phase runs the players' updates on the pool (over 512).
+    let entities = populated(0).0.scene().len();
+    assert!(entities > 512, "{entities} entities");
     let reference = run(None, 300);
     eprintln!("hashes {reference:x?}");
     for threads in [1, 2, 8] {
@@ -139,5 +147,50 @@ fn soldiers_see_the_same_on_any_number_of_threads() {
     for threads in [1, 2, 8] {
         let (hashes, n) = run_with(Some(threads), 200, 60);
         assert_eq!((hashes, n), (reference.clone(), shots), "{threads} threads");
+    }
+}
+
+/// The players' updates run on the pool, but what they ask for is applied in slot order: when
+/// all 400 fire in one tick, the shots come out ascending by shooter, the same list on the
+/// caller's thread and on 2 and 8 pool threads.
+#[test]
+fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
+    use engine_sim::command::{Command, Input};
+    use engine_sim::events::Event;
+    let shots = |threads: Option<usize>| {
+        let (mut world, bots) = populated(0);
+        if let Some(n) = threads {
+            give_pool(&mut world, n);
+        }
+        world.step(1, &[]);
+        // Every player fires on the same tick; the inputs come in reverse, so only the world's
+        // own ordering can put the shots in slot order.
+        let inputs: Vec<Input> = bots
+            .iter()
+            .rev()
+            .enumerate()
+            .map(|(k, b)| Input {
+                client: (bots.len() - 1 - k) as u32,
+                entity: b.entity,
+                command: Command::Fire,
+            })
+            .collect();
+        world
+            .step(2, &inputs)
+            .into_iter()
+            .filter_map(|e| match e {
+                Event::Fired { shooter, .. } => Some(shooter),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    let reference = shots(None);
+    assert!(reference.len() > 300, "{} shots", reference.len());
+    assert!(
+        reference.windows(2).all(|w| w[0].index < w[1].index),
+        "shots out of slot order"
+    );
+    for threads in [2, 8] {
+        assert_eq!(shots(Some(threads)), reference, "{threads} threads");
     }
 }

@@ -125,6 +125,7 @@ impl Behaviour for ElevatorLogic {
         model: Some(ModelKind::ElevatorPlatform),
         character: false,
         updates: true,
+        local: false,
         usable: true,
     };
 

@@ -23,6 +23,7 @@ impl Behaviour for HurtLogic {
         model: None,
         character: false,
         updates: false,
+        local: false,
         usable: false,
     };
 

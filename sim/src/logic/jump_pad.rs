@@ -72,6 +72,7 @@ impl Behaviour for JumpPadLogic {
         model: Some(engine_protocol::messages::ModelKind::JumpPad),
         character: false,
         updates: false,
+        local: false,
         usable: false,
     };
 

@@ -184,7 +184,33 @@ pub struct LogicContext<'a> {
     pub sensed: &'a [(EntityId, soldier::Sight)],
 }
 
+/// What a local update ([`Descriptor::local`]) may look at or ask for: its own entity and the
+/// clock, nothing of the rest of the world.
+#[derive(Debug)]
+pub struct LocalContext<'a> {
+    pub tick: u64,
+    pub dt: f64,
+    pub me: EntityId,
+    pub physics: Option<&'a mut PhysicsSocket>,
+    pub render: Option<&'a mut RenderSocket>,
+    pub effects: &'a mut Vec<Effect>,
+    pub events: &'a mut Vec<Event>,
+}
+
 impl LogicContext<'_> {
+    /// This context narrowed to the entity's own sockets.
+    pub fn local(&mut self) -> LocalContext<'_> {
+        LocalContext {
+            tick: self.tick,
+            dt: self.dt,
+            me: self.me,
+            physics: self.physics.as_deref_mut(),
+            render: self.render.as_deref_mut(),
+            effects: self.effects,
+            events: self.events,
+        }
+    }
+
     /// What this update can see without changing anything.
     pub fn senses(&self) -> Senses<'_> {
         Senses {
@@ -248,6 +274,11 @@ pub struct Descriptor {
     pub character: bool,
     /// Its logic runs every tick; otherwise it only answers commands and queries.
     pub updates: bool,
+    /// Its update reads and changes nothing but its own entity ([`Behaviour::update_local`]
+    /// with a [`LocalContext`], never `update`): those updates run on the world's pool, with
+    /// their effects and events kept in update order. No other type's update reads what a
+    /// local one changes (its own logic, body and render sockets), so they all see the same.
+    pub local: bool,
     /// `use` can reach it (an elevator's platform, a trigger's volume).
     pub usable: bool,
 }
@@ -273,6 +304,9 @@ pub trait Behaviour: Into<LogicSocket> {
     }
 
     fn update(&mut self, _ctx: &mut LogicContext<'_>) {}
+
+    /// The update of a type whose descriptor says `local`.
+    fn update_local(&mut self, _ctx: &mut LocalContext<'_>) {}
 
     /// For an entity whose body is a trigger volume, after each physics update that found a
     /// living character inside it: `entered` are those that came in this tick (ascending); the
@@ -343,9 +377,27 @@ macro_rules! behaviours {
                 }
             }
 
+            /// The per-tick update (a local type's `update_local`, on its own sockets).
             pub fn update(&mut self, ctx: &mut LogicContext<'_>) {
                 match self {
-                    $(LogicSocket::$variant(l) => l.update(ctx),)*
+                    $(LogicSocket::$variant(l) => {
+                        if <$logic as Behaviour>::DESCRIPTOR.local {
+                            l.update_local(&mut ctx.local())
+                        } else {
+                            l.update(ctx)
+                        }
+                    })*
+                }
+            }
+
+            /// The update of a local type ([`Descriptor::local`]); nothing for the others.
+            pub fn update_local(&mut self, ctx: &mut LocalContext<'_>) {
+                match self {
+                    $(LogicSocket::$variant(l) => {
+                        if <$logic as Behaviour>::DESCRIPTOR.local {
+                            l.update_local(ctx)
+                        }
+                    })*
                 }
             }
 

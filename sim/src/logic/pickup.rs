@@ -9,7 +9,9 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::AnimationKind;
 use serde::{Deserialize, Serialize};
 
-use super::{Behaviour, Descriptor, Effect, LogicContext, LogicSocket, PickupItem, SceneView};
+use super::{
+    Behaviour, Descriptor, Effect, LocalContext, LogicContext, LogicSocket, PickupItem, SceneView,
+};
 use crate::physics_socket::Body;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,10 +56,11 @@ impl Behaviour for PickupLogic {
         model: Some(engine_protocol::messages::ModelKind::PickupHealth),
         character: false,
         updates: true,
+        local: true,
         usable: false,
     };
 
-    fn update(&mut self, ctx: &mut LogicContext<'_>) {
+    fn update_local(&mut self, ctx: &mut LocalContext<'_>) {
         if self.available(ctx.tick)
             && let Some(r) = ctx.render.as_deref_mut()
         {

@@ -6,7 +6,7 @@ use engine_protocol::messages::{AnimationKind, EntityKind, ModelKind};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::{Behaviour, Descriptor, Effect, LogicContext, Query, Value, Vitals};
+use super::{Behaviour, Descriptor, Effect, LocalContext, LogicContext, Query, Value, Vitals};
 use crate::command::{Command, ViewTime};
 use crate::movement::{self, MoveIntent, MoveTuning};
 use crate::physics_socket::Body;
@@ -63,6 +63,7 @@ impl Behaviour for PlayerLogic {
         model: Some(ModelKind::Player),
         character: true,
         updates: true,
+        local: true,
         usable: false,
     };
 
@@ -116,7 +117,7 @@ impl Behaviour for PlayerLogic {
         true
     }
 
-    fn update(&mut self, ctx: &mut LogicContext<'_>) {
+    fn update_local(&mut self, ctx: &mut LocalContext<'_>) {
         let (jump, fire, use_, view) = (
             std::mem::take(&mut self.jump_queued),
             std::mem::take(&mut self.fire_queued),

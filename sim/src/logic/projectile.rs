@@ -6,7 +6,7 @@ use engine_protocol::EntityId;
 use engine_protocol::messages::{EntityKind, ModelKind};
 use serde::{Deserialize, Serialize};
 
-use super::{Behaviour, Descriptor, Effect, LogicContext, Query, Value};
+use super::{Behaviour, Descriptor, Effect, LocalContext, Query, Value};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ProjectileLogic {
@@ -24,6 +24,7 @@ impl Behaviour for ProjectileLogic {
         model: Some(ModelKind::Projectile),
         character: false,
         updates: true,
+        local: true,
         usable: false,
     };
 
@@ -34,7 +35,7 @@ impl Behaviour for ProjectileLogic {
         }
     }
 
-    fn update(&mut self, ctx: &mut LogicContext<'_>) {
+    fn update_local(&mut self, ctx: &mut LocalContext<'_>) {
         if ctx.tick >= self.expires_at {
             let point = ctx
                 .physics

@@ -46,6 +46,7 @@ impl Behaviour for GameRuleLogic {
         model: None,
         character: false,
         updates: true,
+        local: false,
         usable: false,
     };
 

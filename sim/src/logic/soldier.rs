@@ -182,6 +182,7 @@ impl Behaviour for SoldierLogic {
         model: Some(ModelKind::Soldier),
         character: true,
         updates: true,
+        local: false,
         usable: false,
     };
 
@@ -219,7 +220,7 @@ impl Behaviour for SoldierLogic {
     }
 
     fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        if self.vitals.dead_update(ctx) {
+        if self.vitals.dead_update(&mut ctx.local()) {
             return;
         }
         let Some(phys) = ctx.physics.as_deref() else {

@@ -52,6 +52,7 @@ impl Behaviour for TeleporterLogic {
         model: Some(engine_protocol::messages::ModelKind::Teleporter),
         character: false,
         updates: false,
+        local: false,
         usable: false,
     };
 

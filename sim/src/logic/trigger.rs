@@ -22,6 +22,7 @@ impl Behaviour for TriggerLogic {
         model: None,
         character: false,
         updates: false,
+        local: false,
         usable: true,
     };
 

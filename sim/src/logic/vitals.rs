@@ -130,7 +130,7 @@ impl Vitals {
 
     /// The tick of a dead body: it stops walking and asks to respawn once the delay has passed.
     /// Returns whether the body is dead (the caller's update then has nothing else to do).
-    pub fn dead_update(&self, ctx: &mut LogicContext<'_>) -> bool {
+    pub fn dead_update(&self, ctx: &mut super::LocalContext<'_>) -> bool {
         if self.alive {
             return false;
         }

@@ -70,6 +70,7 @@ impl Behaviour for WeaponLogic {
         model: None,
         character: false,
         updates: false,
+        local: false,
         usable: false,
     };
 

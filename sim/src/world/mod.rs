@@ -302,21 +302,7 @@ impl World {
         self.freshen_index();
         self.apply_inputs(inputs, &mut effects, &mut events);
         self.look_around();
-        // Types without per-tick logic (weapons, triggers) are skipped. An update changes only
-        // its own entity (the rest acts through effects, applied after the phase), so who
-        // updates is known before the first one runs.
-        let updating: Vec<EntityId> = self
-            .state
-            .scene
-            .iter()
-            .filter(|e| e.logic.is_some() && e.kind.descriptor().updates)
-            .map(|e| e.id)
-            .collect();
-        for id in updating {
-            self.with_logic(id, &mut effects, &mut events, |logic, ctx| {
-                logic.update(ctx)
-            });
-        }
+        self.update_logic(&mut effects, &mut events);
         self.sensed.clear();
         self.apply_effects(&mut effects, &mut events);
         let touched = self.physics_update(&mut effects, &mut events);
@@ -417,6 +403,108 @@ impl World {
             }
             _ => self.sensed.extend(soldiers.iter().map(look)),
         }
+    }
+
+    /// The logic phase: the update of every entity whose type updates (not weapons or
+    /// triggers), as if one by one in slot order. An update changes only its own entity (the
+    /// rest acts through effects, applied after the phase), so who updates is known before
+    /// the first one runs. The local types' updates (`Descriptor::local`: the players, the
+    /// projectiles) run first, each on its own sockets, on the world's pool when it has one;
+    /// their effects and events are kept with their slot and go into the lists in slot order
+    /// among those of the other updates, which run after them one by one and may read the
+    /// scene. None of those reads what a local update changes, so every update sees what it
+    /// would in slot order, and the lists are the same, on any number of threads.
+    fn update_logic(&mut self, effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
+        use crate::logic::LocalContext;
+        use crate::scene::Entity;
+        let local_type = |l: &LogicSocket| l.entity_type().descriptor().local;
+        let others: Vec<EntityId> = self
+            .state
+            .scene
+            .iter()
+            .filter(|e| {
+                e.kind.descriptor().updates && e.logic.as_ref().is_some_and(|l| !local_type(l))
+            })
+            .map(|e| e.id)
+            .collect();
+        /// One task's local updates: what they asked for, by slot, and the lists an update
+        /// writes into.
+        #[derive(Default)]
+        struct Local {
+            effects: Vec<(u32, Effect)>,
+            events: Vec<(u32, Event)>,
+            fx: Vec<Effect>,
+            ev: Vec<Event>,
+        }
+        let (tick, dt) = (self.state.tick, self.config.dt());
+        let run = |out: &mut Local, e: &mut Entity| {
+            let Entity {
+                id,
+                kind,
+                logic: Some(logic),
+                physics,
+                render,
+                ..
+            } = e
+            else {
+                return;
+            };
+            if !(kind.descriptor().updates && local_type(logic)) {
+                return;
+            }
+            logic.update_local(&mut LocalContext {
+                tick,
+                dt,
+                me: *id,
+                physics: physics.as_mut(),
+                render: render.as_mut(),
+                effects: &mut out.fx,
+                events: &mut out.ev,
+            });
+            let slot = id.index;
+            out.effects.extend(out.fx.drain(..).map(|f| (slot, f)));
+            out.events.extend(out.ev.drain(..).map(|v| (slot, v)));
+        };
+        let scene = &mut self.state.scene;
+        let done: Vec<Local> = match self.pool.as_ref() {
+            Some(pool) if pool.current_num_threads() > 1 && scene.len() > 512 => {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    scene
+                        .par_iter_mut()
+                        .fold(Local::default, |mut out, e| {
+                            run(&mut out, e);
+                            out
+                        })
+                        .collect()
+                })
+            }
+            _ => {
+                let mut out = Local::default();
+                scene.iter_mut().for_each(|e| run(&mut out, e));
+                vec![out]
+            }
+        };
+        let (mut fx, mut ev): (Vec<_>, Vec<_>) = (Vec::new(), Vec::new());
+        for d in done {
+            fx.extend(d.effects);
+            ev.extend(d.events);
+        }
+        // Slot order (stable: one update's own effects keep their order).
+        fx.sort_by_key(|f| f.0);
+        ev.sort_by_key(|v| v.0);
+        let (mut fx, mut ev) = (fx.into_iter().peekable(), ev.into_iter().peekable());
+        for id in others {
+            while let Some((_, f)) = fx.next_if(|f| f.0 < id.index) {
+                effects.push(f);
+            }
+            while let Some((_, v)) = ev.next_if(|v| v.0 < id.index) {
+                events.push(v);
+            }
+            self.with_logic(id, effects, events, |logic, ctx| logic.update(ctx));
+        }
+        effects.extend(fx.map(|f| f.1));
+        events.extend(ev.map(|v| v.1));
     }
 
     /// Runs `f` on the entity's logic socket with its own render and physics sockets taken out
