@@ -97,6 +97,12 @@ impl CharacterIndex {
     /// (deterministic; sort if you need ids in order).
     pub fn within(&self, centre: DVec3, radius: f64, out: &mut Vec<EntityId>) {
         out.clear();
+        self.for_each_within(centre, radius, |id, _| out.push(id));
+    }
+
+    /// Calls `f` with the id and the indexed centre of every character [`Self::within`]
+    /// lists, in the same order.
+    pub fn for_each_within(&self, centre: DVec3, radius: f64, mut f: impl FnMut(EntityId, DVec3)) {
         if !(centre.is_finite() && radius.is_finite()) {
             return;
         }
@@ -106,7 +112,7 @@ impl CharacterIndex {
         let mut take = |i: u32| {
             let (c, r) = self.spheres[i as usize];
             if c.distance_squared(centre) <= (radius + r) * (radius + r) {
-                out.push(self.ids[i as usize]);
+                f(self.ids[i as usize], c);
             }
         };
         for cx in x0..=x1 {

@@ -15,9 +15,12 @@ use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
 use crate::physics_socket::PhysicsSocket;
 
+/// A candidate target: distance bits (non-negative floats order like their bits), id, eye.
+type Candidate = std::cmp::Reverse<(u64, EntityId, [u64; 3])>;
+
 thread_local! {
     /// A looking thread's candidate list, kept between looks so sight does not allocate it.
-    static NEAR: std::cell::RefCell<Vec<EntityId>> = const { std::cell::RefCell::new(Vec::new()) };
+    static NEAR: std::cell::RefCell<Vec<Candidate>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Ticks between full look-arounds (10 Hz at 60 Hz).
@@ -102,47 +105,47 @@ impl SoldierLogic {
         eye: DVec3,
         look: DVec3,
         ctx: &Senses<'_>,
-        near: &mut Vec<EntityId>,
+        near: &mut Vec<Candidate>,
     ) -> Sight {
-        ctx.characters.within(eye, self.sight_range, near);
-        // Nearest first, lazily: a heap costs O(n) to build and the first candidate in sight is
-        // usually among the first few popped.
-        let mut candidates: std::collections::BinaryHeap<
-            std::cmp::Reverse<(u64, EntityId, [u64; 3])>,
-        > = near
-            .iter()
-            .filter_map(|&id| {
-                let Some(LogicSocket::Player(p)) = ctx.scene.logic(id) else {
-                    return None;
-                };
-                if !p.vitals.alive {
-                    return None;
-                }
-                let their_eye = ctx.scene.physics(id)?.position() + DVec3::new(0.0, 0.7, 0.0);
+        // Range and field of view from where the index has each character (it holds every
+        // character where it is in the logic phase: rebuilt after the bodies last moved), so
+        // only the candidates popped are looked up in the scene.
+        near.clear();
+        ctx.characters
+            .for_each_within(eye, self.sight_range, |id, centre| {
+                let their_eye = centre + DVec3::new(0.0, 0.7, 0.0);
                 let to = their_eye - eye;
                 let dist = to.length();
                 if dist > self.sight_range || dist < 1e-6 {
-                    return None;
+                    return;
                 }
                 let seen_before = self.target == Some(id);
                 if !seen_before && (to / dist).dot(look) < self.fov_cos {
-                    return None;
+                    return;
                 }
-                // Non-negative floats order like their bit patterns.
-                Some(std::cmp::Reverse((
+                near.push(std::cmp::Reverse((
                     dist.to_bits(),
                     id,
                     their_eye.to_array().map(f64::to_bits),
-                )))
-            })
-            .collect();
+                )));
+            });
+        // Nearest first, lazily: a heap costs O(n) to build and the first candidate in sight is
+        // usually among the first few popped. Soldiers and the dead are passed over.
+        let mut candidates = std::collections::BinaryHeap::from(std::mem::take(near));
+        let mut seen = None;
         while let Some(std::cmp::Reverse((_, id, eye_bits))) = candidates.pop() {
+            match ctx.scene.logic(id) {
+                Some(LogicSocket::Player(p)) if p.vitals.alive => {}
+                _ => continue,
+            }
             let their_eye = DVec3::from_array(eye_bits.map(f64::from_bits));
             if ctx.line_of_sight(eye, their_eye) {
-                return Some((id, their_eye));
+                seen = Some((id, their_eye));
+                break;
             }
         }
-        None
+        *near = candidates.into_vec();
+        seen
     }
 
     /// The current target, if still alive, in range and in sight.
