@@ -137,8 +137,13 @@ impl Behaviour for PlayerLogic {
         let intent = self.intent;
         let steer = movement::steer(state, yaw, &intent, jump, &self.tuning, ctx.dt);
         let h = steer.horizontal;
-        let eye = phys.position() + DVec3::new(0.0, 0.7, 0.0);
-        let look = phys.look_direction();
+        // Where a shot leaves from and goes (only worked out when there is one).
+        let aim = fire.then(|| {
+            (
+                phys.position() + DVec3::new(0.0, 0.7, 0.0),
+                phys.look_direction(),
+            )
+        });
         if let Some(r) = ctx.render.as_deref_mut() {
             let anim = if steer.jumped {
                 AnimationKind::Jump
@@ -153,12 +158,14 @@ impl Behaviour for PlayerLogic {
             };
             r.play(anim, ctx.tick);
         }
-        if fire && let Some(weapon) = self.weapon {
+        if let Some((origin, direction)) = aim
+            && let Some(weapon) = self.weapon
+        {
             ctx.effects.push(Effect::Fire {
                 weapon,
                 shooter: ctx.me,
-                origin: eye,
-                direction: look,
+                origin,
+                direction,
                 view,
             });
         }
