@@ -3,7 +3,8 @@
 //! Owns the mesh storage (`f32` vertices relative to a local origin, `u32` index triples) and the
 //! node tree: a cubic root, eight equal children per split indexed by ZYX bits (bit 0 = x, bit 1 =
 //! y, bit 2 = z; set on the greater side of the parent centre), triangles referenced from every
-//! leaf they touch. Invariants: every triangle overlapping a leaf's closed box is referenced by that
+//! leaf they touch, and a dense grid of one level's nodes where box queries start (`TopGrid`).
+//! Invariants: every triangle overlapping a leaf's closed box is referenced by that
 //! leaf (so queries are complete), and queries never return a triangle twice. No allocation per
 //! query: callers pass the output buffer, and the ray walk keeps its stack per thread.
 
@@ -177,7 +178,40 @@ pub struct PhysicsOctree {
     root_min: Vec3,
     root_size: f32,
     max_depth: u32,
+    /// Where box queries start: the nodes of one level of the tree, by cell (see [`TopGrid`]).
+    top: Option<TopGrid>,
 }
+
+/// The nodes of level `level` of the tree in a dense grid of cells (the level's cubes), so a
+/// box query starts from the few cells its box covers instead of walking down from the root
+/// through the levels above, which every query crosses. A cell under a leaf above the level
+/// holds that leaf; one whose cube is empty holds nothing. Each cell keeps its node's cube as
+/// the walk down would have computed it (the same `f32` sums), so the walk below is the one
+/// from the root.
+#[derive(Debug, Clone)]
+struct TopGrid {
+    level: u32,
+    /// Cells per axis (`2^level`).
+    side: u32,
+    /// Cells per metre of the local frame (the inverse of a cell's edge).
+    inv_cell: f32,
+    cells: Vec<TopCell>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct TopCell {
+    /// `u32::MAX`: no node.
+    node: u32,
+    size: f32,
+    min: Vec3,
+}
+
+/// Deepest level a top grid reaches, and the least cube edge its cells may have (metres).
+const TOP_LEVEL: u32 = 5;
+const TOP_MIN_CELL: f32 = 4.0;
+
+/// A query box covering more top cells than this walks from the root instead.
+const TOP_MAX_CELLS: usize = 64;
 
 /// Conservative slack (metres, in the local `f32` frame) added to boxes when classifying triangles
 /// and queries, so that `f32` rounding can only add candidates, never drop one.
@@ -260,6 +294,7 @@ impl PhysicsOctree {
             root_min,
             root_size: extent as f32,
             max_depth: 0,
+            top: None,
         };
         let bounds: Vec<[Vec3; 2]> = tree
             .tris
@@ -284,7 +319,88 @@ impl PhysicsOctree {
         tree.order_vertices();
         tree.nodes.shrink_to_fit();
         tree.refs.shrink_to_fit();
+        tree.top = tree.top_grid();
         Ok(tree)
+    }
+
+    /// The top grid for this tree: as deep as `TOP_LEVEL` while cells stay at least
+    /// `TOP_MIN_CELL` across and the grid takes at most about 5 bytes per triangle; `None`
+    /// for a tree too small to gain from one.
+    fn top_grid(&self) -> Option<TopGrid> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut level = 0;
+        while level < TOP_LEVEL
+            && self.root_size / (2u32 << level) as f32 >= TOP_MIN_CELL
+            && (1usize << (3 * (level + 1))) * size_of::<TopCell>() <= 5 * self.tris.len()
+        {
+            level += 1;
+        }
+        if level < 2 {
+            return None;
+        }
+        let side = 1u32 << level;
+        let empty = TopCell {
+            node: u32::MAX,
+            size: 0.0,
+            min: Vec3::ZERO,
+        };
+        let mut grid = TopGrid {
+            level,
+            side,
+            inv_cell: side as f32 / self.root_size,
+            cells: vec![empty; (side * side * side) as usize],
+        };
+        self.fill_top(&mut grid, 0, self.root_min, self.root_size, 0, [0; 3]);
+        Some(grid)
+    }
+
+    /// Files node `ni` (cube at `min`, edge `size`, at `depth`, cell `at` of its level) and its
+    /// descendants down to the grid's level.
+    fn fill_top(
+        &self,
+        grid: &mut TopGrid,
+        ni: u32,
+        min: Vec3,
+        size: f32,
+        depth: u32,
+        at: [u32; 3],
+    ) {
+        let node = self.nodes[ni as usize];
+        if depth == grid.level || !node.is_internal() {
+            // Every cell of the grid inside this cube.
+            let span = 1u32 << (grid.level - depth);
+            let base = at.map(|a| a * span);
+            for z in base[2]..base[2] + span {
+                for y in base[1]..base[1] + span {
+                    for x in base[0]..base[0] + span {
+                        let i = ((z * grid.side + y) * grid.side + x) as usize;
+                        grid.cells[i] = TopCell {
+                            node: ni,
+                            size,
+                            min,
+                        };
+                    }
+                }
+            }
+            return;
+        }
+        let half = size * 0.5;
+        let mask = node.mask();
+        let mut m = mask;
+        while m != 0 {
+            let c = m.trailing_zeros();
+            m &= m - 1;
+            let child = node.first + (mask & ((1 << c) - 1)).count_ones();
+            let cmin = Vec3::from(Vec3A::from(min) + CORNER_A[c as usize] * half);
+            let cat = [
+                at[0] * 2 + (c & 1),
+                at[1] * 2 + ((c >> 1) & 1),
+                at[2] * 2 + ((c >> 2) & 1),
+            ];
+            self.fill_top(grid, child, cmin, half, depth + 1, cat);
+        }
     }
 
     /// Renumbers the vertices in order of first use by the leaves, so that a leaf's triangles
@@ -366,7 +482,11 @@ impl PhysicsOctree {
             bytes: self.verts.capacity() * size_of::<Vec3>()
                 + self.tris.capacity() * size_of::<[u32; 3]>()
                 + self.nodes.capacity() * size_of::<Node>()
-                + self.refs.capacity() * size_of::<u32>(),
+                + self.refs.capacity() * size_of::<u32>()
+                + self
+                    .top
+                    .as_ref()
+                    .map_or(0, |t| t.cells.capacity() * size_of::<TopCell>()),
         }
     }
 
@@ -389,6 +509,14 @@ impl PhysicsOctree {
         stack[0] = (0, self.root_size, Vec3A::from(self.root_min));
         let mut sp = 1;
         let mut leaves = 0;
+        if let Some(top) = &self.top
+            && let Some(first) = self.top_cells(top, qmin, qmax, &mut stack)
+        {
+            // Started from the top grid's cells: a leaf above its level can fill several of
+            // them, so the triangles are always de-duplicated.
+            sp = first;
+            leaves = 2;
+        }
         while sp > 0 {
             sp -= 1;
             let (ni, size, nmin) = stack[sp];
@@ -462,6 +590,54 @@ impl PhysicsOctree {
             });
         }
         out.len() - start
+    }
+
+    /// Puts on `stack` the top grid's nodes whose cubes the local box `[qmin, qmax]` reaches,
+    /// each once, and returns how many; `None` when the box covers more than `TOP_MAX_CELLS`
+    /// cells or lies outside the root (the walk then starts at the root). A cell counts when
+    /// the box reaches it within 1e-4 of a cell edge, beyond the rounding of the cubes' sums:
+    /// the cells the walk from the root would enter, and at most a neighbour whose cube the box
+    /// only touches, which its tight bounds then turn away as the walk would have.
+    fn top_cells(
+        &self,
+        top: &TopGrid,
+        qmin: Vec3A,
+        qmax: Vec3A,
+        stack: &mut [(u32, f32, Vec3A); BOX_STACK],
+    ) -> Option<usize> {
+        let root = Vec3A::from(self.root_min);
+        let lo = ((qmin - root) * top.inv_cell - Vec3A::splat(1e-4)).floor();
+        let hi = ((qmax - root) * top.inv_cell + Vec3A::splat(1e-4)).floor();
+        let last = (top.side - 1) as f32;
+        if hi.cmplt(Vec3A::ZERO).any() || lo.cmpgt(Vec3A::splat(last)).any() {
+            return None;
+        }
+        let (lo, hi) = (
+            lo.clamp(Vec3A::ZERO, Vec3A::splat(last)).as_uvec3(),
+            hi.clamp(Vec3A::ZERO, Vec3A::splat(last)).as_uvec3(),
+        );
+        let n = (hi - lo + glam::UVec3::ONE).element_product() as usize;
+        if n > TOP_MAX_CELLS {
+            return None;
+        }
+        let mut sp = 0;
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                let row = ((z * top.side + y) * top.side) as usize;
+                let mut previous = u32::MAX;
+                for x in lo.x..=hi.x {
+                    let c = top.cells[row + x as usize];
+                    // A leaf above the grid's level fills a block of cells: once per row.
+                    if c.node == u32::MAX || c.node == previous {
+                        continue;
+                    }
+                    previous = c.node;
+                    stack[sp] = (c.node, c.size, Vec3A::from(c.min));
+                    sp += 1;
+                }
+            }
+        }
+        Some(sp)
     }
 
     /// `get_tris` for an ellipsoid swept by `sweep` (pass zero for a static query): every
@@ -685,8 +861,9 @@ const REACHED: [u8; 64] = {
 /// Deepest level a build makes (the root is level 0).
 const MAX_DEPTH: usize = 20;
 
-/// Entries `get_tris`'s stack can need: 7 pending siblings per level, and 8 children.
-const BOX_STACK: usize = 7 * MAX_DEPTH + 8;
+/// Entries `get_tris`'s stack can need: the top grid's cells, then 7 pending siblings per
+/// level, and 8 children.
+const BOX_STACK: usize = TOP_MAX_CELLS + 7 * MAX_DEPTH + 8;
 
 /// [`CORNER`] on 3 lanes.
 const CORNER_A: [Vec3A; 8] = [
@@ -1099,6 +1276,28 @@ mod tests {
         out
     }
 
+    /// `get_tris` of the world box `[lo, hi]` (box `k` of a test), checked: each triangle
+    /// once, and the set the full walk gives. Returns the list and the local box.
+    fn lists_as_the_full_walk(
+        tree: &PhysicsOctree,
+        lo: DVec3,
+        hi: DVec3,
+        k: usize,
+    ) -> (Vec<u32>, (Vec3, Vec3)) {
+        let mut got = Vec::new();
+        let n = tree.get_tris(lo, hi, &mut got);
+        assert_eq!(n, got.len());
+        let mut sorted = got.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), got.len(), "box {k}: each triangle once");
+        let s = slack((hi - lo).max_element() as f32);
+        let qmin = (lo - tree.origin).as_vec3() - Vec3::splat(s);
+        let qmax = (hi - tree.origin).as_vec3() + Vec3::splat(s);
+        assert_eq!(sorted, leaf_tris_by_full_walk(tree, qmin, qmax), "box {k}");
+        (got, (qmin, qmax))
+    }
+
     #[test]
     fn get_tris_lists_exactly_the_overlapping_leaves() {
         // Boxes from a point to the whole mesh: the larger ones take whole subtrees as runs.
@@ -1115,20 +1314,62 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            let mut got = Vec::new();
-            let n = tree.get_tris(lo, hi, &mut got);
-            assert_eq!(n, got.len());
-            let mut sorted = got.clone();
-            sorted.sort_unstable();
-            sorted.dedup();
-            assert_eq!(sorted.len(), got.len(), "box {k}: each triangle once");
-            let s = slack((hi - lo).max_element() as f32);
-            let qmin = (lo - tree.origin).as_vec3() - Vec3::splat(s);
-            let qmax = (hi - tree.origin).as_vec3() + Vec3::splat(s);
-            assert_eq!(sorted, leaf_tris_by_full_walk(&tree, qmin, qmax), "box {k}");
+            let (got, _) = lists_as_the_full_walk(&tree, lo, hi, k);
             runs += (got.len() > 200) as usize;
         }
         assert!(runs >= 2, "the large boxes cover whole subtrees");
+    }
+
+    #[test]
+    fn queries_from_the_top_grid_list_what_the_walk_from_the_root_does() {
+        // A 120 m terrain: a level-4 grid of 7.5 m cells. Boxes of every size from 1 cm to
+        // 40 m, some with faces exactly on cell edges (where the walk from the root takes
+        // both sides), some beyond the mesh.
+        let (p, i) = crate::physics::terrain::procedural_terrain(120, 1.0, [0.0, 0.0], 3);
+        let tree = PhysicsOctree::build(&p, &i, OctreeConfig::default()).unwrap();
+        let top = tree.top.as_ref().expect("a top grid");
+        assert_eq!(top.level, 4);
+        let cell = (tree.root_size / top.side as f32) as f64;
+        let corner = tree.origin + tree.root_min.as_dvec3();
+        let mut rng = crate::rng::SimRng::new(7);
+        let (mut from_top, mut listed) = (0, 0);
+        for k in 0..3000 {
+            let size = DVec3::new(
+                0.01 + 40.0 * rng.f64().powi(3),
+                0.01 + 10.0 * rng.f64().powi(3),
+                0.01 + 40.0 * rng.f64().powi(3),
+            );
+            let mut lo = DVec3::new(
+                (rng.f64() - 0.55) * 140.0,
+                (rng.f64() - 0.5) * 12.0,
+                (rng.f64() - 0.55) * 140.0,
+            );
+            if k % 3 == 0 {
+                // Snap the low corner onto a cell edge.
+                lo = corner + ((lo - corner) / cell).round() * cell;
+            }
+            let hi = if k % 5 == 0 {
+                // And the high corner onto another.
+                corner
+                    + ((lo + size - corner) / cell)
+                        .round()
+                        .max((lo - corner) / cell)
+                        * cell
+            } else {
+                lo + size
+            };
+            let (got, (qmin, qmax)) = lists_as_the_full_walk(&tree, lo, hi, k);
+            let mut stack = [(0u32, 0f32, Vec3A::ZERO); BOX_STACK];
+            from_top += tree
+                .top_cells(top, Vec3A::from(qmin), Vec3A::from(qmax), &mut stack)
+                .is_some() as usize;
+            listed += got.len();
+        }
+        assert!(
+            from_top > 2000,
+            "{from_top} of 3000 boxes started from the grid"
+        );
+        assert!(listed > 30_000, "{listed} triangles listed");
     }
 
     #[test]
