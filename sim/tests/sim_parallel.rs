@@ -194,3 +194,76 @@ fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
         assert_eq!(shots(Some(threads)), reference, "{threads} threads");
     }
 }
+
+/// What client input gives is written in input order: 400 players' inputs in reverse slot
+/// order, each a refused NaN move and a good one, among inputs from senders who control
+/// nothing, give their refusals in input order, the same on the caller's thread and on 2 and 8
+/// pool threads.
+#[test]
+fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
+    use engine_sim::command::{Command, Input};
+    use engine_sim::events::{Event, RejectReason};
+    let refusals = |threads: Option<usize>| {
+        let (mut world, bots) = populated(0);
+        if let Some(n) = threads {
+            give_pool(&mut world, n);
+        }
+        world.step(1, &[]);
+        let mut inputs = Vec::new();
+        for (k, b) in bots.iter().enumerate().rev() {
+            let client = k as u32;
+            let bad = Command::Move {
+                forward: f32::NAN,
+                strafe: 0.0,
+                run: false,
+            };
+            let good = Command::Move {
+                forward: 1.0,
+                strafe: 0.0,
+                run: false,
+            };
+            for command in [bad, good] {
+                inputs.push(Input {
+                    client,
+                    entity: b.entity,
+                    command,
+                });
+            }
+            if k % 7 == 0 {
+                // Someone else's player.
+                inputs.push(Input {
+                    client: 10_000 + client,
+                    entity: b.entity,
+                    command: good,
+                });
+            }
+        }
+        let expected: Vec<(engine_protocol::EntityId, RejectReason)> = inputs
+            .iter()
+            .filter_map(|i| match i.command {
+                Command::Move { forward, .. } if forward.is_nan() => {
+                    Some((i.entity, RejectReason::NonFinite))
+                }
+                _ if i.client >= 10_000 => Some((i.entity, RejectReason::NotOwner)),
+                _ => None,
+            })
+            .collect();
+        let got: Vec<_> = world
+            .step(2, &inputs)
+            .into_iter()
+            .filter_map(|e| match e {
+                Event::CommandRejected { entity, reason, .. } => Some((entity, reason)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            got, expected,
+            "refusals in input order ({threads:?} threads)"
+        );
+        (got, world.state_hash())
+    };
+    let reference = refusals(None);
+    for threads in [2, 8] {
+        assert_eq!(refusals(Some(threads)), reference, "{threads} threads");
+    }
+}
