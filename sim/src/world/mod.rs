@@ -178,6 +178,20 @@ impl World {
     /// Lets the physics move characters on `pool`'s threads (the caller builds it: the
     /// simulation starts no threads of its own). Every tick's result is bit for bit the same
     /// as on one thread.
+    /// The world's pool for a job of `size` items, when it has more than one thread and the
+    /// job is larger than `min` (below that the pool's hand-off costs more than it saves): the
+    /// one rule for whether a phase runs on the pool. The result is the same either way.
+    pub(super) fn pool_for(
+        &self,
+        size: usize,
+        min: usize,
+    ) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+        self.pool
+            .as_ref()
+            .filter(|p| p.current_num_threads() > 1 && size > min)
+            .cloned()
+    }
+
     pub fn set_thread_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
         self.pool = pool;
     }
@@ -329,12 +343,11 @@ impl World {
 
     /// Files every character's position in the index, which then holds the whole scene.
     pub(super) fn index_characters(&mut self) {
+        let pool = self.pool_for(self.state.scene.len(), 4096);
         let (scene, index) = (&self.state.scene, &mut self.characters);
-        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
-            Some(pool) if scene.len() > 4096 => {
-                pool.install(|| index.rebuild_on(scene.characters(), true))
-            }
-            _ => index.rebuild(scene.characters()),
+        match pool {
+            Some(pool) => pool.install(|| index.rebuild_on(scene.characters(), true)),
+            None => index.rebuild(scene.characters()),
         }
         self.indexed();
     }
@@ -342,12 +355,11 @@ impl World {
     /// [`Self::index_characters`] from every character of the scene as `(id, centre, largest
     /// radius)`, in slot order (`Scene::characters`'s order, so the same index).
     pub(super) fn index_character_spheres(&mut self, spheres: &[(EntityId, DVec3, f64)]) {
+        let pool = self.pool_for(spheres.len(), 4096);
         let index = &mut self.characters;
-        match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
-            Some(pool) if spheres.len() > 4096 => {
-                pool.install(|| index.rebuild_spheres(spheres.iter().copied(), true))
-            }
-            _ => index.rebuild_spheres(spheres.iter().copied(), false),
+        match pool {
+            Some(pool) => pool.install(|| index.rebuild_spheres(spheres.iter().copied(), true)),
+            None => index.rebuild_spheres(spheres.iter().copied(), false),
         }
         self.indexed();
     }
@@ -389,8 +401,8 @@ impl World {
             (id, sight)
         };
         self.sensed.clear();
-        match &self.pool {
-            Some(pool) if pool.current_num_threads() > 1 && soldiers.len() > 16 => {
+        match self.pool_for(soldiers.len(), 16) {
+            Some(pool) => {
                 use rayon::prelude::*;
                 let sensed = &mut self.sensed;
                 pool.install(|| {
@@ -465,9 +477,10 @@ impl World {
             out.effects.extend(out.fx.drain(..).map(|f| (slot, f)));
             out.events.extend(out.ev.drain(..).map(|v| (slot, v)));
         };
+        let pool = self.pool_for(self.state.scene.len(), 512);
         let scene = &mut self.state.scene;
-        let done: Vec<Local> = match self.pool.as_ref() {
-            Some(pool) if pool.current_num_threads() > 1 && scene.len() > 512 => {
+        let done: Vec<Local> = match pool {
+            Some(pool) => {
                 use rayon::prelude::*;
                 pool.install(|| {
                     scene

@@ -133,10 +133,7 @@ impl World {
         // result is the same on any number of threads.
         let gravity = self.config.gravity;
         let n = character_ids.len();
-        let parallel = self
-            .pool
-            .as_ref()
-            .filter(|p| p.current_num_threads() > 1 && n > 512);
+        let parallel = self.pool_for(n, 512);
         // Each character's body and life, and the box its move stays in (on the pool for a
         // crowd: reads only, collected in order).
         let scene = &self.state.scene;
@@ -153,7 +150,7 @@ impl World {
                 _ => (None, (DVec3::splat(f64::NAN), DVec3::ZERO)),
             }
         };
-        let (bodies, boxes): (Vec<_>, Vec<_>) = match parallel {
+        let (bodies, boxes): (Vec<_>, Vec<_>) = match &parallel {
             Some(pool) => pool.install(|| {
                 character_ids
                     .par_iter()
@@ -266,8 +263,8 @@ impl World {
         };
         // Each member is in one group, so the order the groups' results come back in does not
         // matter: every character gets its own new state.
-        let moved: Vec<Vec<(usize, CharacterState)>> = match &self.pool {
-            Some(pool) if pool.current_num_threads() > 1 && groups > 1 => pool.install(|| {
+        let moved: Vec<Vec<(usize, CharacterState)>> = match self.pool_for(groups, 1) {
+            Some(pool) => pool.install(|| {
                 (0..groups)
                     .into_par_iter()
                     .with_min_len(16)
@@ -401,8 +398,8 @@ impl World {
             let at = pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z;
             Some((at, matches!(pp.body, Body::Attached { .. })))
         };
-        let computed = match self.pool.as_ref().filter(|p| p.current_num_threads() > 1) {
-            Some(pool) if attached.len() > 512 => {
+        let computed = match self.pool_for(attached.len(), 512) {
+            Some(pool) => {
                 let scene = &self.state.scene;
                 let at: Vec<Option<(DVec3, bool)>> = pool.install(|| {
                     attached
