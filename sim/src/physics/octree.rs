@@ -74,21 +74,11 @@ impl Node {
     /// The node's tight bounds, given its cube.
     #[inline]
     fn tight(&self, min: Vec3, size: f32) -> (Vec3, Vec3) {
-        let k = size * (1.0 / 255.0);
-        let lo = Vec3::new(
-            self.qmin[0] as f32,
-            self.qmin[1] as f32,
-            self.qmin[2] as f32,
-        );
-        let hi = Vec3::new(
-            self.qmax[0] as f32,
-            self.qmax[1] as f32,
-            self.qmax[2] as f32,
-        );
-        (min + lo * k, min + hi * k)
+        let (lo, hi) = self.tight_a(Vec3A::from(min), size);
+        (Vec3::from(lo), Vec3::from(hi))
     }
 
-    /// [`Self::tight`] on 4-lane vectors (the same values).
+    /// [`Self::tight`] on 4-lane vectors (the walks' form).
     #[inline]
     fn tight_a(&self, min: Vec3A, size: f32) -> (Vec3A, Vec3A) {
         let k = Vec3A::splat(size * (1.0 / 255.0));
