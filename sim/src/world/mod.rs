@@ -175,9 +175,14 @@ impl World {
         self.state.tick
     }
 
-    /// Lets the physics move characters on `pool`'s threads (the caller builds it: the
-    /// simulation starts no threads of its own). Every tick's result is bit for bit the same
+    /// Lets the tick's large phases (soldier sight, the local logic updates, the character
+    /// moves, the index) run on `pool`'s threads (the caller builds it: the simulation starts
+    /// no threads of its own). Every tick's result is bit for bit the same
     /// as on one thread.
+    pub fn set_thread_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
+        self.pool = pool;
+    }
+
     /// The world's pool for a job of `size` items, when it has more than one thread and the
     /// job is larger than `min` (below that the pool's hand-off costs more than it saves): the
     /// one rule for whether a phase runs on the pool. The result is the same either way.
@@ -190,10 +195,6 @@ impl World {
             .as_ref()
             .filter(|p| p.current_num_threads() > 1 && size > min)
             .cloned()
-    }
-
-    pub fn set_thread_pool(&mut self, pool: Option<std::sync::Arc<rayon::ThreadPool>>) {
-        self.pool = pool;
     }
 
     /// The pool set by [`World::set_thread_pool`].
