@@ -131,8 +131,11 @@ fn the_world_is_the_same_on_any_number_of_threads() {
     // And the same as moving every character in slot order, as the tick did before it went
     // parallel: recorded with that code. A behaviour change elsewhere (the arena, the rules)
     // re-records it; a grouping that lets characters see each other out of order breaks it.
+    // Re-recorded when depenetration began gathering again around a body pushed out of the
+    // box its triangles came from (before, such a push met only the triangles that happened
+    // to share the box's octree leaves).
     assert_eq!(
-        reference[0], 0xa8fb_aaf3_6132_f41e,
+        reference[0], 0xfce9_52cf_298f_146c,
         "tick 50 differs from the slot-order result: {:#018x}",
         reference[0]
     );

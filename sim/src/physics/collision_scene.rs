@@ -8,7 +8,7 @@
 
 use glam::DVec3;
 
-use super::octree::PhysicsOctree;
+use super::octree::{LocalTri, PhysicsOctree};
 use super::sweep_ellipsoid::{EllipsoidHit, sweep_ellipsoid_triangles, world_normal};
 use super::sweep_sphere_triangle::Feature;
 use super::triangle::Triangle;
@@ -199,18 +199,105 @@ pub struct CollisionScene<'a> {
 /// Caller-owned scratch space so queries do not allocate.
 #[derive(Debug, Default, Clone)]
 pub struct QueryScratch {
-    pub tris: Vec<u32>,
+    /// The world triangles whose bounds reach the last gathered box, with their vertices.
+    pub tris: Vec<LocalTri>,
+    /// The octree walk's list, before `tris` keeps those whose bounds reach the box.
+    refs: Vec<u32>,
     /// Box the current `tris` were gathered for by `prefetch`, if any: queries inside it reuse
     /// the list instead of walking the octree again.
     cached: Option<(DVec3, DVec3)>,
+    /// The triangles around the last moves, which the next moves reuse while they stay inside
+    /// (see [`MoveTris`]); a caller moving many bodies swaps each body's own in.
+    pub carry: MoveTris,
+    /// Depenetration's triangles (world vertices).
+    pen: Vec<[DVec3; 3]>,
+}
+
+/// The world triangles of a box grown by [`MoveTris::MARGIN`] around a body's move, in index
+/// order, kept for its next moves: a body moves a few centimetres a tick, so most moves fall
+/// inside the last one's box and list their triangles from it instead of walking the octree.
+/// What a move does never depends on it. A move keeps, from any list that holds every triangle
+/// its box can touch, those whose bounds reach the box, in index order; such lists differ only
+/// in triangles outside the box, and no query of the move is changed by those: a sweep inside
+/// the box cannot reach them, and depenetration is pushed only by triangles whose closest
+/// point lies inside the box its list holds. So a kept list, a fresh walk, or the list another
+/// body left give the same move.
+#[derive(Debug, Clone)]
+pub struct MoveTris {
+    /// How far beyond a move's box a new kept box reaches (metres).
+    margin: f64,
+    /// The tree the list belongs to ([`PhysicsOctree::build_id`]) and the box it covers.
+    bounds: Option<(u64, DVec3, DVec3)>,
+    /// Every triangle whose bounds reach that box, ascending.
+    refs: Vec<u32>,
+}
+
+impl Default for MoveTris {
+    fn default() -> Self {
+        Self::with_margin(Self::MARGIN)
+    }
+}
+
+impl MoveTris {
+    /// How far beyond a move's box the kept box reaches by default (metres): a body walking at
+    /// 5 m/s at 60 Hz walks it again about every four ticks; a larger margin walks less often
+    /// but lists more triangles to every move.
+    pub const MARGIN: f64 = 0.3;
+
+    /// Kept boxes that reach `margin` metres beyond a move's box (0: every move walks its own
+    /// box). A margin that is not finite or is negative counts as 0.
+    pub fn with_margin(margin: f64) -> Self {
+        Self {
+            margin: if margin.is_finite() {
+                margin.max(0.0)
+            } else {
+                0.0
+            },
+            bounds: None,
+            refs: Vec::new(),
+        }
+    }
+
+    /// The refs for `[lo, hi]` (inside the kept box, or a new walk of the box grown by the
+    /// margin).
+    fn covering(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) -> &[u32] {
+        let fresh = self.bounds.is_some_and(|(build, blo, bhi)| {
+            build == world.build_id() && lo.cmpge(blo).all() && hi.cmple(bhi).all()
+        });
+        if !fresh {
+            let (blo, bhi) = (
+                lo - DVec3::splat(self.margin),
+                hi + DVec3::splat(self.margin),
+            );
+            self.refs.clear();
+            world.get_tris(blo, bhi, &mut self.refs);
+            if let Some((l, h)) = world.local_box(blo, bhi) {
+                self.refs.retain(|&i| world.may_touch_local_box(i, l, h));
+            }
+            self.refs.sort_unstable();
+            self.bounds = Some((world.build_id(), blo, bhi));
+        }
+        &self.refs
+    }
 }
 
 impl QueryScratch {
     /// Gathers once the world triangles for every query inside `[lo, hi]` (one body's move), so
-    /// the sweeps, the ground pass and depenetration of that move share one octree walk.
+    /// the sweeps, the ground pass and depenetration of that move share one list: those whose
+    /// bounds reach the box, in index order, taken from [`Self::carry`] (walked again only
+    /// when the box leaves the kept one).
     pub fn prefetch(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) {
         self.tris.clear();
-        world.get_tris(lo, hi, &mut self.tris);
+        self.cached = None;
+        let Some((l, h)) = world.local_box(lo, hi) else {
+            return;
+        };
+        let refs = self.carry.covering(world, lo, hi);
+        self.tris.extend(
+            refs.iter()
+                .map(|&i| world.local_tri(i))
+                .filter(|t| t.may_touch(l, h)),
+        );
         self.cached = Some((lo, hi));
     }
 
@@ -220,17 +307,19 @@ impl QueryScratch {
     }
 
     /// Fills `tris` with the world triangles that can touch `[lo, hi]`, reusing the prefetched
-    /// list when the box lies inside it.
-    fn gather(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) {
+    /// list when the box lies inside it (a triangle whose bounds miss the prefetched box misses
+    /// every box inside it).
+    /// Returns the box the list holds every triangle of: the prefetched one, or `[lo, hi]`.
+    fn gather(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) -> (DVec3, DVec3) {
         if let Some((clo, chi)) = self.cached
             && lo.cmpge(clo).all()
             && hi.cmple(chi).all()
         {
-            return;
+            return (clo, chi);
         }
         self.cached = None;
-        self.tris.clear();
-        world.get_tris(lo, hi, &mut self.tris);
+        world.get_tris_touching(lo, hi, &mut self.refs, &mut self.tris);
+        (lo, hi)
     }
 }
 
@@ -274,8 +363,8 @@ impl<'a> CollisionScene<'a> {
             scratch
                 .tris
                 .iter()
-                .filter(|&&i| local.is_none_or(|(l, h)| world.may_touch_local_box(i, l, h)))
-                .map(|&i| (i, world.triangle_relative(i, centre))),
+                .filter(|t| local.is_none_or(|(l, h)| t.may_touch(l, h)))
+                .map(|t| (t.index, world.relative(t, centre))),
         )
         .map(|hit| Contact {
             hit,
@@ -357,36 +446,69 @@ impl<'a> CollisionScene<'a> {
         scratch: &mut QueryScratch,
     ) -> bool {
         let reach = radii * (1.0 + 4.0 * skin) + DVec3::splat(1e-6);
-        scratch.gather(self.world, *centre - reach, *centre + reach);
-        // Gauss–Seidel order must not depend on how the list was gathered (the set is the same).
-        scratch.tris.sort_unstable();
         let inv = DVec3::ONE / radii;
         let start = *centre;
+        let contact = 1.0 + 0.5 * skin;
+        // The static triangles come from a list that holds every triangle of a box around the
+        // body (`held`). A triangle pushes only where its closest point lies inside that box,
+        // so the pushes are the same from any list that holds the box (a longer one, kept from
+        // earlier moves, has more triangles outside it); a push that carries the body out of
+        // the box gathers again around it.
+        let mut held = None;
         for _ in 0..24 {
+            let inside = |held: (DVec3, DVec3), c: DVec3| {
+                (c - radii * contact).cmpge(held.0).all()
+                    && (c + radii * contact).cmple(held.1).all()
+            };
+            let held_box = match held {
+                Some(h) if inside(h, *centre) => h,
+                _ => {
+                    let h = scratch.gather(self.world, *centre - reach, *centre + reach);
+                    // Gauss–Seidel order must not depend on how the list was gathered.
+                    scratch.tris.sort_unstable_by_key(|t| t.index);
+                    scratch.pen.clear();
+                    scratch
+                        .pen
+                        .extend(scratch.tris.iter().map(|t| self.world.world_vertices(t)));
+                    held = Some(h);
+                    h
+                }
+            };
             let mut worst = 0.0f64;
-            let mut push = |tri: [DVec3; 3], centre: &mut DVec3| {
+            let mut beyond = false;
+            let mut push = |tri: [DVec3; 3], centre: &mut DVec3, within: Option<(DVec3, DVec3)>| {
                 let [a, b, c] = tri.map(|v| (v - *centre) * inv);
                 let q = super::triangle::closest_point_on_triangle(DVec3::ZERO, a, b, c);
                 let d = q.length();
-                if d < 1.0 + 0.5 * skin && d > 1e-12 {
+                if d < contact && d > 1e-12 {
+                    if let Some((lo, hi)) = within {
+                        let at = *centre + radii * q;
+                        if at.cmplt(lo).any() || at.cmpgt(hi).any() {
+                            beyond = true;
+                            return;
+                        }
+                    }
                     let need = 1.0 + skin - d;
                     *centre -= radii * (q / d) * need;
                     worst = worst.max(need);
                 }
             };
-            for &i in &scratch.tris {
-                let t = self.world.triangle(i);
-                push([t.a, t.b, t.c], centre);
+            for &tri in &scratch.pen {
+                push(tri, centre, Some(held_box));
             }
             for m in self.movers {
                 if Some(m.id) == self.ignore_mover {
                     continue;
                 }
                 for t in &m.tris {
-                    push([t.a + m.offset, t.b + m.offset, t.c + m.offset], centre);
+                    push(
+                        [t.a + m.offset, t.b + m.offset, t.c + m.offset],
+                        centre,
+                        None,
+                    );
                 }
             }
-            if worst < skin * 1e-3 {
+            if worst < skin * 1e-3 && !beyond {
                 break;
             }
         }
@@ -399,8 +521,8 @@ impl<'a> CollisionScene<'a> {
         scratch.gather(self.world, centre - radii * 2.0, centre + radii * 2.0);
         let inv = DVec3::ONE / radii;
         let mut best = f64::INFINITY;
-        for &i in &scratch.tris {
-            let [a, b, c] = self.world.triangle_relative(i, centre);
+        for t in &scratch.tris {
+            let [a, b, c] = self.world.relative(t, centre);
             let q =
                 super::triangle::closest_point_on_triangle(DVec3::ZERO, a * inv, b * inv, c * inv);
             best = best.min(q.length());

@@ -160,6 +160,9 @@ pub struct OctreeStats {
 
 #[derive(Debug, Clone)]
 pub struct PhysicsOctree {
+    /// Which build this is (one number per build in the process; a clone is the same tree), so
+    /// a list of its triangles kept from one query to the next is never used on another tree.
+    build: u64,
     origin: DVec3,
     verts: Vec<Vec3>,
     tris: Vec<[u32; 3]>,
@@ -170,6 +173,25 @@ pub struct PhysicsOctree {
     max_depth: u32,
     /// Where box queries start: the nodes of one level of the tree, by cell (see [`TopGrid`]).
     top: Option<TopGrid>,
+}
+
+/// A world triangle as a query lists it: its index and its vertices in the tree's local `f32`
+/// frame (see [`PhysicsOctree::relative`]), so the tests that run over a list many times read
+/// it in one place.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalTri {
+    pub index: u32,
+    pub v: [Vec3; 3],
+}
+
+impl LocalTri {
+    /// Whether the triangle's bounds overlap the local box from [`PhysicsOctree::local_box`]:
+    /// the test of [`PhysicsOctree::may_touch_local_box`].
+    #[inline]
+    pub fn may_touch(&self, lo: Vec3, hi: Vec3) -> bool {
+        let [a, b, c] = self.v;
+        !(a.min(b).min(c).cmpgt(hi).any() || a.max(b).max(c).cmplt(lo).any())
+    }
 }
 
 /// The nodes of level `level` of the tree in a dense grid of cells (the level's cubes), so a
@@ -275,7 +297,9 @@ impl PhysicsOctree {
             .collect();
         let extent = (hi - lo).max_element().max(config.min_node_size) * 1.001 + 0.01;
         let root_min = ((lo + hi) * 0.5 - origin - DVec3::splat(extent * 0.5)).as_vec3();
+        static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let mut tree = Self {
+            build: BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             origin,
             verts,
             tris: indices.to_vec(),
@@ -425,6 +449,12 @@ impl PhysicsOctree {
         Triangle::new(a, b, c)
     }
 
+    /// Which build of a tree this is: equal for clones of one build, different for any two
+    /// builds in the process.
+    pub fn build_id(&self) -> u64 {
+        self.build
+    }
+
     /// Triangle `index` relative to `frame` (world point): precise even far from the origin.
     #[inline]
     pub fn triangle_relative(&self, index: u32, frame: DVec3) -> [DVec3; 3] {
@@ -452,8 +482,7 @@ impl PhysicsOctree {
     /// cannot touch the world box.
     #[inline]
     pub fn may_touch_local_box(&self, index: u32, lo: Vec3, hi: Vec3) -> bool {
-        let [a, b, c] = self.tris[index as usize].map(|i| self.verts[i as usize]);
-        !(a.min(b).min(c).cmpgt(hi).any() || a.max(b).max(c).cmplt(lo).any())
+        self.local_tri(index).may_touch(lo, hi)
     }
 
     /// World-space bounds of the root cube.
@@ -580,6 +609,55 @@ impl PhysicsOctree {
             });
         }
         out.len() - start
+    }
+
+    /// [`Self::get_tris`] narrowed to the triangles whose own bounds reach the box (the `f32`
+    /// test of [`Self::may_touch_local_box`]), each with its vertices, in index order: every
+    /// triangle that can touch the box, and few that cannot (a leaf's others whose bounds
+    /// overlap it), for a caller that tests the list many times. `refs` is the caller's buffer
+    /// for the walk. Replaces `out`'s contents and returns how many it holds.
+    pub fn get_tris_touching(
+        &self,
+        min: DVec3,
+        max: DVec3,
+        refs: &mut Vec<u32>,
+        out: &mut Vec<LocalTri>,
+    ) -> usize {
+        refs.clear();
+        out.clear();
+        self.get_tris(min, max, refs);
+        refs.sort_unstable();
+        if let Some((lo, hi)) = self.local_box(min, max) {
+            out.extend(
+                refs.iter()
+                    .map(|&i| self.local_tri(i))
+                    .filter(|t| t.may_touch(lo, hi)),
+            );
+        }
+        out.len()
+    }
+
+    /// Triangle `index` with its vertices in the tree's local frame.
+    #[inline]
+    pub fn local_tri(&self, index: u32) -> LocalTri {
+        LocalTri {
+            index,
+            v: self.tris[index as usize].map(|i| self.verts[i as usize]),
+        }
+    }
+
+    /// A listed triangle relative to `frame` (world point): the values of
+    /// [`Self::triangle_relative`].
+    #[inline]
+    pub fn relative(&self, t: &LocalTri, frame: DVec3) -> [DVec3; 3] {
+        let off = self.origin - frame;
+        t.v.map(|v| off + v.as_dvec3())
+    }
+
+    /// A listed triangle's world vertices: the values of [`Self::triangle`].
+    #[inline]
+    pub fn world_vertices(&self, t: &LocalTri) -> [DVec3; 3] {
+        t.v.map(|v| self.origin + v.as_dvec3())
     }
 
     /// Puts on `stack` the top grid's nodes whose cubes the local box `[qmin, qmax]` reaches,

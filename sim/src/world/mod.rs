@@ -33,7 +33,7 @@ use crate::events::Event;
 use crate::index::CharacterIndex;
 use crate::lagcomp::LagHistory;
 use crate::logic::{Effect, LogicContext, LogicSocket};
-use crate::physics::collision_scene::QueryScratch;
+use crate::physics::collision_scene::{MoveTris, QueryScratch};
 use crate::physics::octree::PhysicsOctree;
 use crate::rng::SimRng;
 use crate::scene::Scene;
@@ -95,6 +95,9 @@ pub struct World {
     /// The broadphase's neighbour lists (`near`, each character's range of it), kept between
     /// ticks so they are not reallocated.
     near_lists: (Vec<u32>, Vec<std::ops::Range<usize>>),
+    /// The world triangles each character's last moves kept for its next ones, by slot index
+    /// (see [`MoveTris`]: what a move does never depends on them, so they are not state).
+    move_tris: Vec<MoveTris>,
     /// What each soldier sees this tick, looked at before the logic phase (`look_around`).
     sensed: Vec<(EntityId, crate::logic::soldier::Sight)>,
     /// Where the characters are, as of `index_characters` (the start of the tick, after the
@@ -158,6 +161,7 @@ impl World {
             scratch: QueryScratch::default(),
             broadphase: Default::default(),
             near_lists: Default::default(),
+            move_tris: Vec::new(),
             sensed: Vec::new(),
             characters: CharacterIndex::default(),
             characters_stale: true,

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics::collision_scene::{
-    BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
+    BodyObstacle, BodyShape, CollisionScene, MoveTris, MoverShape, QueryScratch,
 };
 use crate::physics::movers::MovableBody;
 use crate::physics::volumes::box_touches;
@@ -210,13 +210,31 @@ impl World {
             members[fill[g]] = i;
             fill[g] += 1;
         }
+        // Each member's kept triangles (`MoveTris`), taken out by slot into the members' order,
+        // so each group has its own run of them.
+        let mut kept = std::mem::take(&mut self.move_tris);
+        let slots = character_ids.iter().map(|id| id.index as usize + 1).max();
+        if kept.len() < slots.unwrap_or(0) {
+            kept.resize_with(slots.unwrap_or(0), MoveTris::default);
+        }
+        let mut carried: Vec<MoveTris> = members
+            .iter()
+            .map(|&i| std::mem::take(&mut kept[character_ids[i].index as usize]))
+            .collect();
+        let mut runs: Vec<&mut [MoveTris]> = Vec::with_capacity(groups);
+        let mut rest = carried.as_mut_slice();
+        for g in 0..groups {
+            let (run, after) = std::mem::take(&mut rest).split_at_mut(starts[g + 1] - starts[g]);
+            runs.push(run);
+            rest = after;
+        }
         let world = &self.octree;
         let movers = &shapes;
         let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
         let (members, starts) = (&members, &starts);
         // One group: its members in slot order, each against the living members it can touch;
         // their new states are appended to `acc.out`. The buffers live in `acc`, one per task.
-        let move_group = |acc: &mut GroupScratch, g: usize| {
+        let move_group = |acc: &mut GroupScratch, g: usize, carry: &mut [MoveTris]| {
             let members = &members[starts[g]..starts[g + 1]];
             acc.states.clear();
             acc.states.extend(members.iter().map(|&i| {
@@ -256,7 +274,9 @@ impl World {
                     .map(|b| b.0)
                     .unwrap_or_else(|| unreachable!());
                 let state = &mut acc.states[k];
+                std::mem::swap(&mut acc.query.carry, &mut carry[k]);
                 crate::movement::walk(&config, state, &scene, dt, gravity, &mut acc.query);
+                std::mem::swap(&mut acc.query.carry, &mut carry[k]);
             }
             acc.out
                 .extend(members.iter().copied().zip(acc.states.iter().copied()));
@@ -265,11 +285,11 @@ impl World {
         // matter: every character gets its own new state.
         let moved: Vec<Vec<(usize, CharacterState)>> = match self.pool_for(groups, 1) {
             Some(pool) => pool.install(|| {
-                (0..groups)
-                    .into_par_iter()
+                runs.into_par_iter()
+                    .enumerate()
                     .with_min_len(16)
-                    .fold(GroupScratch::default, |mut acc, g| {
-                        move_group(&mut acc, g);
+                    .fold(GroupScratch::default, |mut acc, (g, carry)| {
+                        move_group(&mut acc, g, carry);
                         acc
                     })
                     .map(|acc| acc.out)
@@ -280,13 +300,17 @@ impl World {
                     query: std::mem::take(&mut self.scratch),
                     ..Default::default()
                 };
-                for g in 0..groups {
-                    move_group(&mut acc, g);
+                for (g, carry) in runs.into_iter().enumerate() {
+                    move_group(&mut acc, g, carry);
                 }
                 self.scratch = std::mem::take(&mut acc.query);
                 vec![acc.out]
             }
         };
+        for (k, &i) in members.iter().enumerate() {
+            kept[character_ids[i].index as usize] = std::mem::take(&mut carried[k]);
+        }
+        self.move_tris = kept;
         self.near_lists = (near, near_of);
         let mut moved_to: Vec<Option<CharacterState>> = vec![None; n];
         for (i, state) in moved.into_iter().flatten() {
