@@ -303,6 +303,14 @@ pub trait Behaviour: Into<LogicSocket> {
         false
     }
 
+    /// [`Self::action`] for a command that needs only the entity's own sockets, which a local
+    /// type ([`Descriptor::local`]) takes in place, the rest of the scene untouched: `Some`
+    /// with what `action` would return, or `None` when the command needs the whole context
+    /// (it then goes to `action`).
+    fn action_local(&mut self, _command: Command, _ctx: &mut LocalContext<'_>) -> Option<bool> {
+        None
+    }
+
     fn update(&mut self, _ctx: &mut LogicContext<'_>) {}
 
     /// The update of a type whose descriptor says `local`.
@@ -374,6 +382,18 @@ macro_rules! behaviours {
             pub fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
                 match self {
                     $(LogicSocket::$variant(l) => l.action(command, ctx),)*
+                }
+            }
+
+            /// A command on the entity's own sockets (see [`Behaviour::action_local`]); `None`
+            /// for a command that needs the whole context.
+            pub fn action_local(
+                &mut self,
+                command: Command,
+                ctx: &mut LocalContext<'_>,
+            ) -> Option<bool> {
+                match self {
+                    $(LogicSocket::$variant(l) => l.action_local(command, ctx),)*
                 }
             }
 

@@ -86,6 +86,24 @@ impl Behaviour for PlayerLogic {
     }
 
     fn action(&mut self, command: Command, ctx: &mut LogicContext<'_>) -> bool {
+        if let Some(taken) = self.action_local(command, &mut ctx.local()) {
+            return taken;
+        }
+        match command {
+            Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
+            Command::Kill { cause } => {
+                if self.vitals.kill(cause, ctx) {
+                    self.deaths += 1;
+                }
+            }
+            _ => return false,
+        }
+        true
+    }
+
+    /// Everything a client sends, on the player's own sockets; the world's damage and kills
+    /// need the whole context.
+    fn action_local(&mut self, command: Command, ctx: &mut LocalContext<'_>) -> Option<bool> {
         match command {
             Command::Move {
                 forward,
@@ -105,16 +123,11 @@ impl Behaviour for PlayerLogic {
                     ctx.effects.push(Effect::Respawn { entity: ctx.me });
                 }
             }
-            Command::Damage { amount, source } => self.take_damage(amount, source, ctx),
-            Command::Kill { cause } => {
-                if self.vitals.kill(cause, ctx) {
-                    self.deaths += 1;
-                }
-            }
             Command::View(v) => self.view = Some(v),
-            Command::Call { .. } => return false,
+            Command::Call { .. } => return Some(false),
+            Command::Damage { .. } | Command::Kill { .. } => return None,
         }
-        true
+        Some(true)
     }
 
     fn update_local(&mut self, ctx: &mut LocalContext<'_>) {

@@ -11,7 +11,8 @@ use engine_protocol::messages::ClientCommand;
 use super::World;
 use crate::command::{Command, Input};
 use crate::events::{Event, RejectReason};
-use crate::logic::Effect;
+use crate::logic::{Effect, LocalContext};
+use crate::scene::Entity;
 
 /// A command as the simulation takes it from a client, and whether a value was clamped; or why
 /// it is refused (`NonFinite`, or `Unsupported` for the world's own damage and elevator calls).
@@ -142,23 +143,69 @@ impl World {
         // counters are added up after.
         let mut outcome = [0u64; 4];
         let (mut applied, mut clamped_n, mut ran) = (0u64, 0u64, false);
-        self.with_logic(first.entity, effects, events, |logic, ctx| {
-            ran = true;
+        // A local type (a player) takes a client's commands on its own sockets, in place; from
+        // the first one that needs the whole context, the rest go through `with_logic`.
+        let mut done = 0;
+        let (tick, dt) = (self.state.tick, self.config.dt());
+        if let Some(Entity {
+            id,
+            logic: Some(logic),
+            physics,
+            render,
+            ..
+        }) = self.state.scene.get_mut(first.entity)
+            && logic.entity_type().descriptor().local
+        {
+            let mut ctx = LocalContext {
+                tick,
+                dt,
+                me: *id,
+                physics: physics.as_mut(),
+                render: render.as_mut(),
+                effects,
+                events,
+            };
             for input in run {
                 let reason = match validate(input.command) {
-                    Ok((command, clamped)) => {
-                        clamped_n += clamped as u64;
-                        if logic.action(command, ctx) {
-                            applied += 1;
-                            continue;
+                    Ok((command, clamped)) => match logic.action_local(command, &mut ctx) {
+                        None => break,
+                        Some(taken) => {
+                            clamped_n += clamped as u64;
+                            if taken {
+                                applied += 1;
+                                done += 1;
+                                continue;
+                            }
+                            RejectReason::Unsupported
                         }
-                        RejectReason::Unsupported
-                    }
+                    },
                     Err(reason) => reason,
                 };
                 refuse(input, reason, &mut outcome, ctx.events);
+                done += 1;
             }
-        });
+            ran = true;
+        }
+        let run = &run[done..];
+        if !run.is_empty() {
+            self.with_logic(first.entity, effects, events, |logic, ctx| {
+                ran = true;
+                for input in run {
+                    let reason = match validate(input.command) {
+                        Ok((command, clamped)) => {
+                            clamped_n += clamped as u64;
+                            if logic.action(command, ctx) {
+                                applied += 1;
+                                continue;
+                            }
+                            RejectReason::Unsupported
+                        }
+                        Err(reason) => reason,
+                    };
+                    refuse(input, reason, &mut outcome, ctx.events);
+                }
+            });
+        }
         if !ran {
             // No logic to take them: each is refused for what it is.
             for input in run {

@@ -210,8 +210,8 @@ impl World {
             members[fill[g]] = i;
             fill[g] += 1;
         }
-        // Each member's kept triangles (`MoveTris`), taken out by slot into the members' order,
-        // so each group has its own run of them.
+        // Each member's kept triangles (`MoveTris`, taken out by slot) and its state, in the
+        // members' order: a group's members are one run of each.
         let mut kept = std::mem::take(&mut self.move_tris);
         let slots = character_ids.iter().map(|id| id.index as usize + 1).max();
         if kept.len() < slots.unwrap_or(0) {
@@ -221,30 +221,28 @@ impl World {
             .iter()
             .map(|&i| std::mem::take(&mut kept[character_ids[i].index as usize]))
             .collect();
-        let mut runs: Vec<&mut [MoveTris]> = Vec::with_capacity(groups);
-        let mut rest = carried.as_mut_slice();
-        for g in 0..groups {
-            let (run, after) = std::mem::take(&mut rest).split_at_mut(starts[g + 1] - starts[g]);
-            runs.push(run);
-            rest = after;
-        }
-        let world = &self.octree;
-        let movers = &shapes;
-        let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
-        let (members, starts) = (&members, &starts);
-        // One group: its members in slot order, each against the living members it can touch;
-        // their new states are appended to `acc.out`. The buffers live in `acc`, one per task.
-        let move_group = |acc: &mut GroupScratch, g: usize, carry: &mut [MoveTris]| {
-            let members = &members[starts[g]..starts[g + 1]];
-            acc.states.clear();
-            acc.states.extend(members.iter().map(|&i| {
+        let mut states: Vec<CharacterState> = members
+            .iter()
+            .map(|&i| {
                 bodies[i]
                     .as_ref()
                     .map(|b| b.1)
                     .unwrap_or_else(|| unreachable!())
-            }));
+            })
+            .collect();
+        let world = &self.octree;
+        let movers = &shapes;
+        let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
+        let (members, starts) = (&members, &starts);
+        // One group: its members in slot order, each against the living members it can touch,
+        // as they are by then; `carry` and `states` are the group's runs.
+        let move_group = |buffers: &mut GroupScratch,
+                          g: usize,
+                          carry: &mut [MoveTris],
+                          states: &mut [CharacterState]| {
+            let members = &members[starts[g]..starts[g + 1]];
             for (k, &i) in members.iter().enumerate() {
-                acc.obstacles.clear();
+                buffers.obstacles.clear();
                 for &j in &near_list[near_range[i].clone()] {
                     let j = j as usize;
                     let Some((config, _, true)) = &bodies[j] else {
@@ -252,9 +250,9 @@ impl World {
                     };
                     let at = members.binary_search(&j).map_or_else(
                         |_| unreachable!("a neighbour is in the group"),
-                        |m| acc.states[m].position,
+                        |m| states[m].position,
                     );
-                    acc.obstacles.push(BodyObstacle {
+                    buffers.obstacles.push(BodyObstacle {
                         id: char_ids[j].index,
                         shape: BodyShape::Ellipsoid {
                             radii: config.radii,
@@ -265,7 +263,7 @@ impl World {
                 let scene = CollisionScene {
                     world,
                     movers,
-                    bodies: &acc.obstacles,
+                    bodies: &buffers.obstacles,
                     ignore_body: Some(char_ids[i].index),
                     ignore_mover: None,
                 };
@@ -273,49 +271,68 @@ impl World {
                     .as_ref()
                     .map(|b| b.0)
                     .unwrap_or_else(|| unreachable!());
-                let state = &mut acc.states[k];
-                std::mem::swap(&mut acc.query.carry, &mut carry[k]);
-                crate::movement::walk(&config, state, &scene, dt, gravity, &mut acc.query);
-                std::mem::swap(&mut acc.query.carry, &mut carry[k]);
+                let query = &mut buffers.query;
+                std::mem::swap(&mut query.carry, &mut carry[k]);
+                crate::movement::walk(&config, &mut states[k], &scene, dt, gravity, query);
+                std::mem::swap(&mut query.carry, &mut carry[k]);
             }
-            acc.out
-                .extend(members.iter().copied().zip(acc.states.iter().copied()));
         };
-        // Each member is in one group, so the order the groups' results come back in does not
-        // matter: every character gets its own new state.
-        let moved: Vec<Vec<(usize, CharacterState)>> = match self.pool_for(groups, 1) {
-            Some(pool) => pool.install(|| {
-                runs.into_par_iter()
-                    .enumerate()
-                    .with_min_len(16)
-                    .fold(GroupScratch::default, |mut acc, (g, carry)| {
-                        move_group(&mut acc, g, carry);
-                        acc
-                    })
-                    .map(|acc| acc.out)
-                    .collect()
-            }),
-            _ => {
-                let mut acc = GroupScratch {
-                    query: std::mem::take(&mut self.scratch),
-                    ..Default::default()
-                };
-                for (g, carry) in runs.into_iter().enumerate() {
-                    move_group(&mut acc, g, carry);
+        // Groups `range`, whose members' runs start `carry` and `states`.
+        let move_groups = |buffers: &mut GroupScratch,
+                           range: std::ops::Range<usize>,
+                           mut carry: &mut [MoveTris],
+                           mut states: &mut [CharacterState]| {
+            for g in range {
+                let size = starts[g + 1] - starts[g];
+                let (c, rest_c) = std::mem::take(&mut carry).split_at_mut(size);
+                let (s, rest_s) = std::mem::take(&mut states).split_at_mut(size);
+                move_group(buffers, g, c, s);
+                (carry, states) = (rest_c, rest_s);
+            }
+        };
+        // Each member is in one group, and each group's members only read one another, so the
+        // groups can move in any order: on the pool, in runs of consecutive groups of about
+        // equal size (a few per thread, for balance), each run on its thread's buffers.
+        match self.pool_for(groups, 1) {
+            Some(pool) => {
+                let per = (members.len() / (pool.current_num_threads() * 8)).max(64);
+                let mut runs = Vec::new();
+                let (mut carry, mut rest_s) = (carried.as_mut_slice(), states.as_mut_slice());
+                let mut g0 = 0;
+                while g0 < groups {
+                    let mut g1 = g0 + 1;
+                    while g1 < groups && starts[g1] - starts[g0] < per {
+                        g1 += 1;
+                    }
+                    let size = starts[g1] - starts[g0];
+                    let (c, after_c) = std::mem::take(&mut carry).split_at_mut(size);
+                    let (s, after_s) = std::mem::take(&mut rest_s).split_at_mut(size);
+                    runs.push((g0..g1, c, s));
+                    (carry, rest_s) = (after_c, after_s);
+                    g0 = g1;
                 }
-                self.scratch = std::mem::take(&mut acc.query);
-                vec![acc.out]
+                pool.install(|| {
+                    runs.into_par_iter().for_each(|(range, c, s)| {
+                        MOVE_BUFFERS.with_borrow_mut(|buffers| move_groups(buffers, range, c, s))
+                    })
+                });
             }
-        };
+            _ => {
+                let mut buffers = GroupScratch {
+                    query: std::mem::take(&mut self.scratch),
+                    obstacles: Vec::new(),
+                };
+                move_groups(&mut buffers, 0..groups, &mut carried, &mut states);
+                self.scratch = std::mem::take(&mut buffers.query);
+            }
+        }
+        let mut moved_to: Vec<Option<CharacterState>> = vec![None; n];
         for (k, &i) in members.iter().enumerate() {
             kept[character_ids[i].index as usize] = std::mem::take(&mut carried[k]);
+            moved_to[i] = Some(states[k]);
         }
         self.move_tris = kept;
         self.near_lists = (near, near_of);
-        let mut moved_to: Vec<Option<CharacterState>> = vec![None; n];
-        for (i, state) in moved.into_iter().flatten() {
-            moved_to[i] = Some(state);
-        }
         // Everyone has moved: the new states go into the scene in slot order, and the index
         // files them where they are now (the projectiles below and the effects after the
         // physics read it) from the same pass. `character_ids` are the scene's characters in
@@ -508,11 +525,16 @@ impl World {
 /// A character as the move reads it: its shape, its state and whether it is alive.
 type MovingBody = (CharacterConfig, CharacterState, bool);
 
-/// One task's buffers for moving groups of characters.
+/// A thread's buffers for moving groups of characters.
 #[derive(Default)]
 struct GroupScratch {
     query: QueryScratch,
-    states: Vec<CharacterState>,
     obstacles: Vec<BodyObstacle>,
-    out: Vec<(usize, CharacterState)>,
+}
+
+thread_local! {
+    /// The pool threads' buffers for the moves, kept from tick to tick (what they hold between
+    /// two moves never changes a move).
+    static MOVE_BUFFERS: std::cell::RefCell<GroupScratch> =
+        std::cell::RefCell::new(GroupScratch::default());
 }
