@@ -228,8 +228,9 @@ pub struct MoveTris {
     margin: f64,
     /// The tree the list belongs to ([`PhysicsOctree::build_id`]) and the box it covers.
     bounds: Option<(u64, DVec3, DVec3)>,
-    /// Every triangle whose bounds reach that box, ascending.
-    refs: Vec<u32>,
+    /// Every triangle whose bounds reach that box, ascending, with its vertices (a move reads
+    /// them in one run instead of looking each one up in the tree).
+    tris: Vec<LocalTri>,
 }
 
 impl Default for MoveTris {
@@ -254,13 +255,19 @@ impl MoveTris {
                 0.0
             },
             bounds: None,
-            refs: Vec::new(),
+            tris: Vec::new(),
         }
     }
 
-    /// The refs for `[lo, hi]` (inside the kept box, or a new walk of the box grown by the
-    /// margin).
-    fn covering(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) -> &[u32] {
+    /// The kept triangles for `[lo, hi]` (inside the kept box, or a new walk of the box grown
+    /// by the margin, with `refs` as the walk's buffer).
+    fn covering(
+        &mut self,
+        world: &PhysicsOctree,
+        lo: DVec3,
+        hi: DVec3,
+        refs: &mut Vec<u32>,
+    ) -> &[LocalTri] {
         let fresh = self.bounds.is_some_and(|(build, blo, bhi)| {
             build == world.build_id() && lo.cmpge(blo).all() && hi.cmple(bhi).all()
         });
@@ -269,15 +276,10 @@ impl MoveTris {
                 lo - DVec3::splat(self.margin),
                 hi + DVec3::splat(self.margin),
             );
-            self.refs.clear();
-            world.get_tris(blo, bhi, &mut self.refs);
-            if let Some((l, h)) = world.local_box(blo, bhi) {
-                self.refs.retain(|&i| world.may_touch_local_box(i, l, h));
-            }
-            self.refs.sort_unstable();
+            world.get_tris_touching(blo, bhi, refs, &mut self.tris);
             self.bounds = Some((world.build_id(), blo, bhi));
         }
-        &self.refs
+        &self.tris
     }
 }
 
@@ -292,12 +294,8 @@ impl QueryScratch {
         let Some((l, h)) = world.local_box(lo, hi) else {
             return;
         };
-        let refs = self.carry.covering(world, lo, hi);
-        self.tris.extend(
-            refs.iter()
-                .map(|&i| world.local_tri(i))
-                .filter(|t| t.may_touch(l, h)),
-        );
+        let kept = self.carry.covering(world, lo, hi, &mut self.refs);
+        self.tris.extend(kept.iter().filter(|t| t.may_touch(l, h)));
         self.cached = Some((lo, hi));
     }
 

@@ -186,7 +186,8 @@ pub struct LocalTri {
 
 impl LocalTri {
     /// Whether the triangle's bounds overlap the local box from [`PhysicsOctree::local_box`]:
-    /// the test of [`PhysicsOctree::may_touch_local_box`].
+    /// an `f32` pre-filter on the stored vertices, before any `f64` work. A triangle it
+    /// rejects cannot touch the world box.
     #[inline]
     pub fn may_touch(&self, lo: Vec3, hi: Vec3) -> bool {
         let [a, b, c] = self.v;
@@ -463,7 +464,7 @@ impl PhysicsOctree {
     }
 
     /// The world box `[min, max]` in the tree's local `f32` frame, padded past the rounding of
-    /// the conversion, for [`Self::may_touch_local_box`]. `None` for a non-finite box.
+    /// the conversion, for [`LocalTri::may_touch`]. `None` for a non-finite box.
     pub fn local_box(&self, min: DVec3, max: DVec3) -> Option<(Vec3, Vec3)> {
         if !(min.is_finite() && max.is_finite()) {
             return None;
@@ -475,14 +476,6 @@ impl PhysicsOctree {
             lo.as_vec3() - Vec3::splat(pad),
             hi.as_vec3() + Vec3::splat(pad),
         ))
-    }
-
-    /// Whether triangle `index`'s bounds overlap the local box from [`Self::local_box`]: an
-    /// `f32` pre-filter on the stored vertices, before any `f64` work. A triangle it rejects
-    /// cannot touch the world box.
-    #[inline]
-    pub fn may_touch_local_box(&self, index: u32, lo: Vec3, hi: Vec3) -> bool {
-        self.local_tri(index).may_touch(lo, hi)
     }
 
     /// World-space bounds of the root cube.
@@ -612,7 +605,7 @@ impl PhysicsOctree {
     }
 
     /// [`Self::get_tris`] narrowed to the triangles whose own bounds reach the box (the `f32`
-    /// test of [`Self::may_touch_local_box`]), each with its vertices, in index order: every
+    /// test of [`LocalTri::may_touch`]), each with its vertices, in index order: every
     /// triangle that can touch the box, and few that cannot (a leaf's others whose bounds
     /// overlap it), for a caller that tests the list many times. `refs` is the caller's buffer
     /// for the walk. Replaces `out`'s contents and returns how many it holds.
