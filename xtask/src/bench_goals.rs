@@ -167,7 +167,8 @@ pub const GOALS: &[Goal] = &[
         "physics",
         "octree_build_ms_per_million_tris",
         AtMost(150.0),
-        "not met (200-280 ms on 2 threads, 380-420 ms on one); the regression bound below is held",
+        "147-150 ms on 2026-12-24's VM, 200-280 ms on 2 threads (380-420 on one) on earlier ones: \
+         it moves with the machine; the regression bound below is held",
         "issue 16",
     ),
     checked(
@@ -189,7 +190,8 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "not met (2.1-2.5 ms a tick in CI, 2.8-3.3 on a slow day); the regression bound below is held",
+        "1.1-1.5 ms a tick on 2026-12-24's VM, 1.8-2.2 on the one before, 2.1-3.3 earlier: it moves \
+         with the machine; the regression bound below is held",
         "issue 3",
     ),
     checked(
@@ -233,14 +235,16 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.46-1.51 with 2 threads (inputs, the logic phase and effects are serial: about a quarter of a 10k tick)",
+        "not met: 1.29-1.53 with 2 threads (the moves alone scale about 1.5x: the two threads share \
+         the last-level cache; inputs, effects and the soldiers' updates are serial)",
         "issue 16",
     ),
     reported(
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "not met: 30-32 ms with 2 threads, 44-48 ms with one (38-43 and 55-61 before the column broadphase and the pooled bookkeeping, same runs)",
+        "14.6-17.1 ms with 2 threads and 20-22 with one on 2026-12-24's VM; 21.6-23.4 with 2 threads \
+         on the one before: met or missed with the machine",
         "issue 16",
     ),
     // Detailed geometry (issue 16, part 4).
@@ -248,7 +252,8 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 3.4-3.6 (9.6-10.2 us per character on 215 000 small triangles; 3.8-4.6 and 13-22 us before the two-pass sweep)",
+        "not met: 2.5-3.5 (3.4-3.8 us per character on 215 000 small triangles against 1.1-1.5 on the \
+         arena, on 2026-12-24's VM)",
         "issue 16",
     ),
     checked(
@@ -256,7 +261,7 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(16.0),
         0.3,
-        "regression bound: 9.6-10.8 us measured (13-22 before the two-pass sweep)",
+        "regression bound: 3.4-3.8 us measured on 2026-12-24's VM, 9.6-10.8 on older ones",
     ),
     // Networking (issue 4).
     checked(
@@ -472,7 +477,15 @@ pub fn report(verdicts: &[Verdict]) -> String {
                 format!("MISSED (beyond the {:.0} % noise allowed)", noise * 100.0)
             }
             (Outcome::Missing, _) => "MISSING: the bench printed no such result".to_string(),
-            (Outcome::Reported, Kind::Reported { why }) => format!("reported only: {why}"),
+            (Outcome::Reported, Kind::Reported { why }) => {
+                let met = match (v.value, v.limit) {
+                    (Some(x), Some(l)) if matches!(v.goal.limit, AtLeast(_)) => x >= l,
+                    (Some(x), Some(l)) => x <= l,
+                    _ => false,
+                };
+                let this_run = if met { "met" } else { "not met" };
+                format!("reported only, {this_run} in this run: {why}")
+            }
             (o, _) => format!("{o:?}"),
         };
         let _ = writeln!(
@@ -607,6 +620,28 @@ mod tests {
             })
             .unwrap();
         assert_eq!(r.outcome, Outcome::Reported);
+        // Its line says whether this run's figure meets it: 61 ns misses 50 ns, 40 ns meets it.
+        let line = |v: &[Verdict]| {
+            report(v)
+                .lines()
+                .find(|l| l.contains("encode_delta_ns") && l.contains("reported only"))
+                .unwrap()
+                .to_string()
+        };
+        assert!(
+            line(&v).contains("reported only, not met in this run: "),
+            "{}",
+            line(&v)
+        );
+        let fast = judge(&outputs(
+            "codec",
+            "RESULT encode_delta_ns_per_entity_per_client 40\n",
+        ));
+        assert!(
+            line(&fast).contains("reported only, met in this run: "),
+            "{}",
+            line(&fast)
+        );
         // Its regression bound is judged: 61 ns is within 70 ns.
         assert_eq!(
             outcome_of(&v, "encode_delta_ns_per_entity_per_client"),
