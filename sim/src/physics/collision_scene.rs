@@ -209,8 +209,8 @@ pub struct QueryScratch {
     /// The triangles around the last moves, which the next moves reuse while they stay inside
     /// (see [`MoveTris`]); a caller moving many bodies swaps each body's own in.
     pub carry: MoveTris,
-    /// Depenetration's triangles (world vertices).
-    pen: Vec<[DVec3; 3]>,
+    /// Depenetration's triangles: world vertices and bounds.
+    pen: Vec<([DVec3; 3], DVec3, DVec3)>,
 }
 
 /// The world triangles of a box grown by [`MoveTris::MARGIN`] around a body's move, in index
@@ -453,6 +453,7 @@ impl<'a> CollisionScene<'a> {
         // earlier moves, has more triangles outside it); a push that carries the body out of
         // the box gathers again around it.
         let mut held = None;
+        let near = radii * contact * (1.0 + 1e-6) + DVec3::splat(1e-9);
         for _ in 0..24 {
             let inside = |held: (DVec3, DVec3), c: DVec3| {
                 (c - radii * contact).cmpge(held.0).all()
@@ -465,9 +466,10 @@ impl<'a> CollisionScene<'a> {
                     // Gauss–Seidel order must not depend on how the list was gathered.
                     scratch.tris.sort_unstable_by_key(|t| t.index);
                     scratch.pen.clear();
-                    scratch
-                        .pen
-                        .extend(scratch.tris.iter().map(|t| self.world.world_vertices(t)));
+                    scratch.pen.extend(scratch.tris.iter().map(|t| {
+                        let [a, b, c] = self.world.world_vertices(t);
+                        ([a, b, c], a.min(b).min(c), a.max(b).max(c))
+                    }));
                     held = Some(h);
                     h
                 }
@@ -491,7 +493,12 @@ impl<'a> CollisionScene<'a> {
                     worst = worst.max(need);
                 }
             };
-            for &tri in &scratch.pen {
+            for &(tri, lo, hi) in &scratch.pen {
+                // Beyond the box the ellipsoid grown to the contact distance fits in (with room
+                // for rounding), a triangle is too far to push: skipped without the distance.
+                if (lo - *centre).cmpgt(near).any() || (*centre - hi).cmpgt(near).any() {
+                    continue;
+                }
                 push(tri, centre, Some(held_box));
             }
             for m in self.movers {
