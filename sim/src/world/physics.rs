@@ -311,10 +311,26 @@ impl World {
                     (carry, rest_s) = (after_c, after_s);
                     g0 = g1;
                 }
-                pool.install(|| {
-                    runs.into_par_iter().for_each(|(range, c, s)| {
-                        MOVE_BUFFERS.with_borrow_mut(|buffers| move_groups(buffers, range, c, s))
-                    })
+                // Each thread starts on its own share of the runs, the same share every tick, so
+                // a character's data tends to stay in one core's caches; a thread done with its
+                // share takes the runs left in the others', from their ends. Each run is moved
+                // once, by whichever thread takes it.
+                let runs: Vec<std::sync::Mutex<Option<_>>> = runs
+                    .into_iter()
+                    .map(|r| std::sync::Mutex::new(Some(r)))
+                    .collect();
+                let threads = pool.current_num_threads();
+                let take = |r: usize| {
+                    let run = runs[r].lock().unwrap_or_else(|e| e.into_inner()).take();
+                    if let Some((range, c, s)) = run {
+                        MOVE_BUFFERS.with_borrow_mut(|buffers| move_groups(buffers, range, c, s));
+                    }
+                };
+                pool.broadcast(|ctx| {
+                    let n = runs.len();
+                    let t = ctx.index();
+                    (t * n / threads..(t + 1) * n / threads).for_each(take);
+                    (0..n).rev().for_each(take);
                 });
             }
             _ => {
