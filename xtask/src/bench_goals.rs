@@ -243,8 +243,8 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "14.6-17.1 ms with 2 threads and 20-22 with one on 2026-12-24's VM; 21.6-23.4 with 2 threads \
-         on the one before: met or missed with the machine",
+        "11.0-17.1 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
+         it that much within the day); 21.6-23.4 with 2 threads on the one before",
         "issue 16",
     ),
     // Detailed geometry (issue 16, part 4).
