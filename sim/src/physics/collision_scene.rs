@@ -513,7 +513,10 @@ impl<'a> CollisionScene<'a> {
                     );
                 }
             }
-            if worst < skin * 1e-3 && !beyond {
+            if beyond {
+                // A triangle within reach lies past the box: gather again around the body.
+                held = None;
+            } else if worst < skin * 1e-3 {
                 break;
             }
         }
