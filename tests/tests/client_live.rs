@@ -333,14 +333,21 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
     }
     let rest = rest.expect("an eye");
     let server_rest = on_server(&server);
+    let sent = g.game.counters.input_frames;
     g.game.input.button(Binding::Key(KeyCode::KeyW), true);
     let pressed = Instant::now();
     g.game.input_changed();
+    // Frames, and the steps (the press's own `input_changed`, then each frame) that sent
+    // command ticks: the prediction must show a key by the first step that sends it, however
+    // fast frames come (a 6 ms frame can come two or three times in one 16.7 ms command tick).
     let mut frames = 0;
+    let mut ticked = usize::from(g.game.counters.input_frames > sent);
     let camera = loop {
+        let sent = g.game.counters.input_frames;
         let r = g.frame().expect("frame");
         g.renderer.gpu.wait_idle().expect("gpu");
         frames += 1;
+        ticked += usize::from(g.game.counters.input_frames > sent);
         if r.eye.is_some_and(|e| e.distance(rest) > 1e-4) {
             break pressed.elapsed();
         }
@@ -358,13 +365,16 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
         );
     };
     eprintln!(
-        "relay 100 ms RTT: camera moved after {:.1} ms ({frames} frames), the server's player \
-         after {:.1} ms",
+        "relay 100 ms RTT: camera moved after {:.1} ms ({frames} frames, {ticked} of them \
+         sending commands), the server's player after {:.1} ms",
         camera.as_secs_f64() * 1e3,
         server_moved.as_secs_f64() * 1e3
     );
-    // One command tick (≤ 16.7 ms) plus one frame: the first or second frame after the press.
-    assert!(frames <= 2, "the camera moved only after {frames} frames");
+    // With the first command tick after the press, at the latest.
+    assert!(
+        ticked <= 1,
+        "the camera moved only after {frames} frames, {ticked} of them sending commands"
+    );
     assert!(
         !moved_on_server_before_camera || camera >= one_way,
         "the camera waited for the server"
@@ -376,24 +386,37 @@ fn over_a_100_ms_link_the_camera_moves_before_the_server_hears_of_the_key() {
     g.game.input.button(Binding::Key(KeyCode::KeyW), false);
     // A shot's cosmetic feedback is immediate too: the muzzle flash and the sound cue come
     // with the next command tick, not after the server's `Fired` a round trip later.
+    // Counted as the steps (the press's own `input_changed`, then each frame) that sent
+    // command ticks before the cue: it must come with the first, however fast frames come.
     g.game.take_cues();
+    let sent = g.game.counters.input_frames;
     g.game.input.action(Action::Fire, true);
     g.game.input_changed();
-    let mut frames = 0;
-    loop {
-        g.frame().expect("frame");
-        frames += 1;
-        if g.game
+    let own_shot = |g: &mut HeadlessGame| {
+        g.game
             .take_cues()
             .contains(&engine_client::app::game::SoundCue::OwnShot)
-        {
-            break;
-        }
+    };
+    let mut ticked = usize::from(g.game.counters.input_frames > sent);
+    let mut frames = 0;
+    let mut shown = own_shot(&mut g);
+    while !shown {
+        let sent = g.game.counters.input_frames;
+        g.frame().expect("frame");
+        frames += 1;
+        ticked += usize::from(g.game.counters.input_frames > sent);
+        shown = own_shot(&mut g);
         assert!(frames < 60, "no predicted shot");
     }
     let flashes = g.game.world().expect("the world").effect_counts().1;
-    eprintln!("relay 100 ms RTT: own shot shown after {frames} frames");
-    assert!(frames <= 2, "the shot showed only after {frames} frames");
+    eprintln!(
+        "relay 100 ms RTT: own shot shown after {frames} frames, with the first of {ticked} \
+         steps that sent commands"
+    );
+    assert_eq!(
+        ticked, 1,
+        "the shot showed after {frames} frames and {ticked} steps that sent commands"
+    );
     assert!(flashes > 0, "the muzzle flash is lit");
     assert_eq!(g.game.counters.predicted_shots, 1);
     g.game.input.action(Action::Fire, false);
