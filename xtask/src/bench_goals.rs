@@ -167,7 +167,7 @@ pub const GOALS: &[Goal] = &[
         "physics",
         "octree_build_ms_per_million_tris",
         AtMost(150.0),
-        "147-150 ms on 2026-12-24's VM, 200-280 ms on 2 threads (380-420 on one) on earlier ones: \
+        "147-197 ms on 2026-12-24's VM, 200-280 ms on 2 threads (380-420 on one) on earlier ones: \
          it moves with the machine; the regression bound below is held",
         "issue 16",
     ),
@@ -190,7 +190,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "arena_tick_ms_mean",
         AtMost(2.0),
-        "1.1-1.5 ms a tick on 2026-12-24's VM, 1.8-2.2 on the one before, 2.1-3.3 earlier: it moves \
+        "0.9-1.5 ms a tick on 2026-12-24's VM, 1.8-2.2 on the one before, 2.1-3.3 earlier: it moves \
          with the machine; the regression bound below is held",
         "issue 3",
     ),
@@ -243,7 +243,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "11.0-17.1 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
+        "11.0-20.8 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
          it that much within the day); 21.6-23.4 with 2 threads on the one before",
         "issue 16",
     ),
@@ -252,7 +252,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 2.5-3.5 (3.4-3.8 us per character on 215 000 small triangles against 1.1-1.5 on the \
+        "not met: 2.5-3.5 (2.4-4.2 us per character on 215 000 small triangles against 0.9-1.5 on the \
          arena, on 2026-12-24's VM)",
         "issue 16",
     ),
@@ -261,7 +261,7 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(16.0),
         0.3,
-        "regression bound: 3.4-3.8 us measured on 2026-12-24's VM, 9.6-10.8 on older ones",
+        "regression bound: 2.4-4.2 us measured on 2026-12-24's VM, 9.6-10.8 on older ones",
     ),
     // Networking (issue 4).
     checked(
