@@ -142,81 +142,50 @@ impl World {
         // Rejections are written where they fall, between the logic's own events; the
         // counters are added up after.
         let mut outcome = [0u64; 4];
-        let (mut applied, mut clamped_n, mut ran) = (0u64, 0u64, false);
-        // A local type (a player) takes a client's commands on its own sockets, in place; from
-        // the first one that needs the whole context, the rest go through `with_logic`.
-        let mut done = 0;
+        let (mut applied, mut clamped_n) = (0u64, 0u64);
         let (tick, dt) = (self.state.tick, self.config.dt());
-        if let Some(Entity {
-            id,
-            logic: Some(logic),
-            physics,
-            render,
-            ..
-        }) = self.state.scene.get_mut(first.entity)
-            && logic.entity_type().descriptor().local
-        {
-            let mut ctx = LocalContext {
-                tick,
-                dt,
-                me: *id,
-                physics: physics.as_mut(),
-                render: render.as_mut(),
-                effects,
-                events,
-            };
-            for input in run {
-                let reason = match validate(input.command) {
-                    Ok((command, clamped)) => match logic.action_local(command, &mut ctx) {
-                        None => break,
-                        Some(taken) => {
-                            clamped_n += clamped as u64;
-                            if taken {
-                                applied += 1;
-                                done += 1;
-                                continue;
-                            }
-                            RejectReason::Unsupported
-                        }
-                    },
-                    Err(reason) => reason,
-                };
-                refuse(input, reason, &mut outcome, ctx.events);
-                done += 1;
-            }
-            ran = true;
-        }
-        let run = &run[done..];
-        if !run.is_empty() {
-            self.with_logic(first.entity, effects, events, |logic, ctx| {
-                ran = true;
-                for input in run {
-                    let reason = match validate(input.command) {
-                        Ok((command, clamped)) => {
-                            clamped_n += clamped as u64;
-                            if logic.action(command, ctx) {
-                                applied += 1;
-                                continue;
-                            }
-                            RejectReason::Unsupported
-                        }
-                        Err(reason) => reason,
-                    };
-                    refuse(input, reason, &mut outcome, ctx.events);
+        for input in run {
+            let (command, clamped) = match validate(input.command) {
+                Ok(checked) => checked,
+                Err(reason) => {
+                    refuse(input, reason, &mut outcome, events);
+                    continue;
                 }
-            });
-        }
-        if !ran {
-            // No logic to take them: each is refused for what it is.
-            for input in run {
-                let reason = match validate(input.command) {
-                    Ok((_, clamped)) => {
-                        clamped_n += clamped as u64;
-                        RejectReason::Unsupported
-                    }
-                    Err(reason) => reason,
-                };
-                refuse(input, reason, &mut outcome, events);
+            };
+            clamped_n += clamped as u64;
+            // A local type (a player) takes a client's command on its own sockets, in place;
+            // one that needs the whole context (or another type's logic) goes through
+            // `with_logic`; an entity without logic takes none.
+            let mut taken = match self.state.scene.get_mut(first.entity) {
+                Some(Entity {
+                    id,
+                    logic: Some(logic),
+                    physics,
+                    render,
+                    ..
+                }) if logic.entity_type().descriptor().local => logic.action_local(
+                    command,
+                    &mut LocalContext {
+                        tick,
+                        dt,
+                        me: *id,
+                        physics: physics.as_mut(),
+                        render: render.as_mut(),
+                        effects,
+                        events,
+                    },
+                ),
+                _ => None,
+            };
+            if taken.is_none() {
+                self.with_logic(first.entity, effects, events, |logic, ctx| {
+                    taken = Some(logic.action(command, ctx));
+                });
+            }
+            if taken == Some(true) {
+                applied += 1;
+            } else {
+                refuse(input, RejectReason::Unsupported, &mut outcome, events);
             }
         }
         let s = &mut self.state.stats;

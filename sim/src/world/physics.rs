@@ -214,8 +214,8 @@ impl World {
         // members' order: a group's members are one run of each.
         let mut kept = std::mem::take(&mut self.move_tris);
         let slots = character_ids.iter().map(|id| id.index as usize + 1).max();
-        if kept.len() < slots.unwrap_or(0) {
-            kept.resize_with(slots.unwrap_or(0), MoveTris::default);
+        if let Some(slots) = slots.filter(|&s| s > kept.len()) {
+            kept.resize_with(slots, MoveTris::default);
         }
         let mut carried: Vec<MoveTris> = members
             .iter()
