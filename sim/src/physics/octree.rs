@@ -188,10 +188,11 @@ impl LocalTri {
     /// Whether the triangle's bounds overlap the local box from [`PhysicsOctree::local_box`]:
     /// an `f32` pre-filter on the stored vertices, before any `f64` work. A triangle it
     /// rejects cannot touch the world box.
+    /// Branch-free on 4-lane vectors: a long list is filtered at a few instructions a triangle.
     #[inline]
-    pub fn may_touch(&self, lo: Vec3, hi: Vec3) -> bool {
-        let [a, b, c] = self.v;
-        !(a.min(b).min(c).cmpgt(hi).any() || a.max(b).max(c).cmplt(lo).any())
+    pub fn may_touch(&self, lo: Vec3A, hi: Vec3A) -> bool {
+        let [a, b, c] = self.v.map(Vec3A::from);
+        (a.min(b).min(c).cmpgt(hi) | a.max(b).max(c).cmplt(lo)).bitmask() == 0
     }
 }
 
@@ -465,7 +466,7 @@ impl PhysicsOctree {
 
     /// The world box `[min, max]` in the tree's local `f32` frame, padded past the rounding of
     /// the conversion, for [`LocalTri::may_touch`]. `None` for a non-finite box.
-    pub fn local_box(&self, min: DVec3, max: DVec3) -> Option<(Vec3, Vec3)> {
+    pub fn local_box(&self, min: DVec3, max: DVec3) -> Option<(Vec3A, Vec3A)> {
         if !(min.is_finite() && max.is_finite()) {
             return None;
         }
@@ -473,8 +474,8 @@ impl PhysicsOctree {
         let pad = slack((max - min).max_element() as f32)
             + 1e-6 * lo.abs().max(hi.abs()).max_element() as f32;
         Some((
-            lo.as_vec3() - Vec3::splat(pad),
-            hi.as_vec3() + Vec3::splat(pad),
+            lo.as_vec3a() - Vec3A::splat(pad),
+            hi.as_vec3a() + Vec3A::splat(pad),
         ))
     }
 
