@@ -96,17 +96,35 @@ impl Node {
     }
 
     /// Array index of child `c` (which must be in the mask).
+    #[inline]
     fn child(&self, c: u32) -> u32 {
-        self.first + (self.mask() & ((1 << c) - 1)).count_ones()
+        self.first + BELOW[self.mask() as usize][c as usize & 7] as u32
     }
 }
+
+/// `BELOW[mask][c]`: how many of the children in `mask` come before child `c` (a child's
+/// place among its stored siblings), looked up instead of counted: baseline x86-64 has no
+/// `popcnt`, and the ray walk asks for every child it enters.
+const BELOW: [[u8; 8]; 256] = {
+    let mut t = [[0u8; 8]; 256];
+    let mut mask = 0;
+    while mask < 256 {
+        let mut c = 0;
+        while c < 8 {
+            t[mask][c] = (mask & ((1 << c) - 1)).count_ones() as u8;
+            c += 1;
+        }
+        mask += 1;
+    }
+    t
+};
 
 /// Cheap `f32` rejection before the exact `f64` ray–triangle test: true only when the line
 /// through `w` along `dn` passes clearly outside the triangle (barycentric margin 1e-3, far above
 /// the `f32` rounding of the local frame), so no hit the exact test would find is lost. Nearly
 /// parallel or degenerate triangles are left to the exact test.
 #[inline]
-fn surely_missed(w: Vec3, dn: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+fn surely_missed(w: Vec3A, dn: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> bool {
     const TOL: f32 = 1e-3;
     let e1 = b - a;
     let e2 = c - a;
@@ -749,15 +767,21 @@ impl PhysicsOctree {
             } else {
                 let inv = 1.0 / dn[axis];
                 let (ta, tb) = ((a - o[axis]) * inv, (b - o[axis]) * inv);
-                t0 = t0.max(ta.min(tb));
-                t1 = t1.min(ta.max(tb));
+                // Plain comparisons: every value here is finite, so no NaN handling is needed.
+                let (near, far) = if ta < tb { (ta, tb) } else { (tb, ta) };
+                if near > t0 {
+                    t0 = near;
+                }
+                if far < t1 {
+                    t1 = far;
+                }
             }
         }
         if t0 > t1 {
             return None;
         }
-        let w = (o + dn * t0).as_vec3();
-        let dn32 = dn.as_vec3();
+        let w = (o + dn * t0).as_vec3a();
+        let dn32 = dn.as_vec3a();
         let pad = (pad + 1e-15 * t0) as f32;
         // A direction component below 1e-9 moves the ray by less than the pad across the root:
         // that axis is treated as constant, with a large finite inverse so no 0 · ∞ arises.
@@ -780,7 +804,7 @@ impl PhysicsOctree {
         // Triangles live in several leaves: remember the last few tested so as not to retest.
         let mut recent = [u32::MAX; 8];
         let mut recent_at = 0;
-        let a_root = (Vec4::from((self.root_min - w, 0.0))) * inv;
+        let a_root = (Vec4::from((self.root_min - Vec3::from(w), 0.0))) * inv;
         let (te, tx) = enter(a_root, &self.nodes[0], h_root * (2.0 / 255.0), pn, pf)?;
         RAY_WALK.with_borrow_mut(|stack| {
             stack[0] = RayEntry {
@@ -843,7 +867,7 @@ impl PhysicsOctree {
                         recent[recent_at] = tri;
                         recent_at = (recent_at + 1) % recent.len();
                         let [a, b, c] = self.tris[tri as usize].map(|i| self.verts[i as usize]);
-                        if surely_missed(w, dn32, a, b, c) {
+                        if surely_missed(w, dn32, a.into(), b.into(), c.into()) {
                             continue;
                         }
                         let [a, b, c] = [a, b, c].map(Vec3::as_dvec3);
