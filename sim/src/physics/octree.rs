@@ -53,13 +53,14 @@ const INTERNAL: u32 = 1 << 31;
 /// its ZYX index. Internal nodes store only their non-empty children, contiguously from `first`
 /// in index order; leaves reference `refs[first..first + info]`. `qmin`/`qmax` are the tight
 /// bounds of everything below the node, quantised to 1/255 of the cube and rounded outward, so
-/// queries skip the empty part of a cube.
+/// queries skip the empty part of a cube; their fourth byte is 0 (it fills the node's 16 bytes,
+/// and lets a walk read each bound as one four-lane vector).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Node {
     first: u32,
     info: u32,
-    qmin: [u8; 3],
-    qmax: [u8; 3],
+    qmin: [u8; 4],
+    qmax: [u8; 4],
 }
 
 impl Node {
@@ -82,16 +83,8 @@ impl Node {
     #[inline]
     fn tight_a(&self, min: Vec3A, size: f32) -> (Vec3A, Vec3A) {
         let k = Vec3A::splat(size * (1.0 / 255.0));
-        let lo = Vec3A::new(
-            self.qmin[0] as f32,
-            self.qmin[1] as f32,
-            self.qmin[2] as f32,
-        );
-        let hi = Vec3A::new(
-            self.qmax[0] as f32,
-            self.qmax[1] as f32,
-            self.qmax[2] as f32,
-        );
+        let lo = Vec3A::from_vec4(lanes(self.qmin));
+        let hi = Vec3A::from_vec4(lanes(self.qmax));
         (min + lo * k, min + hi * k)
     }
 
@@ -981,21 +974,18 @@ const CORNER: [Vec4; 8] = [
 /// `k.w` = 0), so lane `w` clamps the interval to `[0, pf.w]`.
 #[inline(always)]
 fn enter(base: Vec4, node: &Node, k: Vec4, pn: Vec4, pf: Vec4) -> Option<(f32, f32)> {
-    let lo = Vec4::new(
-        node.qmin[0] as f32,
-        node.qmin[1] as f32,
-        node.qmin[2] as f32,
-        0.0,
-    ) * k;
-    let hi = Vec4::new(
-        node.qmax[0] as f32,
-        node.qmax[1] as f32,
-        node.qmax[2] as f32,
-        0.0,
-    ) * k;
+    let lo = lanes(node.qmin) * k;
+    let hi = lanes(node.qmax) * k;
     let te = (base + lo.min(hi) - pn).max_element();
     let tx = (base + lo.max(hi) + pf).min_element();
     (te <= tx).then_some((te, tx))
+}
+
+/// A node's quantised bounds as four lanes (the fourth byte is 0): the bytes are read and
+/// converted together.
+#[inline(always)]
+fn lanes(q: [u8; 4]) -> Vec4 {
+    Vec4::new(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32)
 }
 
 /// What the build reads: the triangles, their boxes and the parameters. Shared by the build's
@@ -1243,13 +1233,13 @@ impl Mesh<'_> {
 const EMPTY_NODE: Node = Node {
     first: 0,
     info: 0,
-    qmin: [0; 3],
-    qmax: [0; 3],
+    qmin: [0; 4],
+    qmax: [0; 4],
 };
 
 /// Quantises `[lo, hi]` (clipped to the cube) to 1/255 steps of the cube, rounding outward and
 /// padding by one step so that `f32` decoding can never shrink the box.
-fn quantise(min: Vec3, size: f32, lo: Vec3, hi: Vec3) -> ([u8; 3], [u8; 3]) {
+fn quantise(min: Vec3, size: f32, lo: Vec3, hi: Vec3) -> ([u8; 4], [u8; 4]) {
     let k = 255.0 / size;
     let q = |v: f32, up: bool| {
         let x = if up {
@@ -1262,8 +1252,8 @@ fn quantise(min: Vec3, size: f32, lo: Vec3, hi: Vec3) -> ([u8; 3], [u8; 3]) {
     let a = lo - min;
     let b = hi - min;
     (
-        [q(a.x, false), q(a.y, false), q(a.z, false)],
-        [q(b.x, true), q(b.y, true), q(b.z, true)],
+        [q(a.x, false), q(a.y, false), q(a.z, false), 0],
+        [q(b.x, true), q(b.y, true), q(b.z, true), 0],
     )
 }
 
