@@ -146,7 +146,8 @@ pub const GOALS: &[Goal] = &[
         "terrain_long_rays_per_s",
         AtLeast(1_500_000.0),
         "issue 2's floor, judged as the ratio below: on this shared VM the absolute figure moves \
-         with the machine (0.88-1.37 M/s on one build, parry3d's 0.78-0.91 M/s beside it)",
+         with the machine (0.88-1.37 M/s on one build, parry3d's 0.78-0.91 M/s beside it; \
+         1.27-2.17 M/s on 2026-12-24's VM)",
         "issue 2 floor",
     ),
     checked(
@@ -235,7 +236,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.29-1.53 with 2 threads (the moves alone scale about 1.5x: the two threads share \
+        "not met: 1.29-1.59 with 2 threads (the moves alone scale 1.5-1.9x: the two threads share \
          the last-level cache; inputs, effects and the soldiers' updates are serial)",
         "issue 16",
     ),
@@ -243,7 +244,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "11.0-20.8 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
+        "11.0-22.9 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
          it that much within the day); 21.6-23.4 with 2 threads on the one before",
         "issue 16",
     ),
@@ -252,7 +253,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 2.5-3.5 (2.4-4.2 us per character on 215 000 small triangles against 0.9-1.5 on the \
+        "not met: 2.5-3.7 (2.4-4.2 us per character on 215 000 small triangles against 0.9-1.5 on the \
          arena, on 2026-12-24's VM)",
         "issue 16",
     ),
