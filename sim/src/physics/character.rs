@@ -211,12 +211,12 @@ pub fn move_character(
     };
 
     // Every query of this move stays within reach of the start: gather the triangles once.
-    // Sideways a move reaches its travel; the ground pass also reaches the snap distance down
-    // (a query outside the box walks the octree itself, with the same result).
+    // Sideways and up a move reaches its travel; the ground pass also reaches the snap
+    // distance down (a query outside the box walks the octree itself, with the same result).
     let travel = velocity.length() * dt + 0.05;
-    let reach =
-        cfg.radii * (1.0 + 4.0 * cfg.skin) + DVec3::new(travel, travel + cfg.snap_distance, travel);
-    scratch.prefetch(scene.world, start - reach, start + reach);
+    let reach = cfg.radii * (1.0 + 4.0 * cfg.skin) + DVec3::splat(travel);
+    let below = DVec3::new(0.0, cfg.snap_distance.max(0.0), 0.0);
+    scratch.prefetch(scene.world, start - reach - below, start + reach);
 
     // Slide.
     let mut pos = start;
