@@ -9,7 +9,9 @@
 use glam::DVec3;
 
 use super::octree::{LocalTri, PhysicsOctree};
-use super::sweep_ellipsoid::{EllipsoidHit, sweep_ellipsoid_triangles, world_normal};
+use super::sweep_ellipsoid::{
+    EllipsoidHit, sweep_ellipsoid_triangles, sweep_ellipsoid_triangles_nearest_first, world_normal,
+};
 use super::sweep_sphere_triangle::Feature;
 use super::triangle::Triangle;
 use super::volumes::Aabb;
@@ -211,6 +213,8 @@ pub struct QueryScratch {
     pub carry: MoveTris,
     /// Depenetration's triangles: world vertices and bounds.
     pen: Vec<([DVec3; 3], DVec3, DVec3)>,
+    /// A sweep's triangles nearest first: (gap, place in `tris`).
+    order: Vec<(f32, u32)>,
 }
 
 /// The world triangles of a box grown by [`MoveTris::MARGIN`] around a body's move, in index
@@ -353,16 +357,38 @@ impl<'a> CollisionScene<'a> {
         let world = self.world;
         // The prefetched list covers a whole move; an f32 test on the stored vertices drops the
         // triangles outside this sweep's box before the exact f64 sweep (which keeps its own
-        // box test, so the result is the same).
-        let local = world.local_box(lo, hi);
-        let mut best = sweep_ellipsoid_triangles(
+        // box test, so the result is the same). Each of the rest carries how far the sphere
+        // must travel to reach its bounds, less more than the f32 rounding of the local frame,
+        // and the nearest goes first: on a finely tessellated floor the contact under the body
+        // is found at once, and each neighbour the sphere cannot reach before it is passed
+        // over instead of having its face tested.
+        let (order, tris) = (&mut scratch.order, &scratch.tris);
+        order.clear();
+        match world.local_box(lo, hi) {
+            Some((l, h)) => {
+                let c = world.local_point(centre);
+                let inv = (DVec3::ONE / radii).as_vec3a();
+                let tol = (1e-4 + 1e-6 * c.abs().max_element()) * inv.max_element() + 1e-5;
+                for (k, t) in tris.iter().enumerate() {
+                    if let Some(gap) = t.gap(l, h, c, inv) {
+                        order.push((gap - tol, k as u32));
+                    }
+                }
+            }
+            None => order.extend((0..tris.len() as u32).map(|k| (f32::NEG_INFINITY, k))),
+        }
+        if let Some(nearest) =
+            (0..order.len()).reduce(|m, i| if order[i].0 < order[m].0 { i } else { m })
+        {
+            order.swap(0, nearest);
+        }
+        let mut best = sweep_ellipsoid_triangles_nearest_first(
             radii,
             disp,
-            scratch
-                .tris
-                .iter()
-                .filter(|t| local.is_none_or(|(l, h)| t.may_touch(l, h)))
-                .map(|t| (t.index, world.relative(t, centre))),
+            order.iter().map(|&(gap, k)| {
+                let t = &tris[k as usize];
+                (f64::from(gap), t.index, world.relative(t, centre))
+            }),
         )
         .map(|hit| Contact {
             hit,

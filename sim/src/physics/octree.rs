@@ -202,8 +202,29 @@ impl LocalTri {
     /// Branch-free on 4-lane vectors: a long list is filtered at a few instructions a triangle.
     #[inline]
     pub fn may_touch(&self, lo: Vec3A, hi: Vec3A) -> bool {
+        let (tmin, tmax) = self.bounds();
+        (tmin.cmpgt(hi) | tmax.cmplt(lo)).bitmask() == 0
+    }
+
+    /// [`Self::may_touch`], then how far beyond 1 the triangle's bounds lie from the local
+    /// point `centre` once scaled by `inv_radii`: how far (ellipsoid space) a unit sphere at
+    /// `centre` must travel before it can touch the triangle, up to the `f32` rounding of the
+    /// local frame. `None` when the bounds miss the box.
+    #[inline]
+    pub fn gap(&self, lo: Vec3A, hi: Vec3A, centre: Vec3A, inv_radii: Vec3A) -> Option<f32> {
+        let (tmin, tmax) = self.bounds();
+        if (tmin.cmpgt(hi) | tmax.cmplt(lo)).bitmask() != 0 {
+            return None;
+        }
+        let nearest = centre.max(tmin).min(tmax);
+        Some(((nearest - centre) * inv_radii).length() - 1.0)
+    }
+
+    /// The triangle's bounds in the local frame.
+    #[inline]
+    fn bounds(&self) -> (Vec3A, Vec3A) {
         let [a, b, c] = self.v.map(Vec3A::from);
-        (a.min(b).min(c).cmpgt(hi) | a.max(b).max(c).cmplt(lo)).bitmask() == 0
+        (a.min(b).min(c), a.max(b).max(c))
     }
 }
 
@@ -488,6 +509,11 @@ impl PhysicsOctree {
             lo.as_vec3a() - Vec3A::splat(pad),
             hi.as_vec3a() + Vec3A::splat(pad),
         ))
+    }
+
+    /// A world point in the tree's local `f32` frame (rounded to the nearest).
+    pub fn local_point(&self, p: DVec3) -> Vec3A {
+        (p - self.origin).as_vec3a()
     }
 
     /// World-space bounds of the root cube.

@@ -54,8 +54,28 @@ pub fn sweep_ellipsoid_triangles(
     disp: DVec3,
     tris: impl IntoIterator<Item = (u32, [DVec3; 3])>,
 ) -> Option<EllipsoidHit> {
+    sweep_ellipsoid_triangles_nearest_first(
+        radii,
+        disp,
+        tris.into_iter()
+            .map(|(index, t)| (f64::NEG_INFINITY, index, t)),
+    )
+}
+
+/// [`sweep_ellipsoid_triangles`] over triangles each offered with a lower bound: `(gap, index,
+/// [a, b, c])`, where `gap` is no more than how far (e-space) the sphere's centre must travel
+/// before it can touch the triangle. The face pass skips a triangle the sphere cannot reach
+/// before the best contact found so far, and the rim pass runs in index order, so the result
+/// is the one over every triangle in index order, whatever order they come in: a caller that
+/// offers the nearest first skips most of the rest.
+pub fn sweep_ellipsoid_triangles_nearest_first(
+    radii: DVec3,
+    disp: DVec3,
+    tris: impl IntoIterator<Item = (f64, u32, [DVec3; 3])>,
+) -> Option<EllipsoidHit> {
     let inv_r = DVec3::ONE / radii;
     let vel = disp * inv_r;
+    let speed = vel.length();
     let swept_min = vel.min(DVec3::ZERO) - DVec3::ONE;
     let swept_max = vel.max(DVec3::ZERO) + DVec3::ONE;
     let mut best: Option<(u32, SphereHit)> = None;
@@ -76,7 +96,10 @@ pub fn sweep_ellipsoid_triangles(
     // per-thread list, so a sweep does not allocate.
     RIMS.with_borrow_mut(|rims| {
         rims.clear();
-        for (index, [a, b, c]) in tris {
+        for (gap, index, [a, b, c]) in tris {
+            if gap > t_best * speed {
+                continue;
+            }
             let (a, b, c) = (a * inv_r, b * inv_r, c * inv_r);
             let (tmin, tmax) = (a.min(b).min(c), a.max(b).max(c));
             if tmin.cmpgt(swept_max).any() || tmax.cmplt(swept_min).any() {
@@ -95,6 +118,11 @@ pub fn sweep_ellipsoid_triangles(
         // An embedded start beats every contact along the way.
         if best.is_some_and(|(_, b)| b.embedded) {
             return;
+        }
+        // Index order, as the faces were offered by a caller in any order (a no-op for one
+        // that offers them in index order).
+        if !rims.is_sorted_by_key(|r| r.0) {
+            rims.sort_unstable_by_key(|r| r.0);
         }
         for &(index, [a, b, c], from) in rims.iter() {
             if from >= t_best - RIM_SLACK {
@@ -253,5 +281,58 @@ mod tests {
             hits > 1_000 && embedded > 10,
             "the scenes touch: {hits} hits, {embedded} embedded"
         );
+    }
+
+    /// How far the unit sphere at the origin must travel to reach the e-space bounds of `t`.
+    fn gap(radii: DVec3, t: &[DVec3; 3]) -> f64 {
+        let [a, b, c] = t.map(|v| v / radii);
+        let nearest = DVec3::ZERO.clamp(a.min(b).min(c), a.max(b).max(c));
+        nearest.length() - 1.0
+    }
+
+    #[test]
+    fn triangles_in_any_order_with_their_gaps_give_the_index_order_hit() {
+        let mut rng = SimRng::new(77);
+        let radii = DVec3::new(0.4, 0.9, 0.4);
+        let (mut hits, mut skipped) = (0, 0);
+        for _ in 0..3_000 {
+            let tris = detailed_scene(&mut rng);
+            let disp = DVec3::new(
+                rng.range(-0.6, 0.6),
+                rng.range(-0.8, 0.3),
+                rng.range(-0.6, 0.6),
+            );
+            let want = sweep_ellipsoid_triangles(
+                radii,
+                disp,
+                tris.iter().copied().enumerate().map(|(i, t)| (i as u32, t)),
+            );
+            // Shuffled, the nearest first (as the collision scene offers them), each with its
+            // gap less a hair.
+            let mut order: Vec<(f64, u32)> = tris
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (gap(radii, t) - 1e-9, i as u32))
+                .collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+            }
+            let nearest = (0..order.len())
+                .reduce(|m, i| if order[i].0 < order[m].0 { i } else { m })
+                .unwrap();
+            order.swap(0, nearest);
+            let speed = (disp / radii).length();
+            let reach = want.map_or(1.0, |h| h.t) * speed;
+            skipped += order.iter().filter(|o| o.0 > reach).count();
+            let got = sweep_ellipsoid_triangles_nearest_first(
+                radii,
+                disp,
+                order.iter().map(|&(g, i)| (g, i, tris[i as usize])),
+            );
+            assert_eq!(got, want);
+            hits += usize::from(want.is_some());
+        }
+        assert!(hits > 1_000, "the scenes touch: {hits} hits");
+        assert!(skipped > 10_000, "the gaps pass over triangles: {skipped}");
     }
 }
