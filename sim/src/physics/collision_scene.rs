@@ -8,7 +8,7 @@
 
 use glam::DVec3;
 
-use super::octree::{LocalTri, PhysicsOctree};
+use super::octree::{LocalBounds, LocalTri, PhysicsOctree};
 use super::sweep_ellipsoid::{
     EllipsoidHit, sweep_ellipsoid_triangles, sweep_ellipsoid_triangles_nearest_first, world_normal,
 };
@@ -202,7 +202,9 @@ pub struct CollisionScene<'a> {
 #[derive(Debug, Default, Clone)]
 pub struct QueryScratch {
     /// The world triangles whose bounds reach the last gathered box, with their vertices.
-    pub tris: Vec<LocalTri>,
+    tris: Vec<LocalTri>,
+    /// Each of `tris`' bounds, in the same order.
+    bounds: Vec<LocalBounds>,
     /// The octree walk's list, before `tris` keeps those whose bounds reach the box.
     refs: Vec<u32>,
     /// Box the current `tris` were gathered for by `prefetch`, if any: queries inside it reuse
@@ -294,12 +296,19 @@ impl QueryScratch {
     /// when the box leaves the kept one).
     pub fn prefetch(&mut self, world: &PhysicsOctree, lo: DVec3, hi: DVec3) {
         self.tris.clear();
+        self.bounds.clear();
         self.cached = None;
         let Some((l, h)) = world.local_box(lo, hi) else {
             return;
         };
         let kept = self.carry.covering(world, lo, hi, &mut self.refs);
-        self.tris.extend(kept.iter().filter(|t| t.may_touch(l, h)));
+        for t in kept {
+            let b = t.bounds();
+            if b.touches(l, h) {
+                self.tris.push(*t);
+                self.bounds.push(b);
+            }
+        }
         self.cached = Some((lo, hi));
     }
 
@@ -321,7 +330,18 @@ impl QueryScratch {
         }
         self.cached = None;
         world.get_tris_touching(lo, hi, &mut self.refs, &mut self.tris);
+        self.bounds.clear();
+        self.bounds.extend(self.tris.iter().map(LocalTri::bounds));
         (lo, hi)
+    }
+
+    /// Puts `tris` in index order (with their bounds), if a list is not already.
+    fn sort_by_index(&mut self) {
+        if !self.tris.is_sorted_by_key(|t| t.index) {
+            self.tris.sort_unstable_by_key(|t| t.index);
+            self.bounds.clear();
+            self.bounds.extend(self.tris.iter().map(LocalTri::bounds));
+        }
     }
 }
 
@@ -362,15 +382,15 @@ impl<'a> CollisionScene<'a> {
         // and the nearest goes first: on a finely tessellated floor the contact under the body
         // is found at once, and each neighbour the sphere cannot reach before it is passed
         // over instead of having its face tested.
-        let (order, tris) = (&mut scratch.order, &scratch.tris);
+        let (order, tris, bounds) = (&mut scratch.order, &scratch.tris, &scratch.bounds);
         order.clear();
         match world.local_box(lo, hi) {
             Some((l, h)) => {
                 let c = world.local_point(centre);
                 let inv = (DVec3::ONE / radii).as_vec3a();
                 let tol = (1e-4 + 1e-6 * c.abs().max_element()) * inv.max_element() + 1e-5;
-                for (k, t) in tris.iter().enumerate() {
-                    if let Some(gap) = t.gap(l, h, c, inv) {
+                for (k, b) in bounds.iter().enumerate() {
+                    if let Some(gap) = b.gap(l, h, c, inv) {
                         order.push((gap - tol, k as u32));
                     }
                 }
@@ -490,7 +510,7 @@ impl<'a> CollisionScene<'a> {
                 _ => {
                     let h = scratch.gather(self.world, *centre - reach, *centre + reach);
                     // Gauss–Seidel order must not depend on how the list was gathered.
-                    scratch.tris.sort_unstable_by_key(|t| t.index);
+                    scratch.sort_by_index();
                     scratch.pen.clear();
                     scratch.pen.extend(scratch.tris.iter().map(|t| {
                         let [a, b, c] = self.world.world_vertices(t);

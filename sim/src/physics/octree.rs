@@ -202,29 +202,46 @@ impl LocalTri {
     /// Branch-free on 4-lane vectors: a long list is filtered at a few instructions a triangle.
     #[inline]
     pub fn may_touch(&self, lo: Vec3A, hi: Vec3A) -> bool {
-        let (tmin, tmax) = self.bounds();
-        (tmin.cmpgt(hi) | tmax.cmplt(lo)).bitmask() == 0
-    }
-
-    /// [`Self::may_touch`], then how far beyond 1 the triangle's bounds lie from the local
-    /// point `centre` once scaled by `inv_radii`: how far (ellipsoid space) a unit sphere at
-    /// `centre` must travel before it can touch the triangle, up to the `f32` rounding of the
-    /// local frame. `None` when the bounds miss the box.
-    #[inline]
-    pub fn gap(&self, lo: Vec3A, hi: Vec3A, centre: Vec3A, inv_radii: Vec3A) -> Option<f32> {
-        let (tmin, tmax) = self.bounds();
-        if (tmin.cmpgt(hi) | tmax.cmplt(lo)).bitmask() != 0 {
-            return None;
-        }
-        let nearest = centre.max(tmin).min(tmax);
-        Some(((nearest - centre) * inv_radii).length() - 1.0)
+        self.bounds().touches(lo, hi)
     }
 
     /// The triangle's bounds in the local frame.
     #[inline]
-    fn bounds(&self) -> (Vec3A, Vec3A) {
+    pub fn bounds(&self) -> LocalBounds {
         let [a, b, c] = self.v.map(Vec3A::from);
-        (a.min(b).min(c), a.max(b).max(c))
+        LocalBounds {
+            lo: a.min(b).min(c),
+            hi: a.max(b).max(c),
+        }
+    }
+}
+
+/// A listed triangle's bounds in the tree's local frame ([`LocalTri::bounds`]), kept beside a
+/// list that is tested many times so each test reads two vectors instead of three vertices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalBounds {
+    pub lo: Vec3A,
+    pub hi: Vec3A,
+}
+
+impl LocalBounds {
+    /// Whether the bounds overlap the local box `[lo, hi]` from [`PhysicsOctree::local_box`].
+    #[inline]
+    pub fn touches(&self, lo: Vec3A, hi: Vec3A) -> bool {
+        (self.lo.cmpgt(hi) | self.hi.cmplt(lo)).bitmask() == 0
+    }
+
+    /// [`Self::touches`], then how far beyond 1 the bounds lie from the local point `centre`
+    /// once scaled by `inv_radii`: how far (ellipsoid space) a unit sphere at `centre` must
+    /// travel before it can touch the triangle, up to the `f32` rounding of the local frame.
+    /// `None` when the bounds miss the box.
+    #[inline]
+    pub fn gap(&self, lo: Vec3A, hi: Vec3A, centre: Vec3A, inv_radii: Vec3A) -> Option<f32> {
+        if !self.touches(lo, hi) {
+            return None;
+        }
+        let nearest = centre.max(self.lo).min(self.hi);
+        Some(((nearest - centre) * inv_radii).length() - 1.0)
     }
 }
 
