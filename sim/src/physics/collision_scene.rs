@@ -237,6 +237,8 @@ pub struct MoveTris {
     /// Every triangle whose bounds reach that box, ascending, with its vertices (a move reads
     /// them in one run instead of looking each one up in the tree).
     tris: Vec<LocalTri>,
+    /// Each of `tris`' bounds, in the same order (what a move's filter reads).
+    tri_bounds: Vec<LocalBounds>,
 }
 
 impl Default for MoveTris {
@@ -262,6 +264,7 @@ impl MoveTris {
             },
             bounds: None,
             tris: Vec::new(),
+            tri_bounds: Vec::new(),
         }
     }
 
@@ -273,7 +276,7 @@ impl MoveTris {
         lo: DVec3,
         hi: DVec3,
         refs: &mut Vec<u32>,
-    ) -> &[LocalTri] {
+    ) -> (&[LocalTri], &[LocalBounds]) {
         let fresh = self.bounds.is_some_and(|(build, blo, bhi)| {
             build == world.build_id() && lo.cmpge(blo).all() && hi.cmple(bhi).all()
         });
@@ -282,10 +285,10 @@ impl MoveTris {
                 lo - DVec3::splat(self.margin),
                 hi + DVec3::splat(self.margin),
             );
-            world.get_tris_touching(blo, bhi, refs, &mut self.tris);
+            world.get_tris_touching(blo, bhi, refs, &mut self.tris, &mut self.tri_bounds);
             self.bounds = Some((world.build_id(), blo, bhi));
         }
-        &self.tris
+        (&self.tris, &self.tri_bounds)
     }
 }
 
@@ -301,12 +304,11 @@ impl QueryScratch {
         let Some((l, h)) = world.local_box(lo, hi) else {
             return;
         };
-        let kept = self.carry.covering(world, lo, hi, &mut self.refs);
-        for t in kept {
-            let b = t.bounds();
+        let (kept, kept_bounds) = self.carry.covering(world, lo, hi, &mut self.refs);
+        for (t, b) in kept.iter().zip(kept_bounds) {
             if b.touches(l, h) {
                 self.tris.push(*t);
-                self.bounds.push(b);
+                self.bounds.push(*b);
             }
         }
         self.cached = Some((lo, hi));
@@ -329,9 +331,7 @@ impl QueryScratch {
             return (clo, chi);
         }
         self.cached = None;
-        world.get_tris_touching(lo, hi, &mut self.refs, &mut self.tris);
-        self.bounds.clear();
-        self.bounds.extend(self.tris.iter().map(LocalTri::bounds));
+        world.get_tris_touching(lo, hi, &mut self.refs, &mut self.tris, &mut self.bounds);
         (lo, hi)
     }
 

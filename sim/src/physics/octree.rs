@@ -663,24 +663,30 @@ impl PhysicsOctree {
     /// test of [`LocalTri::may_touch`]), each with its vertices, in index order: every
     /// triangle that can touch the box, and few that cannot (a leaf's others whose bounds
     /// overlap it), for a caller that tests the list many times. `refs` is the caller's buffer
-    /// for the walk. Replaces `out`'s contents and returns how many it holds.
+    /// for the walk. Replaces the contents of `out` and of `bounds` (each listed triangle's
+    /// [`LocalTri::bounds`], in the same order) and returns how many they hold.
     pub fn get_tris_touching(
         &self,
         min: DVec3,
         max: DVec3,
         refs: &mut Vec<u32>,
         out: &mut Vec<LocalTri>,
+        bounds: &mut Vec<LocalBounds>,
     ) -> usize {
         refs.clear();
         out.clear();
+        bounds.clear();
         self.get_tris(min, max, refs);
         refs.sort_unstable();
         if let Some((lo, hi)) = self.local_box(min, max) {
-            out.extend(
-                refs.iter()
-                    .map(|&i| self.local_tri(i))
-                    .filter(|t| t.may_touch(lo, hi)),
-            );
+            for &i in refs.iter() {
+                let t = self.local_tri(i);
+                let b = t.bounds();
+                if b.touches(lo, hi) {
+                    out.push(t);
+                    bounds.push(b);
+                }
+            }
         }
         out.len()
     }
