@@ -155,7 +155,8 @@ pub const GOALS: &[Goal] = &[
         "terrain_long_ray_ratio_vs_parry",
         AtLeast(1.2),
         0.15,
-        "issue 2 floor as a ratio: 1.25-1.40x parry3d, timed batch by batch in the same run",
+        "issue 2 floor as a ratio: 1.13-1.40x parry3d (1.21-1.24 on 2026-12-24's quiet VM), timed \
+         batch by batch in the same run",
     ),
     reported(
         "physics",
@@ -253,8 +254,8 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "not met: 2.5-3.7 (2.4-4.2 us per character on 215 000 small triangles against 0.9-1.5 on the \
-         arena, on 2026-12-24's VM)",
+        "1.9-2.5 with sweeps that offer their triangles nearest first (1.7-2.3 us per character on \
+         215 000 small triangles against 0.8-0.9 on the arena); 2.5-3.7 before, on 2026-12-24's VM",
         "issue 16",
     ),
     checked(
@@ -262,7 +263,8 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(16.0),
         0.3,
-        "regression bound: 2.4-4.2 us measured on 2026-12-24's VM, 9.6-10.8 on older ones",
+        "regression bound: 1.7-2.3 us measured on 2026-12-24's VM (2.4-4.2 before the nearest-first \
+         sweep), 9.6-10.8 on older ones",
     ),
     // Networking (issue 4).
     checked(
