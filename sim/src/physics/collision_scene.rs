@@ -10,7 +10,7 @@ use glam::DVec3;
 
 use super::octree::{LocalBounds, LocalTri, PhysicsOctree};
 use super::sweep_ellipsoid::{
-    EllipsoidHit, sweep_ellipsoid_triangles, sweep_ellipsoid_triangles_nearest_first, world_normal,
+    EllipsoidHit, sweep_ellipsoid_triangles, sweep_ellipsoid_triangles_with_gaps, world_normal,
 };
 use super::sweep_sphere_triangle::Feature;
 use super::triangle::Triangle;
@@ -215,7 +215,7 @@ pub struct QueryScratch {
     pub carry: MoveTris,
     /// Depenetration's triangles: world vertices and bounds.
     pen: Vec<([DVec3; 3], DVec3, DVec3)>,
-    /// A sweep's triangles nearest first: (gap, place in `tris`).
+    /// A sweep's triangles with their gaps, the nearest first: (gap, place in `tris`).
     order: Vec<(f32, u32)>,
 }
 
@@ -402,7 +402,7 @@ impl<'a> CollisionScene<'a> {
         {
             order.swap(0, nearest);
         }
-        let mut best = sweep_ellipsoid_triangles_nearest_first(
+        let mut best = sweep_ellipsoid_triangles_with_gaps(
             radii,
             disp,
             order.iter().map(|&(gap, k)| {

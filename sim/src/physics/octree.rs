@@ -196,16 +196,9 @@ pub struct LocalTri {
 }
 
 impl LocalTri {
-    /// Whether the triangle's bounds overlap the local box from [`PhysicsOctree::local_box`]:
-    /// an `f32` pre-filter on the stored vertices, before any `f64` work. A triangle it
-    /// rejects cannot touch the world box.
-    /// Branch-free on 4-lane vectors: a long list is filtered at a few instructions a triangle.
-    #[inline]
-    pub fn may_touch(&self, lo: Vec3A, hi: Vec3A) -> bool {
-        self.bounds().touches(lo, hi)
-    }
-
-    /// The triangle's bounds in the local frame.
+    /// The triangle's bounds in the local frame: the `f32` pre-filter before any `f64` work
+    /// ([`LocalBounds::touches`] a box from [`PhysicsOctree::local_box`]); a triangle whose
+    /// bounds miss that box cannot touch the world box.
     #[inline]
     pub fn bounds(&self) -> LocalBounds {
         let [a, b, c] = self.v.map(Vec3A::from);
@@ -514,7 +507,7 @@ impl PhysicsOctree {
     }
 
     /// The world box `[min, max]` in the tree's local `f32` frame, padded past the rounding of
-    /// the conversion, for [`LocalTri::may_touch`]. `None` for a non-finite box.
+    /// the conversion, for [`LocalBounds::touches`]. `None` for a non-finite box.
     pub fn local_box(&self, min: DVec3, max: DVec3) -> Option<(Vec3A, Vec3A)> {
         if !(min.is_finite() && max.is_finite()) {
             return None;
@@ -660,7 +653,7 @@ impl PhysicsOctree {
     }
 
     /// [`Self::get_tris`] narrowed to the triangles whose own bounds reach the box (the `f32`
-    /// test of [`LocalTri::may_touch`]), each with its vertices, in index order: every
+    /// test of [`LocalBounds::touches`]), each with its vertices, in index order: every
     /// triangle that can touch the box, and few that cannot (a leaf's others whose bounds
     /// overlap it), for a caller that tests the list many times. `refs` is the caller's buffer
     /// for the walk. Replaces the contents of `out` and of `bounds` (each listed triangle's

@@ -1,8 +1,9 @@
 //! Swept ellipsoid against a set of triangles: the e-space transform around the unit-sphere sweep.
 //!
-//! Owns `sweep_ellipsoid_triangles`, the one place that maps world triangles into the space of an
-//! axis-aligned ellipsoid (relative to its centre, divided by its radii) and keeps the earliest
-//! contact. Triangles are given relative to the ellipsoid centre so precision does not depend on
+//! Owns `sweep_ellipsoid_triangles` (and `sweep_ellipsoid_triangles_with_gaps`, for triangles
+//! offered with a lower bound on how far the sphere must travel to reach them), the one place
+//! that maps world triangles into the space of an axis-aligned ellipsoid (relative to its
+//! centre, divided by its radii) and keeps the earliest contact. Triangles are given relative to the ellipsoid centre so precision does not depend on
 //! the distance from the world origin.
 
 use glam::DVec3;
@@ -54,7 +55,7 @@ pub fn sweep_ellipsoid_triangles(
     disp: DVec3,
     tris: impl IntoIterator<Item = (u32, [DVec3; 3])>,
 ) -> Option<EllipsoidHit> {
-    sweep_ellipsoid_triangles_nearest_first(
+    sweep_ellipsoid_triangles_with_gaps(
         radii,
         disp,
         tris.into_iter()
@@ -68,7 +69,7 @@ pub fn sweep_ellipsoid_triangles(
 /// before the best contact found so far, and the rim pass runs in index order, so the result
 /// is the one over every triangle in index order, whatever order they come in: a caller that
 /// offers the nearest first skips most of the rest.
-pub fn sweep_ellipsoid_triangles_nearest_first(
+pub fn sweep_ellipsoid_triangles_with_gaps(
     radii: DVec3,
     disp: DVec3,
     tris: impl IntoIterator<Item = (f64, u32, [DVec3; 3])>,
@@ -324,7 +325,7 @@ mod tests {
             let speed = (disp / radii).length();
             let reach = want.map_or(1.0, |h| h.t) * speed;
             skipped += order.iter().filter(|o| o.0 > reach).count();
-            let got = sweep_ellipsoid_triangles_nearest_first(
+            let got = sweep_ellipsoid_triangles_with_gaps(
                 radii,
                 disp,
                 order.iter().map(|&(g, i)| (g, i, tris[i as usize])),
