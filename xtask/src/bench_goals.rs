@@ -171,7 +171,7 @@ pub const GOALS: &[Goal] = &[
         "physics",
         "octree_build_ms_per_million_tris",
         AtMost(150.0),
-        "123-276 ms on 2026-12-24's VM as its load moved, 200-280 ms on 2 threads (380-420 on one) \
+        "123-300 ms on 2026-12-24's VM as its load moved, 200-280 ms on 2 threads (380-420 on one) \
          on earlier ones: it moves with the machine; the regression bound below is held",
         "issue 16",
     ),
@@ -180,7 +180,7 @@ pub const GOALS: &[Goal] = &[
         "octree_build_ms_per_million_tris",
         AtMost(300.0),
         0.3,
-        "regression bound: 200-280 ms measured on the machine's threads (issue 2's floor was 500)",
+        "regression bound: 200-300 ms measured on the machine's threads (issue 2's floor was 500)",
     ),
     checked(
         "physics",
@@ -247,7 +247,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "11.0-22.9 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
+        "11.0-23.8 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
          it that much within the day); 21.6-23.4 with 2 threads on the one before",
         "issue 16",
     ),
@@ -256,7 +256,7 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "detailed_vs_arena_per_character_ratio",
         AtMost(2.0),
-        "1.8-2.5 with sweeps that offer their triangles nearest first (1.7-4.2 us per character on \
+        "1.8-2.5 with sweeps that offer their triangles nearest first (1.7-4.9 us per character on \
          215 000 small triangles, as the host's load moved); 2.5-3.7 before, on 2026-12-24's VM",
         "issue 16",
     ),
@@ -265,7 +265,7 @@ pub const GOALS: &[Goal] = &[
         "detailed_map_us_per_character",
         AtMost(16.0),
         0.3,
-        "regression bound: 1.7-4.2 us measured on 2026-12-24's VM (2.4-4.2 before the nearest-first \
+        "regression bound: 1.7-4.9 us measured on 2026-12-24's VM (2.4-4.2 before the nearest-first \
          sweep, on a quieter host), 9.6-10.8 on older ones",
     ),
     // Networking (issue 4).
