@@ -450,7 +450,7 @@ impl PhysicsOctree {
         while m != 0 {
             let c = m.trailing_zeros();
             m &= m - 1;
-            let child = node.first + (mask & ((1 << c) - 1)).count_ones();
+            let child = node.child(c);
             let cmin = Vec3::from(Vec3A::from(min) + CORNER_A[c as usize] * half);
             let cat = [
                 at[0] * 2 + (c & 1),
@@ -612,7 +612,7 @@ impl PhysicsOctree {
                 while m != 0 {
                     let child = m.trailing_zeros();
                     m &= m - 1;
-                    let at = node.first + (mask & ((1 << child) - 1)).count_ones();
+                    let at = node.child(child);
                     stack[sp] = (at, half, nmin + CORNER_A[child as usize] * half);
                     sp += 1;
                 }

@@ -239,6 +239,15 @@ mod tests {
         tris
     }
 
+    /// A move of the scenes' ellipsoid: sideways either way, mostly down.
+    fn random_disp(rng: &mut SimRng) -> DVec3 {
+        DVec3::new(
+            rng.range(-0.6, 0.6),
+            rng.range(-0.8, 0.3),
+            rng.range(-0.6, 0.6),
+        )
+    }
+
     #[test]
     fn two_passes_find_what_sweeping_each_triangle_finds() {
         let mut rng = SimRng::new(2011);
@@ -246,11 +255,7 @@ mod tests {
         let (mut hits, mut embedded) = (0, 0);
         for _ in 0..4_000 {
             let tris = detailed_scene(&mut rng);
-            let disp = DVec3::new(
-                rng.range(-0.6, 0.6),
-                rng.range(-0.8, 0.3),
-                rng.range(-0.6, 0.6),
-            );
+            let disp = random_disp(&mut rng);
             let want = one_by_one(radii, disp, &tris);
             let got = sweep_ellipsoid_triangles(
                 radii,
@@ -298,11 +303,7 @@ mod tests {
         let (mut hits, mut skipped) = (0, 0);
         for _ in 0..3_000 {
             let tris = detailed_scene(&mut rng);
-            let disp = DVec3::new(
-                rng.range(-0.6, 0.6),
-                rng.range(-0.8, 0.3),
-                rng.range(-0.6, 0.6),
-            );
+            let disp = random_disp(&mut rng);
             let want = sweep_ellipsoid_triangles(
                 radii,
                 disp,
