@@ -18,6 +18,7 @@ pub struct CharacterIndex {
     ids: Vec<EntityId>,
     spheres: Vec<(DVec3, f64)>,
     max_r: f64,
+    sorter: crate::column_sort::ColumnSort,
 }
 
 fn column(x: f64, z: f64) -> (i64, i64) {
@@ -78,12 +79,7 @@ impl CharacterIndex {
                 self.spheres.push((centre, r));
             }
         }
-        if parallel {
-            use rayon::prelude::*;
-            self.entries.par_sort_unstable();
-        } else {
-            self.entries.sort_unstable();
-        }
+        self.sorter.sort(&mut self.entries, parallel);
     }
 
     fn column_entries(&self, cx: i64, cz: i64) -> &[(u64, u32)] {

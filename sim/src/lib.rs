@@ -9,6 +9,7 @@
 //! (`world/physics.rs`) is built on.
 pub mod bots;
 pub mod check;
+pub mod column_sort;
 pub mod command;
 pub mod config;
 pub mod error;

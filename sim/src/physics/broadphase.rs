@@ -9,7 +9,8 @@
 //! stand on floors; a stack of them in one column is tested box by box). Chunks of the list
 //! are independent, so the sweep runs in parallel on the caller's rayon pool when asked
 //! (`parallel`), with the same output on any number of threads. Output is sorted and never
-//! depends on the filing order. Cost is `n log n` for the sort plus what is near.
+//! depends on the filing order. Cost is a counting sort over the columns in use (`ColumnSort`;
+//! a comparison sort where they are spread thin) plus what is near.
 
 use glam::DVec3;
 use std::ops::Range;
@@ -49,6 +50,7 @@ pub struct Broadphase {
     /// `(column key, box)` sorted.
     entries: Vec<(u64, u32)>,
     boxes: Vec<(DVec3, DVec3)>,
+    sorter: crate::column_sort::ColumnSort,
 }
 
 impl Broadphase {
@@ -83,12 +85,7 @@ impl Broadphase {
                 self.entries.push((key(cx, cz), i as u32));
             }
         }
-        if parallel {
-            use rayon::prelude::*;
-            self.entries.par_sort_unstable();
-        } else {
-            self.entries.sort_unstable();
-        }
+        self.sorter.sort(&mut self.entries, parallel);
     }
 
     /// The touching pairs `(i, j)`, both ways round, of the filed boxes at sorted positions
