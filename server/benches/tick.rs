@@ -10,9 +10,10 @@
 //! machine; and whether the worlds
 //! agree bit for bit on 1, 2 and 8 threads. Prints `RESULT <name> <value>` lines.
 //!
-//! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena
-//! `-- --detailed-only` just the detailed map and `-- --terrain-10k-only` just the 10 000
-//! characters (60 ticks on one thread), small enough to profile.
+//! Run: `cargo bench -p engine-server --bench tick`; `-- --arena-only` measures just the arena,
+//! `-- --detailed-only` just the detailed map, `-- --terrain-10k-only` just the 10 000
+//! characters (60 ticks on one thread), small enough to profile, and `-- --speedup-only` just
+//! the 10 000 characters' tick on one thread and on the pool, and the speedup.
 #![allow(
     clippy::print_stdout,
     reason = "a bench binary prints its RESULT lines"
@@ -195,6 +196,21 @@ fn main() {
         let mut setup = populate(world, &spots);
         let (one, _, _) = measure(&mut setup, 60, None);
         result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
+        return;
+    }
+    if std::env::args().any(|a| a == "--speedup-only") {
+        let map = terrain_map(420);
+        let world = World::new(&map, config.clone()).expect("terrain world");
+        let half = (10_000f64).sqrt() * 3.9 * 0.5 * 1.15;
+        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, 10_000);
+        let mut setup = populate(world, &spots);
+        let (one, par, _) = measure(&mut setup, 120, Some(&many));
+        result("tick10k_ms_mean", par.mean().as_secs_f64() * 1e3);
+        result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
+        result(
+            "parallel_speedup_10k",
+            one.mean().as_secs_f64() / par.mean().as_secs_f64(),
+        );
         return;
     }
     if std::env::args().any(|a| a == "--detailed-only") {

@@ -19,6 +19,17 @@ impl SimRng {
         z ^ (z >> 31)
     }
 
+    /// A stream of its own for `key` (say a tick, an entity and a call), drawn from this
+    /// generator's state without advancing it: work that runs on any thread, in any order,
+    /// draws the same numbers as long as each piece has its own key.
+    pub fn fork(&self, key: [u64; 3]) -> Self {
+        let mut seed = Self(self.0);
+        for k in key {
+            seed = Self(seed.next_u64() ^ k);
+        }
+        Self(seed.next_u64())
+    }
+
     /// Uniform in [0, 1).
     pub fn f64(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64

@@ -133,9 +133,10 @@ fn the_world_is_the_same_on_any_number_of_threads() {
     // re-records it; a grouping that lets characters see each other out of order breaks it.
     // Re-recorded when depenetration began gathering again around a body pushed out of the
     // box its triangles came from (before, such a push met only the triangles that happened
-    // to share the box's octree leaves).
+    // to share the box's octree leaves), and when each soldier began drawing its aim's
+    // spread from a random stream of its own (its update moved onto the pool).
     assert_eq!(
-        reference[0], 0xfce9_52cf_298f_146c,
+        reference[0], 0x2bc9_4927_1cbb_1e16,
         "tick 50 differs from the slot-order result: {:#018x}",
         reference[0]
     );

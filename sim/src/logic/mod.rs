@@ -184,8 +184,8 @@ pub struct LogicContext<'a> {
     pub sensed: &'a [(EntityId, soldier::Sight)],
 }
 
-/// What a local update ([`Descriptor::local`]) may look at or ask for: its own entity and the
-/// clock, nothing of the rest of the world.
+/// What a local update ([`Descriptor::local`]) may look at or ask for: its own entity, the
+/// clock, its own random numbers and what the soldiers saw, nothing else of the world.
 #[derive(Debug)]
 pub struct LocalContext<'a> {
     pub tick: u64,
@@ -193,8 +193,13 @@ pub struct LocalContext<'a> {
     pub me: EntityId,
     pub physics: Option<&'a mut PhysicsSocket>,
     pub render: Option<&'a mut RenderSocket>,
+    /// This call's random numbers: in the logic phase a stream of the entity's own for the
+    /// tick (`SimRng::fork`), so updates on any thread draw the same.
+    pub rng: &'a mut SimRng,
     pub effects: &'a mut Vec<Effect>,
     pub events: &'a mut Vec<Event>,
+    /// [`LogicContext::sensed`].
+    pub sensed: &'a [(EntityId, soldier::Sight)],
 }
 
 impl LogicContext<'_> {
@@ -206,8 +211,10 @@ impl LogicContext<'_> {
             me: self.me,
             physics: self.physics.as_deref_mut(),
             render: self.render.as_deref_mut(),
+            rng: self.rng,
             effects: self.effects,
             events: self.events,
+            sensed: self.sensed,
         }
     }
 
@@ -274,8 +281,9 @@ pub struct Descriptor {
     pub character: bool,
     /// Its logic runs every tick; otherwise it only answers commands and queries.
     pub updates: bool,
-    /// Its update reads and changes nothing but its own entity ([`Behaviour::update_local`]
-    /// with a [`LocalContext`], never `update`): those updates run on the world's pool, with
+    /// Its update reads and changes nothing but its own entity, and reads what the soldiers
+    /// saw ([`Behaviour::update_local`] with a [`LocalContext`], never `update`), drawing
+    /// random numbers from a stream of its own: those updates run on the world's pool, with
     /// their effects and events kept in update order. No other type's update reads what a
     /// local one changes (its own logic, body and render sockets), so they all see the same.
     pub local: bool,

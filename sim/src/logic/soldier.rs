@@ -9,7 +9,8 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    Behaviour, Descriptor, Effect, LogicContext, LogicSocket, Query, Senses, Value, Vitals,
+    Behaviour, Descriptor, Effect, LocalContext, LogicContext, LogicSocket, Query, Senses, Value,
+    Vitals,
 };
 use crate::command::Command;
 use crate::physics_socket::PhysicsCommand;
@@ -185,7 +186,7 @@ impl Behaviour for SoldierLogic {
         model: Some(ModelKind::Soldier),
         character: true,
         updates: true,
-        local: false,
+        local: true,
         usable: false,
     };
 
@@ -222,8 +223,10 @@ impl Behaviour for SoldierLogic {
         }
     }
 
-    fn update(&mut self, ctx: &mut LogicContext<'_>) {
-        if self.vitals.dead_update(&mut ctx.local()) {
+    /// Its own sockets and what it saw this tick: the world looks for every living soldier
+    /// with a body before the logic runs (a soldier it did not look for sees no one).
+    fn update_local(&mut self, ctx: &mut LocalContext<'_>) {
+        if self.vitals.dead_update(ctx) {
             return;
         }
         let Some(phys) = ctx.physics.as_deref() else {
@@ -234,7 +237,7 @@ impl Behaviour for SoldierLogic {
         let yaw = phys.yaw;
         let found = match ctx.sensed.binary_search_by_key(&ctx.me, |s| s.0) {
             Ok(k) => ctx.sensed[k].1,
-            Err(_) => self.look(ctx.me, ctx.tick, phys, &ctx.senses()),
+            Err(_) => None,
         };
         self.target = found.map(|f| f.0);
         let dt = ctx.dt;

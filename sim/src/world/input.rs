@@ -144,7 +144,7 @@ impl World {
         let mut outcome = [0u64; 4];
         let (mut applied, mut clamped_n) = (0u64, 0u64);
         let (tick, dt) = (self.state.tick, self.config.dt());
-        for input in run {
+        for (k, input) in run.iter().enumerate() {
             let (command, clamped) = match validate(input.command) {
                 Ok(checked) => checked,
                 Err(reason) => {
@@ -171,8 +171,10 @@ impl World {
                         me: *id,
                         physics: physics.as_mut(),
                         render: render.as_mut(),
+                        rng: &mut self.state.rng.fork(super::rng_key(tick, *id, 1 + k as u64)),
                         effects,
                         events,
+                        sensed: &[],
                     },
                 ),
                 _ => None,

@@ -454,6 +454,7 @@ impl World {
             ev: Vec<Event>,
         }
         let (tick, dt) = (self.state.tick, self.config.dt());
+        let (rng, sensed) = (&self.state.rng, &self.sensed);
         let run = |out: &mut Local, e: &mut Entity| {
             let Entity {
                 id,
@@ -469,14 +470,17 @@ impl World {
             if !(kind.descriptor().updates && local_type(logic)) {
                 return;
             }
+            let mut rng = rng.fork(rng_key(tick, *id, 0));
             logic.update_local(&mut LocalContext {
                 tick,
                 dt,
                 me: *id,
                 physics: physics.as_mut(),
                 render: render.as_mut(),
+                rng: &mut rng,
                 effects: &mut out.fx,
                 events: &mut out.ev,
+                sensed,
             });
             let slot = id.index;
             out.effects.extend(out.fx.drain(..).map(|f| (slot, f)));
@@ -626,4 +630,14 @@ impl World {
                 (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
             })
     }
+}
+
+/// The key of an entity's random stream for one call in `tick` (`SimRng::fork` of the world's
+/// generator): `call` 0 is its update, 1 + k the k-th command of a run handed to it.
+pub(super) fn rng_key(tick: u64, id: EntityId, call: u64) -> [u64; 3] {
+    [
+        tick,
+        (u64::from(id.index) << 32) | u64::from(id.generation),
+        call,
+    ]
 }

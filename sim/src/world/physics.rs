@@ -295,7 +295,7 @@ impl World {
         // equal size (a few per thread, for balance), each run on its thread's buffers.
         match self.pool_for(groups, 1) {
             Some(pool) => {
-                let per = (members.len() / (pool.current_num_threads() * 8)).max(64);
+                let per = (members.len() / (pool.current_num_threads() * 32)).max(64);
                 let mut runs = Vec::new();
                 let (mut carry, mut rest_s) = (carried.as_mut_slice(), states.as_mut_slice());
                 let mut g0 = 0;
