@@ -96,8 +96,10 @@ pub struct World {
     /// ticks so they are not reallocated.
     near_lists: (Vec<u32>, Vec<std::ops::Range<usize>>),
     /// The world triangles each character's last moves kept for its next ones, by slot index
-    /// (see [`MoveTris`]: what a move does never depends on them, so they are not state).
-    move_tris: Vec<MoveTris>,
+    /// (see [`MoveTris`]: what a move does never depends on them, so they are not state). Each
+    /// behind its own lock, which only the thread moving that character takes, so the moves
+    /// reach them in place on any thread.
+    move_tris: Vec<std::sync::Mutex<MoveTris>>,
     /// What each soldier sees this tick, looked at before the logic phase (`look_around`).
     sensed: Vec<(EntityId, crate::logic::soldier::Sight)>,
     /// Where the characters are, as of `index_characters` (the start of the tick, after the

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use crate::physics::character::{CharacterConfig, CharacterState};
 use crate::physics::collision_scene::{
-    BodyObstacle, BodyShape, CollisionScene, MoveTris, MoverShape, QueryScratch,
+    BodyObstacle, BodyShape, CollisionScene, MoverShape, QueryScratch,
 };
 use crate::physics::movers::MovableBody;
 use crate::physics::volumes::box_touches;
@@ -210,17 +210,16 @@ impl World {
             members[fill[g]] = i;
             fill[g] += 1;
         }
-        // Each member's kept triangles (`MoveTris`, taken out by slot) and its state, in the
-        // members' order: a group's members are one run of each.
-        let mut kept = std::mem::take(&mut self.move_tris);
-        let slots = character_ids.iter().map(|id| id.index as usize + 1).max();
-        if let Some(slots) = slots.filter(|&s| s > kept.len()) {
-            kept.resize_with(slots, MoveTris::default);
-        }
-        let mut carried: Vec<MoveTris> = members
+        // Each member's state, in the members' order (a group's members are one run of it);
+        // its kept triangles (`MoveTris`) stay by slot, each taken by the one move that uses it.
+        let slots = character_ids
             .iter()
-            .map(|&i| std::mem::take(&mut kept[character_ids[i].index as usize]))
-            .collect();
+            .map(|id| id.index as usize + 1)
+            .max()
+            .unwrap_or(0);
+        if slots > self.move_tris.len() {
+            self.move_tris.resize_with(slots, Default::default);
+        }
         let mut states: Vec<CharacterState> = members
             .iter()
             .map(|&i| {
@@ -231,15 +230,13 @@ impl World {
             })
             .collect();
         let world = &self.octree;
+        let kept = &self.move_tris;
         let movers = &shapes;
         let (char_ids, bodies, near_list, near_range) = (&character_ids, &bodies, &near, &near_of);
         let (members, starts) = (&members, &starts);
         // One group: its members in slot order, each against the living members it can touch,
-        // as they are by then; `carry` and `states` are the group's runs.
-        let move_group = |buffers: &mut GroupScratch,
-                          g: usize,
-                          carry: &mut [MoveTris],
-                          states: &mut [CharacterState]| {
+        // as they are by then; `states` is the group's run.
+        let move_group = |buffers: &mut GroupScratch, g: usize, states: &mut [CharacterState]| {
             let members = &members[starts[g]..starts[g + 1]];
             for (k, &i) in members.iter().enumerate() {
                 buffers.obstacles.clear();
@@ -272,22 +269,23 @@ impl World {
                     .map(|b| b.0)
                     .unwrap_or_else(|| unreachable!());
                 let query = &mut buffers.query;
-                std::mem::swap(&mut query.carry, &mut carry[k]);
+                let mut carry = kept[char_ids[i].index as usize]
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner());
+                std::mem::swap(&mut query.carry, &mut carry);
                 crate::movement::walk(&config, &mut states[k], &scene, dt, gravity, query);
-                std::mem::swap(&mut query.carry, &mut carry[k]);
+                std::mem::swap(&mut query.carry, &mut carry);
             }
         };
-        // Groups `range`, whose members' runs start `carry` and `states`.
+        // Groups `range`, whose members' run starts `states`.
         let move_groups = |buffers: &mut GroupScratch,
                            range: std::ops::Range<usize>,
-                           mut carry: &mut [MoveTris],
                            mut states: &mut [CharacterState]| {
             for g in range {
                 let size = starts[g + 1] - starts[g];
-                let (c, rest_c) = std::mem::take(&mut carry).split_at_mut(size);
                 let (s, rest_s) = std::mem::take(&mut states).split_at_mut(size);
-                move_group(buffers, g, c, s);
-                (carry, states) = (rest_c, rest_s);
+                move_group(buffers, g, s);
+                states = rest_s;
             }
         };
         // Each member is in one group, and each group's members only read one another, so the
@@ -297,7 +295,7 @@ impl World {
             Some(pool) => {
                 let per = (members.len() / (pool.current_num_threads() * 32)).max(64);
                 let mut runs = Vec::new();
-                let (mut carry, mut rest_s) = (carried.as_mut_slice(), states.as_mut_slice());
+                let mut rest_s = states.as_mut_slice();
                 let mut g0 = 0;
                 while g0 < groups {
                     let mut g1 = g0 + 1;
@@ -305,10 +303,9 @@ impl World {
                         g1 += 1;
                     }
                     let size = starts[g1] - starts[g0];
-                    let (c, after_c) = std::mem::take(&mut carry).split_at_mut(size);
                     let (s, after_s) = std::mem::take(&mut rest_s).split_at_mut(size);
-                    runs.push((g0..g1, c, s));
-                    (carry, rest_s) = (after_c, after_s);
+                    runs.push((g0..g1, s));
+                    rest_s = after_s;
                     g0 = g1;
                 }
                 // Each thread starts on its own share of the runs, the same share every tick, so
@@ -322,8 +319,8 @@ impl World {
                 let threads = pool.current_num_threads();
                 let take = |r: usize| {
                     let run = runs[r].lock().unwrap_or_else(|e| e.into_inner()).take();
-                    if let Some((range, c, s)) = run {
-                        MOVE_BUFFERS.with_borrow_mut(|buffers| move_groups(buffers, range, c, s));
+                    if let Some((range, s)) = run {
+                        MOVE_BUFFERS.with_borrow_mut(|buffers| move_groups(buffers, range, s));
                     }
                 };
                 pool.broadcast(|ctx| {
@@ -338,30 +335,56 @@ impl World {
                     query: std::mem::take(&mut self.scratch),
                     obstacles: Vec::new(),
                 };
-                move_groups(&mut buffers, 0..groups, &mut carried, &mut states);
+                move_groups(&mut buffers, 0..groups, &mut states);
                 self.scratch = std::mem::take(&mut buffers.query);
             }
         }
-        let mut moved_to: Vec<Option<CharacterState>> = vec![None; n];
-        for (k, &i) in members.iter().enumerate() {
-            kept[character_ids[i].index as usize] = std::mem::take(&mut carried[k]);
-            moved_to[i] = Some(states[k]);
-        }
-        self.move_tris = kept;
         self.near_lists = (near, near_of);
-        // Everyone has moved: the new states go into the scene in slot order, and the index
-        // files them where they are now (the projectiles below and the effects after the
-        // physics read it) from the same pass. `character_ids` are the scene's characters in
-        // slot order, as the index lists them.
-        let mut spheres = Vec::with_capacity(n);
-        for (&id, to) in character_ids.iter().zip(moved_to) {
-            if let Some(Body::Character { config, state }) = self.body_mut(id) {
-                if let Some(to) = to {
-                    *state = to;
-                }
-                spheres.push((id, state.position, config.radii.max_element()));
-            }
+        // Everyone has moved: the new states go into the scene, and the index files them where
+        // they are now (the projectiles below and the effects after the physics read it), in
+        // slot order as `Scene::characters` lists them. Every character is a member (a body
+        // that is not a character is not one).
+        let mut member_at = vec![u32::MAX; slots];
+        for (k, &i) in members.iter().enumerate() {
+            member_at[character_ids[i].index as usize] = k as u32;
         }
+        let moved = |id: EntityId| -> Option<&CharacterState> {
+            let k = *member_at.get(id.index as usize)?;
+            (k != u32::MAX && character_ids[members[k as usize]] == id).then(|| &states[k as usize])
+        };
+        let write = |e: &mut crate::scene::Entity| {
+            if let (Some(to), Some(Body::Character { state, .. })) =
+                (moved(e.id), e.physics.as_mut().map(|p| &mut p.body))
+            {
+                *state = *to;
+            }
+        };
+        let sphere = |(i, &id): (usize, &EntityId)| {
+            let (config, _, _) = bodies[i].as_ref()?;
+            Some((id, moved(id)?.position, config.radii.max_element()))
+        };
+        let spheres: Vec<(EntityId, DVec3, f64)> = match self.pool_for(n, 512) {
+            Some(pool) => {
+                let scene = &mut self.state.scene;
+                pool.install(|| {
+                    scene.par_iter_mut().for_each(write);
+                    character_ids
+                        .par_iter()
+                        .enumerate()
+                        .with_min_len(256)
+                        .filter_map(sphere)
+                        .collect()
+                })
+            }
+            None => {
+                self.state.scene.iter_mut().for_each(write);
+                character_ids
+                    .iter()
+                    .enumerate()
+                    .filter_map(sphere)
+                    .collect()
+            }
+        };
         self.index_character_spheres(&spheres);
 
         // Projectiles, against the world, the movers and the living characters that can be on
