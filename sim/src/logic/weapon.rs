@@ -40,9 +40,14 @@ impl WeaponLogic {
         }
     }
 
+    /// Whether it has a round and is not cooling down on `tick`.
+    pub fn can_fire(&self, tick: u64) -> bool {
+        self.ammo > 0 && tick >= self.next_fire_tick
+    }
+
     /// Takes one round if the weapon can fire on `tick`.
     pub fn try_fire(&mut self, tick: u64) -> bool {
-        if self.ammo == 0 || tick < self.next_fire_tick {
+        if !self.can_fire(tick) {
             return false;
         }
         self.ammo -= 1;

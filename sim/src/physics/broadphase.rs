@@ -44,6 +44,9 @@ pub fn boxes_touch(a: (DVec3, DVec3), b: (DVec3, DVec3)) -> bool {
 /// place its cursors) is small against its sweep.
 const CHUNK: usize = 256;
 
+/// Boxes per parallel task when filing them.
+const PART: usize = 1024;
+
 #[derive(Debug, Clone, Default)]
 pub struct Broadphase {
     inv_cell: f64,
@@ -67,29 +70,48 @@ impl Broadphase {
     /// box (twice its largest x or z half extent) if smaller; `parallel` sorts on the caller's
     /// rayon pool.
     pub fn build(&mut self, boxes: &[(DVec3, DVec3)], cell: f64, parallel: bool) {
+        use rayon::prelude::*;
         self.boxes.clear();
         self.boxes.extend_from_slice(boxes);
-        let widest = boxes
-            .iter()
-            .filter(|b| valid(b))
-            .map(|(_, h)| h.x.max(h.z))
-            .fold(0.0f64, f64::max);
+        let half_width = |b: &(DVec3, DVec3)| if valid(b) { b.1.x.max(b.1.z) } else { 0.0 };
+        let widest = if parallel {
+            boxes
+                .par_iter()
+                .with_min_len(PART)
+                .map(half_width)
+                .reduce(|| 0.0, f64::max)
+        } else {
+            boxes.iter().map(half_width).fold(0.0f64, f64::max)
+        };
         // The margin keeps touching boxes in adjacent columns through the rounding of the
         // scaled coordinates.
         let width = (2.0 * widest * (1.0 + 1e-9) + 1e-9).max(cell).max(1e-3);
         self.inv_cell = 1.0 / width;
-        self.entries.clear();
-        for (i, b) in boxes.iter().enumerate() {
-            if valid(b) {
-                let (cx, cz) = self.column(b.0);
-                self.entries.push((key(cx, cz), i as u32));
-            }
+        let mut entries = std::mem::take(&mut self.entries);
+        entries.clear();
+        let this = &*self;
+        let filed = |(i, b): (usize, &(DVec3, DVec3))| {
+            let (cx, cz) = this.column(b.0);
+            valid(b).then_some((key(cx, cz), i as u32))
+        };
+        if parallel {
+            entries.par_extend(
+                boxes
+                    .par_iter()
+                    .enumerate()
+                    .with_min_len(PART)
+                    .filter_map(filed),
+            );
+        } else {
+            entries.extend(boxes.iter().enumerate().filter_map(filed));
         }
-        self.sorter.sort(&mut self.entries, parallel);
+        self.sorter.sort(&mut entries, parallel);
+        self.entries = entries;
     }
 
     /// The touching pairs `(i, j)`, both ways round, of the filed boxes at sorted positions
-    /// `range`, in that order. The entries are visited in key order, so the start of each of
+    /// `range`, in that order, each box's `j` ascending. The entries are visited in key order,
+    /// so the start of each of
     /// the three runs a box searches (the columns `z - 1..=z + 1` of `x - 1`, `x`, `x + 1`) only
     /// moves forward: three cursors that advance through the list once, found by a binary
     /// search only at the start of the range.
@@ -112,6 +134,7 @@ impl Broadphase {
         for &(k, i) in &e[range] {
             let (cx, cz) = unkey(k);
             let b = self.boxes[i as usize];
+            let first = out.len();
             for (d, at) in cursor.iter_mut().enumerate() {
                 let x = cx + d as i64 - 1;
                 let (lo, hi) = (key(x, cz - 1), key(x, cz + 1));
@@ -124,12 +147,14 @@ impl Broadphase {
                     }
                 }
             }
+            out[first..].sort_unstable();
         }
     }
 
     /// Every box's neighbours: `near[near_of[i]]` lists, ascending, the boxes touching box
     /// `i`. With `parallel`, the sweep runs on the caller's rayon pool in chunks of the sorted
-    /// list, joined in order; each list is then sorted, so the output is the same as without.
+    /// list, joined in order; each box's pairs come out of the sweep together and ascending,
+    /// so the output is the same as without.
     pub fn neighbours(&self, parallel: bool, near: &mut Vec<u32>, near_of: &mut Vec<Range<usize>>) {
         let n = self.boxes.len();
         let m = self.entries.len();
@@ -166,9 +191,6 @@ impl Broadphase {
         }
         near_of.clear();
         near_of.extend((0..n).map(|i| start[i]..start[i + 1]));
-        for r in near_of.iter() {
-            near[r.clone()].sort_unstable();
-        }
     }
 
     /// Every pair `(i, j)`, `i < j`, of touching boxes, sorted.

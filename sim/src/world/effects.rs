@@ -16,6 +16,22 @@ use crate::physics::triangle::Ray;
 use crate::physics_socket::{Body, PhysicsCommand, PhysicsSocket};
 use crate::scene::Entity;
 
+/// What a shot's ray meets that no effect changes ([`World::shot_path`]): the distance to the
+/// static world's nearest hit (infinite if none) and the characters along the ray up to it.
+struct ShotPath {
+    wall: f64,
+    near: Vec<EntityId>,
+    /// The range it was cast to, and the index's epoch it was read at.
+    range: f64,
+    epoch: u64,
+}
+
+/// A shot's unit direction, if its origin and direction can make one.
+fn aim(origin: DVec3, direction: DVec3) -> Option<DVec3> {
+    (origin.is_finite() && direction.is_finite() && direction.length_squared() >= 1e-12)
+        .then(|| direction.normalize())
+}
+
 /// Whether the entity is a living player or soldier.
 pub(super) fn alive(e: &Entity) -> bool {
     match e.logic.as_ref() {
@@ -49,7 +65,8 @@ impl World {
         while !effects.is_empty() && rounds < 8 {
             rounds += 1;
             let batch = std::mem::take(effects);
-            for effect in batch {
+            let mut paths = self.shot_paths(&batch);
+            for (k, effect) in batch.into_iter().enumerate() {
                 match effect {
                     Effect::Damage {
                         target,
@@ -62,7 +79,11 @@ impl World {
                         origin,
                         direction,
                         view,
-                    } => self.fire(weapon, shooter, origin, direction, view, effects, events),
+                    } => {
+                        let path = paths.get_mut(k).and_then(Option::take);
+                        let shot = (origin, direction, view, path);
+                        self.fire(weapon, shooter, shot, effects, events)
+                    }
                     Effect::Use { user } => self.use_nearby(user, effects, events),
                     Effect::Command { target, command } => {
                         self.command(target, command, effects, events)
@@ -133,26 +154,86 @@ impl World {
         }
     }
 
-    /// Resolves a shot: hitscan finds the nearest hit over the world and every living body (as
-    /// they were at the shooter's `view`, within `max_unlag_ms`); a launcher spawns a projectile.
-    #[allow(
-        clippy::too_many_arguments,
-        reason = "one effect's fields, passed through"
-    )]
+    /// The paths of a batch's hitscan shots, by position in the batch, cast at once on the
+    /// world's pool when there are enough of them (else empty: each shot casts its own). A
+    /// path reads only the static world and the character index, so it is what the shot would
+    /// cast when its turn comes unless an earlier effect rebuilt the index (a respawn's spawn
+    /// search may), which the shot sees by the index's epoch and casts again. A shot whose
+    /// weapon cannot fire by then (an earlier shot of the batch took its last round) leaves
+    /// its path unused.
+    fn shot_paths(&self, batch: &[Effect]) -> Vec<Option<ShotPath>> {
+        let tick = self.state.tick;
+        let shots: Vec<(usize, DVec3, DVec3, f64)> = batch
+            .iter()
+            .enumerate()
+            .filter_map(|(k, e)| {
+                let Effect::Fire {
+                    weapon,
+                    origin,
+                    direction,
+                    ..
+                } = e
+                else {
+                    return None;
+                };
+                let dir = aim(*origin, *direction)?;
+                match self.state.scene.get(*weapon)?.logic.as_ref()? {
+                    LogicSocket::Weapon(w) if w.can_fire(tick) => match w.kind {
+                        WeaponKind::Hitscan { range, .. } => Some((k, *origin, dir, range)),
+                        WeaponKind::Launcher { .. } => None,
+                    },
+                    _ => None,
+                }
+            })
+            .collect();
+        let Some(pool) = self.pool_for(shots.len(), 16) else {
+            return Vec::new();
+        };
+        use rayon::prelude::*;
+        let cast: Vec<(usize, ShotPath)> = pool.install(|| {
+            shots
+                .par_iter()
+                .map(|&(k, origin, dir, range)| (k, self.shot_path(origin, dir, range)))
+                .collect()
+        });
+        let mut paths: Vec<Option<ShotPath>> = Vec::new();
+        paths.resize_with(batch.len(), || None);
+        for (k, path) in cast {
+            paths[k] = Some(path);
+        }
+        paths
+    }
+
+    /// What a shot's ray meets that no effect changes: the static world's nearest hit, and
+    /// the characters the index files along the ray up to it.
+    fn shot_path(&self, origin: DVec3, dir: DVec3, range: f64) -> ShotPath {
+        let ray = Ray::new(origin, dir, range);
+        let wall = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
+        let mut near = Vec::new();
+        self.characters
+            .along_ray(origin, dir, wall.min(range), &mut near);
+        ShotPath {
+            wall,
+            near,
+            range,
+            epoch: self.index_epoch,
+        }
+    }
+
+    /// Resolves a shot `(origin, direction, view, its path if cast already)`: hitscan finds the
+    /// nearest hit over the world and every living body (as they were at the shooter's `view`,
+    /// within `max_unlag_ms`); a launcher spawns a projectile.
     fn fire(
         &mut self,
         weapon: EntityId,
         shooter: EntityId,
-        origin: DVec3,
-        direction: DVec3,
-        view: Option<ViewTime>,
+        (origin, direction, view, path): (DVec3, DVec3, Option<ViewTime>, Option<ShotPath>),
         effects: &mut Vec<Effect>,
         events: &mut Vec<Event>,
     ) {
-        if !(origin.is_finite() && direction.is_finite()) || direction.length_squared() < 1e-12 {
+        let Some(dir) = aim(origin, direction) else {
             return;
-        }
-        let dir = direction.normalize();
+        };
         let tick = self.state.tick;
         let kind = match self
             .state
@@ -171,9 +252,12 @@ impl World {
         events.push(Event::Fired { shooter, weapon });
         match kind {
             WeaponKind::Hitscan { damage, range } => {
+                let path = path
+                    .filter(|p| p.epoch == self.index_epoch && p.range == range)
+                    .unwrap_or_else(|| self.shot_path(origin, dir, range));
                 let (target, point) = match view {
-                    Some(v) => self.hitscan_at(v, shooter, origin, dir, range),
-                    None => self.hitscan(shooter, origin, dir, range),
+                    Some(v) => self.hitscan_at(v, shooter, origin, dir, range, path),
+                    None => self.hitscan(shooter, origin, dir, range, path),
                 };
                 events.push(Event::Hit {
                     shooter,
@@ -215,21 +299,20 @@ impl World {
     }
 
     /// Nearest hit of a ray over the static world and every living character except `ignore`:
-    /// the entity hit (if an entity is nearest) and the hit point (if anything was hit).
-    pub fn hitscan(
-        &mut self,
+    /// the entity hit (if an entity is nearest) and the hit point (if anything was hit), from
+    /// the ray's `path` ([`Self::shot_path`]).
+    fn hitscan(
+        &self,
         ignore: EntityId,
         origin: DVec3,
         dir: DVec3,
         range: f64,
+        path: ShotPath,
     ) -> (Option<EntityId>, Option<DVec3>) {
         let ray = Ray::new(origin, dir, range);
-        let mut best_t = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
+        let mut best_t = path.wall;
         let mut best = None;
-        let mut near = std::mem::take(&mut self.near);
-        self.characters
-            .along_ray(origin, dir, best_t.min(range), &mut near);
-        for &id in &near {
+        for &id in &path.near {
             if id == ignore || !self.is_alive(id) {
                 continue;
             }
@@ -245,7 +328,6 @@ impl World {
                 best = Some(id);
             }
         }
-        self.near = near;
         (best, best_t.is_finite().then(|| ray.at(best_t)))
     }
 
@@ -253,13 +335,14 @@ impl World {
     /// between recorded ticks), rewound at most `max_unlag_ms`; the static world is the same
     /// at every tick. A view at or after the present, or with lag compensation off, is the
     /// present's hitscan. A target dead at the rewound tick, or dead now, is not hit.
-    pub fn hitscan_at(
+    fn hitscan_at(
         &mut self,
         view: ViewTime,
         ignore: EntityId,
         origin: DVec3,
         dir: DVec3,
         range: f64,
+        path: ShotPath,
     ) -> (Option<EntityId>, Option<DVec3>) {
         // During this tick's effects the characters stand where the last tick left them.
         let present = self.state.tick.saturating_sub(1);
@@ -268,7 +351,7 @@ impl World {
         let Some(at) =
             rewind_time(wanted, present, max_ticks).filter(|_| self.state.lag.capacity() > 0)
         else {
-            return self.hitscan(ignore, origin, dir, range);
+            return self.hitscan(ignore, origin, dir, range, path);
         };
         let s = &mut self.state.stats;
         s.lagcomp_shots += 1;
@@ -277,7 +360,7 @@ impl World {
             s.lagcomp_capped += 1;
         }
         let ray = Ray::new(origin, dir, range);
-        let wall = self.octree.cast_ray(&ray).map_or(f64::INFINITY, |h| h.t);
+        let wall = path.wall;
         let scene = &self.state.scene;
         let alive_now = |id: EntityId| scene.get(id).is_some_and(alive);
         let hit = self

@@ -108,6 +108,9 @@ pub struct World {
     /// The scene may have changed under the index (`scene_mut`, `load_state`): rebuild it
     /// before a spawn search reads it.
     characters_stale: bool,
+    /// How many times the character index was rebuilt: what was read from it is still what it
+    /// says while this has not changed.
+    index_epoch: u64,
     /// Bodies placed since the index was built (joins, respawns, teleports) and their centres,
     /// so a spawn search sees them without rebuilding the index.
     placed: Vec<(EntityId, DVec3)>,
@@ -167,6 +170,7 @@ impl World {
             sensed: Vec::new(),
             characters: CharacterIndex::default(),
             characters_stale: true,
+            index_epoch: 0,
             placed: Vec::new(),
             occupancy: None,
             near: Vec::new(),
@@ -372,6 +376,7 @@ impl World {
     }
 
     fn indexed(&mut self) {
+        self.index_epoch += 1;
         self.characters_stale = false;
         self.placed.clear();
         self.occupancy = None;
