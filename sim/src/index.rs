@@ -82,6 +82,40 @@ impl CharacterIndex {
         self.sorter.sort(&mut self.entries, parallel);
     }
 
+    /// Files again the characters `moved` (id, centre, largest radius; ascending ids, no
+    /// repeats) where they are now, each already indexed with that radius: the index
+    /// [`Self::rebuild_spheres`] would give from the same bodies. Returns false, changing
+    /// nothing, where it cannot (one not indexed, a new radius, a centre that is not finite):
+    /// the caller rebuilds.
+    pub fn refile(&mut self, moved: &[(EntityId, DVec3, f64)]) -> bool {
+        let mut at = Vec::with_capacity(moved.len());
+        for &(id, centre, r) in moved {
+            let Ok(i) = self.ids.binary_search_by_key(&id.index, |x| x.index) else {
+                return false;
+            };
+            if self.ids[i] != id || self.spheres[i].1 != r || !centre.is_finite() {
+                return false;
+            }
+            at.push((i, centre));
+        }
+        for (i, centre) in at {
+            let filed = |c: DVec3| {
+                let (cx, cz) = column(c.x, c.z);
+                (key(cx, cz), i as u32)
+            };
+            let (old, new) = (filed(self.spheres[i].0), filed(centre));
+            self.spheres[i].0 = centre;
+            if old != new {
+                let from = self.entries.partition_point(|e| *e < old);
+                debug_assert_eq!(self.entries.get(from), Some(&old));
+                self.entries.remove(from);
+                let to = self.entries.partition_point(|e| *e < new);
+                self.entries.insert(to, new);
+            }
+        }
+        true
+    }
+
     fn column_entries(&self, cx: i64, cz: i64) -> &[(u64, u32)] {
         let k = key(cx, cz);
         let start = self.entries.partition_point(|e| e.0 < k);
@@ -189,6 +223,58 @@ mod tests {
     use super::*;
     use crate::physics::character::{CharacterConfig, CharacterState};
     use crate::rng::SimRng;
+
+    #[test]
+    fn refiling_placed_bodies_gives_the_rebuilt_index() {
+        let mut rng = SimRng::new(3);
+        let id = |i: u32| EntityId {
+            index: i * 2,
+            generation: i % 3,
+        };
+        let mut spheres: Vec<(EntityId, DVec3, f64)> = (0..400u32)
+            .map(|i| {
+                let c = DVec3::new((rng.f64() - 0.5) * 70.0, 0.0, (rng.f64() - 0.5) * 70.0);
+                (id(i), c, 0.5 + (i % 4) as f64 * 0.1)
+            })
+            .collect();
+        let mut index = CharacterIndex::default();
+        index.rebuild_spheres(spheres.iter().copied(), false);
+        let same = |a: &CharacterIndex, b: &CharacterIndex| {
+            a.entries == b.entries && a.ids == b.ids && a.spheres == b.spheres && a.max_r == b.max_r
+        };
+        for round in 0..20 {
+            // A few bodies moved, across columns or within one, ascending.
+            let mut moved: Vec<(EntityId, DVec3, f64)> = Vec::new();
+            for k in 0..5 {
+                let i = ((round * 37 + k * 91) % 400) as usize;
+                let step = if k % 2 == 0 { 30.0 } else { 0.5 };
+                spheres[i].1 += DVec3::new((rng.f64() - 0.5) * step, 0.0, (rng.f64() - 0.5) * step);
+                moved.push(spheres[i]);
+            }
+            moved.sort_unstable_by_key(|m| m.0);
+            moved.dedup_by_key(|m| m.0);
+            assert!(index.refile(&moved), "round {round}");
+            let mut rebuilt = CharacterIndex::default();
+            rebuilt.rebuild_spheres(spheres.iter().copied(), false);
+            assert!(same(&index, &rebuilt), "round {round}");
+        }
+        // Where it cannot, it says so and changes nothing: a body it does not hold (another
+        // generation of a slot), a new radius, a centre that is not finite.
+        let before = index.clone();
+        let (i0, c0, r0) = spheres[7];
+        let stranger = EntityId {
+            index: i0.index,
+            generation: i0.generation + 1,
+        };
+        for bad in [
+            (stranger, c0, r0),
+            (i0, c0, r0 + 1.0),
+            (i0, DVec3::new(f64::NAN, 0.0, 0.0), r0),
+        ] {
+            assert!(!index.refile(&[(spheres[3].0, spheres[3].1, spheres[3].2), bad]));
+            assert!(same(&index, &before));
+        }
+    }
 
     #[test]
     fn along_ray_finds_exactly_the_spheres_the_segment_reaches() {

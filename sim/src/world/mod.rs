@@ -346,10 +346,36 @@ impl World {
     /// Rebuilds the character index unless it already holds every character where it is: it
     /// is rebuilt right after the characters move, and whatever places a body since (a join,
     /// a respawn, a teleport, the kill plane) is listed in `placed`; `scene_mut` marks it stale.
+    /// A few bodies placed that the index already holds are filed again where they are now
+    /// (`CharacterIndex::refile`: the index a rebuild would give, without visiting everyone).
     pub(super) fn freshen_index(&mut self) {
-        if self.characters_stale || !self.placed.is_empty() {
-            self.index_characters();
+        if self.placed.is_empty() && !self.characters_stale {
+            return;
         }
+        if !self.characters_stale && self.placed.len() <= REFILE_AT_MOST {
+            let scene = &self.state.scene;
+            let mut moved: Vec<(EntityId, DVec3, f64)> = Vec::with_capacity(self.placed.len());
+            let all_characters = self.placed.iter().all(|&(id, _)| {
+                let body = scene
+                    .get(id)
+                    .filter(|e| e.kind.descriptor().character)
+                    .and_then(|e| e.physics.as_ref());
+                match body.map(|p| &p.body) {
+                    Some(crate::physics_socket::Body::Character { config, state }) => {
+                        moved.push((id, state.position, config.radii.max_element()));
+                        true
+                    }
+                    _ => false,
+                }
+            });
+            moved.sort_unstable_by_key(|m| m.0);
+            moved.dedup_by_key(|m| m.0);
+            if all_characters && self.characters.refile(&moved) {
+                self.indexed();
+                return;
+            }
+        }
+        self.index_characters();
     }
 
     /// Files every character's position in the index, which then holds the whole scene.
@@ -648,3 +674,7 @@ pub(super) fn rng_key(tick: u64, id: EntityId, call: u64) -> [u64; 3] {
         call,
     ]
 }
+
+/// Bodies placed since the index was built that [`World::freshen_index`] files again one by
+/// one; beyond, it rebuilds the index.
+const REFILE_AT_MOST: usize = 32;
