@@ -19,6 +19,8 @@ pub struct CharacterIndex {
     spheres: Vec<(DVec3, f64)>,
     max_r: f64,
     sorter: crate::column_sort::ColumnSort,
+    /// `refile`'s merge buffer.
+    merged: Vec<(u64, u32)>,
 }
 
 fn column(x: f64, z: f64) -> (i64, i64) {
@@ -84,9 +86,9 @@ impl CharacterIndex {
 
     /// Files again the characters `moved` (id, centre, largest radius; ascending ids, no
     /// repeats) where they are now, each already indexed with that radius: the index
-    /// [`Self::rebuild_spheres`] would give from the same bodies. Returns false, changing
-    /// nothing, where it cannot (one not indexed, a new radius, a centre that is not finite):
-    /// the caller rebuilds.
+    /// [`Self::rebuild_spheres`] would give from the same bodies, in one pass over the
+    /// entries. Returns false, changing nothing, where it cannot (one not indexed, a new
+    /// radius, a centre that is not finite): the caller rebuilds.
     pub fn refile(&mut self, moved: &[(EntityId, DVec3, f64)]) -> bool {
         let mut at = Vec::with_capacity(moved.len());
         for &(id, centre, r) in moved {
@@ -98,21 +100,35 @@ impl CharacterIndex {
             }
             at.push((i, centre));
         }
-        for (i, centre) in at {
-            let filed = |c: DVec3| {
-                let (cx, cz) = column(c.x, c.z);
+        // The moved entries out, filed again, sorted, and merged back in one pass.
+        let mut moving = vec![false; self.ids.len()];
+        let mut refiled: Vec<(u64, u32)> = at
+            .iter()
+            .map(|&(i, centre)| {
+                self.spheres[i].0 = centre;
+                moving[i] = true;
+                let (cx, cz) = column(centre.x, centre.z);
                 (key(cx, cz), i as u32)
-            };
-            let (old, new) = (filed(self.spheres[i].0), filed(centre));
-            self.spheres[i].0 = centre;
-            if old != new {
-                let from = self.entries.partition_point(|e| *e < old);
-                debug_assert_eq!(self.entries.get(from), Some(&old));
-                self.entries.remove(from);
-                let to = self.entries.partition_point(|e| *e < new);
-                self.entries.insert(to, new);
+            })
+            .collect();
+        refiled.sort_unstable();
+        self.entries.retain(|e| !moving[e.1 as usize]);
+        let mut merged = std::mem::take(&mut self.merged);
+        merged.clear();
+        merged.reserve(self.entries.len() + refiled.len());
+        let (mut a, mut b) = (self.entries.iter().peekable(), refiled.iter().peekable());
+        while let (Some(&&x), Some(&&y)) = (a.peek(), b.peek()) {
+            if x < y {
+                merged.push(x);
+                a.next();
+            } else {
+                merged.push(y);
+                b.next();
             }
         }
+        merged.extend(a);
+        merged.extend(b);
+        self.merged = std::mem::replace(&mut self.entries, merged);
         true
     }
 
@@ -243,9 +259,9 @@ mod tests {
             a.entries == b.entries && a.ids == b.ids && a.spheres == b.spheres && a.max_r == b.max_r
         };
         for round in 0..20 {
-            // A few bodies moved, across columns or within one, ascending.
+            // A few bodies moved (or many), across columns or within one, ascending.
             let mut moved: Vec<(EntityId, DVec3, f64)> = Vec::new();
-            for k in 0..5 {
+            for k in 0..if round % 5 == 4 { 150 } else { 5 } {
                 let i = ((round * 37 + k * 91) % 400) as usize;
                 let step = if k % 2 == 0 { 30.0 } else { 0.5 };
                 spheres[i].1 += DVec3::new((rng.f64() - 0.5) * step, 0.0, (rng.f64() - 0.5) * step);

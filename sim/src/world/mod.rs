@@ -675,6 +675,6 @@ pub(super) fn rng_key(tick: u64, id: EntityId, call: u64) -> [u64; 3] {
     ]
 }
 
-/// Bodies placed since the index was built that [`World::freshen_index`] files again one by
-/// one; beyond, it rebuilds the index.
-const REFILE_AT_MOST: usize = 32;
+/// Bodies placed since the index was built that [`World::freshen_index`] files again (each
+/// looked up in the scene); beyond, it rebuilds the index.
+const REFILE_AT_MOST: usize = 2048;
