@@ -464,8 +464,8 @@ impl World {
 
         // Attached points follow their parent. Where no attached point hangs from another, the
         // loop changes nothing it reads, so on the pool the positions are computed in parallel
-        // (each noting whether its parent is itself attached) and written in slot order, as the
-        // loop would; if one is, the loop runs as it is.
+        // (each noting whether its parent is itself attached) and each written into its own
+        // entity in parallel, as the loop would; if one is, the loop runs as it is.
         let follow = |scene: &crate::scene::Scene, id: EntityId| -> Option<(DVec3, bool)> {
             let e = scene.get(id)?;
             let (Some(parent), Some(Body::Attached { offset, .. })) =
@@ -478,26 +478,40 @@ impl World {
             let at = pp.position() + right * offset.x + DVec3::Y * offset.y + fwd * offset.z;
             Some((at, matches!(pp.body, Body::Attached { .. })))
         };
-        let computed = match self.pool_for(attached.len(), 512) {
-            Some(pool) => {
-                let scene = &self.state.scene;
-                let at: Vec<Option<(DVec3, bool)>> = pool.install(|| {
-                    attached
-                        .par_iter()
-                        .with_min_len(256)
-                        .map(|&id| follow(scene, id))
-                        .collect()
-                });
-                Some(at).filter(|at| !at.iter().flatten().any(|&(_, chained)| chained))
+        let written = self.pool_for(attached.len(), 512).is_some_and(|pool| {
+            let scene = &self.state.scene;
+            let at: Vec<Option<(DVec3, bool)>> = pool.install(|| {
+                attached
+                    .par_iter()
+                    .with_min_len(256)
+                    .map(|&id| follow(scene, id))
+                    .collect()
+            });
+            if at.iter().flatten().any(|&(_, chained)| chained) {
+                return false;
             }
-            _ => None,
-        };
-        for (k, &id) in attached.iter().enumerate() {
-            let at = match &computed {
-                Some(at) => at[k],
-                None => follow(&self.state.scene, id),
-            };
-            if let Some((at, _)) = at
+            let slots = attached.iter().map(|id| id.index as usize + 1).max();
+            let mut k_at = vec![u32::MAX; slots.unwrap_or(0)];
+            for (k, id) in attached.iter().enumerate() {
+                k_at[id.index as usize] = k as u32;
+            }
+            let scene = &mut self.state.scene;
+            pool.install(|| {
+                scene.par_iter_mut().for_each(|e| {
+                    let k = k_at.get(e.id.index as usize).copied().unwrap_or(u32::MAX);
+                    if k != u32::MAX
+                        && attached[k as usize] == e.id
+                        && let Some((to, _)) = at[k as usize]
+                        && let Some(p) = e.physics.as_mut()
+                    {
+                        p.set_position(to);
+                    }
+                })
+            });
+            true
+        });
+        for &id in attached.iter().filter(|_| !written) {
+            if let Some((at, _)) = follow(&self.state.scene, id)
                 && let Some(p) = self
                     .state
                     .scene
