@@ -201,8 +201,9 @@ fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
 
 /// What client input gives is written in input order: 400 players' inputs in reverse slot
 /// order, each a refused NaN move and a good one, among inputs from senders who control
-/// nothing, give their refusals in input order, the same on the caller's thread and on 2 and 8
-/// pool threads.
+/// nothing or name no entity (enough runs that the pool takes the players' runs in parallel),
+/// give their refusals in input order, the same on the caller's thread and on 2 and 8 pool
+/// threads.
 #[test]
 fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
     use engine_sim::command::{Command, Input};
@@ -241,6 +242,15 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
                     command: good,
                 });
             }
+            // No such entity.
+            inputs.push(Input {
+                client: 20_000 + client,
+                entity: engine_protocol::EntityId {
+                    index: 90_000 + client,
+                    generation: 0,
+                },
+                command: good,
+            });
         }
         let expected: Vec<(engine_protocol::EntityId, RejectReason)> = inputs
             .iter()
@@ -248,6 +258,7 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
                 Command::Move { forward, .. } if forward.is_nan() => {
                     Some((i.entity, RejectReason::NonFinite))
                 }
+                _ if i.client >= 20_000 => Some((i.entity, RejectReason::NoSuchEntity)),
                 _ if i.client >= 10_000 => Some((i.entity, RejectReason::NotOwner)),
                 _ => None,
             })

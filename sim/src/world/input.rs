@@ -11,7 +11,7 @@ use engine_protocol::messages::ClientCommand;
 use super::World;
 use crate::command::{Command, Input};
 use crate::events::{Event, RejectReason};
-use crate::logic::{Effect, LocalContext};
+use crate::logic::{Effect, LocalContext, LogicSocket};
 use crate::scene::Entity;
 
 /// A command as the simulation takes it from a client, and whether a value was clamped; or why
@@ -105,13 +105,15 @@ impl World {
     /// [`validate`] and the entity's logic must take it. A run of inputs from one sender to one
     /// entity is checked and handed to the logic in one visit (nothing between two of them
     /// can change who controls the entity, or take it away), with the same events in the same
-    /// order as one by one.
+    /// order as one by one. On the world's pool, when every run is either refused or a
+    /// player's own, the players take their runs in parallel (`apply_runs_on`).
     pub(super) fn apply_inputs(
         &mut self,
         inputs: &[Input],
         effects: &mut Vec<Effect>,
         events: &mut Vec<Event>,
     ) {
+        let mut runs = Vec::new();
         let mut rest = inputs;
         while let Some(first) = rest.first() {
             let run = rest
@@ -119,21 +121,35 @@ impl World {
                 .take_while(|i| i.client == first.client && i.entity == first.entity)
                 .count();
             let (now, later) = rest.split_at(run);
-            self.apply_run(now, effects, events);
+            runs.push(now);
             rest = later;
+        }
+        if let Some(pool) = self.pool_for(runs.len(), 512)
+            && self.apply_runs_on(&pool, &runs, effects, events)
+        {
+            return;
+        }
+        for run in runs {
+            self.apply_run(run, effects, events);
+        }
+    }
+
+    /// Why a run is refused whole (its sender does not control the entity, or there is no such
+    /// entity), if it is.
+    fn refused(&self, run: &[Input]) -> Option<RejectReason> {
+        let first = run[0];
+        let owner = self.state.controllers.get(&first.client) == Some(&first.entity);
+        let exists = self.state.scene.contains(first.entity);
+        match (owner, exists) {
+            (true, true) => None,
+            (false, true) => Some(RejectReason::NotOwner),
+            (_, false) => Some(RejectReason::NoSuchEntity),
         }
     }
 
     /// Inputs from one sender to one entity.
     fn apply_run(&mut self, run: &[Input], effects: &mut Vec<Effect>, events: &mut Vec<Event>) {
-        let first = run[0];
-        let owner = self.state.controllers.get(&first.client) == Some(&first.entity);
-        if !owner || !self.state.scene.contains(first.entity) {
-            let reason = if owner || !self.state.scene.contains(first.entity) {
-                RejectReason::NoSuchEntity
-            } else {
-                RejectReason::NotOwner
-            };
+        if let Some(reason) = self.refused(run) {
             for input in run {
                 self.reject(input, reason, events);
             }
@@ -141,73 +157,219 @@ impl World {
         }
         // Rejections are written where they fall, between the logic's own events; the
         // counters are added up after.
-        let mut outcome = [0u64; 4];
-        let (mut applied, mut clamped_n) = (0u64, 0u64);
+        let mut count = RunCount::default();
         let (tick, dt) = (self.state.tick, self.config.dt());
         for (k, input) in run.iter().enumerate() {
-            let (command, clamped) = match validate(input.command) {
-                Ok(checked) => checked,
-                Err(reason) => {
-                    refuse(input, reason, &mut outcome, events);
-                    continue;
-                }
+            let Some(command) = count.checked(input, events) else {
+                continue;
             };
-            clamped_n += clamped as u64;
             // A local type (a player) takes a client's command on its own sockets, in place;
             // one that needs the whole context (or another type's logic) goes through
             // `with_logic`; an entity without logic takes none.
-            let mut taken = match self.state.scene.get_mut(first.entity) {
-                Some(Entity {
-                    id,
-                    logic: Some(logic),
-                    physics,
-                    render,
-                    ..
-                }) if logic.entity_type().descriptor().local => logic.action_local(
-                    command,
-                    &mut LocalContext {
-                        tick,
-                        dt,
-                        me: *id,
-                        physics: physics.as_mut(),
-                        render: render.as_mut(),
-                        rng: &mut self.state.rng.fork(super::rng_key(tick, *id, 1 + k as u64)),
-                        effects,
-                        events,
-                        sensed: &[],
-                    },
-                ),
-                _ => None,
-            };
+            let rng = &self.state.rng;
+            let mut taken = self
+                .state
+                .scene
+                .get_mut(input.entity)
+                .and_then(|e| take_locally(e, command, (tick, dt, k), rng, effects, events));
             if taken.is_none() {
-                self.with_logic(first.entity, effects, events, |logic, ctx| {
+                self.with_logic(input.entity, effects, events, |logic, ctx| {
                     taken = Some(logic.action(command, ctx));
                 });
             }
-            if taken == Some(true) {
-                applied += 1;
-            } else {
-                refuse(input, RejectReason::Unsupported, &mut outcome, events);
+            count.taken(input, taken == Some(true), events);
+        }
+        count.add_to(&mut self.state.stats);
+    }
+
+    /// [`Self::apply_inputs`]'s runs on the pool: when every run is refused whole or goes to a
+    /// player that no other run goes to, each player takes its run on its own sockets in
+    /// parallel (a player takes every checked command there, and changes nothing else), and
+    /// the runs' events, effects and counts go into the lists in run order: what one by one
+    /// gives. Otherwise it changes nothing and returns false.
+    fn apply_runs_on(
+        &mut self,
+        pool: &rayon::ThreadPool,
+        runs: &[&[Input]],
+        effects: &mut Vec<Effect>,
+        events: &mut Vec<Event>,
+    ) -> bool {
+        use rayon::prelude::*;
+        let this = &*self;
+        let kinds: Option<Vec<Option<RejectReason>>> = pool.install(|| {
+            runs.par_iter()
+                .with_min_len(256)
+                .map(|run| match this.refused(run) {
+                    Some(reason) => Some(Some(reason)),
+                    None => matches!(
+                        this.state
+                            .scene
+                            .get(run[0].entity)
+                            .and_then(|e| e.logic.as_ref()),
+                        Some(LogicSocket::Player(_))
+                    )
+                    .then_some(None),
+                })
+                .collect()
+        });
+        let Some(kinds) = kinds else {
+            return false;
+        };
+        // Each player's run, by slot; a player with two runs is applied one by one.
+        let slots = runs.iter().map(|r| r[0].entity.index as usize + 1).max();
+        let mut run_at = vec![u32::MAX; slots.unwrap_or(0)];
+        for (r, run) in runs.iter().enumerate().filter(|(r, _)| kinds[*r].is_none()) {
+            let at = &mut run_at[run[0].entity.index as usize];
+            if *at != u32::MAX {
+                return false;
+            }
+            *at = r as u32;
+        }
+        let (tick, dt) = (self.state.tick, self.config.dt());
+        let (scene, rng) = (&mut self.state.scene, &self.state.rng);
+        let taken: Vec<(u32, RunOut)> = pool.install(|| {
+            scene
+                .par_iter_mut()
+                .filter_map(|e| {
+                    let r = *run_at.get(e.id.index as usize)?;
+                    let run = runs.get(r as usize).filter(|run| run[0].entity == e.id)?;
+                    let mut out = RunOut::default();
+                    for (k, input) in run.iter().enumerate() {
+                        let Some(command) = out.count.checked(input, &mut out.events) else {
+                            continue;
+                        };
+                        let call = (tick, dt, k);
+                        let taken =
+                            take_locally(e, command, call, rng, &mut out.effects, &mut out.events);
+                        out.count.taken(input, taken == Some(true), &mut out.events);
+                    }
+                    Some((r, out))
+                })
+                .collect()
+        });
+        let mut outs: Vec<Option<RunOut>> = Vec::new();
+        outs.resize_with(runs.len(), || None);
+        for (r, out) in taken {
+            outs[r as usize] = Some(out);
+        }
+        for (r, run) in runs.iter().enumerate() {
+            match (kinds[r], outs[r].take()) {
+                (Some(reason), _) => {
+                    for input in *run {
+                        self.reject(input, reason, events);
+                    }
+                }
+                (None, Some(out)) => {
+                    effects.extend(out.effects);
+                    events.extend(out.events);
+                    out.count.add_to(&mut self.state.stats);
+                }
+                (None, None) => unreachable!("every player's run is taken"),
             }
         }
-        let s = &mut self.state.stats;
-        s.commands_applied += applied;
-        s.commands_clamped += clamped_n;
-        s.rejected_not_owner += outcome[RejectReason::NotOwner as usize];
-        s.rejected_no_entity += outcome[RejectReason::NoSuchEntity as usize];
-        s.rejected_non_finite += outcome[RejectReason::NonFinite as usize];
-        s.rejected_unsupported += outcome[RejectReason::Unsupported as usize];
+        true
     }
 }
 
-/// Writes an input's refusal and counts it by reason.
-fn refuse(input: &Input, reason: RejectReason, outcome: &mut [u64; 4], events: &mut Vec<Event>) {
-    outcome[reason as usize] += 1;
-    events.push(Event::CommandRejected {
-        entity: input.entity,
-        command: input.command,
-        reason,
-    });
+/// A command handed to a local type's logic on the entity's own sockets: `Some(taken)`, or
+/// `None` when the entity is not of a local type or the command needs the whole context.
+/// `call` is the tick, the tick's length and the command's place in its run (its random
+/// stream's key).
+fn take_locally(
+    e: &mut Entity,
+    command: Command,
+    (tick, dt, k): (u64, f64, usize),
+    rng: &crate::rng::SimRng,
+    effects: &mut Vec<Effect>,
+    events: &mut Vec<Event>,
+) -> Option<bool> {
+    let Entity {
+        id,
+        logic: Some(logic),
+        physics,
+        render,
+        ..
+    } = e
+    else {
+        return None;
+    };
+    if !logic.entity_type().descriptor().local {
+        return None;
+    }
+    logic.action_local(
+        command,
+        &mut LocalContext {
+            tick,
+            dt,
+            me: *id,
+            physics: physics.as_mut(),
+            render: render.as_mut(),
+            rng: &mut rng.fork(super::rng_key(tick, *id, 1 + k as u64)),
+            effects,
+            events,
+            sensed: &[],
+        },
+    )
+}
+
+/// What a run's commands did: taken, clamped, refused by reason.
+#[derive(Debug, Default)]
+struct RunCount {
+    applied: u64,
+    clamped: u64,
+    refused: [u64; 4],
+}
+
+impl RunCount {
+    /// The input's command as [`validate`] lets it through, or its refusal written and counted.
+    fn checked(&mut self, input: &Input, events: &mut Vec<Event>) -> Option<Command> {
+        match validate(input.command) {
+            Ok((command, clamped)) => {
+                self.clamped += clamped as u64;
+                Some(command)
+            }
+            Err(reason) => {
+                self.refuse(input, reason, events);
+                None
+            }
+        }
+    }
+
+    /// Counts a checked command the logic took, or writes its refusal.
+    fn taken(&mut self, input: &Input, taken: bool, events: &mut Vec<Event>) {
+        if taken {
+            self.applied += 1;
+        } else {
+            self.refuse(input, RejectReason::Unsupported, events);
+        }
+    }
+
+    /// Writes an input's refusal and counts it by reason.
+    fn refuse(&mut self, input: &Input, reason: RejectReason, events: &mut Vec<Event>) {
+        self.refused[reason as usize] += 1;
+        events.push(Event::CommandRejected {
+            entity: input.entity,
+            command: input.command,
+            reason,
+        });
+    }
+
+    fn add_to(&self, s: &mut super::WorldStats) {
+        s.commands_applied += self.applied;
+        s.commands_clamped += self.clamped;
+        s.rejected_not_owner += self.refused[RejectReason::NotOwner as usize];
+        s.rejected_no_entity += self.refused[RejectReason::NoSuchEntity as usize];
+        s.rejected_non_finite += self.refused[RejectReason::NonFinite as usize];
+        s.rejected_unsupported += self.refused[RejectReason::Unsupported as usize];
+    }
+}
+
+/// One player's run taken on the pool: its events and effects, in order, and its counts.
+#[derive(Debug, Default)]
+struct RunOut {
+    effects: Vec<Effect>,
+    events: Vec<Event>,
+    count: RunCount,
 }
 
 #[cfg(test)]
