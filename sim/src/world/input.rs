@@ -227,7 +227,9 @@ impl World {
         }
         let (tick, dt) = (self.state.tick, self.config.dt());
         let (scene, rng) = (&mut self.state.scene, &self.state.rng);
-        let taken: Vec<(u32, RunOut)> = pool.install(|| {
+        // Each player's run taken where it is; only the runs that wrote something are kept
+        // (most write nothing), and the counts are summed.
+        let (mut wrote, count) = pool.install(|| {
             scene
                 .par_iter_mut()
                 .filter_map(|e| {
@@ -245,28 +247,38 @@ impl World {
                     }
                     Some((r, out))
                 })
-                .collect()
+                .fold(
+                    || (Vec::new(), RunCount::default()),
+                    |(mut wrote, mut count), (r, out)| {
+                        count.add(&out.count);
+                        if !(out.effects.is_empty() && out.events.is_empty()) {
+                            wrote.push((r, out.effects, out.events));
+                        }
+                        (wrote, count)
+                    },
+                )
+                .reduce(
+                    || (Vec::new(), RunCount::default()),
+                    |(mut a, mut ca), (b, cb)| {
+                        a.extend(b);
+                        ca.add(&cb);
+                        (a, ca)
+                    },
+                )
         });
-        let mut outs: Vec<Option<RunOut>> = Vec::new();
-        outs.resize_with(runs.len(), || None);
-        for (r, out) in taken {
-            outs[r as usize] = Some(out);
-        }
+        wrote.sort_unstable_by_key(|w| w.0);
+        let mut wrote = wrote.into_iter().peekable();
         for (r, run) in runs.iter().enumerate() {
-            match (kinds[r], outs[r].take()) {
-                (Some(reason), _) => {
-                    for input in *run {
-                        self.reject(input, reason, events);
-                    }
+            if let Some(reason) = kinds[r] {
+                for input in *run {
+                    self.reject(input, reason, events);
                 }
-                (None, Some(out)) => {
-                    effects.extend(out.effects);
-                    events.extend(out.events);
-                    out.count.add_to(&mut self.state.stats);
-                }
-                (None, None) => unreachable!("every player's run is taken"),
+            } else if let Some((_, fx, ev)) = wrote.next_if(|w| w.0 as usize == r) {
+                effects.extend(fx);
+                events.extend(ev);
             }
         }
+        count.add_to(&mut self.state.stats);
         true
     }
 }
@@ -352,6 +364,14 @@ impl RunCount {
             command: input.command,
             reason,
         });
+    }
+
+    fn add(&mut self, other: &RunCount) {
+        self.applied += other.applied;
+        self.clamped += other.clamped;
+        for (a, b) in self.refused.iter_mut().zip(other.refused) {
+            *a += b;
+        }
     }
 
     fn add_to(&self, s: &mut super::WorldStats) {
