@@ -199,8 +199,8 @@ fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
     }
 }
 
-/// What client input gives is written in input order: 400 players' inputs in reverse slot
-/// order, each a refused NaN move and a good one, among inputs from senders who control
+/// What client input gives is written in input order: 400 players' inputs in slot order and
+/// in reverse, each a refused NaN move and a good one, among inputs from senders who control
 /// nothing or name no entity (enough runs that the pool takes the players' runs in parallel),
 /// give their refusals in input order, the same on the caller's thread and on 2 and 8 pool
 /// threads.
@@ -208,14 +208,21 @@ fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
 fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
     use engine_sim::command::{Command, Input};
     use engine_sim::events::{Event, RejectReason};
-    let refusals = |threads: Option<usize>| {
+    let refusals = |threads: Option<usize>, reverse: bool| {
         let (mut world, bots) = populated(0);
         if let Some(n) = threads {
             give_pool(&mut world, n);
         }
         world.step(1, &[]);
         let mut inputs = Vec::new();
-        for (k, b) in bots.iter().enumerate().rev() {
+        // In slot order the senders come in ascending order (the others' inputs after the
+        // players'), as a server hands them over; in reverse they are mixed.
+        let mut order: Vec<(usize, _)> = bots.iter().enumerate().collect();
+        if reverse {
+            order.reverse();
+        }
+        let mut others = Vec::new();
+        for (k, b) in order {
             let client = k as u32;
             let bad = Command::Move {
                 forward: f32::NAN,
@@ -234,16 +241,17 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
                     command,
                 });
             }
+            let to = if reverse { &mut inputs } else { &mut others };
             if k % 7 == 0 {
                 // Someone else's player.
-                inputs.push(Input {
+                to.push(Input {
                     client: 10_000 + client,
                     entity: b.entity,
                     command: good,
                 });
             }
             // No such entity.
-            inputs.push(Input {
+            to.push(Input {
                 client: 20_000 + client,
                 entity: engine_protocol::EntityId {
                     index: 90_000 + client,
@@ -252,6 +260,8 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
                 command: good,
             });
         }
+        others.sort_by_key(|i| i.client);
+        inputs.extend(others);
         let expected: Vec<(engine_protocol::EntityId, RejectReason)> = inputs
             .iter()
             .filter_map(|i| match i.command {
@@ -273,12 +283,18 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
             .collect();
         assert_eq!(
             got, expected,
-            "refusals in input order ({threads:?} threads)"
+            "refusals in input order ({threads:?} threads, reverse {reverse})"
         );
         (got, world.state_hash())
     };
-    let reference = refusals(None);
-    for threads in [2, 8] {
-        assert_eq!(refusals(Some(threads)), reference, "{threads} threads");
+    for reverse in [true, false] {
+        let reference = refusals(None, reverse);
+        for threads in [2, 8] {
+            assert_eq!(
+                refusals(Some(threads), reverse),
+                reference,
+                "{threads} threads"
+            );
+        }
     }
 }

@@ -6,6 +6,7 @@
 //! which is the same check. Applying it twice changes nothing, so a command the network layer
 //! already checked reaches the logic exactly as the predictor replays it.
 
+use engine_protocol::EntityId;
 use engine_protocol::messages::ClientCommand;
 
 use super::World;
@@ -139,8 +140,12 @@ impl World {
     fn refused(&self, run: &[Input]) -> Option<RejectReason> {
         let first = run[0];
         let owner = self.state.controllers.get(&first.client) == Some(&first.entity);
-        let exists = self.state.scene.contains(first.entity);
-        match (owner, exists) {
+        self.refusal(first.entity, owner)
+    }
+
+    /// [`Self::refused`] for a run to `entity` whose sender does or does not control it.
+    fn refusal(&self, entity: EntityId, owner: bool) -> Option<RejectReason> {
+        match (owner, self.state.scene.contains(entity)) {
             (true, true) => None,
             (false, true) => Some(RejectReason::NotOwner),
             (_, false) => Some(RejectReason::NoSuchEntity),
@@ -195,11 +200,34 @@ impl World {
         events: &mut Vec<Event>,
     ) -> bool {
         use rayon::prelude::*;
+        // Whether each run's sender controls its entity: where the senders come in ascending
+        // order (as a server hands them over), in one walk along the controllers.
+        let ascending = runs.windows(2).all(|w| w[0][0].client <= w[1][0].client);
+        let owners: Vec<bool> = if ascending {
+            let mut controllers = self.state.controllers.iter().peekable();
+            runs.iter()
+                .map(|run| {
+                    let Input { client, entity, .. } = run[0];
+                    while controllers.next_if(|c| *c.0 < client).is_some() {}
+                    controllers.peek() == Some(&(&client, &entity))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let this = &*self;
         let kinds: Option<Vec<Option<RejectReason>>> = pool.install(|| {
             runs.par_iter()
+                .enumerate()
                 .with_min_len(256)
-                .map(|run| match this.refused(run) {
+                .map(|(r, run)| {
+                    let refused = match owners.get(r) {
+                        Some(&owner) => this.refusal(run[0].entity, owner),
+                        None => this.refused(run),
+                    };
+                    (refused, run)
+                })
+                .map(|(refused, run)| match refused {
                     Some(reason) => Some(Some(reason)),
                     None => matches!(
                         this.state
