@@ -239,16 +239,20 @@ pub const GOALS: &[Goal] = &[
         "tick",
         "parallel_speedup_10k",
         AtLeast(1.7),
-        "not met: 1.29-1.59 with 2 threads (the moves alone scale 1.5-1.9x: the two threads share \
-         the last-level cache; inputs, effects and the soldiers' updates are serial)",
+        "not met: 1.49-1.61 with 2 threads (1.32-1.45 for the build before, run beside it on \
+         2026-12-24's VM); the moves alone scale 1.7-1.9x and inputs, soldiers, hitscan rays, \
+         the write-back and the index are on the pool, but what stays serial (about 5 ms of a \
+         15 ms tick: effects, the broadphase's sort, the groups, projectiles) is mostly \
+         memory-bound passes over the scene",
         "issue 16",
     ),
     reported(
         "tick",
         "tick10k_ms_mean",
         AtMost(16.7),
-        "11.0-23.8 ms with 2 threads and 17-22 with one on 2026-12-24's VM (the host's load moved \
-         it that much within the day); 21.6-23.4 with 2 threads on the one before",
+        "11.0-23.8 ms with 2 threads and 17-27 with one on 2026-12-24's VM (the host's load moved \
+         it that much within the day; 15.0-15.4 beside 17.3-20.3 for the build before); \
+         21.6-23.4 with 2 threads on the one before",
         "issue 16",
     ),
     // Detailed geometry (issue 16, part 4).
