@@ -129,12 +129,23 @@ fn measure(s: &mut Setup, ticks: usize, pool: Option<&Arc<ThreadPool>>) -> (Time
     (one, many, projectiles as f64 / ticks as f64)
 }
 
-/// The world's hash after `ticks` ticks with `threads` pool threads.
-fn hash_after(map: &MapData, config: &WorldConfig, n: usize, threads: usize, ticks: u64) -> u64 {
+/// `n` characters on the terrain `map`, at the same density at every `n` (one per 3.9 m ×
+/// 3.9 m): only the world grows.
+fn on_terrain(map: &MapData, config: &WorldConfig, n: usize) -> Setup {
     let world = World::new(map, config.clone()).expect("terrain world");
     let half = (n as f64).sqrt() * 3.9 * 0.5 * 1.15;
     let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, n);
-    let mut s = populate(world, &spots);
+    assert!(
+        spots.len() >= n * 9 / 10,
+        "only {} clear spots for {n}",
+        spots.len()
+    );
+    populate(world, &spots[..n.min(spots.len())])
+}
+
+/// The world's hash after `ticks` ticks with `threads` pool threads.
+fn hash_after(map: &MapData, config: &WorldConfig, n: usize, threads: usize, ticks: u64) -> u64 {
+    let mut s = on_terrain(map, config, n);
     s.world.set_thread_pool(Some(pool(threads)));
     let mut inputs = Vec::new();
     for _ in 0..ticks {
@@ -189,21 +200,13 @@ fn main() {
     let spots = clear_spots(&arena, [-38.0, -38.0], [38.0, 38.0], 2.2, 1000);
     let mut setup = populate(arena, &spots);
     if std::env::args().any(|a| a == "--terrain-10k-only") {
-        let map = terrain_map(420);
-        let world = World::new(&map, config.clone()).expect("terrain world");
-        let half = (10_000f64).sqrt() * 3.9 * 0.5 * 1.15;
-        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, 10_000);
-        let mut setup = populate(world, &spots);
+        let mut setup = on_terrain(&terrain_map(420), &config, 10_000);
         let (one, _, _) = measure(&mut setup, 60, None);
         result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
         return;
     }
     if std::env::args().any(|a| a == "--speedup-only") {
-        let map = terrain_map(420);
-        let world = World::new(&map, config.clone()).expect("terrain world");
-        let half = (10_000f64).sqrt() * 3.9 * 0.5 * 1.15;
-        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, 10_000);
-        let mut setup = populate(world, &spots);
+        let mut setup = on_terrain(&terrain_map(420), &config, 10_000);
         let (one, par, _) = measure(&mut setup, 120, Some(&many));
         result("tick10k_ms_mean", par.mean().as_secs_f64() * 1e3);
         result("tick10k_ms_mean_1_thread", one.mean().as_secs_f64() * 1e3);
@@ -287,16 +290,7 @@ fn main() {
     let map = terrain_map(420);
     let mut per_entity = Vec::new();
     for n in [1000usize, 4000, 10_000] {
-        let world = World::new(&map, config.clone()).expect("terrain world");
-        // Same density at every N (one character per 3.9 m × 3.9 m): only the world grows.
-        let half = (n as f64).sqrt() * 3.9 * 0.5 * 1.15;
-        let spots = clear_spots(&world, [-half, -half], [half, half], 3.9, n);
-        assert!(
-            spots.len() >= n * 9 / 10,
-            "only {} clear spots for {n}",
-            spots.len()
-        );
-        let mut setup = populate(world, &spots[..n.min(spots.len())]);
+        let mut setup = on_terrain(&map, &config, n);
         let (one, par, proj) =
             measure(&mut setup, if n >= 10_000 { 120 } else { 300 }, Some(&many));
         let active = setup.characters as f64 + proj;
