@@ -162,6 +162,10 @@ impl World {
     /// weapon cannot fire by then (an earlier shot of the batch took its last round) leaves
     /// its path unused.
     fn shot_paths(&self, batch: &[Effect]) -> Vec<Option<ShotPath>> {
+        const AT_LEAST: usize = 16;
+        let Some(pool) = self.pool_for(batch.len(), AT_LEAST) else {
+            return Vec::new();
+        };
         let tick = self.state.tick;
         let shots: Vec<(usize, DVec3, DVec3, f64)> = batch
             .iter()
@@ -186,9 +190,9 @@ impl World {
                 }
             })
             .collect();
-        let Some(pool) = self.pool_for(shots.len(), 16) else {
+        if shots.len() <= AT_LEAST {
             return Vec::new();
-        };
+        }
         use rayon::prelude::*;
         let cast: Vec<(usize, ShotPath)> = pool.install(|| {
             shots

@@ -216,27 +216,23 @@ impl World {
             Vec::new()
         };
         let this = &*self;
+        // Each run's refusal, or `None` for a player's own; any other run stops this here.
         let kinds: Option<Vec<Option<RejectReason>>> = pool.install(|| {
             runs.par_iter()
                 .enumerate()
                 .with_min_len(256)
                 .map(|(r, run)| {
+                    let entity = run[0].entity;
                     let refused = match owners.get(r) {
-                        Some(&owner) => this.refusal(run[0].entity, owner),
+                        Some(&owner) => this.refusal(entity, owner),
                         None => this.refused(run),
                     };
-                    (refused, run)
-                })
-                .map(|(refused, run)| match refused {
-                    Some(reason) => Some(Some(reason)),
-                    None => matches!(
-                        this.state
-                            .scene
-                            .get(run[0].entity)
-                            .and_then(|e| e.logic.as_ref()),
-                        Some(LogicSocket::Player(_))
-                    )
-                    .then_some(None),
+                    let logic = this.state.scene.get(entity).and_then(|e| e.logic.as_ref());
+                    match (refused, logic) {
+                        (Some(reason), _) => Some(Some(reason)),
+                        (None, Some(LogicSocket::Player(_))) => Some(None),
+                        (None, _) => None,
+                    }
                 })
                 .collect()
         });

@@ -290,7 +290,8 @@ impl World {
         };
         // Each member is in one group, and each group's members only read one another, so the
         // groups can move in any order: on the pool, in runs of consecutive groups of about
-        // equal size (a few per thread, for balance), each run on its thread's buffers.
+        // equal size (some 32 per thread, so that the last ones leave a thread little idle time),
+        // each run on its thread's buffers.
         match self.pool_for(groups, 1) {
             Some(pool) => {
                 let per = (members.len() / (pool.current_num_threads() * 32)).max(64);
