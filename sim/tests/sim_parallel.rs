@@ -298,3 +298,67 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
         }
     }
 }
+
+/// A volley: 48 rockets from 48 shooters closing on one player from all round, all bursting in
+/// the same tick (enough that the pool sweeps them in parallel). Each burst can kill, and a
+/// kill is credited to the first burst that deals it, so the bursts must go off in slot order:
+/// who is killed by whom, and the world, are the same on the caller's thread and on 2 and 8
+/// pool threads.
+#[test]
+fn a_volley_of_rockets_bursts_in_slot_order_on_any_number_of_threads() {
+    use engine_sim::events::Event;
+    use engine_sim::logic::{Behaviour, ProjectileLogic};
+    use engine_sim::physics_socket::{Body, PhysicsSocket};
+    use engine_sim::scene::Entity;
+    let volley = |threads: Option<usize>| {
+        let (mut world, bots) = populated(0);
+        if let Some(n) = threads {
+            give_pool(&mut world, n);
+        }
+        world.step(1, &[]);
+        let target = world.position(bots[150].entity).expect("target");
+        let expires_at = world.tick() + 600;
+        for k in 0..48u32 {
+            let a = f64::from(k) * std::f64::consts::TAU / 48.0;
+            let out = DVec3::new(a.cos(), 0.0, a.sin());
+            let logic = ProjectileLogic {
+                owner: Some(bots[k as usize].entity),
+                damage: 150.0,
+                radius: 2.5,
+                expires_at,
+            };
+            world.scene_mut().spawn(|id| {
+                Entity::new(id, ProjectileLogic::DESCRIPTOR.name, logic).with_physics(
+                    PhysicsSocket::new(Body::Projectile {
+                        radius: 0.1,
+                        position: target + out * 0.9,
+                        velocity: -out * 40.0,
+                    }),
+                )
+            });
+        }
+        let events = world.step(2, &[]);
+        let bursts = events
+            .iter()
+            .filter(|e| matches!(e, Event::Exploded { .. }))
+            .count();
+        let deaths: Vec<_> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Died { victim, killer, .. } => Some((*victim, *killer)),
+                _ => None,
+            })
+            .collect();
+        (bursts, deaths, world.state_hash())
+    };
+    let (bursts, deaths, hash) = volley(None);
+    assert!(bursts > 32, "the volley bursts in one tick: {bursts}");
+    assert!(!deaths.is_empty(), "the volley kills");
+    for threads in [2, 8] {
+        assert_eq!(
+            volley(Some(threads)),
+            (bursts, deaths.clone(), hash),
+            "{threads} threads"
+        );
+    }
+}

@@ -394,74 +394,96 @@ impl World {
         // largest radius plus its own of the body's centre, so no body that could be hit is
         // left out, and the result is the sweep over every living character, without visiting
         // each of them per projectile.
-        let mut nearby: Vec<BodyObstacle> = Vec::new();
-        let mut found = std::mem::take(&mut self.near);
-        for &id in &projectiles {
-            let Some(e) = self.state.scene.get(id) else {
-                continue;
-            };
-            let (
-                Some(Body::Projectile {
-                    radius,
-                    position,
-                    velocity,
-                }),
-                Some(LogicSocket::Projectile(p)),
-            ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
-            else {
-                continue;
-            };
-            let owner = p.owner.map(|o| o.index);
-            let disp = *velocity * dt;
-            self.characters.within(
-                *position + disp * 0.5,
-                disp.length() * 0.5 + *radius,
-                &mut found,
-            );
-            found.sort_unstable();
-            nearby.clear();
-            nearby.extend(
-                found
-                    .iter()
-                    .filter(|&&c| self.is_alive(c))
-                    .filter_map(|&c| match self.body(c) {
-                        Some(Body::Character { config, state }) => Some(BodyObstacle {
-                            id: c.index,
-                            shape: BodyShape::Ellipsoid {
-                                radii: config.radii,
-                            },
-                            centre: state.position,
-                        }),
-                        _ => None,
-                    }),
-            );
+        // Each projectile moves on its own body against what the characters' moves left, so on
+        // the pool the obstacles are gathered and the sweeps run in parallel (each on its own
+        // entity), and the explosions are asked for in slot order, as one by one.
+        let (world, movers) = (&self.octree, &shapes);
+        let sweep = |p: &mut crate::physics_socket::PhysicsSocket,
+                     (owner, nearby): &(Option<u32>, Vec<BodyObstacle>),
+                     scratch: &mut QueryScratch| {
             let scene = CollisionScene {
-                world: &self.octree,
-                movers: &shapes,
-                bodies: &nearby,
-                ignore_body: owner,
+                world,
+                movers,
+                bodies: nearby,
+                ignore_body: *owner,
                 ignore_mover: None,
             };
-            let Some(physics) = self
-                .state
-                .scene
-                .get_mut(id)
-                .and_then(|e| e.physics.as_mut())
-            else {
-                continue;
-            };
-            let hit = physics.update(dt, 0.0, &scene, &mut self.scratch);
-            let new_pos = physics.position();
-            if hit.is_some() {
-                // Explode at the projectile's centre on contact, just off the surface, so the
-                // surface it hit does not shield what is in front of it.
-                effects.push(Effect::Explode {
-                    projectile: id,
-                    point: new_pos,
+            let hit = p.update(dt, 0.0, &scene, scratch);
+            hit.map(|_| p.position())
+        };
+        let mut exploded: Vec<(EntityId, DVec3)> = Vec::new();
+        match self.pool_for(projectiles.len(), 32) {
+            Some(pool) => {
+                let (scene, characters) = (&self.state.scene, &self.characters);
+                let obstacles: Vec<Option<(Option<u32>, Vec<BodyObstacle>)>> = pool.install(|| {
+                    projectiles
+                        .par_iter()
+                        .map_init(Vec::new, |found, &id| {
+                            let mut nearby = Vec::new();
+                            let owner =
+                                projectile_obstacles(scene, characters, dt, id, found, &mut nearby);
+                            owner.map(|owner| (owner, nearby))
+                        })
+                        .collect()
+                });
+                let slots = projectiles.iter().map(|id| id.index as usize + 1).max();
+                let mut k_at = vec![u32::MAX; slots.unwrap_or(0)];
+                for (k, id) in projectiles.iter().enumerate() {
+                    k_at[id.index as usize] = k as u32;
+                }
+                let scene = &mut self.state.scene;
+                exploded = pool.install(|| {
+                    scene
+                        .par_iter_mut()
+                        .filter_map(|e| {
+                            let k = *k_at.get(e.id.index as usize)? as usize;
+                            if projectiles.get(k) != Some(&e.id) {
+                                return None;
+                            }
+                            let o = obstacles[k].as_ref()?;
+                            let p = e.physics.as_mut()?;
+                            let at = MOVE_BUFFERS.with_borrow_mut(|b| sweep(p, o, &mut b.query))?;
+                            Some((e.id, at))
+                        })
+                        .collect()
                 });
             }
+            None => {
+                let mut found = std::mem::take(&mut self.near);
+                let mut obstacles = (None, Vec::new());
+                for &id in &projectiles {
+                    let (scene, characters) = (&self.state.scene, &self.characters);
+                    let Some(owner) = projectile_obstacles(
+                        scene,
+                        characters,
+                        dt,
+                        id,
+                        &mut found,
+                        &mut obstacles.1,
+                    ) else {
+                        continue;
+                    };
+                    obstacles.0 = owner;
+                    if let Some(p) = self
+                        .state
+                        .scene
+                        .get_mut(id)
+                        .and_then(|e| e.physics.as_mut())
+                        && let Some(at) = sweep(p, &obstacles, &mut self.scratch)
+                    {
+                        exploded.push((id, at));
+                    }
+                }
+                self.near = found;
+            }
         }
-        self.near = found;
+        // Explode at the projectile's centre on contact, just off the surface, so the surface it
+        // hit does not shield what is in front of it.
+        effects.extend(
+            exploded
+                .into_iter()
+                .map(|(projectile, point)| Effect::Explode { projectile, point }),
+        );
 
         // Attached points follow their parent. Where no attached point hangs from another, the
         // loop changes nothing it reads, so on the pool the positions are computed in parallel
@@ -574,6 +596,49 @@ impl World {
         }
         touched
     }
+}
+
+/// The living characters projectile `id` can meet this tick, as obstacles in slot order (into
+/// `nearby`): those the index files within reach of the sphere around its sweep. Returns the
+/// body its owner has (which it passes through), or `None` if `id` is not a projectile.
+fn projectile_obstacles(
+    scene: &crate::scene::Scene,
+    characters: &crate::index::CharacterIndex,
+    dt: f64,
+    id: EntityId,
+    found: &mut Vec<EntityId>,
+    nearby: &mut Vec<BodyObstacle>,
+) -> Option<Option<u32>> {
+    let e = scene.get(id)?;
+    let (
+        Some(Body::Projectile {
+            radius,
+            position,
+            velocity,
+        }),
+        Some(LogicSocket::Projectile(p)),
+    ) = (e.physics.as_ref().map(|p| &p.body), e.logic.as_ref())
+    else {
+        return None;
+    };
+    let disp = *velocity * dt;
+    characters.within(*position + disp * 0.5, disp.length() * 0.5 + *radius, found);
+    found.sort_unstable();
+    nearby.clear();
+    nearby.extend(found.iter().filter_map(|&c| {
+        let e = scene.get(c).filter(|e| super::effects::alive(e))?;
+        match &e.physics.as_ref()?.body {
+            Body::Character { config, state } => Some(BodyObstacle {
+                id: c.index,
+                shape: BodyShape::Ellipsoid {
+                    radii: config.radii,
+                },
+                centre: state.position,
+            }),
+            _ => None,
+        }
+    }));
+    Some(p.owner.map(|o| o.index))
 }
 
 /// A character as the move reads it: its shape, its state and whether it is alive.
