@@ -148,6 +148,30 @@ impl Scene {
             .filter_map(|s| s.entity.as_mut())
     }
 
+    /// The entities `ids` (in ascending slot order), each mutably and once, in that order (what
+    /// a pool can hand out to its threads); `None` for one that is gone or out of order.
+    pub fn get_each_mut(&mut self, ids: &[EntityId]) -> Vec<Option<&mut Entity>> {
+        let mut out = Vec::with_capacity(ids.len());
+        let (mut rest, mut base): (&mut [Slot], usize) = (&mut self.slots, 0);
+        for id in ids {
+            let i = id.index as usize;
+            if i < base || i - base >= rest.len() {
+                out.push(None);
+                continue;
+            }
+            let (slot, after) = std::mem::take(&mut rest)[i - base..]
+                .split_first_mut()
+                .unwrap_or_else(|| unreachable!("checked above"));
+            (rest, base) = (after, i + 1);
+            out.push(
+                (slot.generation == id.generation)
+                    .then_some(slot.entity.as_mut())
+                    .flatten(),
+            );
+        }
+        out
+    }
+
     /// Ids of live entities in slot order (a snapshot, so the scene can be mutated while walking).
     pub fn ids(&self) -> Vec<EntityId> {
         self.iter().map(|e| e.id).collect()
@@ -205,6 +229,52 @@ mod tests {
             physics: None,
             logic: None,
         }
+    }
+
+    #[test]
+    fn each_of_many_ids_is_handed_out_once() {
+        let mut s = Scene::new();
+        let ids: Vec<EntityId> = (0..6).map(|_| s.spawn(bare(EntityType::Player))).collect();
+        let gone = ids[4];
+        s.despawn(gone);
+        let stale = EntityId {
+            index: ids[2].index,
+            generation: ids[2].generation + 1,
+        };
+        let past = EntityId {
+            index: 99,
+            generation: 0,
+        };
+        // In order, a stale generation, a gone entity, one out of order, one past the end.
+        let ask = [ids[0], stale, ids[3], gone, ids[1], ids[5], past];
+        let got: Vec<Option<EntityId>> = s
+            .get_each_mut(&ask)
+            .into_iter()
+            .map(|e| {
+                e.map(|e| {
+                    e.name.push('!');
+                    e.id
+                })
+            })
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                Some(ids[0]),
+                None,
+                Some(ids[3]),
+                None,
+                None,
+                Some(ids[5]),
+                None
+            ]
+        );
+        let marked: Vec<EntityId> = s
+            .iter()
+            .filter(|e| e.name.ends_with('!'))
+            .map(|e| e.id)
+            .collect();
+        assert_eq!(marked, vec![ids[0], ids[3], ids[5]]);
     }
 
     #[test]

@@ -426,21 +426,12 @@ impl World {
                         })
                         .collect()
                 });
-                let slots = projectiles.iter().map(|id| id.index as usize + 1).max();
-                let mut k_at = vec![u32::MAX; slots.unwrap_or(0)];
-                for (k, id) in projectiles.iter().enumerate() {
-                    k_at[id.index as usize] = k as u32;
-                }
-                let scene = &mut self.state.scene;
+                let mut each = self.state.scene.get_each_mut(&projectiles);
                 exploded = pool.install(|| {
-                    scene
-                        .par_iter_mut()
-                        .filter_map(|e| {
-                            let k = *k_at.get(e.id.index as usize)? as usize;
-                            if projectiles.get(k) != Some(&e.id) {
-                                return None;
-                            }
-                            let o = obstacles[k].as_ref()?;
+                    each.par_iter_mut()
+                        .zip(&obstacles)
+                        .filter_map(|(e, o)| {
+                            let (e, o) = (e.as_deref_mut()?, o.as_ref()?);
                             let p = e.physics.as_mut()?;
                             let at = MOVE_BUFFERS.with_borrow_mut(|b| sweep(p, o, &mut b.query))?;
                             Some((e.id, at))
@@ -513,23 +504,18 @@ impl World {
             if at.iter().flatten().any(|&(_, chained)| chained) {
                 return false;
             }
-            let slots = attached.iter().map(|id| id.index as usize + 1).max();
-            let mut k_at = vec![u32::MAX; slots.unwrap_or(0)];
-            for (k, id) in attached.iter().enumerate() {
-                k_at[id.index as usize] = k as u32;
-            }
-            let scene = &mut self.state.scene;
+            let mut each = self.state.scene.get_each_mut(&attached);
             pool.install(|| {
-                scene.par_iter_mut().for_each(|e| {
-                    let k = k_at.get(e.id.index as usize).copied().unwrap_or(u32::MAX);
-                    if k != u32::MAX
-                        && attached[k as usize] == e.id
-                        && let Some((to, _)) = at[k as usize]
-                        && let Some(p) = e.physics.as_mut()
-                    {
-                        p.set_position(to);
-                    }
-                })
+                each.par_iter_mut()
+                    .with_min_len(256)
+                    .zip(&at)
+                    .for_each(|(e, at)| {
+                        if let (Some(e), Some((to, _))) = (e, at)
+                            && let Some(p) = e.physics.as_mut()
+                        {
+                            p.set_position(*to);
+                        }
+                    })
             });
             true
         });
