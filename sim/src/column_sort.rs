@@ -1,5 +1,5 @@
 //! Sorting the `(column key, item)` entries of the 2D column grids (the character index, the
-//! entity broadphase), rebuilt every tick.
+//! entity broadphase, the spawn search's occupancy grid), rebuilt every tick.
 //!
 //! Owns `ColumnSort`. A key is a column's x in its high 32 bits and its z in its low 32 bits, and
 //! the items were filed in ascending order, so the sorted list is the entries in key order and,
@@ -9,8 +9,9 @@
 //! the same list, so the result never depends on which ran.
 
 /// Columns in the rectangle per entry, at most, for the counting sort (beyond it the count
-/// array would cost more than the comparisons it saves).
-const COLUMNS_PER_ENTRY: u64 = 4;
+/// array would cost more than the comparisons it saves: a column costs a few instructions
+/// to count and sum, an entry's comparisons a few hundred).
+const COLUMNS_PER_ENTRY: u64 = 16;
 
 /// Columns the counting sort may always use, however few the entries.
 const MIN_COLUMNS: u64 = 4096;

@@ -223,12 +223,12 @@ impl World {
         found.unwrap_or(self.spawns[base % n])
     }
 
-    /// Rebuilds the character index if the scene was handed out since it was built, or once
-    /// enough bodies were placed since that checking each of them costs more than filing
-    /// everyone again (a server filling up joins many players between ticks).
+    /// Freshens the character index if the scene was handed out since it was built, or once
+    /// enough bodies were placed since that checking each of them costs more than filing them
+    /// again (a server filling up joins many players between ticks; a tick respawns many).
     fn freshen_characters(&mut self) {
         if self.characters_stale || self.placed.len() > PLACED_BEFORE_REINDEX {
-            self.index_characters();
+            self.freshen_index();
         }
         if self.occupancy.is_none() {
             self.occupancy = Some(Occupancy::new(self.state.scene.characters()));
@@ -549,25 +549,26 @@ const SPAWN_RINGS: u32 = 30;
 /// the world. Built on the first search after the character index, from the same scene.
 #[derive(Debug, Clone, Default)]
 pub(super) struct Occupancy {
-    /// `(column, character)`, sorted.
-    entries: Vec<(u64, EntityId)>,
+    /// `(column, character)`, sorted: the character as its place in `ids` (slot order).
+    entries: Vec<(u64, u32)>,
+    ids: Vec<EntityId>,
 }
 
 impl Occupancy {
     const CELL: f64 = 1.0;
 
     fn new<'a>(characters: impl IntoIterator<Item = (EntityId, &'a Body)>) -> Self {
-        let mut entries: Vec<(u64, EntityId)> = characters
-            .into_iter()
-            .filter_map(|(id, body)| match body {
-                Body::Character { state, .. } if state.position.is_finite() => {
-                    Some((Self::key(Self::column(state.position)), id))
-                }
-                _ => None,
-            })
-            .collect();
-        entries.sort_unstable();
-        Self { entries }
+        let (mut entries, mut ids) = (Vec::new(), Vec::new());
+        for (id, body) in characters {
+            if let Body::Character { state, .. } = body
+                && state.position.is_finite()
+            {
+                entries.push((Self::key(Self::column(state.position)), ids.len() as u32));
+                ids.push(id);
+            }
+        }
+        crate::column_sort::ColumnSort::default().sort(&mut entries, false);
+        Self { entries, ids }
     }
 
     fn column(c: DVec3) -> (i64, i64) {
@@ -587,7 +588,7 @@ impl Occupancy {
             self.entries[start..]
                 .iter()
                 .take_while(|e| e.0 <= hi)
-                .map(|e| e.1),
+                .map(|e| self.ids[e.1 as usize]),
         );
     }
 
