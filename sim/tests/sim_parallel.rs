@@ -250,15 +250,17 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
                     command: good,
                 });
             }
-            // No such entity.
-            to.push(Input {
-                client: 20_000 + client,
-                entity: engine_protocol::EntityId {
-                    index: 90_000 + client,
-                    generation: 0,
-                },
-                command: good,
-            });
+            // No such entity, from five senders (enough runs for the pool).
+            for s in 0..5 {
+                to.push(Input {
+                    client: 20_000 + 5 * client + s,
+                    entity: engine_protocol::EntityId {
+                        index: 90_000 + client,
+                        generation: 0,
+                    },
+                    command: good,
+                });
+            }
         }
         others.sort_by_key(|i| i.client);
         inputs.extend(others);
@@ -299,7 +301,7 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
     }
 }
 
-/// A volley: 48 rockets from 48 shooters closing on one player from all round, all bursting in
+/// A volley: 160 rockets from 160 shooters closing on one player from all round, all bursting in
 /// the same tick (enough that the pool sweeps them in parallel). Each burst can kill, and a
 /// kill is credited to the first burst that deals it, so the bursts must go off in slot order:
 /// who is killed by whom, and the world, are the same on the caller's thread and on 2 and 8
@@ -318,8 +320,8 @@ fn a_volley_of_rockets_bursts_in_slot_order_on_any_number_of_threads() {
         world.step(1, &[]);
         let target = world.position(bots[150].entity).expect("target");
         let expires_at = world.tick() + 600;
-        for k in 0..48u32 {
-            let a = f64::from(k) * std::f64::consts::TAU / 48.0;
+        for k in 0..160u32 {
+            let a = f64::from(k) * std::f64::consts::TAU / 160.0;
             let out = DVec3::new(a.cos(), 0.0, a.sin());
             let logic = ProjectileLogic {
                 owner: Some(bots[k as usize].entity),
@@ -352,7 +354,7 @@ fn a_volley_of_rockets_bursts_in_slot_order_on_any_number_of_threads() {
         (bursts, deaths, world.state_hash())
     };
     let (bursts, deaths, hash) = volley(None);
-    assert!(bursts > 32, "the volley bursts in one tick: {bursts}");
+    assert!(bursts > 128, "the volley bursts in one tick: {bursts}");
     assert!(!deaths.is_empty(), "the volley kills");
     for threads in [2, 8] {
         assert_eq!(

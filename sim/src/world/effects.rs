@@ -162,7 +162,7 @@ impl World {
     /// weapon cannot fire by then (an earlier shot of the batch took its last round) leaves
     /// its path unused.
     fn shot_paths(&self, batch: &[Effect]) -> Vec<Option<ShotPath>> {
-        const AT_LEAST: usize = 16;
+        const AT_LEAST: usize = 64;
         let Some(pool) = self.pool_for(batch.len(), AT_LEAST) else {
             return Vec::new();
         };

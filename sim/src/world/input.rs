@@ -125,7 +125,8 @@ impl World {
             runs.push(now);
             rest = later;
         }
-        if let Some(pool) = self.pool_for(runs.len(), 512)
+        // Below a few thousand runs the hand-offs cost more than the runs.
+        if let Some(pool) = self.pool_for(runs.len(), 2048)
             && self.apply_runs_on(&pool, &runs, effects, events)
         {
             return;

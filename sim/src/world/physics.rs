@@ -364,7 +364,7 @@ impl World {
             let (config, _, _) = bodies[i].as_ref()?;
             Some((id, moved(id)?.position, config.radii.max_element()))
         };
-        let spheres: Vec<(EntityId, DVec3, f64)> = match self.pool_for(n, 512) {
+        let spheres: Vec<(EntityId, DVec3, f64)> = match self.pool_for(n, 2048) {
             Some(pool) => {
                 let scene = &mut self.state.scene;
                 pool.install(|| {
@@ -412,7 +412,7 @@ impl World {
             hit.map(|_| p.position())
         };
         let mut exploded: Vec<(EntityId, DVec3)> = Vec::new();
-        match self.pool_for(projectiles.len(), 32) {
+        match self.pool_for(projectiles.len(), 128) {
             Some(pool) => {
                 let (scene, characters) = (&self.state.scene, &self.characters);
                 let obstacles: Vec<Option<(Option<u32>, Vec<BodyObstacle>)>> = pool.install(|| {
@@ -505,6 +505,16 @@ impl World {
                 return false;
             }
             let mut each = self.state.scene.get_each_mut(&attached);
+            if attached.len() <= 2048 {
+                for (e, at) in each.iter_mut().zip(&at) {
+                    if let (Some(e), Some((to, _))) = (e, at)
+                        && let Some(p) = e.physics.as_mut()
+                    {
+                        p.set_position(*to);
+                    }
+                }
+                return true;
+            }
             pool.install(|| {
                 each.par_iter_mut()
                     .with_min_len(256)
