@@ -78,6 +78,17 @@ fn give_pool(world: &mut World, threads: usize) {
     world.set_thread_pool(Some(Arc::new(pool)));
 }
 
+/// [`populated`] with no soldiers, given a pool of `threads` threads (none: the caller's), after
+/// its first tick.
+fn started(threads: Option<usize>) -> (World, Vec<WanderBot>) {
+    let (mut world, bots) = populated(0);
+    if let Some(n) = threads {
+        give_pool(&mut world, n);
+    }
+    world.step(1, &[]);
+    (world, bots)
+}
+
 /// The state hash every 50 ticks.
 fn run(threads: Option<usize>, ticks: u64) -> Vec<u64> {
     run_with(threads, ticks, 0).0
@@ -162,11 +173,7 @@ fn the_players_shots_of_one_tick_are_applied_in_slot_order() {
     use engine_sim::command::{Command, Input};
     use engine_sim::events::Event;
     let shots = |threads: Option<usize>| {
-        let (mut world, bots) = populated(0);
-        if let Some(n) = threads {
-            give_pool(&mut world, n);
-        }
-        world.step(1, &[]);
+        let (mut world, bots) = started(threads);
         // Every player fires on the same tick; the inputs come in reverse, so only the world's
         // own ordering can put the shots in slot order.
         let inputs: Vec<Input> = bots
@@ -209,11 +216,7 @@ fn client_input_keeps_its_refusals_in_input_order_on_any_number_of_threads() {
     use engine_sim::command::{Command, Input};
     use engine_sim::events::{Event, RejectReason};
     let refusals = |threads: Option<usize>, reverse: bool| {
-        let (mut world, bots) = populated(0);
-        if let Some(n) = threads {
-            give_pool(&mut world, n);
-        }
-        world.step(1, &[]);
+        let (mut world, bots) = started(threads);
         let mut inputs = Vec::new();
         // In slot order the senders come in ascending order (the others' inputs after the
         // players'), as a server hands them over; in reverse they are mixed.
@@ -313,11 +316,7 @@ fn a_volley_of_rockets_bursts_in_slot_order_on_any_number_of_threads() {
     use engine_sim::physics_socket::{Body, PhysicsSocket};
     use engine_sim::scene::Entity;
     let volley = |threads: Option<usize>| {
-        let (mut world, bots) = populated(0);
-        if let Some(n) = threads {
-            give_pool(&mut world, n);
-        }
-        world.step(1, &[]);
+        let (mut world, bots) = started(threads);
         let target = world.position(bots[150].entity).expect("target");
         let expires_at = world.tick() + 600;
         for k in 0..160u32 {

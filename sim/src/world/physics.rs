@@ -345,46 +345,32 @@ impl World {
         // they are now (the projectiles below and the effects after the physics read it), in
         // slot order as `Scene::characters` lists them. Every character is a member (a body
         // that is not a character is not one).
-        let mut member_at = vec![u32::MAX; slots];
+        let mut member_of = vec![u32::MAX; n];
         for (k, &i) in members.iter().enumerate() {
-            member_at[character_ids[i].index as usize] = k as u32;
+            member_of[i] = k as u32;
         }
-        let moved = |id: EntityId| -> Option<&CharacterState> {
-            let k = *member_at.get(id.index as usize)?;
-            (k != u32::MAX && character_ids[members[k as usize]] == id).then(|| &states[k as usize])
+        // Character `i`'s entity takes its new state and gives its sphere.
+        let place = |(i, e): (usize, &mut Option<&mut crate::scene::Entity>)| {
+            let to = states.get(member_of[i] as usize)?;
+            let e = e.as_deref_mut()?;
+            let Some(Body::Character { config, state }) = e.physics.as_mut().map(|p| &mut p.body)
+            else {
+                return None;
+            };
+            *state = *to;
+            Some((e.id, to.position, config.radii.max_element()))
         };
-        let write = |e: &mut crate::scene::Entity| {
-            if let (Some(to), Some(Body::Character { state, .. })) =
-                (moved(e.id), e.physics.as_mut().map(|p| &mut p.body))
-            {
-                *state = *to;
-            }
-        };
-        let sphere = |(i, &id): (usize, &EntityId)| {
-            let (config, _, _) = bodies[i].as_ref()?;
-            Some((id, moved(id)?.position, config.radii.max_element()))
-        };
-        let spheres: Vec<(EntityId, DVec3, f64)> = match self.pool_for(n, 2048) {
-            Some(pool) => {
-                let scene = &mut self.state.scene;
-                pool.install(|| {
-                    scene.par_iter_mut().for_each(write);
-                    character_ids
-                        .par_iter()
-                        .enumerate()
-                        .with_min_len(256)
-                        .filter_map(sphere)
-                        .collect()
-                })
-            }
-            None => {
-                self.state.scene.iter_mut().for_each(write);
-                character_ids
-                    .iter()
+        let pool = self.pool_for(n, 2048);
+        let mut each = self.state.scene.get_each_mut(&character_ids);
+        let spheres: Vec<(EntityId, DVec3, f64)> = match pool {
+            Some(pool) => pool.install(|| {
+                each.par_iter_mut()
                     .enumerate()
-                    .filter_map(sphere)
+                    .with_min_len(256)
+                    .filter_map(place)
                     .collect()
-            }
+            }),
+            None => each.iter_mut().enumerate().filter_map(place).collect(),
         };
         self.index_character_spheres(&spheres);
 
